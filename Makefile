@@ -1,0 +1,58 @@
+# Isochron: `make run` starts the service, `make test` runs the whole suite (linters and the
+# container smoke test included). Both set everything up on first use.
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+TOOLS := $(CURDIR)/.tools
+BUF := $(TOOLS)/node_modules/.bin/buf
+GEN := gen/python/isochron/v1/isochron_pb2.py
+export PATH := $(TOOLS)/bin:$(PATH)
+
+.PHONY: setup run test pytest lint docker-smoke bench fmt clean
+
+$(VENV)/.installed: requirements.txt requirements-dev.txt pyproject.toml
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(VENV)/bin/pip install -q --disable-pip-version-check -U pip
+	$(VENV)/bin/pip install -q --disable-pip-version-check -r requirements-dev.txt
+	$(VENV)/bin/pip install -q --disable-pip-version-check --no-deps -e .
+	touch $@
+
+$(GEN): proto/isochron/v1/isochron.proto $(VENV)/.installed
+	mkdir -p gen/python
+	$(PY) -m grpc_tools.protoc -I proto --python_out=gen/python --pyi_out=gen/python \
+	  --grpc_python_out=gen/python proto/isochron/v1/isochron.proto
+
+# Real gRPC clients the tests drive the server with (grpcurl, grpc-health-probe) and buf.
+$(TOOLS)/.installed:
+	mkdir -p $(TOOLS)/bin
+	GOBIN=$(TOOLS)/bin go install github.com/fullstorydev/grpcurl/cmd/grpcurl@v1.9.3
+	GOBIN=$(TOOLS)/bin go install github.com/grpc-ecosystem/grpc-health-probe@v0.4.63
+	npm install --silent --no-audit --no-fund --prefix $(TOOLS) @bufbuild/buf@1.75.0
+	touch $@
+
+setup: $(VENV)/.installed $(GEN)
+
+run: setup
+	$(PY) -m service.server $(ARGS)
+
+lint: setup $(TOOLS)/.installed
+	$(VENV)/bin/ruff check .
+	cd proto && $(BUF) lint
+	$(VENV)/bin/hadolint Dockerfile
+
+pytest: setup $(TOOLS)/.installed
+	$(PY) -m pytest -q $(PYTEST_ARGS)
+
+docker-smoke: setup
+	../shared/tools/with-docker scripts/docker-smoke
+
+test: lint pytest docker-smoke
+
+bench: setup
+	$(PY) -m bench.run_all
+
+fmt: setup
+	$(VENV)/bin/ruff check --fix .
+
+clean:
+	rm -rf $(VENV) gen $(TOOLS)

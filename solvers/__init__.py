@@ -1,0 +1,1 @@
+"""Isochron's solvers: trajectory methods, checks and kinematics. Knows nothing of gRPC."""

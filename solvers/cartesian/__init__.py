@@ -1,0 +1,1 @@
+"""Cartesian motion (§3, §5): paths, orientation interpolation, knot selection, deviation."""

@@ -1,0 +1,1 @@
+"""Kinematic models (Pinocchio): loading, forward kinematics, Jacobians, IK branches (§1)."""

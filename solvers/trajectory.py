@@ -1,0 +1,309 @@
+"""The one trajectory type every method returns.
+
+A :class:`Trajectory` is piecewise in time. On piece ``i`` (``breaks[i] <= t < breaks[i+1]``),
+in the local time ``tau = t - breaks[i]``, joint ``j`` moves as
+
+    q_j(tau) = sum_k poly[i, k, j] * tau**k
+               + harmonic[i, 0, j] * sin(w * tau) + harmonic[i, 1, j] * cos(w * tau),
+    w = harmonic[i, 2, j]
+
+Polynomials cover the lecture's linear, cubic, trapezoidal and parabolic-blend interpolants
+(eq. 8-15), Ruckig's jerk-limited profiles (piecewise cubic) and TOPPRA's output composed
+exactly with its path (degree 6); the harmonic term covers the sinusoidal interpolant
+(eq. 16, ``q = a + b t + c sin(w t)``). Sampling at a controller period, the dense limit
+check, the Cartesian check and the wire format all go through :meth:`Trajectory.evaluate`.
+
+Outside ``[0, duration]`` the end points hold: the position is the end position and every
+derivative is zero.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from math import factorial
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Piecewise polynomial (plus one harmonic per piece and joint) in time.
+
+    Attributes
+    ----------
+    breaks : ndarray, shape (n + 1,)
+        Piece boundaries in s, strictly increasing, ``breaks[0] == 0``.
+    poly : ndarray, shape (n, k, dof)
+        Coefficients, lowest order first, in the local time of each piece.
+    harmonic : ndarray, shape (n, 3, dof), or None
+        ``[sine amplitude, cosine amplitude, angular frequency (rad/s)]`` per piece and joint.
+    """
+
+    breaks: np.ndarray
+    poly: np.ndarray
+    harmonic: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        breaks = np.asarray(self.breaks, dtype=float)
+        poly = np.asarray(self.poly, dtype=float)
+        if poly.ndim != 3:
+            raise ValueError(f"poly must have shape (pieces, order, dof), got {poly.shape}")
+        if breaks.shape != (poly.shape[0] + 1,):
+            raise ValueError(f"breaks shape {breaks.shape} does not match {poly.shape[0]} pieces")
+        if poly.shape[0] < 1:
+            raise ValueError("a trajectory needs at least one piece")
+        if not np.all(np.diff(breaks) >= 0.0):
+            raise ValueError("breaks must be non-decreasing")
+        object.__setattr__(self, "breaks", breaks)
+        object.__setattr__(self, "poly", poly)
+        if self.harmonic is not None:
+            harmonic = np.asarray(self.harmonic, dtype=float)
+            if harmonic.shape != (poly.shape[0], 3, poly.shape[2]):
+                raise ValueError(f"harmonic shape {harmonic.shape} does not match {poly.shape}")
+            if not np.any(harmonic[:, :2, :]):
+                harmonic = None
+            object.__setattr__(self, "harmonic", harmonic)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def dof(self) -> int:
+        return int(self.poly.shape[2])
+
+    @property
+    def pieces(self) -> int:
+        return int(self.poly.shape[0])
+
+    @property
+    def duration(self) -> float:
+        return float(self.breaks[-1] - self.breaks[0])
+
+    @property
+    def start_time(self) -> float:
+        return float(self.breaks[0])
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, t: np.ndarray | float, derivative: int = 0) -> np.ndarray:
+        """Evaluate the ``derivative``-th time derivative at times ``t``.
+
+        Parameters
+        ----------
+        t : array_like, shape (m,) or scalar, in s
+        derivative : 0 (position), 1 (velocity), 2 (acceleration), 3 (jerk), or higher
+
+        Returns
+        -------
+        ndarray, shape (m, dof) (or (dof,) for a scalar t)
+        """
+        scalar = np.ndim(t) == 0
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        t0, t1 = self.breaks[0], self.breaks[-1]
+        inside = (t >= t0) & (t <= t1)
+        tc = np.clip(t, t0, t1)
+        idx = np.clip(np.searchsorted(self.breaks, tc, side="right") - 1, 0, self.pieces - 1)
+        tau = (tc - self.breaks[idx])[:, None]  # (m, 1)
+        coeffs = self.poly[idx]  # (m, k, dof)
+        order = coeffs.shape[1]
+        out = np.zeros((t.shape[0], self.dof))
+        # Horner on the differentiated coefficients.
+        for k in range(order - 1, derivative - 1, -1):
+            out = out * tau + coeffs[:, k, :] * (factorial(k) / factorial(k - derivative))
+        if self.harmonic is not None:
+            h = self.harmonic[idx]  # (m, 3, dof)
+            amp_s, amp_c, w = h[:, 0, :], h[:, 1, :], h[:, 2, :]
+            phase = w * tau
+            # d^n/dtau^n sin(w tau) = w^n sin(w tau + n pi/2); same for cos.
+            shift = derivative * np.pi / 2.0
+            wn = w**derivative
+            out = out + wn * (amp_s * np.sin(phase + shift) + amp_c * np.cos(phase + shift))
+        if derivative > 0:
+            out[~inside] = 0.0
+        return out[0] if scalar else out
+
+    def positions(self, t):
+        return self.evaluate(t, 0)
+
+    def velocities(self, t):
+        return self.evaluate(t, 1)
+
+    def accelerations(self, t):
+        return self.evaluate(t, 2)
+
+    def jerks(self, t):
+        return self.evaluate(t, 3)
+
+    def one_sided(self, t: float, derivative: int, side: str) -> np.ndarray:
+        """Left (``side="left"``) or right limit of a derivative at an interior time ``t``.
+
+        Used for continuity checks at the piece boundaries.
+        """
+        i = int(np.searchsorted(self.breaks, t, side="right") - 1)
+        i = min(max(i - 1 if side == "left" else i, 0), self.pieces - 1)
+        single = Trajectory(
+            self.breaks[i : i + 2],
+            self.poly[i : i + 1],
+            None if self.harmonic is None else self.harmonic[i : i + 1],
+        )
+        return single.evaluate(np.array([min(max(t, single.breaks[0]), single.breaks[1])]),
+                               derivative)[0]
+
+    # ------------------------------------------------------------------ sampling
+    def sample_times(self, period: float) -> np.ndarray:
+        """Times ``0, T, 2T, ...`` up to the end, the end time itself always included last.
+
+        A last regular sample closer than ``period * 1e-6`` to the end is replaced by the end.
+        """
+        if not (period > 0.0 and np.isfinite(period)):
+            raise ValueError(f"sample period must be positive and finite, got {period}")
+        n = int(np.floor(self.duration / period + 1e-9))
+        times = self.breaks[0] + period * np.arange(n + 1)
+        end = self.breaks[-1]
+        if end - times[-1] > period * 1e-6:
+            times = np.append(times, end)
+        else:
+            times[-1] = end
+        return times
+
+    # ------------------------------------------------------------------ construction
+    def shifted(self, offset: float) -> Trajectory:
+        """The same motion, starting ``offset`` s later (breaks shifted)."""
+        return Trajectory(self.breaks + offset, self.poly, self.harmonic)
+
+    def with_order(self, order: int) -> Trajectory:
+        """The same trajectory with coefficients zero-padded to ``order`` terms."""
+        if order < self.poly.shape[1]:
+            raise ValueError("cannot reduce the order")
+        pad = np.zeros((self.pieces, order - self.poly.shape[1], self.dof))
+        return Trajectory(self.breaks, np.concatenate([self.poly, pad], axis=1), self.harmonic)
+
+    @staticmethod
+    def concatenate(parts: Sequence[Trajectory]) -> Trajectory:
+        """Chain trajectories in time: each part starts where the previous one ends.
+
+        Each part's own time origin is ignored (only its duration counts).
+        """
+        if not parts:
+            raise ValueError("nothing to concatenate")
+        order = max(p.poly.shape[1] for p in parts)
+        dof = parts[0].dof
+        breaks = [np.array([0.0])]
+        polys, harmonics = [], []
+        t = 0.0
+        any_harmonic = any(p.harmonic is not None for p in parts)
+        for p in parts:
+            if p.dof != dof:
+                raise ValueError("parts have different DOF counts")
+            p = p.with_order(order)
+            breaks.append(t + (p.breaks[1:] - p.breaks[0]))
+            t += p.duration
+            polys.append(p.poly)
+            if any_harmonic:
+                harmonics.append(
+                    p.harmonic if p.harmonic is not None else np.zeros((p.pieces, 3, dof))
+                )
+        return Trajectory(
+            np.concatenate(breaks),
+            np.concatenate(polys),
+            np.concatenate(harmonics) if any_harmonic else None,
+        )
+
+    @staticmethod
+    def stack_joints(parts: Sequence[Trajectory]) -> Trajectory:
+        """Combine single-joint (or few-joint) trajectories side by side into one.
+
+        Breakpoints are merged; a part that ends earlier holds its end position afterwards.
+        """
+        if not parts:
+            raise ValueError("nothing to stack")
+        end = max(p.breaks[-1] for p in parts)
+        breaks = np.unique(np.concatenate([p.breaks for p in parts] + [[0.0, end]]))
+        breaks = _merge_close(breaks)
+        order = max(p.poly.shape[1] for p in parts)
+        any_harmonic = any(p.harmonic is not None for p in parts)
+        polys, harmonics = [], []
+        for p in parts:
+            poly, harm = p.reexpand(breaks, order)
+            polys.append(poly)
+            harmonics.append(harm)
+        return Trajectory(
+            breaks,
+            np.concatenate(polys, axis=2),
+            np.concatenate(harmonics, axis=2) if any_harmonic else None,
+        )
+
+    def reexpand(self, breaks: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
+        """Coefficients of this trajectory on a finer set of breaks (a superset of its own).
+
+        Returns ``(poly, harmonic)`` with shapes ``(len(breaks)-1, order, dof)`` and
+        ``(len(breaks)-1, 3, dof)``. Where the new breaks lie past this trajectory's end, the
+        end position holds.
+        """
+        n = len(breaks) - 1
+        poly = np.zeros((n, order, self.dof))
+        harm = np.zeros((n, 3, self.dof))
+        k = self.poly.shape[1]
+        for i in range(n):
+            a = breaks[i]
+            if a >= self.breaks[-1] - 1e-12 or a < self.breaks[0] - 1e-12:
+                q_end = self.evaluate(np.array([min(max(a, self.breaks[0]), self.breaks[-1])]))
+                poly[i, 0, :] = q_end[0]
+                continue
+            j = int(np.clip(np.searchsorted(self.breaks, a + 1e-12, side="right") - 1,
+                            0, self.pieces - 1))
+            shift = a - self.breaks[j]
+            poly[i, :k, :] = _shift_poly(self.poly[j], shift)
+            if self.harmonic is not None:
+                s, c, w = self.harmonic[j]
+                # sin(w(tau+d)) = sin(w tau)cos(w d) + cos(w tau) sin(w d), etc.
+                cd, sd = np.cos(w * shift), np.sin(w * shift)
+                harm[i, 0] = s * cd - c * sd
+                harm[i, 1] = s * sd + c * cd
+                harm[i, 2] = w
+        return poly, harm
+
+
+def _shift_poly(coeffs: np.ndarray, shift: float) -> np.ndarray:
+    """Coefficients of p(tau + shift) from those of p(tau). coeffs: shape (k, dof)."""
+    k = coeffs.shape[0]
+    out = np.zeros_like(coeffs)
+    for m in range(k):
+        for n in range(m, k):
+            out[m] += coeffs[n] * (factorial(n) / (factorial(m) * factorial(n - m))) * shift ** (
+                n - m
+            )
+    return out
+
+
+def _merge_close(breaks: np.ndarray, tol: float = 1e-12) -> np.ndarray:
+    keep = [breaks[0]]
+    for b in breaks[1:]:
+        if b - keep[-1] > tol * max(1.0, abs(b)):
+            keep.append(b)
+    if len(keep) == 1:
+        keep.append(keep[0])
+    keep[-1] = breaks[-1]
+    return np.array(keep)
+
+
+def hold(position: np.ndarray, duration: float = 0.0) -> Trajectory:
+    """A trajectory that stays at ``position`` for ``duration`` s (zero allowed)."""
+    position = np.asarray(position, dtype=float)
+    return Trajectory(np.array([0.0, float(duration)]), position[None, None, :])
+
+
+def from_hermite(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> Trajectory:
+    """Piecewise cubic Hermite through ``positions`` with ``velocities`` at ``times``.
+
+    The cubic of lecture eq. 10 on each segment, from positions and velocities at both ends.
+    Shapes: times (n,), positions (n, dof), velocities (n, dof).
+    """
+    times = np.asarray(times, dtype=float)
+    q = np.asarray(positions, dtype=float)
+    v = np.asarray(velocities, dtype=float)
+    h = np.diff(times)[:, None]
+    dq = np.diff(q, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c2 = np.where(h > 0, (3.0 * dq / h - 2.0 * v[:-1] - v[1:]) / h, 0.0)
+        c3 = np.where(h > 0, (-2.0 * dq / h + v[:-1] + v[1:]) / h**2, 0.0)
+    poly = np.stack([q[:-1], v[:-1], c2, c3], axis=1)
+    return Trajectory(times, poly)
