@@ -1,0 +1,1 @@
+"""Benchmarks, run on demand (`make bench`), results written to bench/results/."""
