@@ -1,0 +1,112 @@
+"""Server configuration: flags, environment variables (``ISOCHRON_*``) and defaults.
+
+Precedence: command-line flag > environment variable > default. Every setting has both, e.g.
+``--port`` / ``ISOCHRON_PORT``, ``--max-concurrent-rpcs`` / ``ISOCHRON_MAX_CONCURRENT_RPCS``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
+
+
+@dataclass(frozen=True)
+class ServerConfig:
+    """Everything the server can be told.
+
+    Attributes
+    ----------
+    host : bind address (``[::]`` = every interface, IPv4 and IPv6)
+    port : gRPC port; 0 picks a free one (printed on stdout at start)
+    workers : threads serving RPCs in one process
+    processes : server processes sharing the port (SO_REUSEPORT); Python's GIL makes one
+        process one core for the solvers
+    max_concurrent_rpcs : RPCs in flight (running or queued) per process; more are answered
+        RESOURCE_EXHAUSTED. 0 = unbounded
+    max_waypoints, max_joints : request caps (INVALID_ARGUMENT, reason REQUEST_TOO_LARGE)
+    max_samples : cap on the samples of one Sample stream (reason TOO_MANY_SAMPLES)
+    max_grid_points : cap on any method option whose name contains ``grid``
+    max_chunk_size : cap on SampleRequest.chunk_size
+    max_message_bytes : largest request accepted (gRPC receive limit), in bytes
+    metrics_port : Prometheus /metrics port (process i of N serves metrics_port + i);
+        0 = no metrics endpoint
+    log_level : DEBUG, INFO, WARNING, ERROR
+    grace_s : on SIGTERM, how long in-flight RPCs may still run, in s
+    """
+
+    host: str = "[::]"
+    port: int = 50051
+    workers: int = 8
+    processes: int = 1
+    max_concurrent_rpcs: int = 32
+    max_waypoints: int = 10_000
+    max_joints: int = 64
+    max_samples: int = 2_000_000
+    max_grid_points: int = 100_000
+    max_chunk_size: int = 10_000
+    max_message_bytes: int = 16 * 1024 * 1024
+    metrics_port: int = 9090
+    log_level: str = "INFO"
+    grace_s: float = 10.0
+
+    @property
+    def address(self) -> str:
+        return f"{self.host}:{self.port}"
+
+    def with_(self, **changes) -> ServerConfig:
+        return replace(self, **changes)
+
+
+_HELP = {
+    "host": "bind address",
+    "port": "gRPC port (0: pick a free one)",
+    "workers": "threads per process",
+    "processes": "server processes sharing the port (SO_REUSEPORT)",
+    "max_concurrent_rpcs": "RPCs in flight per process before RESOURCE_EXHAUSTED (0: no cap)",
+    "max_waypoints": "cap on waypoints per request",
+    "max_joints": "cap on joints per request",
+    "max_samples": "cap on samples per Sample stream",
+    "max_grid_points": "cap on grid-point options",
+    "max_chunk_size": "cap on points per streamed chunk",
+    "max_message_bytes": "largest request in bytes",
+    "metrics_port": "Prometheus port (0: off; process i serves port + i)",
+    "log_level": "DEBUG, INFO, WARNING or ERROR",
+    "grace_s": "shutdown grace in s",
+}
+
+
+def env_name(name: str) -> str:
+    return "ISOCHRON_" + name.upper().removesuffix("_S")
+
+
+def from_args(argv: Sequence[str] | None = None,
+              environ: Mapping[str, str] | None = None) -> ServerConfig:
+    """Parse flags over environment variables over defaults."""
+    environ = os.environ if environ is None else environ
+    base = ServerConfig()
+    values = {}
+    for f in fields(ServerConfig):
+        raw = environ.get(env_name(f.name))
+        if raw is not None and raw != "":
+            kind = type(getattr(base, f.name))
+            try:
+                values[f.name] = kind(raw)
+            except ValueError as err:
+                raise SystemExit(f"{env_name(f.name)}={raw!r}: not a valid {kind.__name__}") \
+                    from err
+    env_config = replace(base, **values)
+    parser = argparse.ArgumentParser(
+        prog="isochron-server",
+        description="Isochron gRPC trajectory service. Every flag also reads ISOCHRON_<NAME>.")
+    for f in fields(ServerConfig):
+        default = getattr(env_config, f.name)
+        flag = "--" + f.name.removesuffix("_s").replace("_", "-")
+        parser.add_argument(flag, dest=f.name, type=type(default), default=default,
+                            help=f"{_HELP[f.name]} (env {env_name(f.name)}, default {default})")
+    ns = parser.parse_args(argv)
+    config = replace(env_config, **vars(ns))
+    if config.processes < 1 or config.workers < 1:
+        parser.error("--processes and --workers must be at least 1")
+    return config

@@ -1,0 +1,190 @@
+"""Translation between the v1 proto and the solvers' plain data.
+
+- :func:`build_problem`: a validated :class:`service.validate.PlanInput` -> a
+  :class:`solvers.problem.Problem` (Cartesian requests through ``solvers.cartesian.prepare``).
+- :func:`encode_result`: a :class:`solvers.plan.MethodResult` -> ``MethodResult`` proto: the
+  trajectory exactly (piece breakpoints, polynomial coefficients lowest order first, harmonic
+  term), its duration, the dense limit checks, continuity, pass-through, Cartesian deviation,
+  the method's diagnostics (matrices row-major with their shape) and the solve time.
+- :func:`encode_robot`, :func:`encode_method`: ListRobots / ListMethods entries.
+
+No checks happen here beyond what validation already did; nothing is clipped or rounded
+except times to the nanosecond of ``google.protobuf.Duration``.
+"""
+
+from __future__ import annotations
+
+import re
+
+import grpc
+import numpy as np
+from google.protobuf import duration_pb2
+from isochron.v1 import isochron_pb2 as pb
+
+from service import errors
+from service.errors import ServiceError, Violation
+from service.validate import PlanInput
+from solvers import plan as solver_plan
+from solvers.cartesian import request as cartesian_request
+from solvers.methods import METHODS, Method
+from solvers.problem import Deadline, Diagnostic, Problem, SolverError
+from solvers.trajectory import Trajectory
+
+_STATUS = {
+    "OK": pb.METHOD_STATUS_OK,
+    "FAILED": pb.METHOD_STATUS_FAILED,
+    "NOT_APPLICABLE": pb.METHOD_STATUS_NOT_APPLICABLE,
+}
+_CONTINUITY = {
+    "DISCONTINUOUS": pb.CONTINUITY_DISCONTINUOUS,
+    "C0": pb.CONTINUITY_C0,
+    "C1": pb.CONTINUITY_C1,
+    "C2": pb.CONTINUITY_C2,
+}
+
+
+def duration(seconds: float) -> duration_pb2.Duration:
+    """A Duration from s, rounded to the nanosecond."""
+    d = duration_pb2.Duration()
+    d.FromNanoseconds(round(float(seconds) * 1e9))
+    return d
+
+
+# --------------------------------------------------------------------------- Problem
+def build_problem(inp: PlanInput, deadline: Deadline) -> tuple[Problem, list[Diagnostic]]:
+    """The Problem of a validated request, and the request's shared diagnostics."""
+    if inp.cartesian is None:
+        problem = Problem(
+            joint_names=inp.joint_names, positions=inp.positions, limits=inp.limits,
+            times=inp.times, velocities=inp.velocities, motion=inp.motion, robot=inp.robot,
+            deadline=deadline)
+        return problem, []
+    try:
+        problem, shared = cartesian_request.prepare(inp.robot, inp.cartesian, inp.limits,
+                                                    inp.motion, deadline)
+    except SolverError as err:
+        raise ServiceError(grpc.StatusCode.FAILED_PRECONDITION, err.reason, err.message,
+                           [Violation(_cartesian_field(err), err.message, err.reason)]) from err
+    except NotImplementedError as err:
+        raise ServiceError(grpc.StatusCode.UNIMPLEMENTED, errors.UNAVAILABLE_FEATURE,
+                           "Cartesian planning is not available in this build") from err
+    return problem, list(shared)
+
+
+def _cartesian_field(err: SolverError) -> str:
+    """Field path of a Cartesian SolverError: its ``field`` or waypoint ``index`` if given."""
+    path = getattr(err, "field", None)
+    if path:
+        return str(path)
+    index = getattr(err, "index", None)
+    if index is None:
+        match = re.search(r"(?:waypoint|point)s?\D{0,3}(\d+)", err.message)
+        index = int(match.group(1)) if match else None
+    base = "cartesian_waypoints.points"
+    return base if index is None else f"{base}[{index}]"
+
+
+def select_methods(inp: PlanInput, problem: Problem) -> list[str]:
+    """The methods to run: those asked for, else every registered one that applies."""
+    if inp.methods:
+        return list(inp.methods)
+    return [name for name, m in METHODS.items() if solver_plan.applicable(m, problem) is None]
+
+
+# --------------------------------------------------------------------------- results
+def encode_trajectory(traj: Trajectory) -> pb.PiecewiseTrajectory:
+    """The exact parametric form: breakpoints, per piece one Polynomial per joint."""
+    breaks = traj.breaks - traj.breaks[0]
+    coeffs = np.transpose(traj.poly, (0, 2, 1)).tolist()  # (n, dof, k)
+    out = pb.PiecewiseTrajectory(breakpoints=breaks.tolist())
+    if traj.harmonic is None:
+        for piece in coeffs:
+            out.pieces.add(joints=[pb.Polynomial(coefficients=c) for c in piece])
+    else:
+        harm = np.transpose(traj.harmonic, (0, 2, 1)).tolist()  # (n, dof, 3)
+        for piece, hp in zip(coeffs, harm, strict=True):
+            out.pieces.add(joints=[
+                pb.Polynomial(coefficients=c, sine=h[0], cosine=h[1], angular_frequency=h[2])
+                for c, h in zip(piece, hp, strict=True)])
+    return out
+
+
+def _limit_check(check) -> pb.LimitCheck:
+    limit = float(check.limit)
+    return pb.LimitCheck(
+        limit=limit if np.isfinite(limit) else 0.0, peak=float(check.peak), ok=bool(check.ok),
+        worst_excess=float(check.worst_excess), time_of_peak=float(check.time_of_peak),
+        unbounded=bool(check.unbounded))
+
+
+def encode_diagnostic(d: Diagnostic) -> pb.Diagnostic:
+    """Values flattened row-major; ``shape`` set for matrices (ndim >= 2)."""
+    out = pb.Diagnostic(name=d.name, unit=d.unit or "", text=d.text or "")
+    try:
+        arr = np.asarray(d.values, dtype=float)
+    except (TypeError, ValueError):
+        out.text = (out.text + " " if out.text else "") + str(d.values)
+        return out
+    if arr.ndim >= 2:
+        out.shape.extend(int(s) for s in arr.shape)
+    out.values.extend(arr.ravel().tolist())
+    return out
+
+
+def encode_result(result: solver_plan.MethodResult, joint_names, *,
+                  include_trajectory: bool = True,
+                  sample_period: float | None = None) -> pb.MethodResult:
+    """One MethodResult proto; ``sample_period`` adds the ``sample_count`` diagnostic."""
+    out = pb.MethodResult(
+        method=result.method, status=_STATUS.get(result.status, pb.METHOD_STATUS_FAILED),
+        reason=result.reason or "", message=result.message or "",
+        solve_time=duration(result.solve_time))
+    traj = result.trajectory
+    if result.ok and traj is not None:
+        if include_trajectory:
+            out.trajectory.CopyFrom(encode_trajectory(traj))
+        out.duration.CopyFrom(duration(traj.duration))
+        out.limits_ok = bool(result.limits_ok)
+        out.continuity = _CONTINUITY.get(result.continuity, pb.CONTINUITY_UNSPECIFIED)
+        out.passes_through_waypoints = bool(result.passes_through_waypoints)
+        for name, check in zip(joint_names, result.joint_checks, strict=True):
+            out.joint_checks.add(joint_name=name, velocity=_limit_check(check.velocity),
+                                 acceleration=_limit_check(check.acceleration),
+                                 jerk=_limit_check(check.jerk))
+        dev = result.cartesian_deviation
+        if dev is not None:
+            out.cartesian_deviation.CopyFrom(pb.CartesianDeviation(
+                max_position_error=float(dev.max_position_error),
+                max_orientation_error=float(dev.max_orientation_error),
+                within_tolerance=bool(dev.within_tolerance), knot_count=int(dev.knot_count),
+                path_parameter_of_max=float(dev.path_parameter_of_max)))
+        out.diagnostics.extend(encode_diagnostic(d) for d in result.diagnostics)
+        if sample_period is not None:
+            count = len(traj.sample_times(sample_period)) if traj.duration / sample_period \
+                < 1e8 else int(traj.duration / sample_period) + 1
+            out.diagnostics.add(
+                name="sample_count", unit="", values=[float(count)],
+                text=f"samples at the {sample_period * 1e3:g} ms controller period, "
+                     "first at t = 0, last at the end")
+    return out
+
+
+# --------------------------------------------------------------------------- listings
+def encode_robot(name: str, robot) -> pb.Robot:
+    def finite_or_zero(v: float) -> float:
+        return float(v) if np.isfinite(v) else 0.0
+
+    return pb.Robot(
+        name=name, description=getattr(robot, "description", "") or "",
+        tool_frame=getattr(robot, "tool_frame", "") or "",
+        joints=[pb.Joint(name=j.name, lower=float(j.lower), upper=float(j.upper),
+                         max_velocity=finite_or_zero(j.max_velocity),
+                         max_acceleration=finite_or_zero(j.max_acceleration),
+                         max_jerk=finite_or_zero(j.max_jerk)) for j in robot.joints])
+
+
+def encode_method(method: Method) -> pb.MethodInfo:
+    return pb.MethodInfo(
+        name=method.name, description=method.description, source=method.source,
+        options=[pb.MethodOption(name=o.name, unit=o.unit, default_value=float(o.default),
+                                 description=o.description) for o in method.options])

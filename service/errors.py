@@ -1,0 +1,131 @@
+"""Errors as ``google.rpc.Status``: a canonical code, one ``ErrorInfo``, ``BadRequest``.
+
+Every error the service answers is a :class:`ServiceError` turned into a rich status by
+:func:`to_grpc_status` (package ``grpcio-status``): the canonical gRPC code, one
+``google.rpc.ErrorInfo`` with a fixed UPPER_SNAKE ``reason`` and the domain
+:data:`DOMAIN` (its metadata carries the request id), and, for bad input, one
+``google.rpc.BadRequest`` with a field violation per bad field, naming the field path
+(``joint_waypoints.points[3].positions[2]``) and the bad value in its description.
+
+Clients read it back with ``grpc_status.rpc_status.from_call(err)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import grpc
+from google.protobuf import any_pb2
+from google.rpc import code_pb2, error_details_pb2, status_pb2
+from grpc_status import rpc_status
+
+#: ErrorInfo.domain of every error this service answers
+DOMAIN = "isochron.dev"
+
+# Fixed reasons (ErrorInfo.reason). Solver reasons (INFEASIBLE, UNREACHABLE_POSE, ...) pass
+# through unchanged from solvers.problem.SolverError.
+INVALID_NUMBER = "INVALID_NUMBER"  # NaN or infinity
+JOINT_COUNT_MISMATCH = "JOINT_COUNT_MISMATCH"
+UNKNOWN_JOINT = "UNKNOWN_JOINT"
+DUPLICATE_JOINT = "DUPLICATE_JOINT"
+MISSING_JOINT = "MISSING_JOINT"  # a robot joint absent from joint_names
+NON_INCREASING_TIMES = "NON_INCREASING_TIMES"
+INVALID_TIME = "INVALID_TIME"  # first time not 0, negative, or some points without a time
+INVALID_LIMIT = "INVALID_LIMIT"  # zero / negative limit
+MISSING_LIMIT = "MISSING_LIMIT"  # a needed limit given nowhere
+POSITION_OUT_OF_RANGE = "POSITION_OUT_OF_RANGE"
+UNKNOWN_ROBOT = "UNKNOWN_ROBOT"
+MISSING_ROBOT = "MISSING_ROBOT"
+MALFORMED_URDF = "MALFORMED_URDF"
+UNKNOWN_FRAME = "UNKNOWN_FRAME"
+UNKNOWN_METHOD = "UNKNOWN_METHOD"
+DUPLICATE_METHOD = "DUPLICATE_METHOD"
+MISSING_METHOD = "MISSING_METHOD"
+UNKNOWN_OPTION = "UNKNOWN_OPTION"
+INVALID_OPTION = "INVALID_OPTION"
+MISSING_MOTION = "MISSING_MOTION"
+NO_WAYPOINTS = "NO_WAYPOINTS"
+INVALID_QUATERNION = "INVALID_QUATERNION"
+INVALID_VALUE = "INVALID_VALUE"
+INVALID_SAMPLE_PERIOD = "INVALID_SAMPLE_PERIOD"
+REQUEST_TOO_LARGE = "REQUEST_TOO_LARGE"  # over a cap: waypoints, joints, grid points, chunk
+TOO_MANY_SAMPLES = "TOO_MANY_SAMPLES"
+METHOD_FAILED = "METHOD_FAILED"  # Sample of a method that produced no trajectory
+DEADLINE_EXCEEDED = "DEADLINE_EXCEEDED"
+CANCELLED = "CANCELLED"
+UNAVAILABLE_FEATURE = "UNAVAILABLE_FEATURE"
+INTERNAL = "INTERNAL"
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One bad field: its path in the request and what is wrong with it (with the value)."""
+
+    field: str
+    description: str
+    reason: str = INVALID_VALUE
+
+
+@dataclass
+class ServiceError(Exception):
+    """An error answered to the client as a rich ``google.rpc.Status``."""
+
+    code: grpc.StatusCode
+    reason: str
+    message: str
+    violations: list[Violation] = field(default_factory=list)
+    metadata: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        super().__init__(self.message)
+
+    def __str__(self) -> str:
+        return f"{self.code.name} {self.reason}: {self.message}"
+
+
+def invalid(reason: str, field_path: str, description: str) -> ServiceError:
+    """INVALID_ARGUMENT with one field violation; the message is the description."""
+    return ServiceError(grpc.StatusCode.INVALID_ARGUMENT, reason, f"{field_path}: {description}",
+                        [Violation(field_path, description, reason)])
+
+
+def from_violations(violations: list[Violation]) -> ServiceError:
+    """INVALID_ARGUMENT for several violations; the reason is the first one's."""
+    first = violations[0]
+    more = f" (and {len(violations) - 1} more)" if len(violations) > 1 else ""
+    return ServiceError(grpc.StatusCode.INVALID_ARGUMENT, first.reason,
+                        f"{first.field}: {first.description}{more}", list(violations))
+
+
+def _pack(message) -> any_pb2.Any:
+    packed = any_pb2.Any()
+    packed.Pack(message)
+    return packed
+
+
+def to_status_proto(err: ServiceError, request_id: str = "") -> status_pb2.Status:
+    """The ``google.rpc.Status`` of ``err``: ErrorInfo first, then BadRequest if any."""
+    metadata = dict(err.metadata)
+    if request_id:
+        metadata["request_id"] = request_id
+    info = error_details_pb2.ErrorInfo(reason=err.reason, domain=DOMAIN, metadata=metadata)
+    details = [_pack(info)]
+    if err.violations:
+        bad = error_details_pb2.BadRequest(field_violations=[
+            error_details_pb2.BadRequest.FieldViolation(field=v.field, description=v.description)
+            for v in err.violations
+        ])
+        details.append(_pack(bad))
+    return status_pb2.Status(code=_code_number(err.code), message=err.message, details=details)
+
+
+def to_grpc_status(err: ServiceError, request_id: str = "") -> grpc.Status:
+    """A ``grpc.Status`` for ``context.abort_with_status``."""
+    return rpc_status.to_status(to_status_proto(err, request_id))
+
+
+def _code_number(code: grpc.StatusCode) -> int:
+    number = code.value[0]
+    if code_pb2.Code.Name(number) is None:  # pragma: no cover - every grpc code is a rpc code
+        raise ValueError(code)
+    return number

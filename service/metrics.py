@@ -1,0 +1,47 @@
+"""Prometheus metrics: per RPC and status code, and per solver method and outcome.
+
+- ``isochron_rpc_total{rpc, code}``: RPCs answered, by method (Plan, Sample, ...) and gRPC
+  status code name;
+- ``isochron_rpc_latency_seconds{rpc}``: wall time of each RPC, in s;
+- ``isochron_rpc_in_flight{rpc}``: RPCs being served now;
+- ``isochron_method_results_total{method, status, reason}``: solver method outcomes;
+- ``isochron_method_solve_seconds{method}``: wall time inside each solver method, in s;
+- ``isochron_samples_streamed_total``: samples sent by Sample.
+
+Served on the metrics port by :func:`start` (plain HTTP ``/metrics``).
+"""
+
+from __future__ import annotations
+
+from prometheus_client import Counter, Gauge, Histogram, start_http_server
+
+_LATENCY_BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0,
+                    10.0, 30.0, 60.0)
+
+RPCS = Counter("isochron_rpc", "RPCs answered, by RPC and status code", ["rpc", "code"])
+RPC_LATENCY = Histogram("isochron_rpc_latency_seconds", "RPC wall time in s", ["rpc"],
+                        buckets=_LATENCY_BUCKETS)
+IN_FLIGHT = Gauge("isochron_rpc_in_flight", "RPCs being served", ["rpc"])
+METHOD_RESULTS = Counter("isochron_method_results", "Solver method outcomes",
+                         ["method", "status", "reason"])
+METHOD_SECONDS = Histogram("isochron_method_solve_seconds", "Wall time in a solver method, s",
+                           ["method"], buckets=_LATENCY_BUCKETS)
+SAMPLES = Counter("isochron_samples_streamed", "Samples sent by Sample streams")
+
+
+def observe_rpc(rpc: str, code: str, seconds: float) -> None:
+    RPCS.labels(rpc, code).inc()
+    RPC_LATENCY.labels(rpc).observe(seconds)
+
+
+def observe_method(method: str, status: str, reason: str, seconds: float) -> None:
+    METHOD_RESULTS.labels(method, status, reason or "").inc()
+    METHOD_SECONDS.labels(method).observe(seconds)
+
+
+def start(port: int, addr: str = "0.0.0.0"):
+    """Serve /metrics on ``port`` (0: do nothing). Returns the HTTP server or None."""
+    if not port:
+        return None
+    server, _thread = start_http_server(port, addr=addr)
+    return server

@@ -1,0 +1,567 @@
+"""Validation of Plan / Sample requests: every bad field becomes a field violation.
+
+The request is checked completely before any solver runs; the result is a
+:class:`PlanInput` of plain numpy data, still free of gRPC, that :mod:`service.convert`
+turns into a :class:`solvers.problem.Problem`. Each violation names the field path
+(``joint_waypoints.points[3].positions[2]``) and the bad value; they become one
+``BadRequest`` (see :mod:`service.errors`). Checks: presence of the motion, finite numbers
+(no NaN/inf), joint counts, unknown / duplicate / missing joint names, strictly increasing
+waypoint times starting at 0, finite positive limits (a needed limit missing everywhere is
+MISSING_LIMIT naming ``limits[...]``), robot name / URDF / tool frame, method and option
+names, and the size caps of :class:`service.config.ServerConfig`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import grpc
+import numpy as np
+from isochron.v1 import isochron_pb2 as pb
+
+from service import errors, robots
+from service.config import ServerConfig
+from service.errors import ServiceError, Violation
+from solvers.cartesian.request import CartesianPoint, CartesianRequest
+from solvers.kinematics.model import UrdfError
+from solvers.methods import METHODS
+from solvers.problem import Limits, MotionType
+
+#: default controller period (PlanRequest.sample_period unset), in s
+DEFAULT_SAMPLE_PERIOD_S = 0.004
+#: at most this many violations are listed in one error
+MAX_VIOLATIONS = 50
+
+_MOTION = {
+    pb.MOTION_TYPE_UNSPECIFIED: MotionType.COORDINATED,
+    pb.MOTION_TYPE_AXIS_BY_AXIS: MotionType.AXIS_BY_AXIS,
+    pb.MOTION_TYPE_SIMULTANEOUS: MotionType.SIMULTANEOUS,
+    pb.MOTION_TYPE_COORDINATED: MotionType.COORDINATED,
+}
+_SHAPE = {
+    pb.SEGMENT_SHAPE_UNSPECIFIED: "line",
+    pb.SEGMENT_SHAPE_LINE: "line",
+    pb.SEGMENT_SHAPE_ARC_THROUGH: "arc_through",
+    pb.SEGMENT_SHAPE_ARC_CENTER: "arc_center",
+}
+_ORIENTATION = {
+    pb.ORIENTATION_INTERPOLATION_UNSPECIFIED: "slerp",
+    pb.ORIENTATION_INTERPOLATION_SLERP: "slerp",
+    pb.ORIENTATION_INTERPOLATION_EULER_ZYZ: "euler_zyz",
+    pb.ORIENTATION_INTERPOLATION_MATRIX_DIAGNOSTIC: "matrix_diagnostic",
+}
+_KNOTS = {
+    pb.KNOT_PLACEMENT_UNSPECIFIED: "adaptive",
+    pb.KNOT_PLACEMENT_UNIFORM: "uniform",
+    pb.KNOT_PLACEMENT_ADAPTIVE: "adaptive",
+}
+
+
+@dataclass
+class PlanInput:
+    """A validated PlanRequest, as plain data.
+
+    Attributes
+    ----------
+    joint_names : tuple of str, length dof (the robot model's order when there is a robot)
+    positions : ndarray (n, dof) of joint waypoints in rad, or None for Cartesian requests
+    times : ndarray (n,) in s, or None
+    velocities : ndarray (n, dof) in rad/s, or None. Unset start/end velocities are 0;
+        unset interior ones are NaN ("not given")
+    limits : Limits, arrays (dof,)
+    motion : MotionType
+    robot : RobotModel or None
+    tool_frame : str or None
+    methods : explicit method names, in request order; empty = all that apply
+    options : method name -> option name -> value
+    cartesian : CartesianRequest or None
+    sample_period : s, for the reported sample count
+    """
+
+    joint_names: tuple[str, ...]
+    limits: Limits
+    positions: np.ndarray | None = None
+    times: np.ndarray | None = None
+    velocities: np.ndarray | None = None
+    motion: MotionType = MotionType.COORDINATED
+    robot: object = None
+    tool_frame: str | None = None
+    methods: list[str] = field(default_factory=list)
+    options: dict[str, dict[str, float]] = field(default_factory=dict)
+    cartesian: CartesianRequest | None = None
+    sample_period: float = DEFAULT_SAMPLE_PERIOD_S
+
+
+class _Collector:
+    """Gathers violations; raises them together."""
+
+    def __init__(self) -> None:
+        self.items: list[Violation] = []
+
+    def add(self, reason: str, path: str, description: str) -> None:
+        if len(self.items) < MAX_VIOLATIONS:
+            self.items.append(Violation(path, description, reason))
+
+    def raise_if_any(self) -> None:
+        if self.items:
+            raise errors.from_violations(self.items)
+
+    def __bool__(self) -> bool:
+        return bool(self.items)
+
+
+def _fmt(value: float) -> str:
+    return repr(float(value))
+
+
+def duration_s(d) -> float:
+    """A google.protobuf.Duration in s."""
+    return d.seconds + d.nanos * 1e-9
+
+
+def _check_duration(bad: _Collector, d, path: str) -> bool:
+    ok = abs(d.nanos) < 1_000_000_000 and not (
+        (d.seconds > 0 and d.nanos < 0) or (d.seconds < 0 and d.nanos > 0))
+    if not ok:
+        bad.add(errors.INVALID_TIME, path,
+                f"malformed Duration (seconds={d.seconds}, nanos={d.nanos})")
+    return ok
+
+
+def _finite(bad: _Collector, values, path: str) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        for k in np.flatnonzero(~np.isfinite(arr)):
+            bad.add(errors.INVALID_NUMBER, f"{path}[{k}]",
+                    f"must be a finite number, got {_fmt(arr[k])}")
+    return arr
+
+
+# --------------------------------------------------------------------------- robot
+def resolve_robot(spec: pb.RobotSpec, prefix: str = ""):
+    """The RobotModel named by ``spec`` (None when no robot is given) and its tool frame."""
+    source = spec.WhichOneof("source")
+    if source is None:
+        if spec.tool_frame:
+            raise errors.invalid(errors.MISSING_ROBOT, f"{prefix}robot.tool_frame",
+                                 f"tool frame {spec.tool_frame!r} given without a robot")
+        return None, None
+    if source == "name":
+        available = robots.builtin()
+        robot = available.get(spec.name)
+        if robot is None:
+            names = ", ".join(sorted(available)) or "none"
+            raise errors.invalid(errors.UNKNOWN_ROBOT, f"{prefix}robot.name",
+                                 f"unknown robot {spec.name!r} (built-in robots: {names})")
+    else:
+        if not spec.urdf.strip():
+            raise errors.invalid(errors.MALFORMED_URDF, f"{prefix}robot.urdf",
+                                 "empty URDF document")
+        try:
+            robot = robots.from_urdf(spec.urdf)
+        except UrdfError as err:
+            raise errors.invalid(errors.MALFORMED_URDF, f"{prefix}robot.urdf",
+                                 f"malformed URDF: {err}") from err
+        except NotImplementedError as err:
+            raise ServiceError(grpc.StatusCode.UNIMPLEMENTED, errors.UNAVAILABLE_FEATURE,
+                               "URDF models are not available in this build") from err
+    tool_frame = spec.tool_frame or getattr(robot, "tool_frame", None)
+    frames = getattr(robot, "frames", None)
+    if spec.tool_frame and frames is not None and spec.tool_frame not in frames:
+        raise errors.invalid(errors.UNKNOWN_FRAME, f"{prefix}robot.tool_frame",
+                             f"unknown frame {spec.tool_frame!r} of robot "
+                             f"{getattr(robot, 'name', '')!r}")
+    return robot, tool_frame
+
+
+# --------------------------------------------------------------------------- methods
+def _methods(bad: _Collector, req: pb.PlanRequest, config: ServerConfig,
+             prefix: str) -> tuple[list[str], dict[str, dict[str, float]]]:
+    names: list[str] = []
+    seen: set[str] = set()
+    known = ", ".join(METHODS)
+    for i, name in enumerate(req.methods):
+        path = f"{prefix}methods[{i}]"
+        if name not in METHODS:
+            bad.add(errors.UNKNOWN_METHOD, path, f"unknown method {name!r} (known: {known})")
+        elif name in seen:
+            bad.add(errors.DUPLICATE_METHOD, path, f"method {name!r} is listed twice")
+        else:
+            seen.add(name)
+            names.append(name)
+    options: dict[str, dict[str, float]] = {}
+    for method_name in sorted(req.method_options):
+        path = f'{prefix}method_options["{method_name}"]'
+        method = METHODS.get(method_name)
+        if method is None:
+            bad.add(errors.UNKNOWN_METHOD, path,
+                    f"options for unknown method {method_name!r} (known: {known})")
+            continue
+        allowed = {o.name for o in method.options}
+        values = {}
+        for option_name, value in sorted(req.method_options[method_name].values.items()):
+            opath = f'{path}.values["{option_name}"]'
+            if option_name not in allowed:
+                listed = ", ".join(sorted(allowed)) or "none"
+                bad.add(errors.UNKNOWN_OPTION, opath,
+                        f"unknown option {option_name!r} of method {method_name!r} "
+                        f"(its options: {listed})")
+            elif not math.isfinite(value):
+                bad.add(errors.INVALID_NUMBER, opath, f"must be finite, got {_fmt(value)}")
+            elif "grid" in option_name and value > config.max_grid_points:
+                bad.add(errors.REQUEST_TOO_LARGE, opath,
+                        f"{_fmt(value)} grid points is over the cap of "
+                        f"{config.max_grid_points}")
+            else:
+                values[option_name] = float(value)
+        options[method_name] = values
+    return names, options
+
+
+# --------------------------------------------------------------------------- joints
+def _joint_order(bad: _Collector, names: list[str], robot, path: str) -> None:
+    seen: dict[str, int] = {}
+    for i, name in enumerate(names):
+        if not name:
+            bad.add(errors.UNKNOWN_JOINT, f"{path}[{i}]", "empty joint name")
+        elif name in seen:
+            bad.add(errors.DUPLICATE_JOINT, f"{path}[{i}]",
+                    f"joint {name!r} is listed twice (also at index {seen[name]})")
+        else:
+            seen[name] = i
+    if robot is not None:
+        model = list(robot.joint_names)
+        for i, name in enumerate(names):
+            if name and name not in model:
+                bad.add(errors.UNKNOWN_JOINT, f"{path}[{i}]",
+                        f"robot {getattr(robot, 'name', '')!r} has no joint {name!r} "
+                        f"(its joints: {', '.join(model)})")
+        missing = [n for n in model if n not in seen]
+        if missing:
+            bad.add(errors.MISSING_JOINT, path,
+                    f"robot joints missing: {', '.join(missing)} (give all of "
+                    f"{', '.join(model)})")
+
+
+def _times(bad: _Collector, points, prefix: str) -> np.ndarray | None:
+    has = [p.HasField("time_from_start") for p in points]
+    if not any(has):
+        return None
+    if not all(has):
+        i = has.index(False)
+        bad.add(errors.INVALID_TIME, f"{prefix}[{i}].time_from_start",
+                "either every point has a time_from_start or none has; this one has none")
+        return None
+    times = np.empty(len(points))
+    for i, p in enumerate(points):
+        path = f"{prefix}[{i}].time_from_start"
+        if not _check_duration(bad, p.time_from_start, path):
+            return None
+        times[i] = duration_s(p.time_from_start)
+    if times[0] != 0.0:
+        bad.add(errors.INVALID_TIME, f"{prefix}[0].time_from_start",
+                f"the first waypoint must be at 0 s, got {_fmt(times[0])} s")
+    for i in np.flatnonzero(np.diff(times) <= 0.0):
+        bad.add(errors.NON_INCREASING_TIMES, f"{prefix}[{i + 1}].time_from_start",
+                f"times must be strictly increasing: {_fmt(times[i + 1])} s after "
+                f"{_fmt(times[i])} s")
+    return times
+
+
+def _joint_motion(bad: _Collector, wp: pb.JointWaypoints, robot, config: ServerConfig,
+                  prefix: str):
+    path = f"{prefix}joint_waypoints"
+    names = list(wp.joint_names)
+    dof = len(names)
+    if dof == 0:
+        raise errors.invalid(errors.JOINT_COUNT_MISMATCH, f"{path}.joint_names",
+                             "at least one joint name is needed")
+    if dof > config.max_joints:
+        raise errors.invalid(errors.REQUEST_TOO_LARGE, f"{path}.joint_names",
+                             f"{dof} joints is over the cap of {config.max_joints}")
+    n = len(wp.points)
+    if n == 0:
+        raise errors.invalid(errors.NO_WAYPOINTS, f"{path}.points",
+                             "at least one waypoint is needed")
+    if n > config.max_waypoints:
+        raise errors.invalid(errors.REQUEST_TOO_LARGE, f"{path}.points",
+                             f"{n} waypoints is over the cap of {config.max_waypoints}")
+    _joint_order(bad, names, robot, f"{path}.joint_names")
+    positions = np.zeros((n, dof))
+    velocities = np.full((n, dof), np.nan)
+    any_velocity = False
+    for i, p in enumerate(wp.points):
+        ppath = f"{path}.points[{i}]"
+        if len(p.positions) != dof:
+            bad.add(errors.JOINT_COUNT_MISMATCH, f"{ppath}.positions",
+                    f"{len(p.positions)} positions for {dof} joints")
+        else:
+            positions[i] = _finite(bad, p.positions, f"{ppath}.positions")
+        if len(p.velocities):
+            any_velocity = True
+            if len(p.velocities) != dof:
+                bad.add(errors.JOINT_COUNT_MISMATCH, f"{ppath}.velocities",
+                        f"{len(p.velocities)} velocities for {dof} joints")
+            else:
+                velocities[i] = _finite(bad, p.velocities, f"{ppath}.velocities")
+    times = _times(bad, wp.points, f"{path}.points")
+    if robot is not None and not bad:
+        model = {j.name: j for j in robot.joints}
+        for k, name in enumerate(names):
+            j = model[name]
+            lo, hi = float(j.lower), float(j.upper)
+            col = positions[:, k]
+            outside = np.flatnonzero((col < lo - 1e-12) | (col > hi + 1e-12))
+            for i in outside[:5]:
+                bad.add(errors.POSITION_OUT_OF_RANGE,
+                        f"{path}.points[{i}].positions[{k}]",
+                        f"{_fmt(col[i])} is outside joint {name!r}'s range "
+                        f"[{_fmt(lo)}, {_fmt(hi)}]")
+    if not any_velocity:
+        vel = None
+    else:
+        vel = velocities
+        for row in (0, n - 1):
+            if np.all(np.isnan(vel[row])):
+                vel[row] = 0.0
+    return names, positions, times, vel
+
+
+# --------------------------------------------------------------------------- Cartesian
+def _cartesian_motion(bad: _Collector, wp: pb.CartesianWaypoints, robot, tool_frame,
+                      req: pb.PlanRequest, prefix: str, config: ServerConfig):
+    path = f"{prefix}cartesian_waypoints"
+    if robot is None:
+        raise errors.invalid(errors.MISSING_ROBOT, f"{prefix}robot",
+                             "Cartesian waypoints need a robot (a built-in name or a URDF)")
+    n = len(wp.points)
+    if n < 2:
+        raise errors.invalid(errors.NO_WAYPOINTS, f"{path}.points",
+                             f"at least two Cartesian points are needed, got {n}")
+    if n > config.max_waypoints:
+        raise errors.invalid(errors.REQUEST_TOO_LARGE, f"{path}.points",
+                             f"{n} waypoints is over the cap of {config.max_waypoints}")
+    times = _times(bad, wp.points, f"{path}.points")
+    points = []
+    for i, p in enumerate(wp.points):
+        ppath = f"{path}.points[{i}]"
+        pos = _finite(bad, [p.pose.position.x, p.pose.position.y, p.pose.position.z],
+                      f"{ppath}.pose.position")
+        o = p.pose.orientation
+        quat = _finite(bad, [o.x, o.y, o.z, o.w], f"{ppath}.pose.orientation")
+        norm = float(np.linalg.norm(quat)) if np.all(np.isfinite(quat)) else 1.0
+        if norm < 1e-9:
+            bad.add(errors.INVALID_QUATERNION, f"{ppath}.pose.orientation",
+                    "zero quaternion (norm 0); give a unit quaternion x y z w")
+            norm = 1.0
+        shape = _SHAPE.get(p.shape)
+        if shape is None:
+            bad.add(errors.INVALID_VALUE, f"{ppath}.shape", f"unknown segment shape {p.shape}")
+            shape = "line"
+        via = center = None
+        if shape == "arc_through" and i > 0:
+            if not p.HasField("arc_via"):
+                bad.add(errors.INVALID_VALUE, f"{ppath}.arc_via",
+                        "SEGMENT_SHAPE_ARC_THROUGH needs arc_via")
+            via = _finite(bad, [p.arc_via.x, p.arc_via.y, p.arc_via.z], f"{ppath}.arc_via")
+        if shape == "arc_center" and i > 0:
+            if not p.HasField("arc_center"):
+                bad.add(errors.INVALID_VALUE, f"{ppath}.arc_center",
+                        "SEGMENT_SHAPE_ARC_CENTER needs arc_center")
+            center = _finite(bad, [p.arc_center.x, p.arc_center.y, p.arc_center.z],
+                             f"{ppath}.arc_center")
+        points.append(CartesianPoint(
+            position=pos, quaternion=quat / norm,
+            time=None if times is None else float(times[i]),
+            shape=shape, arc_via=via, arc_center=center))
+    seed = None
+    if len(wp.seed_positions):
+        if len(wp.seed_positions) != robot.dof:
+            bad.add(errors.JOINT_COUNT_MISMATCH, f"{path}.seed_positions",
+                    f"{len(wp.seed_positions)} seed positions for {robot.dof} joints")
+        else:
+            seed = _finite(bad, wp.seed_positions, f"{path}.seed_positions")
+    tol = req.cartesian_tolerance
+    tolerances = []
+    for name, value, default in (("position", tol.position, 1e-3),
+                                 ("orientation", tol.orientation, 1e-2)):
+        tpath = f"{prefix}cartesian_tolerance.{name}"
+        if not math.isfinite(value):
+            bad.add(errors.INVALID_NUMBER, tpath, f"must be finite, got {_fmt(value)}")
+        elif value < 0:
+            bad.add(errors.INVALID_VALUE, tpath, f"must be positive, got {_fmt(value)}")
+        tolerances.append(value if value > 0 and math.isfinite(value) else default)
+    orientation = _ORIENTATION.get(wp.orientation)
+    if orientation is None:
+        bad.add(errors.INVALID_VALUE, f"{path}.orientation",
+                f"unknown orientation interpolation {wp.orientation}")
+    knots = _KNOTS.get(wp.knot_placement)
+    if knots is None:
+        bad.add(errors.INVALID_VALUE, f"{path}.knot_placement",
+                f"unknown knot placement {wp.knot_placement}")
+    return CartesianRequest(
+        points=tuple(points), orientation=orientation or "slerp",
+        knot_placement=knots or "adaptive", position_tolerance=tolerances[0],
+        orientation_tolerance=tolerances[1], seed=seed, tool_frame=tool_frame)
+
+
+# --------------------------------------------------------------------------- limits
+def _limits(bad: _Collector, req: pb.PlanRequest, names: list[str], robot,
+            prefix: str) -> Limits:
+    dof = len(names)
+    index = {n: k for k, n in enumerate(names)}
+    values = np.full((3, dof), np.nan)
+    listed_at: dict[str, int] = {}
+    if robot is not None:
+        model = {j.name: j for j in robot.joints}
+        for k, name in enumerate(names):
+            j = model.get(name)
+            if j is not None:
+                for row, attr in enumerate(("max_velocity", "max_acceleration", "max_jerk")):
+                    v = float(getattr(j, attr))
+                    if math.isfinite(v) and v > 0:
+                        values[row, k] = v
+    for i, lim in enumerate(req.limits):
+        path = f"{prefix}limits[{i}]"
+        k = index.get(lim.joint_name)
+        if k is None:
+            bad.add(errors.UNKNOWN_JOINT, f"{path}.joint_name",
+                    f"no joint {lim.joint_name!r} in this request (joints: {', '.join(names)})")
+            continue
+        if lim.joint_name in listed_at:
+            bad.add(errors.DUPLICATE_JOINT, f"{path}.joint_name",
+                    f"limits for joint {lim.joint_name!r} given twice (also at "
+                    f"limits[{listed_at[lim.joint_name]}])")
+            continue
+        listed_at[lim.joint_name] = i
+        for row, attr in enumerate(("max_velocity", "max_acceleration", "max_jerk")):
+            if not lim.HasField(attr):
+                continue
+            v = getattr(lim, attr)
+            if not math.isfinite(v):
+                bad.add(errors.INVALID_NUMBER, f"{path}.{attr}",
+                        f"must be finite, got {_fmt(v)}")
+            elif v <= 0:
+                bad.add(errors.INVALID_LIMIT, f"{path}.{attr}",
+                        f"must be positive, got {_fmt(v)}")
+            else:
+                values[row, k] = v
+    if not bad:
+        for k, name in enumerate(names):
+            for row, attr in ((0, "max_velocity"), (1, "max_acceleration")):
+                if math.isnan(values[row, k]):
+                    i = listed_at.get(name)
+                    path = f"{prefix}limits" if i is None else f"{prefix}limits[{i}].{attr}"
+                    where = ("no robot model gives it" if robot is None
+                             else f"robot {getattr(robot, 'name', '')!r} has none")
+                    bad.add(errors.MISSING_LIMIT, path,
+                            f"joint {name!r} needs {attr}: none given and {where}")
+    values[2][np.isnan(values[2])] = np.inf
+    return Limits(values[0].copy(), values[1].copy(), values[2].copy())
+
+
+# --------------------------------------------------------------------------- entry points
+def validate_plan(req: pb.PlanRequest, config: ServerConfig, prefix: str = "") -> PlanInput:
+    """Check ``req`` completely; raise :class:`ServiceError` (INVALID_ARGUMENT) if bad."""
+    motion_kind = req.WhichOneof("motion")
+    if motion_kind is None:
+        raise errors.invalid(errors.MISSING_MOTION, f"{prefix}joint_waypoints",
+                             "the request has no motion: set joint_waypoints or "
+                             "cartesian_waypoints")
+    robot, tool_frame = resolve_robot(req.robot, prefix)
+    bad = _Collector()
+    methods, options = _methods(bad, req, config, prefix)
+    motion = _MOTION.get(req.motion_type)
+    if motion is None:
+        bad.add(errors.INVALID_VALUE, f"{prefix}motion_type",
+                f"unknown motion type {req.motion_type}")
+        motion = MotionType.COORDINATED
+    sample_period = DEFAULT_SAMPLE_PERIOD_S
+    if req.HasField("sample_period"):
+        if _check_duration(bad, req.sample_period, f"{prefix}sample_period"):
+            sample_period = duration_s(req.sample_period)
+            if sample_period <= 0:
+                bad.add(errors.INVALID_SAMPLE_PERIOD, f"{prefix}sample_period",
+                        f"must be positive, got {_fmt(sample_period)} s")
+    positions = times = velocities = cartesian = None
+    if motion_kind == "joint_waypoints":
+        names, positions, times, velocities = _joint_motion(
+            bad, req.joint_waypoints, robot, config, prefix)
+    else:
+        names = list(robot.joint_names) if robot is not None else []
+        cartesian = _cartesian_motion(bad, req.cartesian_waypoints, robot, tool_frame, req,
+                                      prefix, config)
+    bad.raise_if_any()
+    limits = _limits(bad, req, names, robot, prefix)
+    bad.raise_if_any()
+    if robot is not None and positions is not None:
+        # Solvers see the joints in the robot model's order (the response says so).
+        order = [names.index(n) for n in robot.joint_names]
+        if order != list(range(len(names))):
+            positions = positions[:, order]
+            velocities = None if velocities is None else velocities[:, order]
+            limits = Limits(limits.max_velocity[order], limits.max_acceleration[order],
+                            limits.max_jerk[order])
+            names = list(robot.joint_names)
+    return PlanInput(
+        joint_names=tuple(names), limits=limits, positions=positions, times=times,
+        velocities=velocities, motion=motion, robot=robot, tool_frame=tool_frame,
+        methods=methods, options=options, cartesian=cartesian, sample_period=sample_period)
+
+
+@dataclass
+class SampleInput:
+    plan: PlanInput
+    method: str
+    period: float  # s
+    chunk_size: int
+
+
+#: points per streamed chunk when the request gives none
+DEFAULT_CHUNK_SIZE = 1000
+#: a streamed chunk stays below this many bytes (the client's default limit is 4 MiB)
+MAX_CHUNK_BYTES = 3 * 1024 * 1024
+
+
+def max_chunk_points(dof: int, config: ServerConfig) -> int:
+    """The largest chunk_size whose messages stay under :data:`MAX_CHUNK_BYTES`."""
+    per_point = 3 * dof * 8 + 3 * 4 + 24  # doubles, repeated-field tags, time_from_start
+    return int(max(1, min(config.max_chunk_size, MAX_CHUNK_BYTES // per_point)))
+
+
+def validate_sample(req: pb.SampleRequest, config: ServerConfig) -> SampleInput:
+    """Check a SampleRequest; the plan's fields are reported under ``plan.``."""
+    if not req.HasField("plan"):
+        raise errors.invalid(errors.MISSING_MOTION, "plan", "the request has no plan")
+    plan_input = validate_plan(req.plan, config, prefix="plan.")
+    if not req.method:
+        raise errors.invalid(errors.MISSING_METHOD, "method",
+                             f"name the method to sample (one of: {', '.join(METHODS)})")
+    if req.method not in METHODS:
+        raise errors.invalid(errors.UNKNOWN_METHOD, "method",
+                             f"unknown method {req.method!r} (known: {', '.join(METHODS)})")
+    bad = _Collector()
+    if req.HasField("sample_period"):
+        period = duration_s(req.sample_period) if _check_duration(
+            bad, req.sample_period, "sample_period") else 0.0
+        if not bad and period <= 0:
+            bad.add(errors.INVALID_SAMPLE_PERIOD, "sample_period",
+                    f"must be positive, got {_fmt(period)} s")
+    else:
+        period = plan_input.sample_period
+    chunk = int(req.chunk_size) or DEFAULT_CHUNK_SIZE
+    cap = max_chunk_points(len(plan_input.joint_names), config)
+    if chunk > cap:
+        bad.add(errors.REQUEST_TOO_LARGE, "chunk_size",
+                f"{chunk} points per chunk is over the cap of {cap} for "
+                f"{len(plan_input.joint_names)} joints")
+    bad.raise_if_any()
+    return SampleInput(plan_input, req.method, period, chunk)
+
+
+def sample_count(duration: float, period: float) -> int:
+    """Number of samples ``Trajectory.sample_times(period)`` yields for ``duration``."""
+    n = math.floor(duration / period + 1e-9)
+    regular_end = n * period
+    return n + 1 + (1 if duration - regular_end > period * 1e-6 else 0)
