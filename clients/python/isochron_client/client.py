@@ -1,0 +1,495 @@
+"""A typed Python client of the Isochron gRPC service (``isochron.v1.TrajectoryService``).
+
+Plain Python / numpy in, numpy out::
+
+    from isochron_client import IsochronClient
+
+    with IsochronClient("localhost:50051", timeout=30.0) as client:
+        plan = client.plan(robot="ur5", joint_names=names, positions=q,   # q: (n, 6) rad
+                           methods=["cubic_spline", "toppra"])
+        for result in plan:
+            print(result.method, result.status, result.duration, result.limits_ok)
+        spline = plan["cubic_spline"].trajectory       # local, exact evaluation
+        q_t = spline.positions([0.0, 0.5, 1.0])         # (3, 6) rad
+        samples = client.sample(plan_request, method="toppra", period=0.004)  # numpy arrays
+
+Every call raises :class:`~isochron_client.errors.IsochronError` on failure, with the
+``google.rpc.Status`` details (reason, field violations) decoded.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import grpc
+import numpy as np
+from isochron.v1 import isochron_pb2 as pb
+from isochron.v1 import isochron_pb2_grpc as pb_grpc
+
+from isochron_client.errors import IsochronError
+from isochron_client.request import build_plan_request, duration_seconds, set_duration
+from isochron_client.trajectory import Samples, Trajectory
+
+DEFAULT_ADDRESS = "localhost:50051"
+_MAX_MESSAGE = 64 * 1024 * 1024  # bytes a client accepts in one message
+_CONTINUITY = {pb.CONTINUITY_DISCONTINUOUS: "discontinuous", pb.CONTINUITY_C0: "C0",
+               pb.CONTINUITY_C1: "C1", pb.CONTINUITY_C2: "C2"}
+_STATUS = {pb.METHOD_STATUS_OK: "OK", pb.METHOD_STATUS_FAILED: "FAILED",
+           pb.METHOD_STATUS_NOT_APPLICABLE: "NOT_APPLICABLE"}
+
+
+# ---------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class LimitCheck:
+    """One limit of one joint checked on a dense sample (units of the quantity)."""
+
+    limit: float  # 0 when the quantity is not limited
+    peak: float
+    ok: bool
+    worst_excess: float
+    time_of_peak: float  # s
+    unbounded: bool  # an impulse at a discontinuity of the lower derivative
+
+    @property
+    def limited(self) -> bool:
+        return self.limit > 0.0
+
+    @property
+    def use(self) -> float:
+        """``peak / limit`` (1.0 = at the limit); inf when unbounded, nan when not limited."""
+        if self.unbounded:
+            return float("inf")
+        if not self.limited:
+            return float("nan")
+        return self.peak / self.limit
+
+    @classmethod
+    def from_proto(cls, m: pb.LimitCheck) -> LimitCheck:
+        return cls(m.limit, m.peak, m.ok, m.worst_excess, m.time_of_peak, m.unbounded)
+
+
+@dataclass(frozen=True)
+class JointCheck:
+    """The velocity, acceleration and jerk checks of one joint."""
+
+    joint_name: str
+    velocity: LimitCheck
+    acceleration: LimitCheck
+    jerk: LimitCheck
+
+
+@dataclass(frozen=True)
+class CartesianDeviation:
+    """Realised tool path against the requested one (dense forward kinematics)."""
+
+    max_position_error: float  # m
+    max_orientation_error: float  # rad
+    within_tolerance: bool
+    knot_count: int
+    path_parameter_of_max: float  # 0..1 along the path
+
+
+@dataclass(frozen=True)
+class Diagnostic:
+    """A method's named figure: ``values`` reshaped to ``shape`` when it is a matrix."""
+
+    name: str
+    unit: str
+    values: np.ndarray
+    text: str = ""
+
+
+@dataclass
+class MethodResult:
+    """One method's answer in a plan."""
+
+    method: str
+    status: str  # "OK", "FAILED", "NOT_APPLICABLE"
+    reason: str
+    message: str
+    trajectory: Trajectory | None
+    duration: float  # s
+    joint_checks: list[JointCheck]
+    limits_ok: bool
+    continuity: str  # "C0", "C1", "C2", "discontinuous", "" (not measured)
+    passes_through_waypoints: bool
+    cartesian_deviation: CartesianDeviation | None
+    diagnostics: dict[str, Diagnostic]
+    solve_time: float  # s
+    proto: pb.MethodResult = field(repr=False)
+
+    @property
+    def ok(self) -> bool:
+        """True when a trajectory was produced (it may still break limits: see limits_ok)."""
+        return self.status == "OK"
+
+    def checks(self, quantity: str) -> list[LimitCheck]:
+        """The per-joint checks of ``quantity`` ("velocity", "acceleration" or "jerk")."""
+        return [getattr(c, quantity) for c in self.joint_checks]
+
+    def peaks(self, quantity: str) -> np.ndarray:
+        """Peak |quantity| per joint, shape (dof,)."""
+        return np.array([c.peak for c in self.checks(quantity)])
+
+    def peak_use(self, quantity: str) -> float:
+        """Max over joints of peak / limit; inf when unbounded; nan when no joint is limited."""
+        uses = [c.use for c in self.checks(quantity)]
+        if any(np.isinf(u) for u in uses):
+            return float("inf")
+        finite = [u for u in uses if not np.isnan(u)]
+        return max(finite) if finite else float("nan")
+
+    @classmethod
+    def from_proto(cls, m: pb.MethodResult, joint_names: Sequence[str]) -> MethodResult:
+        trajectory = None
+        if m.HasField("trajectory") and len(m.trajectory.pieces) > 0:
+            trajectory = Trajectory.from_proto(m.trajectory, joint_names)
+        deviation = None
+        if m.HasField("cartesian_deviation"):
+            d = m.cartesian_deviation
+            deviation = CartesianDeviation(d.max_position_error, d.max_orientation_error,
+                                           d.within_tolerance, d.knot_count,
+                                           d.path_parameter_of_max)
+        diagnostics = {}
+        for d in m.diagnostics:
+            values = np.array(d.values, dtype=float)
+            if len(d.shape) and int(np.prod(d.shape)) == values.size:
+                values = values.reshape(tuple(d.shape))
+            diagnostics[d.name] = Diagnostic(d.name, d.unit, values, d.text)
+        return cls(
+            method=m.method,
+            status=_STATUS.get(m.status, "UNSPECIFIED"),
+            reason=m.reason,
+            message=m.message,
+            trajectory=trajectory,
+            duration=duration_seconds(m.duration),
+            joint_checks=[
+                JointCheck(c.joint_name, LimitCheck.from_proto(c.velocity),
+                           LimitCheck.from_proto(c.acceleration), LimitCheck.from_proto(c.jerk))
+                for c in m.joint_checks
+            ],
+            limits_ok=m.limits_ok,
+            continuity=_CONTINUITY.get(m.continuity, ""),
+            passes_through_waypoints=m.passes_through_waypoints,
+            cartesian_deviation=deviation,
+            diagnostics=diagnostics,
+            solve_time=duration_seconds(m.solve_time),
+            proto=m,
+        )
+
+
+@dataclass
+class PlanResult:
+    """The answer of a Plan: one :class:`MethodResult` per method, side by side."""
+
+    joint_names: tuple[str, ...]
+    results: list[MethodResult]
+    request_id: str
+    diagnostics: dict[str, Diagnostic]
+    proto: pb.PlanResponse = field(repr=False)
+
+    def __iter__(self) -> Iterator[MethodResult]:
+        return iter(self.results)
+
+    def __len__(self) -> int:
+        return len(self.results)
+
+    def __getitem__(self, method: str | int) -> MethodResult:
+        if isinstance(method, int):
+            return self.results[method]
+        for r in self.results:
+            if r.method == method:
+                return r
+        raise KeyError(f"no result for method {method!r} (have: {self.methods})")
+
+    @property
+    def methods(self) -> list[str]:
+        return [r.method for r in self.results]
+
+    @classmethod
+    def from_proto(cls, m: pb.PlanResponse) -> PlanResult:
+        names = tuple(m.joint_names)
+        diagnostics = {}
+        for d in m.diagnostics:
+            values = np.array(d.values, dtype=float)
+            if len(d.shape) and int(np.prod(d.shape)) == values.size:
+                values = values.reshape(tuple(d.shape))
+            diagnostics[d.name] = Diagnostic(d.name, d.unit, values, d.text)
+        return cls(names, [MethodResult.from_proto(r, names) for r in m.results], m.request_id,
+                   diagnostics, m)
+
+
+@dataclass(frozen=True)
+class SampleChunk:
+    """One streamed chunk of samples (arrays of shape (m,) and (m, dof), SI units)."""
+
+    joint_names: tuple[str, ...]
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    chunk_index: int
+    total_points: int
+    result: MethodResult | None  # on the first chunk only (trajectory omitted)
+
+    @classmethod
+    def from_proto(cls, m: pb.SampleResponse) -> SampleChunk:
+        names = tuple(m.joint_names)
+        dof = len(names)
+        n = len(m.points)
+
+        def matrix(attr: str) -> np.ndarray:
+            flat = [x for p in m.points for x in getattr(p, attr)]
+            return np.array(flat, dtype=float).reshape(n, dof) if n else np.zeros((0, dof))
+
+        times = np.array([duration_seconds(p.time_from_start) for p in m.points], dtype=float)
+        result = MethodResult.from_proto(m.result, names) if m.HasField("result") else None
+        return cls(names, times, matrix("positions"), matrix("velocities"),
+                   matrix("accelerations"), m.chunk_index, m.total_points, result)
+
+
+@dataclass(frozen=True)
+class MethodOption:
+    name: str
+    unit: str
+    default_value: float
+    description: str
+
+
+@dataclass(frozen=True)
+class MethodInfo:
+    """A planning method as ListMethods describes it."""
+
+    name: str
+    description: str
+    source: str
+    options: tuple[MethodOption, ...]
+
+
+@dataclass(frozen=True)
+class Joint:
+    """A robot joint: position limits (rad or m) and default velocity/acceleration/jerk
+    limits (rad/s, rad/s^2, rad/s^3; 0 = none)."""
+
+    name: str
+    lower: float
+    upper: float
+    max_velocity: float
+    max_acceleration: float
+    max_jerk: float
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A built-in robot as ListRobots describes it."""
+
+    name: str
+    description: str
+    joints: tuple[Joint, ...]
+    tool_frame: str
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [j.name for j in self.joints]
+
+    @property
+    def max_velocity(self) -> np.ndarray:
+        """Default velocity limits, shape (dof,), rad/s."""
+        return np.array([j.max_velocity for j in self.joints])
+
+    @property
+    def max_acceleration(self) -> np.ndarray:
+        """Default acceleration limits, shape (dof,), rad/s^2."""
+        return np.array([j.max_acceleration for j in self.joints])
+
+
+# ---------------------------------------------------------------------- the client
+class IsochronClient:
+    """Client of ``isochron.v1.TrajectoryService``.
+
+    Parameters
+    ----------
+    address : str
+        ``host:port`` or any gRPC target (``dns:///isochron.cell.svc:50051``).
+    timeout : float
+        Default deadline of each call, in s.
+    load_balancing : str, optional
+        Client-side load-balancing policy across the addresses the target resolves to,
+        e.g. ``"round_robin"`` for stateless replicas behind a headless Service.
+    options : sequence of (str, value), optional
+        Extra gRPC channel options.
+    channel : grpc.Channel, optional
+        Use this channel instead of opening one (it is not closed by :meth:`close`).
+    """
+
+    def __init__(self, address: str = DEFAULT_ADDRESS, timeout: float = 60.0, *,
+                 load_balancing: str | None = None,
+                 options: Sequence[tuple[str, Any]] = (),
+                 channel: grpc.Channel | None = None) -> None:
+        self.address = address
+        self.timeout = timeout
+        self._own_channel = channel is None
+        if channel is None:
+            opts = [("grpc.max_receive_message_length", _MAX_MESSAGE),
+                    ("grpc.max_send_message_length", _MAX_MESSAGE)]
+            if load_balancing:
+                opts.append(("grpc.service_config", json.dumps(
+                    {"loadBalancingConfig": [{load_balancing: {}}]})))
+            opts.extend(options)
+            channel = grpc.insecure_channel(address, options=opts)
+        self.channel = channel
+        self._stub = pb_grpc.TrajectoryServiceStub(channel)
+
+    # -- lifecycle
+    def close(self) -> None:
+        if self._own_channel:
+            self.channel.close()
+
+    def __enter__(self) -> IsochronClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def wait_ready(self, timeout: float | None = None) -> None:
+        """Block until the channel is connected (raises IsochronError UNAVAILABLE after
+        ``timeout`` s)."""
+        try:
+            grpc.channel_ready_future(self.channel).result(
+                timeout=self.timeout if timeout is None else timeout)
+        except grpc.FutureTimeoutError:
+            raise IsochronError(grpc.StatusCode.UNAVAILABLE,
+                                f"no server reachable at {self.address}") from None
+
+    def health(self, service: str = "", timeout: float | None = None) -> str:
+        """The ``grpc.health.v1`` status of ``service`` ("" = the whole server): "SERVING",
+        "NOT_SERVING", ..."""
+        from grpc_health.v1 import health_pb2, health_pb2_grpc
+
+        stub = health_pb2_grpc.HealthStub(self.channel)
+        try:
+            reply = stub.Check(health_pb2.HealthCheckRequest(service=service),
+                               timeout=self._timeout(timeout))
+        except grpc.RpcError as exc:
+            raise IsochronError.from_rpc_error(exc) from None
+        return health_pb2.HealthCheckResponse.ServingStatus.Name(reply.status)
+
+    # -- RPCs
+    def plan(self, request: Mapping[str, Any] | pb.PlanRequest | None = None, *,
+             timeout: float | None = None, **fields: Any) -> PlanResult:
+        """Plan every requested method side by side.
+
+        Parameters
+        ----------
+        request : mapping (a spec, see :mod:`isochron_client.request`) or PlanRequest
+        timeout : float, optional
+            Deadline in s (default: the client's).
+        **fields
+            Spec keys (``robot``, ``joint_names``, ``positions`` (n, dof), ``times`` (n,),
+            ``limits``, ``methods``...), merged over ``request``.
+        """
+        message = build_plan_request(request, **fields)
+        return PlanResult.from_proto(self._call(self._stub.Plan, message, timeout))
+
+    def plan_raw(self, request: pb.PlanRequest, timeout: float | None = None) -> pb.PlanResponse:
+        """Send a ``PlanRequest`` as is; the ``PlanResponse`` message back."""
+        return self._call(self._stub.Plan, request, timeout)
+
+    def sample_chunks(self, request: Mapping[str, Any] | pb.PlanRequest | None = None, *,
+                      method: str, period: float, chunk_size: int | None = None,
+                      timeout: float | None = None, **fields: Any) -> Iterator[SampleChunk]:
+        """Stream one method's trajectory sampled every ``period`` s, chunk by chunk.
+
+        The first sample is at t = 0, the last exactly at the end. The deadline
+        (``timeout``, s) covers the whole stream.
+        """
+        message = pb.SampleRequest(plan=build_plan_request(request, **fields), method=method)
+        set_duration(message.sample_period, float(period), "period")
+        if chunk_size:
+            message.chunk_size = int(chunk_size)
+        stream = self._stub.Sample(message, timeout=self._timeout(timeout))
+        try:
+            for chunk in stream:
+                yield SampleChunk.from_proto(chunk)
+        except grpc.RpcError as exc:
+            raise IsochronError.from_rpc_error(exc) from None
+        finally:
+            stream.cancel()  # no-op once complete; frees the server if the caller stops early
+
+    def sample(self, request: Mapping[str, Any] | pb.PlanRequest | None = None, *,
+               method: str, period: float, chunk_size: int | None = None,
+               timeout: float | None = None,
+               progress: Callable[[int, int], None] | None = None,
+               **fields: Any) -> SampledTrajectory:
+        """The whole ``Sample`` stream collected into numpy arrays.
+
+        ``progress(done, total)`` is called after each chunk.
+        """
+        chunks: list[SampleChunk] = []
+        done = 0
+        for chunk in self.sample_chunks(request, method=method, period=period,
+                                        chunk_size=chunk_size, timeout=timeout, **fields):
+            chunks.append(chunk)
+            done += len(chunk.times)
+            if progress is not None:
+                progress(done, chunks[0].total_points)
+        if not chunks:
+            raise IsochronError(grpc.StatusCode.INTERNAL, "the Sample stream was empty")
+        first = chunks[0]
+        dof = len(first.joint_names)
+        samples = SampledTrajectory(
+            joint_names=first.joint_names,
+            times=np.concatenate([c.times for c in chunks]),
+            positions=np.concatenate([c.positions for c in chunks]).reshape(-1, dof),
+            velocities=np.concatenate([c.velocities for c in chunks]).reshape(-1, dof),
+            accelerations=np.concatenate([c.accelerations for c in chunks]).reshape(-1, dof),
+            result=first.result,
+            total_points=first.total_points,
+        )
+        if len(samples) != first.total_points:
+            raise IsochronError(grpc.StatusCode.DATA_LOSS,
+                                f"stream announced {first.total_points} samples, "
+                                f"{len(samples)} arrived")
+        return samples
+
+    def robots(self, timeout: float | None = None) -> list[Robot]:
+        """The built-in robots with their joints and default limits."""
+        reply = self._call(self._stub.ListRobots, pb.ListRobotsRequest(), timeout)
+        return [
+            Robot(r.name, r.description,
+                  tuple(Joint(j.name, j.lower, j.upper, j.max_velocity, j.max_acceleration,
+                              j.max_jerk) for j in r.joints),
+                  r.tool_frame)
+            for r in reply.robots
+        ]
+
+    def methods(self, timeout: float | None = None) -> list[MethodInfo]:
+        """The planning methods, in the order Plan runs them."""
+        reply = self._call(self._stub.ListMethods, pb.ListMethodsRequest(), timeout)
+        return [
+            MethodInfo(m.name, m.description, m.source,
+                       tuple(MethodOption(o.name, o.unit, o.default_value, o.description)
+                             for o in m.options))
+            for m in reply.methods
+        ]
+
+    # -- internals
+    def _timeout(self, timeout: float | None) -> float | None:
+        return self.timeout if timeout is None else timeout
+
+    def _call(self, rpc, message, timeout: float | None):
+        try:
+            return rpc(message, timeout=self._timeout(timeout))
+        except grpc.RpcError as exc:
+            raise IsochronError.from_rpc_error(exc) from None
+
+
+@dataclass(frozen=True)
+class SampledTrajectory(Samples):
+    """A collected ``Sample`` stream: the samples plus the method's result (no trajectory)."""
+
+    result: MethodResult | None = None
+    total_points: int = 0

@@ -1,0 +1,84 @@
+"""Plots of a plan: position, velocity, acceleration and jerk per joint, every method overlaid.
+
+The curves come from local evaluation of each method's parametric trajectory
+(:class:`~isochron_client.trajectory.Trajectory`); the joint limits the service checked are
+drawn as dashed lines. matplotlib is imported lazily, with the Agg backend (no display).
+A method whose acceleration or jerk is unbounded (an impulse at a knot, e.g. linear
+interpolation) is marked so in the legend: its plotted curve shows only the values between
+the knots.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from isochron_client.client import PlanResult
+
+_QUANTITIES = (("position", "rad", None), ("velocity", "rad/s", "velocity"),
+               ("acceleration", "rad/s²", "acceleration"), ("jerk", "rad/s³", "jerk"))
+
+
+def plot_plan(plan: PlanResult, path: str | Path, *, width_px: int = 1600, height_px: int = 1000,
+              dpi: int = 100, points: int = 600, title: str = "") -> Path:
+    """Draw every OK method of ``plan`` into a PNG of ``width_px`` x ``height_px`` pixels.
+
+    Rows: position, velocity, acceleration, jerk; columns: joints. Returns the path written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    results = [r for r in plan.results if r.ok and r.trajectory is not None]
+    names = list(plan.joint_names) or (
+        list(results[0].trajectory.joint_names) if results else [])
+    dof = max(1, len(names))
+    fig, axes = plt.subplots(4, dof, figsize=(width_px / dpi, height_px / dpi), dpi=dpi,
+                             squeeze=False, sharex=True)
+    cmap = plt.get_cmap("tab10")
+    for m, result in enumerate(results):
+        traj = result.trajectory
+        t = np.union1d(np.linspace(0.0, traj.duration, points), traj.breakpoints)
+        label = result.method
+        if result.peak_use("acceleration") == float("inf"):
+            label += " (acc. unbounded)"
+        elif result.peak_use("jerk") == float("inf"):
+            label += " (jerk unbounded)"
+        for row in range(len(_QUANTITIES)):
+            values = traj.evaluate(t, row)
+            for j in range(min(dof, traj.dof)):
+                axes[row, j].plot(t, values[:, j], color=cmap(m % 10), lw=1.2,
+                                  label=label if (row == 0 and j == 0) else None)
+    # The limits the service checked, from the first result that reports them.
+    for result in results:
+        if not result.joint_checks:
+            continue
+        for row, (_quantity, _unit, check) in enumerate(_QUANTITIES):
+            if check is None:
+                continue
+            for j, joint in enumerate(result.joint_checks[:dof]):
+                limit = getattr(joint, check).limit
+                if limit > 0:
+                    for sign in (1.0, -1.0):
+                        axes[row, j].axhline(sign * limit, color="0.4", ls="--", lw=0.8)
+        break
+    for j in range(dof):
+        axes[0, j].set_title(names[j] if j < len(names) else f"joint {j}")
+        axes[3, j].set_xlabel("t (s)")
+        for row, (quantity, unit, _check) in enumerate(_QUANTITIES):
+            axes[row, j].grid(True, alpha=0.3)
+            if j == 0:
+                axes[row, j].set_ylabel(f"{quantity} ({unit})")
+    if results:
+        fig.legend(loc="upper right", fontsize="small", ncol=min(4, len(results)))
+    else:
+        fig.text(0.5, 0.5, "no method produced a trajectory", ha="center")
+    if title:
+        fig.suptitle(title, x=0.02, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    path = Path(path)
+    fig.savefig(path, dpi=dpi, format="png")
+    plt.close(fig)
+    return path
