@@ -15,6 +15,7 @@ from solvers.problem import Problem, Solution
 #: one line per method module, in the order Plan reports them
 METHOD_MODULES: tuple[str, ...] = (
     "solvers.interpolants.linear",
+    "solvers.optimal.toppra_method",
 )
 
 

@@ -1,0 +1,170 @@
+"""The geometric path the optimal methods share, and the grid on it (textbook §6).
+
+The path is the clamped cubic spline q(s) through the waypoints (lecture eq. 10-12 with
+imposed end derivatives, so it is C2: acceleration-continuous in s), in the chord-length
+parameter
+
+    s_0 = 0,  s_{i+1} = s_i + ||q^{i+1} - q^i||_2      (s in rad of joint-space distance).
+
+Consecutive waypoints closer than :data:`DUPLICATE_TOL` are merged (a zero-length spline
+interval would make q'(s) infinite). The end derivatives are q'(0) = 0 (rest) or, for a
+requested non-zero start velocity v0, q'(0) = v0 / ||v0|| with the path velocity
+sd(0) = ||v0||, so q_dot(0) = q'(0) sd(0) = v0 exactly; the same at the end. Every start and
+end velocity is therefore representable.
+
+The grid: every spline knot is a grid point (so q(s) is a single cubic on each grid
+interval), and each knot interval [S_k, S_k+1] is cut uniformly into n_k pieces so that
+toppra's own error estimate of ``propose_gridpoints``, 0.5 max|q''| ds^2, stays below
+``max_error`` (rad) and ds below ``max_step``. With a requested total count, the intervals
+are shared out in proportion to those needs. Uniform cuts inside a knot interval never put two
+grid points close together (the near-duplicate grid points of toppra #226 / #183).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from solvers.problem import SolverError
+
+#: consecutive waypoints closer than this (rad, Euclidean in joint space) are one waypoint
+DUPLICATE_TOL = 1e-9
+
+
+@dataclass
+class SplinePath:
+    """The clamped cubic spline through the (de-duplicated) waypoints.
+
+    Attributes
+    ----------
+    knots : ndarray, shape (m,)
+        Path parameter s (rad) of the distinct waypoints; m == 1 for a zero-length path.
+    points : ndarray, shape (m, dof)
+        The distinct waypoints.
+    index : ndarray of int, shape (n,)
+        For each original waypoint, its index in ``knots`` (duplicates share one).
+    spline : CubicSpline or None
+        q(s); None for a zero-length path.
+    sd_start, sd_end : float
+        Path velocities (rad/s of s) that realise the requested start / end joint velocities.
+    bc_type : tuple
+        The spline's boundary conditions ``((1, q'(0)), (1, q'(L)))`` as given to scipy (and to
+        ``toppra.SplineInterpolator``, so a direct toppra call rebuilds the very same path).
+    """
+
+    knots: np.ndarray
+    points: np.ndarray
+    index: np.ndarray
+    spline: CubicSpline | None
+    sd_start: float
+    sd_end: float
+    bc_type: tuple = ()
+
+    @property
+    def length(self) -> float:
+        return float(self.knots[-1])
+
+    @property
+    def dof(self) -> int:
+        return int(self.points.shape[1])
+
+    def __call__(self, s: np.ndarray, order: int = 0) -> np.ndarray:
+        """q(s) (order 0), q'(s) or q''(s); shape (len(s), dof). Callable like a toppra path."""
+        s = np.asarray(s, dtype=float)
+        if self.spline is None:
+            out = np.zeros(s.shape + (self.dof,))
+            return out + (self.points[0] if order == 0 else 0.0)
+        return self.spline(s, order)
+
+
+def build_path(positions: np.ndarray, start_velocity: np.ndarray | None = None,
+               end_velocity: np.ndarray | None = None) -> SplinePath:
+    """The clamped chord-length spline through ``positions`` (n, dof); see the module doc."""
+    q = np.asarray(positions, dtype=float)
+    if q.ndim != 2 or q.shape[0] < 1:
+        raise SolverError("INVALID_ARGUMENT", f"waypoints must have shape (n, dof), got {q.shape}")
+    dof = q.shape[1]
+    v0 = np.zeros(dof) if start_velocity is None else np.asarray(start_velocity, dtype=float)
+    v1 = np.zeros(dof) if end_velocity is None else np.asarray(end_velocity, dtype=float)
+    keep = [0]
+    index = [0]
+    for i in range(1, len(q)):
+        if np.linalg.norm(q[i] - q[keep[-1]]) > DUPLICATE_TOL:
+            keep.append(i)
+        index.append(len(keep) - 1)
+    points = q[keep]
+    index_arr = np.asarray(index, dtype=int)
+    if len(points) == 1:
+        if np.any(v0 != 0.0) or np.any(v1 != 0.0):
+            raise SolverError(
+                "INFEASIBLE",
+                "the waypoints describe a zero-length path: a non-zero start or end velocity "
+                "cannot be realised on it",
+            )
+        return SplinePath(np.zeros(1), points, index_arr, None, 0.0, 0.0)
+    knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    n0, n1 = float(np.linalg.norm(v0)), float(np.linalg.norm(v1))
+    d0 = v0 / n0 if n0 > 0 else np.zeros(dof)
+    d1 = v1 / n1 if n1 > 0 else np.zeros(dof)
+    bc = ((1, d0), (1, d1))
+    spline = CubicSpline(knots, points, bc_type=bc)
+    return SplinePath(knots, points, index_arr, spline, n0, n1, bc)
+
+
+def max_curvature(path: SplinePath) -> np.ndarray:
+    """Per knot interval, max over joints of |q''(s)| (linear in s, so at an end). Shape (m-1,)."""
+    k = path.knots
+    return np.maximum(np.max(np.abs(path(k[:-1], 2)), axis=1),
+                      np.max(np.abs(path(k[1:], 2)), axis=1))
+
+
+def make_grid(path: SplinePath, max_error: float = 1e-3, max_step: float = 0.1,
+              min_points: int = 50, points: int = 0) -> np.ndarray:
+    """Grid points in s, shape (N + 1,), containing every knot; see the module doc.
+
+    Parameters
+    ----------
+    max_error : float, rad
+        Bound on toppra's discretisation error estimate 0.5 max|q''| ds^2 per interval.
+    max_step : float, rad of s
+        Largest grid step.
+    min_points : int
+        At least this many grid points (intervals are split uniformly to get there).
+    points : int
+        If > 0, exactly this many grid points (at least one interval per knot interval).
+    """
+    k = path.knots
+    lengths = np.diff(k)
+    curv = max_curvature(path)
+    step = np.minimum(max_step, np.sqrt(2.0 * max_error / np.maximum(curv, 1e-300)))
+    need = lengths / step  # fractional intervals each knot interval needs
+    m = len(lengths)
+    if points > 0:
+        total = int(points) - 1
+        if total < m:
+            raise SolverError(
+                "INVALID_ARGUMENT",
+                f"grid_points = {points} is less than the {m + 1} waypoints of the path",
+            )
+    else:
+        total = max(int(np.sum(np.ceil(need))), int(min_points) - 1, m)
+    counts = _share(need, total)
+    pieces = [np.linspace(k[i], k[i + 1], counts[i] + 1)[:-1] for i in range(m)]
+    grid = np.concatenate(pieces + [k[-1:]])
+    return grid
+
+
+def _share(need: np.ndarray, total: int) -> np.ndarray:
+    """Integer counts >= 1 summing to ``total``, proportional to ``need`` (largest remainder)."""
+    m = len(need)
+    weights = need / np.sum(need) if np.sum(need) > 0 else np.full(m, 1.0 / m)
+    extra = total - m
+    raw = weights * extra
+    counts = np.floor(raw).astype(int)
+    left = extra - int(np.sum(counts))
+    if left > 0:
+        order = np.argsort(-(raw - counts), kind="stable")
+        counts[order[:left]] += 1
+    return counts + 1

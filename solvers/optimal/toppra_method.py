@@ -1,0 +1,308 @@
+"""Time-optimal path parametrisation with TOPPRA (textbook §6), as a Plan method.
+
+Path: the clamped chord-length cubic spline through the waypoints (:mod:`solvers.optimal.path`).
+TOPPRA (package ``toppra``, Pham & Pham 2018) finds the fastest s(t) along it under the joint
+velocity limits |q'(s) sd| <= V and acceleration limits |q'(s) sdd + q''(s) sd^2| <= A
+(toppra's "interpolation" discretisation: imposed at both ends of every grid interval), with
+sd(0), sd(L) realising the requested start / end velocities.
+
+Output, exact: with a constant path acceleration u_i on each grid interval (toppra's
+``ParametrizeConstAccel``), s(tau) = s_i + sd_i tau + u_i tau^2 / 2 and, the grid containing
+every spline knot, q(s(tau)) is a cubic composed with a quadratic: a degree-6 polynomial in
+time per grid interval, stored as such in the :class:`~solvers.trajectory.Trajectory`.
+
+The limits are imposed at the grid points only; between them the realised velocity and
+acceleration can exceed them slightly. The result is therefore checked on a dense sample of
+every grid interval and, where a joint exceeds its limit, TOPPRA is re-run with that joint's
+limit tightened by the ratio (reported as ``limit_scale``), so the returned trajectory is
+within the limits it was given, never clipped.
+
+The geometric path is the spline itself, whatever the timing: a Cartesian deviation measured
+for this path carries over unchanged (only the timing differs).
+
+Failures: the remedies tried in order are the proposed grid, then a grid twice and four times
+as dense (toppra #226 / #14 / #16 / #183). Only the ``seidel`` solver wrapper is installed
+(qpOASES / ecos / cvxpy are not), so "another wrapper" is not available and is reported so.
+Then ``SolverError("INFEASIBLE")`` says at which grid point and which joint limits bind.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import toppra
+import toppra.algorithm as talgo
+import toppra.constraint as tconstraint
+
+from solvers.methods import Method, Option
+from solvers.optimal.certificate import constant_accel_duration, solve_certificate
+from solvers.optimal.path import SplinePath, build_path, make_grid
+from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
+from solvers.trajectory import Trajectory, hold
+
+toppra.setup_logging("CRITICAL")
+
+#: tightening stops when every peak is below limit * (1 - LIMIT_MARGIN) ... or after MAX_TIGHTEN
+LIMIT_MARGIN = 1e-7
+MAX_TIGHTEN = 8
+#: the certificate runs by default up to this many grid points (option certificate = 1)
+CERTIFICATE_AUTO_POINTS = 300
+
+
+def toppra_path(path: SplinePath) -> toppra.SplineInterpolator:
+    """The same spline as a toppra geometric path (identical inputs to scipy's CubicSpline)."""
+    return toppra.SplineInterpolator(path.knots, path.points, bc_type=path.bc_type)
+
+
+def run_toppra(tpath, grid: np.ndarray, max_velocity: np.ndarray, max_acceleration: np.ndarray,
+               sd_start: float, sd_end: float, solver_wrapper: str = "seidel"):
+    """One direct toppra solve. Returns ``(sd (N+1,) or None, instance)``."""
+    pc_vel = tconstraint.JointVelocityConstraint(np.asarray(max_velocity, dtype=float))
+    pc_acc = tconstraint.JointAccelerationConstraint(np.asarray(max_acceleration, dtype=float))
+    instance = talgo.TOPPRA([pc_vel, pc_acc], tpath, gridpoints=np.asarray(grid),
+                            solver_wrapper=solver_wrapper, parametrizer="ParametrizeConstAccel")
+    _, sd, _, K = instance.compute_parameterization(sd_start, sd_end, return_data=True)
+    if sd is None or not np.all(np.isfinite(sd)):
+        return None, K
+    return np.maximum(np.asarray(sd, dtype=float), 0.0), K
+
+
+def compose(path: SplinePath, grid: np.ndarray, sd: np.ndarray) -> Trajectory:
+    """The exact trajectory q(s(t)): degree-6 polynomial per grid interval. See module doc."""
+    ds = np.diff(grid)
+    den = sd[:-1] + sd[1:]
+    if np.any(den <= 0.0):
+        i = int(np.argmax(den <= 0.0))
+        raise SolverError("INFEASIBLE", f"the path velocity is zero on grid interval {i} "
+                          f"(s = {grid[i]:.6g} .. {grid[i + 1]:.6g} rad): the motion stops there")
+    dt = 2.0 * ds / den
+    u = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
+    knots = path.knots
+    coef = path.spline.c  # (4, m, dof), highest power first, in s - knot
+    piece = np.clip(np.searchsorted(knots, grid[:-1], side="right") - 1, 0, len(knots) - 2)
+    n = len(ds)
+    sig = np.stack([grid[:-1] - knots[piece], sd[:-1], 0.5 * u], axis=1)  # (n, 3)
+    powers = np.zeros((n, 4, 7))
+    powers[:, 0, 0] = 1.0
+    for p in range(1, 4):
+        prev = powers[:, p - 1, :]
+        for a in range(3):
+            powers[:, p, a:] += sig[:, a:a + 1] * prev[:, : 7 - a]
+    c = np.transpose(coef[::-1][:, piece, :], (1, 0, 2))  # (n, 4, dof), lowest power first
+    poly = np.einsum("npk,npd->nkd", powers, c)
+    breaks = np.concatenate([[0.0], np.cumsum(dt)])
+    return Trajectory(breaks, poly)
+
+
+def peaks(path: SplinePath, grid: np.ndarray, sd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact peak |q_dot|, |q_ddot| per joint over every grid interval. Shapes (dof,), (dof,).
+
+    On grid interval i, in the spline's local tau = s - knot, x = sd^2 = alpha + 2 u tau is
+    linear and the joint acceleration q'(s) u + q''(s) x is a quadratic A0 + A1 tau + A2 tau^2
+    (A0 = u c1 + 2 c2 alpha, A1 = 6 u c2 + 6 c3 alpha, A2 = 15 u c3 with q = sum c_p tau^p).
+    Its extremum is at the vertex; the velocity's extrema (d/ds of q'^2 x is 2 q' q_ddot) are
+    at the quadratic's roots. Both are evaluated with the interval ends.
+    """
+    ds = np.diff(grid)
+    x = sd**2
+    u = ((x[1:] - x[:-1]) / (2.0 * ds))[:, None]
+    knots = path.knots
+    piece = np.clip(np.searchsorted(knots, grid[:-1], side="right") - 1, 0, len(knots) - 2)
+    c = path.spline.c[::-1][:, piece, :]  # (4, n, dof), c[p] multiplies tau^p
+    lo = (grid[:-1] - knots[piece])[:, None]
+    hi = lo + ds[:, None]
+    alpha = x[:-1, None] - 2.0 * u * lo
+    a0 = u * c[1] + 2.0 * c[2] * alpha
+    a1 = 6.0 * u * c[2] + 6.0 * c[3] * alpha
+    a2 = 15.0 * u * c[3] * np.ones_like(alpha)
+    cands = [np.broadcast_to(lo, a0.shape), np.broadcast_to(hi, a0.shape)]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = np.where(a2 != 0.0, -a1 / (2.0 * a2), np.nan)
+        disc = np.sqrt(np.maximum(a1 * a1 - 4.0 * a2 * a0, 0.0))
+        r1 = np.where(a2 != 0.0, (-a1 + disc) / (2.0 * a2), np.where(a1 != 0, -a0 / a1, np.nan))
+        r2 = np.where(a2 != 0.0, (-a1 - disc) / (2.0 * a2), np.nan)
+    cands += [vertex, r1, r2]
+    vpk = np.zeros(a0.shape)
+    apk = np.zeros(a0.shape)
+    for tau in cands:
+        inside = np.isfinite(tau) & (tau >= lo) & (tau <= hi)
+        t = np.where(inside, tau, lo)
+        d1 = c[1] + 2.0 * c[2] * t + 3.0 * c[3] * t * t
+        xs = np.maximum(alpha + 2.0 * u * t, 0.0)
+        vel = np.abs(d1) * np.sqrt(xs)
+        acc = np.abs(a0 + a1 * t + a2 * t * t)
+        vpk = np.maximum(vpk, np.where(inside, vel, 0.0))
+        apk = np.maximum(apk, np.where(inside, acc, 0.0))
+    return vpk.max(axis=0), apk.max(axis=0)
+
+
+def _explain_failure(path: SplinePath, grid: np.ndarray, K, vmax, amax) -> str:
+    """Which grid point fails and which joint limits bind there."""
+    where = 0
+    if K is not None:
+        bad = ~np.all(np.isfinite(K), axis=1) | (K[:, 1] < K[:, 0] - 1e-12)
+        if bad.any():
+            where = int(np.max(np.nonzero(bad)[0]))
+    s = grid[where]
+    d1, d2 = path(np.array([s]), 1)[0], path(np.array([s]), 2)[0]
+    with np.errstate(divide="ignore"):
+        xv = vmax**2 / d1**2
+        xa = amax / np.abs(d2)
+    jv, ja = int(np.argmin(xv)), int(np.argmin(xa))
+    return (f"no feasible path velocity from grid point {where} of {len(grid) - 1} "
+            f"(s = {s:.6g} of {path.length:.6g} rad); binding there: velocity limit of joint "
+            f"{jv} (sd^2 <= {xv[jv]:.4g}) and acceleration limit of joint {ja} "
+            f"(sd^2 <= {xa[ja]:.4g} at zero path acceleration); requested end path velocities "
+            f"sd^2 = {path.sd_start**2:.4g} (start), {path.sd_end**2:.4g} (end)")
+
+
+def _check_endpoints(problem: Problem) -> None:
+    v = problem.limits.max_velocity
+    for name, vel in (("start", problem.start_velocity), ("end", problem.end_velocity)):
+        over = np.abs(vel) > v * (1 + 1e-12)
+        if over.any():
+            j = int(np.argmax(over))
+            raise SolverError("INFEASIBLE", f"the requested {name} velocity of joint {j} "
+                              f"({vel[j]:.6g} rad/s) exceeds its limit {v[j]:.6g} rad/s")
+
+
+def solve(problem: Problem) -> Solution:
+    if problem.motion != MotionType.COORDINATED:
+        raise SolverError("NOT_APPLICABLE", "TOPPRA times one geometric path for all joints "
+                          "together: it applies to coordinated motion only", not_applicable=True)
+    lim = problem.limits
+    vmax = np.asarray(lim.max_velocity, dtype=float)
+    amax = np.asarray(lim.max_acceleration, dtype=float)
+    _check_endpoints(problem)
+    path = build_path(problem.positions, problem.start_velocity, problem.end_velocity)
+    notes = _notes(problem)
+    if path.spline is None:
+        return Solution(hold(path.points[0], 0.0),
+                        [Diagnostic("path", text="zero-length path: a zero-duration hold")
+                         ] + notes, waypoint_times=np.zeros(len(problem.positions)))
+    grid = make_grid(path, max_error=problem.option("max_error", 5e-3),
+                     max_step=problem.option("max_step", 0.2),
+                     min_points=int(problem.option("min_grid_points", 100)),
+                     points=int(problem.option("grid_points", 0)))
+    tpath = toppra_path(path)
+    start = time.perf_counter()
+    attempts = []
+    sd, K = None, None
+    base = grid
+    for factor in (1, 2, 4):
+        problem.deadline.check()
+        grid = base if factor == 1 else _refine(base, factor)
+        sd, K = run_toppra(tpath, grid, vmax, amax, path.sd_start, path.sd_end)
+        attempts.append(f"{len(grid)} grid points, seidel: "
+                        f"{'ok' if sd is not None else 'failed'}")
+        if sd is not None:
+            break
+    if sd is None:
+        raise SolverError("INFEASIBLE", _explain_failure(path, grid, K, vmax, amax)
+                          + "; tried " + "; ".join(attempts)
+                          + " (no other toppra solver wrapper is installed)")
+    first_duration = constant_accel_duration(grid, sd**2)
+    # Tighten the limits of joints that exceed them between grid points; re-solve.
+    v_used, a_used = vmax.copy(), amax.copy()
+    v_floor = np.maximum(np.abs(problem.start_velocity), np.abs(problem.end_velocity))
+    for _ in range(MAX_TIGHTEN):
+        pv, pa = peaks(path, grid, sd)
+        over_v = pv > vmax * (1.0 - LIMIT_MARGIN)
+        over_a = pa > amax * (1.0 - LIMIT_MARGIN)
+        if not (over_v.any() or over_a.any()):
+            break
+        problem.deadline.check()
+        v_used = np.where(over_v, np.maximum(v_used * vmax / pv * (1 - 2 * LIMIT_MARGIN),
+                                             v_floor), v_used)
+        a_used = np.where(over_a, a_used * amax / pa * (1 - 2 * LIMIT_MARGIN), a_used)
+        sd_new, K = run_toppra(tpath, grid, v_used, a_used, path.sd_start, path.sd_end)
+        if sd_new is None:
+            break  # keep the last solution: the central dense check reports any excess
+        sd = sd_new
+    toppra_time = time.perf_counter() - start
+    traj = compose(path, grid, sd)
+    times = traj.breaks
+    at_knot = np.searchsorted(grid, path.knots)
+    waypoint_times = times[at_knot][path.index]
+    duration = constant_accel_duration(grid, sd**2)
+    diags = [
+        Diagnostic("path", text="clamped cubic spline through the distinct waypoints in "
+                   "chord-length s (rad); end tangents 0, or the requested end velocity's "
+                   "direction; the geometric path does not depend on the timing, so a "
+                   "Cartesian deviation measured for it carries over"),
+        Diagnostic("path_knots", path.knots.tolist(), "rad"),
+        Diagnostic("grid_point_count", [len(grid)], ""),
+        Diagnostic("grid", grid.tolist(), "rad", "path parameter s of every grid point; "
+                   "contains every knot"),
+        Diagnostic("path_velocity", sd.tolist(), "rad/s", "sd at every grid point"),
+        Diagnostic("sd_start_end", [path.sd_start, path.sd_end], "rad/s"),
+        Diagnostic("solver", text="toppra 0.6.10 TOPPRA, seidel wrapper, interpolation "
+                   "discretisation, ParametrizeConstAccel; attempts: " + "; ".join(attempts)),
+        Diagnostic("limit_scale", np.stack([v_used / vmax, a_used / amax]).tolist(), "",
+                   "rows: velocity, acceleration; the factors the limits were multiplied by "
+                   "in the final toppra call so that the trajectory stays within the given "
+                   "limits between grid points (1 = not tightened)"),
+        Diagnostic("toppra_duration", [duration], "s"),
+        Diagnostic("untightened_duration", [first_duration], "s",
+                   "toppra's duration with the given limits before tightening (it exceeds "
+                   "them slightly between grid points); the gap is the cost of staying "
+                   "within them on this grid"),
+        Diagnostic("toppra_solve_time", [toppra_time], "s"),
+    ]
+    diags += _certificate(problem, path, grid, v_used, a_used, duration)
+    return Solution(traj, diags + notes, waypoint_times=waypoint_times)
+
+
+def _certificate(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.ndarray,
+                 amax: np.ndarray, duration: float) -> list[Diagnostic]:
+    mode = int(problem.option("certificate", 1))
+    if mode == 0 or (mode == 1 and len(grid) > CERTIFICATE_AUTO_POINTS):
+        return [Diagnostic("certificate", text=f"not run (option certificate = {mode}, "
+                           f"{len(grid)} grid points; auto runs up to "
+                           f"{CERTIFICATE_AUTO_POINTS})")]
+    problem.deadline.check()
+    cert = solve_certificate(path, grid, vmax, amax, path.sd_start, path.sd_end)
+    text = (f"CasADi/IPOPT on the same path, grid and limits as the final toppra call "
+            f"(limit_scale times the given ones); status "
+            f"{cert.status}, max relative constraint violation {cert.max_violation:.2e}")
+    out = [Diagnostic("certificate_duration", [cert.duration], "s", text),
+           Diagnostic("certificate_solve_time", [cert.solve_time], "s")]
+    if cert.success and cert.duration > 0:
+        out.append(Diagnostic("toppra_to_certificate_ratio", [duration / cert.duration], ""))
+    return out
+
+
+def _refine(grid: np.ndarray, factor: int) -> np.ndarray:
+    """Each grid interval cut into ``factor`` equal parts (keeps every point, so every knot)."""
+    frac = np.arange(factor) / factor
+    inner = grid[:-1, None] + np.diff(grid)[:, None] * frac[None, :]
+    return np.concatenate([inner.ravel(), grid[-1:]])
+
+
+def _notes(problem: Problem) -> list[Diagnostic]:
+    out = []
+    if problem.times is not None:
+        out.append(Diagnostic("note", text="the requested waypoint times are not used: TOPPRA "
+                              "gives the time-optimal timing of the path"))
+    if problem.velocities is not None and len(problem.velocities) > 2 \
+            and np.any(problem.velocities[1:-1]):
+        out.append(Diagnostic("note", text="interior pass-through velocities are not used: "
+                              "the path's tangent and the optimal timing fix them"))
+    return out
+
+
+METHOD = Method(
+    name="toppra",
+    description="Time-optimal timing (TOPPRA) of the clamped cubic spline path through the "
+    "waypoints under joint velocity and acceleration limits; exact degree-6 pieces.",
+    source="textbook §6; toppra 0.6.10 (Pham & Pham 2018); certificate by CasADi/IPOPT",
+    solve=solve,
+    options=(
+        Option("grid_points", "", 0, "number of grid points; 0 = chosen from max_error"),
+        Option("max_error", "rad", 5e-3, "bound on 0.5 max|q''| ds^2 per grid interval"),
+        Option("max_step", "rad", 0.2, "largest grid step in s"),
+        Option("min_grid_points", "", 100, "at least this many grid points"),
+        Option("certificate", "", 1, "0 = off, 1 = when the grid has <= 300 points, 2 = always"),
+    ),
+)
