@@ -1,16 +1,25 @@
 """Waypoint times from the limits, when the caller gives none (lecture §2 and §4).
 
-Per segment, every joint's own minimum time for the move is taken from the three-segment
-(trapezoidal) profile of eq. 13 under its velocity and acceleration limits (triangular when
-the distance is too short to reach V); the segment lasts as long as the slowest joint
-(coordinated motion), so every interpolant has a defined duration.
+Per segment, every joint's own minimum rest-to-rest time for the move is taken from a
+profile under its velocity and acceleration limits: by default the three-segment
+(trapezoidal) profile of eq. 13 (triangular when the distance is too short to reach V); the
+segment lasts as long as the slowest joint (coordinated motion), so every interpolant has a
+defined duration. The rest-to-rest methods use their own profile's minimum time
+(:data:`PROFILE_TIMES`: linear ``|d|/V``, trapezoid eq. 13, cycloid eq. 16).
+
+:func:`fit_times` stretches a set of times uniformly until a method's trajectory respects
+the velocity and acceleration limits (an explicit, reported option of the cubic and blend
+methods; never applied silently).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
-from solvers.problem import Problem
+from solvers.problem import Deadline, Limits, Problem
+from solvers.trajectory import Trajectory
 
 
 def trapezoid_time(distance: np.ndarray, max_velocity: np.ndarray,
@@ -22,24 +31,124 @@ def trapezoid_time(distance: np.ndarray, max_velocity: np.ndarray,
     d = np.abs(np.asarray(distance, dtype=float))
     v = np.asarray(max_velocity, dtype=float)
     a = np.asarray(max_acceleration, dtype=float)
-    full = d / v + v / a
-    triangular = 2.0 * np.sqrt(d / a)
-    return np.where(a * d >= v * v, full, triangular)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        full = d / v + v / a
+        triangular = 2.0 * np.sqrt(d / a)
+    return np.where(d == 0.0, 0.0, np.where(a * d >= v * v, full, triangular))
+
+
+def cycloid_time(distance: np.ndarray, max_velocity: np.ndarray,
+                 max_acceleration: np.ndarray) -> np.ndarray:
+    """Minimum time of the cycloid of eq. 16 (peak speed 2|d|/T, peak acceleration 2 pi |d|/T^2).
+
+    T = max(2|d|/V, sqrt(2 pi |d| / a)); 0 for d = 0.
+    """
+    d = np.abs(np.asarray(distance, dtype=float))
+    v = np.asarray(max_velocity, dtype=float)
+    a = np.asarray(max_acceleration, dtype=float)
+    return np.maximum(2.0 * d / v, np.sqrt(2.0 * np.pi * d / a))
+
+
+def linear_time(distance: np.ndarray, max_velocity: np.ndarray,
+                max_acceleration: np.ndarray) -> np.ndarray:
+    """Time of the constant-speed move of eq. 8 at the velocity limit, |d|/V (a unused)."""
+    d = np.abs(np.asarray(distance, dtype=float))
+    return d / np.asarray(max_velocity, dtype=float) + 0.0 * np.asarray(max_acceleration)
+
+
+#: profile name -> per-joint minimum rest-to-rest time (distance, V, a) -> T, elementwise
+PROFILE_TIMES: dict[str, Callable[..., np.ndarray]] = {
+    "trapezoid": trapezoid_time,
+    "cycloid": cycloid_time,
+    "linear": linear_time,
+}
+
+
+def joint_segment_times(positions: np.ndarray, limits: Limits,
+                        profile: str = "trapezoid") -> np.ndarray:
+    """Each joint's own minimum time per segment. Shape (n - 1, dof)."""
+    dq = np.diff(np.asarray(positions, dtype=float), axis=0)
+    return PROFILE_TIMES[profile](dq, limits.max_velocity[None, :],
+                                  limits.max_acceleration[None, :])
 
 
 def segment_durations(positions: np.ndarray, max_velocity: np.ndarray,
-                      max_acceleration: np.ndarray) -> np.ndarray:
-    """Per segment, the slowest joint's eq.-13 time. Shape (n - 1,)."""
+                      max_acceleration: np.ndarray, profile: str = "trapezoid") -> np.ndarray:
+    """Per segment, the slowest joint's minimum time (eq. 13 by default). Shape (n - 1,)."""
     dq = np.diff(np.asarray(positions, dtype=float), axis=0)
     if dq.shape[0] == 0:
         return np.zeros(0)
-    return np.max(trapezoid_time(dq, max_velocity[None, :], max_acceleration[None, :]), axis=1)
+    times = PROFILE_TIMES[profile](dq, np.asarray(max_velocity)[None, :],
+                                   np.asarray(max_acceleration)[None, :])
+    return np.max(times, axis=1)
 
 
-def waypoint_times(problem: Problem) -> np.ndarray:
+def waypoint_times(problem: Problem, profile: str = "trapezoid") -> np.ndarray:
     """The caller's times, or times derived from the limits. Shape (n,), first 0."""
     if problem.times is not None:
         return np.asarray(problem.times, dtype=float)
     h = segment_durations(problem.positions, problem.limits.max_velocity,
-                          problem.limits.max_acceleration)
+                          problem.limits.max_acceleration, profile)
     return np.concatenate([[0.0], np.cumsum(h)])
+
+
+def limit_ratio(traj: Trajectory, limits: Limits) -> float:
+    """max over joints of peak|v|/V and sqrt(peak|a|/A) (1 = exactly at a limit).
+
+    Exact for piecewise cubics without harmonic terms (peaks at the piece ends or at the
+    velocity's vertex); otherwise sampled densely.
+    """
+    v_peak, a_peak = peak_velocity_acceleration(traj)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rv = np.where(v_peak > 0, v_peak / limits.max_velocity, 0.0)
+        ra = np.where(a_peak > 0, np.sqrt(a_peak / limits.max_acceleration), 0.0)
+    return float(max(np.max(rv, initial=0.0), np.max(ra, initial=0.0)))
+
+
+def peak_velocity_acceleration(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint peak |velocity| and |acceleration|, shapes (dof,)."""
+    if traj.harmonic is not None or traj.poly.shape[1] > 4:
+        from solvers.checks import dense_times
+
+        t = dense_times(traj)
+        return (np.max(np.abs(traj.evaluate(t, 1)), axis=0),
+                np.max(np.abs(traj.evaluate(t, 2)), axis=0))
+    c = traj.with_order(4).poly  # (n, 4, dof)
+    h = np.diff(traj.breaks)[:, None]
+    c1, c2, c3 = c[:, 1], c[:, 2], c[:, 3]
+    v0 = np.abs(c1)
+    v1 = np.abs(c1 + 2 * c2 * h + 3 * c3 * h * h)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tv = np.where(c3 != 0, -c2 / (3 * c3), -1.0)
+    inside = (tv > 0) & (tv < h)
+    tv = np.where(inside, tv, 0.0)
+    vv = np.where(inside, np.abs(c1 + 2 * c2 * tv + 3 * c3 * tv * tv), 0.0)
+    a0 = np.abs(2 * c2)
+    a1 = np.abs(2 * c2 + 6 * c3 * h)
+    v_peak = np.max(np.maximum(np.maximum(v0, v1), vv), axis=0)
+    a_peak = np.max(np.maximum(a0, a1), axis=0)
+    return v_peak, a_peak
+
+
+def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limits: Limits,
+              deadline: Deadline | None = None, iterations: int = 40
+              ) -> tuple[Trajectory, float]:
+    """Stretch ``times`` uniformly by the smallest factor k >= 1 that brings ``build(k*times)``
+    within the velocity and acceleration limits.
+
+    Exact in one step when the trajectory scales with time (rest-to-rest ends: velocity / k,
+    acceleration / k^2); otherwise (given non-zero end velocities, blends) iterated. Returns
+    ``(trajectory, k)``; if the limits cannot be met (e.g. an end velocity above V) the last
+    trajectory is returned and the central check reports the excess. Jerk is not fitted.
+    """
+    k = 1.0
+    traj = build(times)
+    for _ in range(iterations):
+        if deadline is not None:
+            deadline.check()
+        r = limit_ratio(traj, limits)
+        if not np.isfinite(r) or r <= 1.0 + 1e-12:
+            break
+        k *= r * (1.0 + 1e-12)
+        traj = build(times * k)
+    return traj, k

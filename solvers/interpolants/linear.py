@@ -1,35 +1,28 @@
-"""Linear interpolation between the waypoints (lecture eq. 8-9).
+"""Linear interpolation between the waypoints (lecture eq. 8-9), under the §2 motion types.
 
-q(t) = q^i + (q^{i+1} - q^i) (t - t^i) / (t^{i+1} - t^i) on each segment. Position only is
-continuous: the velocity jumps at every knot, so the acceleration there is unbounded, which
-the limit check reports as such. Without given times, each segment lasts as long as the
-slowest joint needs at its velocity limit (|dq| / V), so velocities are within limits.
+q(t) = q^i + (q^{i+1} - q^i) (t - t^i) / (t^{i+1} - t^i) on each segment (coordinated, the
+lecture's form). Position only is continuous: the velocity jumps at every knot, so the
+acceleration there is unbounded, which the limit check reports as such. Without given times,
+each joint's solo time for a segment is |dq| / V (its velocity limit):
+
+- coordinated: every joint spans the whole segment, which lasts as long as the slowest joint;
+- simultaneous: every joint moves at its own velocity limit and stops when it arrives;
+- axis by axis: one joint after the other, each at its velocity limit.
+
+Given pass-through velocities are ignored (a linear interpolant has none); the central check
+reports the start/end velocity mismatch.
 """
 
 from __future__ import annotations
 
-import numpy as np
-
 from solvers.methods import Method
+from solvers.motion import LINEAR, rest_to_rest
 from solvers.problem import Problem, Solution
-from solvers.trajectory import Trajectory, hold
 
 
 def solve(problem: Problem) -> Solution:
-    q = problem.positions
-    if problem.times is not None:
-        times = np.asarray(problem.times, dtype=float)
-    else:
-        h = np.max(np.abs(np.diff(q, axis=0)) / problem.limits.max_velocity, axis=1)
-        times = np.concatenate([[0.0], np.cumsum(h)])
-    if len(q) == 1 or times[-1] == 0.0:
-        return Solution(hold(q[0]), waypoint_times=np.zeros(len(q)) if len(q) == 1 else None)
-    h = np.diff(times)
-    keep = h > 0  # zero-length segments (duplicate waypoints, no motion) are dropped
-    slope = np.diff(q, axis=0)[keep] / h[keep][:, None]
-    poly = np.stack([q[:-1][keep], slope], axis=1)
-    breaks = np.concatenate([[0.0], times[1:][keep]])
-    return Solution(Trajectory(breaks, poly), waypoint_times=times)
+    traj, times, diags, _ = rest_to_rest(problem, LINEAR, refuse_velocities=False)
+    return Solution(traj, diags, waypoint_times=times)
 
 
 METHOD = Method(

@@ -1,0 +1,170 @@
+"""Shared helpers of the interpolants: vectorised joint stacking, knot clean-up, diagnostics.
+
+Not a method (no ``METHOD``). :func:`stack_pieces` builds one :class:`Trajectory` from
+per-joint piecewise descriptions with different breaks (merged, each joint's coefficients
+re-expanded on the merged breaks), in NumPy without a Python loop over pieces, so a
+512-waypoint, 6-joint trajectory is assembled in milliseconds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from math import comb
+
+import numpy as np
+
+from solvers.problem import Diagnostic, Problem, SolverError
+from solvers.trajectory import Trajectory, hold
+
+
+def merge_breaks(all_breaks: Sequence[np.ndarray], end: float) -> np.ndarray:
+    """Sorted union of breaks, values closer than 1e-12 (relative) merged, last == ``end``."""
+    b = np.sort(np.concatenate(list(all_breaks) + [np.array([0.0, end])]))
+    tol = 1e-12 * max(1.0, abs(end))
+    keep = np.concatenate([[True], np.diff(b) > tol])
+    b = b[keep]
+    if len(b) < 2:
+        return np.array([b[0], b[0]])
+    b[-1] = end
+    if b[-1] - b[-2] <= tol:  # the end merged into the previous break
+        b = np.delete(b, -2)
+    return b
+
+
+def shift_coefficients(coeffs: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """Coefficients of p(tau + shift) from p(tau), row-wise. coeffs (M, k), shift (M,)."""
+    k = coeffs.shape[1]
+    out = np.zeros_like(coeffs)
+    for m in range(k):
+        for n in range(m, k):
+            out[:, m] += comb(n, m) * shift ** (n - m) * coeffs[:, n]
+    return out
+
+
+def stack_pieces(breaks: Sequence[np.ndarray], polys: Sequence[np.ndarray],
+                 harmonics: Sequence[np.ndarray | None] | None = None) -> Trajectory:
+    """One trajectory from per-joint pieces with their own breaks.
+
+    Parameters
+    ----------
+    breaks : per joint, ndarray (m_j + 1,), non-decreasing, same first (0) and last value
+    polys : per joint, ndarray (m_j, k_j), lowest order first, local time of each piece
+    harmonics : per joint, ndarray (m_j, 3) or None
+
+    Returns
+    -------
+    Trajectory with dof = len(breaks), on the merged breaks.
+    """
+    dof = len(breaks)
+    harmonics = list(harmonics) if harmonics is not None else [None] * dof
+    end = max(float(b[-1]) for b in breaks)
+    merged = merge_breaks(breaks, end)
+    starts = merged[:-1]
+    mids = 0.5 * (merged[:-1] + merged[1:])
+    order = max(p.shape[1] for p in polys)
+    poly = np.zeros((len(starts), order, dof))
+    any_h = any(h is not None for h in harmonics)
+    harm = np.zeros((len(starts), 3, dof)) if any_h else None
+    for j in range(dof):
+        bj, pj = np.asarray(breaks[j], dtype=float), np.asarray(polys[j], dtype=float)
+        idx = np.clip(np.searchsorted(bj, mids, side="right") - 1, 0, len(pj) - 1)
+        shift = starts - bj[idx]
+        poly[:, : pj.shape[1], j] = shift_coefficients(pj[idx], shift)
+        hj = harmonics[j]
+        if hj is not None and harm is not None:
+            s, c, w = hj[idx, 0], hj[idx, 1], hj[idx, 2]
+            cd, sd = np.cos(w * shift), np.sin(w * shift)
+            harm[:, 0, j] = s * cd - c * sd
+            harm[:, 1, j] = s * sd + c * cd
+            harm[:, 2, j] = w
+    return Trajectory(merged, poly, harm)
+
+
+def distinct_knots(times: np.ndarray, positions: np.ndarray,
+                   velocities: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Drop knots that repeat the previous knot's time (zero-length segments).
+
+    With derived times a zero-length segment only arises when the waypoint repeats the
+    previous one (no joint moves), so dropping it loses nothing; the caller still reports the
+    original waypoint times (the trajectory is at that waypoint then).
+    """
+    keep = np.concatenate([[True], np.diff(times) > 0])
+    v = None if velocities is None else velocities[keep]
+    return times[keep], positions[keep], v
+
+
+def check_times(problem: Problem, times: np.ndarray) -> None:
+    """Refuse times that are not finite and non-decreasing (validated upstream too)."""
+    if times.shape != (len(problem.positions),):
+        raise SolverError("INVALID_TIMES",
+                          f"{len(times)} times for {len(problem.positions)} waypoints")
+    if not np.all(np.isfinite(times)) or np.any(np.diff(times) < 0):
+        raise SolverError("INVALID_TIMES", "waypoint times must be finite and increasing")
+    moves = np.any(np.diff(problem.positions, axis=0) != 0, axis=1)
+    bad = np.flatnonzero((np.diff(times) <= 0) & moves)
+    if len(bad):
+        raise SolverError("INVALID_TIMES", f"segment {int(bad[0])} has zero duration but its "
+                          "waypoints differ (infinite velocity)")
+
+
+def trivial(problem: Problem, times: np.ndarray) -> Trajectory | None:
+    """The hold trajectory when there is nothing to interpolate (one waypoint or no time)."""
+    if len(problem.positions) == 1 or (times[-1] - times[0] <= 0.0
+                                       and np.all(problem.positions == problem.positions[0])):
+        return hold(problem.positions[0])
+    return None
+
+
+def matrix(name: str, values: np.ndarray, unit: str, text: str) -> Diagnostic:
+    """A matrix diagnostic; the shape is stated in the text."""
+    values = np.asarray(values, dtype=float)
+    return Diagnostic(name, values, unit, f"{text} (shape {tuple(values.shape)})")
+
+
+def times_diagnostic(times: np.ndarray, derived: bool, scale: float = 1.0) -> list[Diagnostic]:
+    """Waypoint times used, and how they were chosen."""
+    how = "derived from the limits (per segment, the slowest joint)" if derived else "given"
+    if scale != 1.0:
+        how += f", stretched uniformly by {scale:.9g} to respect the limits"
+    out = [Diagnostic("waypoint_times", np.asarray(times, dtype=float), "s",
+                      f"waypoint times, {how}")]
+    if scale != 1.0:
+        out.append(Diagnostic("time_scale", [scale], "",
+                              "uniform stretch applied to the waypoint times"))
+    return out
+
+
+#: options of the methods whose times may be stretched to respect the limits
+FIT_OPTIONS_DOC = (
+    ("fit_derived_times", "when no times are given (derived per segment from the slowest "
+     "joint, eq. 13), stretch them uniformly until the velocity and acceleration limits hold "
+     "(1 = yes, 0 = no); reported as time_scale"),
+    ("fit_given_times", "also stretch caller-given times that violate the limits (1 = yes, "
+     "0 = keep the caller's times and let the check report the excess)"),
+)
+
+
+def knot_times(problem: Problem) -> tuple[np.ndarray, bool]:
+    """The waypoint times to use and whether they were derived (eq. 13, slowest joint)."""
+    from solvers.timing import waypoint_times
+
+    times = waypoint_times(problem)
+    check_times(problem, times)
+    return times, problem.times is None
+
+
+def fitted(problem: Problem, build, times: np.ndarray, derived: bool
+           ) -> tuple[Trajectory, np.ndarray, float]:
+    """``build(times)``, stretched by :func:`solvers.timing.fit_times` when the options ask.
+
+    Returns ``(trajectory, times used, stretch factor)``.
+    """
+    from solvers.timing import fit_times
+
+    want = problem.option("fit_derived_times" if derived else "fit_given_times",
+                          1.0 if derived else 0.0)
+    if want:
+        traj, k = fit_times(build, times, problem.limits, problem.deadline)
+        return traj, times * k, k
+    return build(times), times, 1.0

@@ -1,0 +1,89 @@
+"""Cubic interpolation with the heuristic pass-through velocities (lecture eq. 10 + sign rule).
+
+On each segment the cubic of eq. 10 from the positions and velocities at both ends. The
+pass-through velocity at an interior waypoint i is
+
+    qdot^i = 0                                   if sign(q^i - q^{i-1}) != sign(q^{i+1} - q^i)
+    qdot^i = (slope_{i-1,i} + slope_{i,i+1}) / 2  otherwise,
+
+so a joint stops where its motion reverses or pauses (a zero slope counts as a change of
+sign); the end velocities come from the problem (default 0). Velocity is continuous (C1);
+the acceleration jumps at the knots (no condition on it), so a finite jerk limit is reported
+as unbounded there. All joints share the waypoint times (coordinated by construction): the
+axis-by-axis and simultaneous motion types do not apply (NOT_APPLICABLE); use trapezoid,
+sinusoidal or linear for them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from solvers.interpolants._segments import (
+    FIT_OPTIONS_DOC,
+    distinct_knots,
+    fitted,
+    knot_times,
+    matrix,
+    times_diagnostic,
+    trivial,
+)
+from solvers.methods import Method, Option
+from solvers.problem import MotionType, Problem, Solution, SolverError
+from solvers.trajectory import Trajectory, from_hermite
+
+
+def heuristic_velocities(times: np.ndarray, positions: np.ndarray, start_velocity: np.ndarray,
+                         end_velocity: np.ndarray) -> np.ndarray:
+    """Pass-through velocities of the sign rule. times (n,) strictly increasing, positions
+    (n, dof); returns (n, dof) in rad/s with the given end velocities."""
+    q = np.asarray(positions, dtype=float)
+    v = np.zeros_like(q)
+    v[0], v[-1] = start_velocity, end_velocity
+    if len(q) > 2:
+        slope = np.diff(q, axis=0) / np.diff(times)[:, None]
+        dq = np.diff(q, axis=0)
+        same = np.sign(dq[:-1]) == np.sign(dq[1:])
+        v[1:-1] = np.where(same, 0.5 * (slope[:-1] + slope[1:]), 0.0)
+    return v
+
+
+def require_coordinated(problem: Problem, name: str) -> None:
+    if problem.motion != MotionType.COORDINATED:
+        raise SolverError(
+            "NOT_APPLICABLE", f"{name} moves every joint through the shared waypoint times "
+            f"(coordinated); the {problem.motion.value} motion type does not apply (use "
+            "trapezoid, sinusoidal or linear)", not_applicable=True)
+
+
+def solve(problem: Problem) -> Solution:
+    require_coordinated(problem, "cubic_heuristic")
+    q = np.asarray(problem.positions, dtype=float)
+    times, derived = knot_times(problem)
+    still = trivial(problem, times)
+    if still is not None:
+        return Solution(still, times_diagnostic(times, derived), waypoint_times=times)
+    v0, vn = problem.start_velocity, problem.end_velocity
+
+    def build(t: np.ndarray) -> Trajectory:
+        tk, qk, _ = distinct_knots(t, q)
+        return from_hermite(tk, qk, heuristic_velocities(tk, qk, v0, vn))
+
+    traj, used, k = fitted(problem, build, times, derived)
+    tk, qk, _ = distinct_knots(used, q)
+    diags = times_diagnostic(used, derived, k) + [
+        matrix("pass_through_velocities", heuristic_velocities(tk, qk, v0, vn), "rad/s",
+               "velocity at each (distinct) waypoint, waypoint x joint")]
+    return Solution(traj, diags, waypoint_times=used)
+
+
+METHOD = Method(
+    name="cubic_heuristic",
+    description="Cubic segments; pass-through velocity 0 where a joint reverses, else the "
+                "mean of the adjacent slopes.",
+    source="lecture eq. 10 and the sign rule of §4.2",
+    solve=solve,
+    options=(
+        Option(FIT_OPTIONS_DOC[0][0], "", 1.0, FIT_OPTIONS_DOC[0][1]),
+        Option(FIT_OPTIONS_DOC[1][0], "", 0.0, FIT_OPTIONS_DOC[1][1]),
+    ),
+)

@@ -1,0 +1,94 @@
+"""Clamped cubic spline: continuous acceleration through the waypoints (lecture eq. 10-12).
+
+The interior pass-through velocities solve the tridiagonal system of eq. 11, written with
+the segment durations T^i = t^i - t^{i-1} (the lecture's t^i in eq. 11): for each interior
+waypoint i,
+
+    T^{i+1} qdot^{i-1} + 2 (T^i + T^{i+1}) qdot^i + T^i qdot^{i+1}
+        = 3 / (T^i T^{i+1}) [ (T^i)^2 (q^{i+1} - q^i) + (T^{i+1})^2 (q^i - q^{i-1}) ],
+
+closed by eq. 12 (qdot^1 = qdot^k = 0) or by the problem's end velocities. This is the
+clamped spline (same curve as ``scipy.interpolate.CubicSpline(bc_type=((1, v0), (1, vn)))``);
+the system is solved here with a banded LU, one right-hand side per joint. Acceleration is
+continuous (C2); it jumps at the two ends (from rest), so a finite jerk limit is reported as
+unbounded there. Coordinated by construction (shared waypoint times); the axis-by-axis and
+simultaneous motion types do not apply.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solve_banded
+
+from solvers.interpolants._segments import (
+    FIT_OPTIONS_DOC,
+    distinct_knots,
+    fitted,
+    knot_times,
+    matrix,
+    times_diagnostic,
+    trivial,
+)
+from solvers.interpolants.cubic_heuristic import require_coordinated
+from solvers.methods import Method, Option
+from solvers.problem import Problem, Solution
+from solvers.trajectory import Trajectory, from_hermite
+
+
+def spline_velocities(times: np.ndarray, positions: np.ndarray, start_velocity: np.ndarray,
+                      end_velocity: np.ndarray) -> np.ndarray:
+    """Pass-through velocities of eq. 11-12. times (n,) strictly increasing, positions
+    (n, dof); returns (n, dof) in rad/s."""
+    q = np.asarray(positions, dtype=float)
+    n = len(q)
+    v = np.zeros_like(q)
+    v[0], v[-1] = start_velocity, end_velocity
+    if n <= 2:
+        return v
+    h = np.diff(np.asarray(times, dtype=float))
+    hl, hr = h[:-1], h[1:]  # segment into / out of each interior waypoint
+    rhs = 3.0 / (hl * hr)[:, None] * (hl[:, None] ** 2 * (q[2:] - q[1:-1])
+                                      + hr[:, None] ** 2 * (q[1:-1] - q[:-2]))
+    rhs[0] -= hr[0] * v[0]
+    rhs[-1] -= hl[-1] * v[-1]
+    ab = np.zeros((3, n - 2))
+    ab[0, 1:] = hl[:-1]  # coefficient of qdot^{i+1} in row i
+    ab[1] = 2.0 * (hl + hr)
+    ab[2, :-1] = hr[1:]  # coefficient of qdot^{i-1} in row i
+    v[1:-1] = solve_banded((1, 1), ab, rhs)
+    return v
+
+
+def solve(problem: Problem) -> Solution:
+    require_coordinated(problem, "cubic_spline")
+    q = np.asarray(problem.positions, dtype=float)
+    times, derived = knot_times(problem)
+    still = trivial(problem, times)
+    if still is not None:
+        return Solution(still, times_diagnostic(times, derived), waypoint_times=times)
+    v0, vn = problem.start_velocity, problem.end_velocity
+
+    def build(t: np.ndarray) -> Trajectory:
+        tk, qk, _ = distinct_knots(t, q)
+        return from_hermite(tk, qk, spline_velocities(tk, qk, v0, vn))
+
+    problem.deadline.check()
+    traj, used, k = fitted(problem, build, times, derived)
+    tk, qk, _ = distinct_knots(used, q)
+    diags = times_diagnostic(used, derived, k) + [
+        matrix("pass_through_velocities", spline_velocities(tk, qk, v0, vn), "rad/s",
+               "velocity at each (distinct) waypoint from eq. 11-12, waypoint x joint")]
+    return Solution(traj, diags, waypoint_times=used)
+
+
+METHOD = Method(
+    name="cubic_spline",
+    description="Clamped cubic spline: velocities from the tridiagonal system, continuous "
+                "acceleration.",
+    source="lecture eq. 10-12",
+    solve=solve,
+    options=(
+        Option(FIT_OPTIONS_DOC[0][0], "", 1.0, FIT_OPTIONS_DOC[0][1]),
+        Option(FIT_OPTIONS_DOC[1][0], "", 0.0, FIT_OPTIONS_DOC[1][1]),
+    ),
+)

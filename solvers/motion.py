@@ -1,0 +1,242 @@
+"""Motion types of lecture §2 for the rest-to-rest (point-to-point) interpolants.
+
+A path through n waypoints is n - 1 point-to-point moves; the robot is at rest at every
+waypoint (all joints arrive before the next move starts). Within a move every joint follows
+a one-joint rest-to-rest *profile* (linear eq. 8, trapezoid eq. 13, cycloid eq. 16) in its
+own time *slot*:
+
+- ``axis_by_axis``: one joint moves at a time, in joint order, each at its own limits; the
+  move lasts the sum of the joints' solo times (durations add up);
+- ``simultaneous``: all joints start together, each at its own limits, each ending at its own
+  time (its solo profile), then holding; the move lasts as long as the slowest joint;
+- ``coordinated`` (isochronous): all joints start and end together; every joint's profile is
+  stretched to the slowest joint's time, each within its own limits.
+
+With caller-given waypoint times the move lasts the given time: coordinated stretches every
+joint to it; simultaneous and axis-by-axis keep the solo slots (and hold until the given
+time). If a given time is shorter than a joint needs, that joint's slot is squeezed and its
+limits are exceeded: reported (diagnostic ``limits_not_met``) and caught by the central check,
+never hidden.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from solvers.interpolants._segments import check_times, matrix, stack_pieces
+from solvers.problem import Diagnostic, MotionType, Problem, SolverError
+from solvers.timing import PROFILE_TIMES
+from solvers.trajectory import Trajectory, hold
+
+#: (distance (m,), slot duration (m,), V, a) -> (lengths (m, P), poly (m, P, k), harmonic
+#: (m, P, 3) or None); the polynomials are relative to the start position of the move
+PieceBuilder = Callable[[np.ndarray, np.ndarray, float, float],
+                        tuple[np.ndarray, np.ndarray, np.ndarray | None]]
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A one-joint rest-to-rest profile: its minimum time and its pieces for a given time."""
+
+    name: str  # key of solvers.timing.PROFILE_TIMES
+    pieces: PieceBuilder
+
+
+@dataclass
+class Slots:
+    """Per move i and joint j: when joint j moves within move i. Times in s."""
+
+    move_durations: np.ndarray  # (m,)
+    solo: np.ndarray  # (m, dof) each joint's minimum time at its own limits
+    start: np.ndarray  # (m, dof) slot start, from the start of the move
+    duration: np.ndarray  # (m, dof) slot length
+
+
+def plan_slots(solo: np.ndarray, motion: MotionType, given: np.ndarray | None) -> Slots:
+    """Slots of every joint in every move for a motion type (see the module docstring).
+
+    Parameters
+    ----------
+    solo : ndarray (m, dof), each joint's solo (minimum) time per move, s
+    motion : MotionType
+    given : ndarray (m,) of caller-given move durations (s), or None to derive them
+    """
+    m, dof = solo.shape
+    if motion == MotionType.AXIS_BY_AXIS:
+        total = solo.sum(axis=1)
+        moves = total if given is None else given
+        with np.errstate(divide="ignore", invalid="ignore"):
+            squeeze = np.where(total > moves, moves / np.where(total > 0, total, 1.0), 1.0)
+        duration = solo * squeeze[:, None]
+        start = np.cumsum(duration, axis=1) - duration
+    else:
+        moves = (solo.max(axis=1) if dof else np.zeros(m)) if given is None else given
+        if motion == MotionType.SIMULTANEOUS:
+            duration = np.minimum(solo, moves[:, None])
+        else:
+            duration = np.broadcast_to(moves[:, None], solo.shape).copy()
+        start = np.zeros_like(solo)
+    return Slots(np.asarray(moves, dtype=float), solo, start, duration)
+
+
+def rest_to_rest(problem: Problem, profile: Profile, refuse_velocities: bool = True
+                 ) -> tuple[Trajectory, np.ndarray, list[Diagnostic], Slots | None]:
+    """Point-to-point moves through every waypoint under ``problem.motion``.
+
+    ``refuse_velocities``: raise NOT_APPLICABLE when the problem gives non-zero pass-through
+    velocities (they cannot be honoured at rest). Returns ``(trajectory, waypoint_times,
+    diagnostics, slots)``; the trajectory is at rest at every waypoint at its waypoint time.
+    """
+    q = np.asarray(problem.positions, dtype=float)
+    n, dof = q.shape
+    if n == 1:
+        return hold(q[0]), np.zeros(1), [], None
+    given_v = problem.velocities
+    if refuse_velocities and given_v is not None and np.any(np.asarray(given_v) != 0.0):
+        raise SolverError("NOT_APPLICABLE", f"{profile.name} moves rest to rest through every "
+                          "waypoint; it cannot honour the given non-zero velocities",
+                          not_applicable=True)
+    dq = np.diff(q, axis=0)
+    lim = problem.limits
+    solo = PROFILE_TIMES[profile.name](dq, lim.max_velocity[None, :],
+                                       lim.max_acceleration[None, :])
+    given = None
+    if problem.times is not None:
+        times = np.asarray(problem.times, dtype=float)
+        check_times(problem, times)
+        given = np.diff(times)
+    slots = plan_slots(solo, problem.motion, given)
+    move_start = np.concatenate([[0.0], np.cumsum(slots.move_durations)])
+    total = float(move_start[-1])
+    if total <= 0.0:
+        return hold(q[0]), move_start, [], slots
+    breaks, polys, harmonics = [], [], []
+    for j in range(dof):
+        problem.deadline.check()
+        b, p, h = _joint_pieces(q[:, j], move_start, slots.start[:, j], slots.duration[:, j],
+                                profile, float(lim.max_velocity[j]),
+                                float(lim.max_acceleration[j]))
+        breaks.append(b)
+        polys.append(p)
+        harmonics.append(h)
+    traj = stack_pieces(breaks, polys, harmonics if any(h is not None for h in harmonics)
+                        else None)
+    diags = [
+        Diagnostic("waypoint_times", move_start, "s",
+                   "time of arrival (at rest) at each waypoint, "
+                   + ("given" if given is not None else f"derived ({problem.motion.value})")),
+        matrix("joint_solo_times", solo, "s",
+               "each joint's minimum time per move at its own limits (move x joint)"),
+        matrix("joint_move_times", slots.duration, "s",
+               "time each joint actually moves per move (move x joint)"),
+    ]
+    short = slots.duration < solo * (1.0 - 1e-9) - 1e-15
+    if np.any(short):
+        rows = np.argwhere(short)
+        names = list(problem.joint_names) + [str(j) for j in range(len(problem.joint_names), dof)]
+        detail = "; ".join(f"move {i} joint {names[j]}: needs {solo[i, j]:.6g} s, "
+                           f"has {slots.duration[i, j]:.6g} s" for i, j in rows[:10])
+        diags.append(Diagnostic(
+            "limits_not_met",
+            np.column_stack([rows, solo[short], slots.duration[short]]), "",
+            f"given times too short for the limits in {len(rows)} (move, joint) slot(s) "
+            f"[columns: move, joint, needed s, given s]: {detail}"))
+    return traj, move_start, diags, slots
+
+
+def _joint_pieces(qj: np.ndarray, move_start: np.ndarray, slot_start: np.ndarray,
+                  slot_dur: np.ndarray, profile: Profile, v_max: float, a_max: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Breaks, coefficients and harmonics of one joint over all moves (hold, move, hold)."""
+    m = len(qj) - 1
+    d = np.diff(qj)
+    lengths, poly, harm = profile.pieces(d, slot_dur, v_max, a_max)
+    k = poly.shape[2]
+    poly = poly.copy()
+    poly[:, :, 0] += qj[:-1, None]
+    before = np.zeros((m, 1, k))
+    before[:, 0, 0] = qj[:-1]
+    after = np.zeros((m, 1, k))
+    after[:, 0, 0] = qj[1:]
+    move_len = np.diff(move_start)
+    tail = np.maximum(move_len - slot_start - slot_dur, 0.0)
+    all_len = np.concatenate([slot_start[:, None], lengths, tail[:, None]], axis=1)
+    all_poly = np.concatenate([before, poly, after], axis=1)
+    offsets = move_start[:-1, None] + np.concatenate(
+        [np.zeros((m, 1)), np.cumsum(all_len, axis=1)], axis=1)
+    offsets = np.minimum(offsets, move_start[1:, None])
+    offsets[:, -1] = move_start[1:]
+    b = np.concatenate([offsets[:, :-1].ravel(), [move_start[-1]]])
+    b = np.maximum.accumulate(b)
+    p = all_poly.reshape(-1, k)
+    h = None
+    if harm is not None:
+        zero = np.zeros((m, 1, 3))
+        h = np.concatenate([zero, harm, zero], axis=1).reshape(-1, 3)
+    return b, p, h
+
+
+# ---------------------------------------------------------------------------- profiles
+def linear_pieces(d: np.ndarray, T: np.ndarray, v_max: float, a_max: float):
+    """Constant speed d/T over the slot (eq. 8)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = np.where(T > 0, d / np.where(T > 0, T, 1.0), 0.0)
+    poly = np.zeros((len(d), 1, 2))
+    poly[:, 0, 1] = slope
+    return T[:, None].copy(), poly, None
+
+
+def trapezoid_shape(d: np.ndarray, T: np.ndarray, a_max: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Acceleration a, cruise speed V' and blend time tau of eq. 13 lasting exactly T.
+
+    a = max(a_max, 4|d|/T^2) (above a_max only when T is shorter than the triangular minimum),
+    V' the smaller root of T = |d|/V' + V'/a, i.e. V' = 2 a |d| / (aT + sqrt(a^2 T^2 - 4 a|d|)),
+    tau = V'/a. At the solo time this is eq. 13 itself (V' = V, or sqrt(a|d|) when triangular).
+    """
+    ad = np.abs(d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(T > 0, np.maximum(a_max, 4.0 * ad / np.where(T > 0, T * T, 1.0)), a_max)
+        disc = np.maximum(a * a * T * T - 4.0 * a * ad, 0.0)
+        denom = a * T + np.sqrt(disc)
+        vp = np.where(denom > 0, 2.0 * a * ad / np.where(denom > 0, denom, 1.0), 0.0)
+        tau = np.where(a > 0, np.minimum(vp / a, T / 2.0), 0.0)
+    return a, vp, tau
+
+
+def trapezoid_pieces(d: np.ndarray, T: np.ndarray, v_max: float, a_max: float):
+    """Accelerate, cruise, decelerate (eq. 13) lasting the slot time T."""
+    s = np.sign(d)
+    a, vp, tau = trapezoid_shape(d, T, a_max)
+    cruise = np.maximum(T - 2.0 * tau, 0.0)
+    lengths = np.stack([tau, cruise, tau], axis=1)
+    m = len(d)
+    poly = np.zeros((m, 3, 3))
+    poly[:, 0, 2] = s * a / 2.0
+    poly[:, 1, 0] = s * a * tau * tau / 2.0
+    poly[:, 1, 1] = s * vp
+    poly[:, 2, 0] = s * (a * tau * tau / 2.0 + vp * cruise)
+    poly[:, 2, 1] = s * vp
+    poly[:, 2, 2] = -s * a / 2.0
+    return lengths, poly, None
+
+
+def cycloid_pieces(d: np.ndarray, T: np.ndarray, v_max: float, a_max: float):
+    """q0 + d (t/T - sin(2 pi t/T) / (2 pi)) over the slot (eq. 16, rest to rest)."""
+    pos = T > 0
+    Ts = np.where(pos, T, 1.0)
+    m = len(d)
+    poly = np.zeros((m, 1, 2))
+    poly[:, 0, 1] = np.where(pos, d / Ts, 0.0)
+    harm = np.zeros((m, 1, 3))
+    harm[:, 0, 0] = np.where(pos, -d / (2.0 * np.pi), 0.0)
+    harm[:, 0, 2] = np.where(pos, 2.0 * np.pi / Ts, 0.0)
+    return T[:, None].copy(), poly, harm
+
+
+LINEAR = Profile("linear", linear_pieces)
+TRAPEZOID = Profile("trapezoid", trapezoid_pieces)
+CYCLOID = Profile("cycloid", cycloid_pieces)
