@@ -15,6 +15,12 @@ from solvers.problem import Problem, Solution
 #: one line per method module, in the order Plan reports them
 METHOD_MODULES: tuple[str, ...] = (
     "solvers.interpolants.linear",
+    "solvers.interpolants.cubic_heuristic",
+    "solvers.interpolants.cubic_spline",
+    "solvers.interpolants.cubic_given_velocities",
+    "solvers.interpolants.trapezoid",
+    "solvers.interpolants.parabolic_blend",
+    "solvers.interpolants.sinusoidal",
     "solvers.optimal.toppra_method",
 )
 
