@@ -22,6 +22,7 @@ METHOD_MODULES: tuple[str, ...] = (
     "solvers.interpolants.parabolic_blend",
     "solvers.interpolants.sinusoidal",
     "solvers.optimal.toppra_method",
+    "solvers.optimal.ruckig_method",
 )
 
 

@@ -1,0 +1,382 @@
+"""Jerk-limited motion with Ruckig (textbook §6), chained through the waypoints, as a Plan method.
+
+Each segment between consecutive distinct waypoints is one Ruckig (community, package
+``ruckig``) state-to-state solve under the joint velocity, acceleration and jerk limits. The
+community version has no intermediate waypoints (``intermediate_positions`` would call
+Ruckig's cloud API: never set here), so the segments are chained, each starting in the state
+the previous one ended in.
+
+Pass-through states (option ``pass_through``), acceleration always 0 at interior waypoints:
+
+- 0 (default): the velocity the TOPPRA solution (:mod:`solvers.optimal.toppra_method`) has
+  at that waypoint, i.e. the time-optimal speed along the spline path, times
+  ``velocity_scale``; if TOPPRA fails, the heuristic below;
+- 1: the lecture's heuristic velocities (eq. 11 rule: 0 where the slope changes sign, else
+  the mean of the adjacent slopes, with the limits' default times), clipped to the limits;
+- 2: stop at every waypoint.
+
+Caller-given interior velocities replace these; the start and end velocities are the
+problem's (start and end accelerations 0). If a segment fails or its exact extrema exceed a
+limit, the interior velocities are scaled down (x0.8, ..., down to 0, i.e. stopping)
+until every segment is feasible; the factor is reported.
+
+Motion types: coordinated -> ``Synchronization.Time`` (all joints start and arrive together);
+simultaneous -> ``Synchronization.No_`` (all start together, each as fast as it can; it stops
+at every waypoint, since a joint arriving early can only wait at rest); axis by axis -> one
+joint at a time, each rest to rest, the others holding.
+
+Exact output: inside a Ruckig phase the jerk is constant, so each joint is a cubic. The
+trajectory's pieces are the union of every joint's phase boundaries; each piece's cubic is
+[p, v, a/2, j/6] from ``at_time`` at its start and the phase's jerk, and each piece's end is
+verified against ``at_time`` at the next boundary.
+
+Ruckig leaves the geometric path between the waypoints; the diagnostics give the largest
+joint-space (Euclidean, rad) distance of the trajectory from the polyline through the
+waypoints, and from the spline path TOPPRA uses (nearest sampled point of that segment's
+spline arc), both over a dense sample of each segment.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import ruckig
+
+from solvers import timing
+from solvers.methods import Method, Option
+from solvers.optimal.path import DUPLICATE_TOL, build_path
+from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
+from solvers.trajectory import Trajectory, hold
+
+#: relative excess over a limit that makes a segment count as overshooting
+OVERSHOOT_RTOL = 1e-9
+#: samples per segment of the path-deviation measure
+DEVIATION_SAMPLES = 200
+_SCALES = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)
+
+
+def _sync(motion: MotionType):
+    return ruckig.Synchronization.Time if motion == MotionType.COORDINATED \
+        else ruckig.Synchronization.No
+
+
+def ruckig_segment(p0, v0, p1, v1, vmax, amax, jmax,
+                   synchronization=ruckig.Synchronization.Time):
+    """One direct Ruckig solve, rest acceleration at both ends. Returns (trajectory, result)."""
+    dof = len(p0)
+    otg = ruckig.Ruckig(dof)
+    inp = ruckig.InputParameter(dof)
+    inp.current_position = list(map(float, p0))
+    inp.current_velocity = list(map(float, v0))
+    inp.current_acceleration = [0.0] * dof
+    inp.target_position = list(map(float, p1))
+    inp.target_velocity = list(map(float, v1))
+    inp.target_acceleration = [0.0] * dof
+    inp.max_velocity = list(map(float, vmax))
+    inp.max_acceleration = list(map(float, amax))
+    inp.max_jerk = list(map(float, jmax))
+    inp.synchronization = synchronization
+    out = ruckig.Trajectory(dof)
+    result = otg.calculate(inp, out)
+    return out, result
+
+
+def exact_trajectory(rtraj, dof: int) -> Trajectory:
+    """The Ruckig trajectory as exact cubic pieces (see module doc)."""
+    total = float(rtraj.duration)
+    if total <= 0.0:
+        p, _, _ = rtraj.at_time(0.0)
+        return hold(np.asarray(p, dtype=float), 0.0)
+    phases = []  # per dof: list of (start, end, jerk)
+    bounds = [0.0, total]
+    for d in range(dof):
+        prof = rtraj.profiles[0][d]
+        t0, own = 0.0, []
+        brake = prof.brake
+        for k in range(len(brake.t)):
+            if brake.t[k] > 0.0:
+                own.append((t0, t0 + brake.t[k], brake.j[k]))
+                t0 += brake.t[k]
+        for k in range(7):
+            if prof.t[k] > 0.0:
+                own.append((t0, t0 + prof.t[k], prof.j[k]))
+                t0 += prof.t[k]
+        if prof.accel.duration > 0.0:
+            raise SolverError("NUMERICAL_ERROR", "unsupported Ruckig profile with a final "
+                              "acceleration phase")
+        phases.append(own)
+        bounds.extend(end for _, end, _ in own)
+    bounds = np.unique(np.clip(bounds, 0.0, total))
+    keep = [bounds[0]]
+    for b in bounds[1:]:
+        if b - keep[-1] > 1e-12 * max(1.0, total):
+            keep.append(b)
+    keep[-1] = total
+    breaks = np.array(keep)
+    n = len(breaks) - 1
+    poly = np.zeros((n, 4, dof))
+    states = [np.asarray(rtraj.at_time(float(b)), dtype=float) for b in breaks]  # (3, dof)
+    for i in range(n):
+        mid = 0.5 * (breaks[i] + breaks[i + 1])
+        p, v, a = states[i]
+        jerk = np.zeros(dof)
+        for d in range(dof):
+            for start, end, j in phases[d]:
+                if start <= mid < end:
+                    jerk[d] = j
+                    break
+        poly[i] = np.stack([p, v, 0.5 * a, jerk / 6.0])
+    traj = Trajectory(breaks, poly)
+    # verify every piece end against Ruckig's own evaluation
+    h = np.diff(breaks)[:, None]
+    end_p = poly[:, 0] + h * (poly[:, 1] + h * (poly[:, 2] + h * poly[:, 3]))
+    want = np.array([s[0] for s in states[1:]])
+    scale = max(1.0, float(np.max(np.abs(want))))
+    if np.max(np.abs(end_p - want)) > 1e-8 * scale:
+        raise SolverError("NUMERICAL_ERROR", "the cubic pieces built from the Ruckig profile "
+                          f"do not match its evaluation (error {np.max(np.abs(end_p - want)):.3g})")
+    return traj
+
+
+def piece_extrema(traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact peak |v|, |a|, |j| per joint of a piecewise cubic. Shapes (dof,) x3."""
+    c = traj.poly
+    h = np.diff(traj.breaks)[:, None]
+    v0, a0, j = c[:, 1], 2.0 * c[:, 2], 6.0 * c[:, 3]
+    v1 = v0 + a0 * h + 0.5 * j * h * h
+    a1 = a0 + j * h
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ts = np.where(j != 0.0, -a0 / j, -1.0)
+    inside = (ts > 0.0) & (ts < h)
+    vs = np.where(inside, np.abs(v0 + a0 * ts + 0.5 * j * ts * ts), 0.0)
+    vpk = np.max(np.maximum(np.maximum(np.abs(v0), np.abs(v1)), vs), axis=0)
+    apk = np.max(np.maximum(np.abs(a0), np.abs(a1)), axis=0)
+    jpk = np.max(np.abs(j), axis=0)
+    return vpk, apk, jpk
+
+
+def heuristic_velocities(problem: Problem, points: np.ndarray) -> np.ndarray:
+    """The lecture's heuristic pass-through velocities, clipped to the limits. (m, dof)."""
+    vmax = problem.limits.max_velocity
+    h = timing.segment_durations(points, vmax, problem.limits.max_acceleration)
+    slopes = np.diff(points, axis=0) / np.maximum(h, 1e-300)[:, None]
+    v = np.zeros_like(points)
+    left, right = slopes[:-1], slopes[1:]
+    same = np.sign(left) == np.sign(right)
+    v[1:-1] = np.where(same, 0.5 * (left + right), 0.0)
+    return np.clip(v, -vmax, vmax)
+
+
+def _toppra_velocities(problem: Problem, points: np.ndarray):
+    """Velocities of the TOPPRA solution at the distinct waypoints, or None if it fails."""
+    from solvers.optimal import toppra_method
+
+    sub = Problem(problem.joint_names, points, problem.limits,
+                  velocities=None if problem.velocities is None else
+                  np.vstack([problem.start_velocity, np.zeros((len(points) - 2, problem.dof)),
+                             problem.end_velocity]),
+                  motion=MotionType.COORDINATED, options={"certificate": 0},
+                  deadline=problem.deadline)
+    try:
+        sol = toppra_method.solve(sub)
+    except SolverError:
+        return None
+    v = sol.trajectory.evaluate(sol.waypoint_times, 1)
+    return np.clip(v, -problem.limits.max_velocity, problem.limits.max_velocity)
+
+
+def _dedupe(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+    q = problem.positions
+    keep, index = [0], [0]
+    for i in range(1, len(q)):
+        if np.linalg.norm(q[i] - q[keep[-1]]) > DUPLICATE_TOL:
+            keep.append(i)
+        index.append(len(keep) - 1)
+    return np.asarray(keep), np.asarray(index)
+
+
+def _chain(problem, points, vel, vmax, amax, jmax):
+    """Solve every segment. Returns (parts, per-solve times, segment end times (m,)).
+
+    Raises SolverError when a segment fails.
+    """
+    parts, times, ends = [], [], [0.0]
+    dof = problem.dof
+    for i in range(len(points) - 1):
+        problem.deadline.check()
+        if problem.motion == MotionType.AXIS_BY_AXIS:
+            for d in range(dof):
+                if points[i + 1, d] == points[i, d]:
+                    continue
+                start = time.perf_counter()
+                rt, res = ruckig_segment([points[i, d]], [0.0], [points[i + 1, d]], [0.0],
+                                         vmax[d:d + 1], amax[d:d + 1], jmax[d:d + 1])
+                times.append(time.perf_counter() - start)
+                _raise_if_error(res, i, d)
+                one = exact_trajectory(rt, 1)
+                state = points[i].copy()
+                state[:d] = points[i + 1, :d]  # the joints before d have arrived
+                full = np.zeros((one.pieces, 4, dof))
+                full[:, 0, :] = state
+                full[:, :, d] = one.poly[:, :, 0]
+                parts.append(Trajectory(one.breaks, full))
+        else:
+            start = time.perf_counter()
+            rt, res = ruckig_segment(points[i], vel[i], points[i + 1], vel[i + 1], vmax, amax,
+                                     jmax, _sync(problem.motion))
+            times.append(time.perf_counter() - start)
+            _raise_if_error(res, i, None)
+            parts.append(exact_trajectory(rt, dof))
+        ends.append(float(sum(p.duration for p in parts)))
+    if not parts:
+        parts.append(hold(points[0], 0.0))
+    return parts, times, np.array(ends)
+
+
+def _raise_if_error(res, segment: int, joint) -> None:
+    if res not in (ruckig.Result.Working, ruckig.Result.Finished):
+        who = "" if joint is None else f", joint {joint}"
+        raise SolverError("INFEASIBLE", f"Ruckig failed on segment {segment}{who}: {res.name}")
+
+
+def _deviation(traj: Trajectory, seg_times: np.ndarray, points: np.ndarray, path) -> tuple:
+    """Max distance (rad) from the polyline and from the spline path, and where."""
+    worst_line = (0.0, 0.0)
+    worst_spline = (0.0, 0.0)
+    for i in range(len(points) - 1):
+        t = np.linspace(seg_times[i], seg_times[i + 1], DEVIATION_SAMPLES)
+        q = traj.evaluate(t)
+        a, b = points[i], points[i + 1]
+        ab = b - a
+        w = np.clip((q - a) @ ab / max(float(ab @ ab), 1e-300), 0.0, 1.0)
+        d_line = np.linalg.norm(q - (a + w[:, None] * ab), axis=1)
+        k = int(np.argmax(d_line))
+        if d_line[k] > worst_line[0]:
+            worst_line = (float(d_line[k]), float(t[k]))
+        if path is not None and path.spline is not None:
+            s = np.linspace(path.knots[i], path.knots[i + 1], 4 * DEVIATION_SAMPLES)
+            curve = path(s)
+            d_sp = np.min(np.linalg.norm(q[:, None, :] - curve[None, :, :], axis=2), axis=1)
+            k = int(np.argmax(d_sp))
+            if d_sp[k] > worst_spline[0]:
+                worst_spline = (float(d_sp[k]), float(t[k]))
+    return worst_line, worst_spline
+
+
+def solve(problem: Problem) -> Solution:
+    lim = problem.limits
+    vmax = np.asarray(lim.max_velocity, dtype=float)
+    amax = np.asarray(lim.max_acceleration, dtype=float)
+    jmax = np.asarray(lim.max_jerk, dtype=float)
+    if not np.all(np.isfinite(jmax)):
+        j = int(np.argmax(~np.isfinite(jmax)))
+        raise SolverError("NOT_APPLICABLE", f"Ruckig needs a jerk limit for every joint (joint "
+                          f"{j} has none): give max_jerk", not_applicable=True)
+    for name, v in (("start", problem.start_velocity), ("end", problem.end_velocity)):
+        if np.any(np.abs(v) > vmax * (1 + 1e-12)):
+            j = int(np.argmax(np.abs(v) > vmax))
+            raise SolverError("INFEASIBLE", f"the requested {name} velocity of joint {j} "
+                              f"({v[j]:.6g} rad/s) exceeds its limit {vmax[j]:.6g} rad/s")
+    keep, index = _dedupe(problem)
+    points = problem.positions[keep]
+    moving = problem.motion == MotionType.COORDINATED
+    if not moving and (np.any(problem.start_velocity) or np.any(problem.end_velocity)):
+        raise SolverError("NOT_APPLICABLE", f"{problem.motion.value} motion starts and ends at "
+                          "rest here: non-zero start / end velocities need coordinated motion",
+                          not_applicable=True)
+    if len(points) == 1 and not (np.any(problem.start_velocity) or np.any(problem.end_velocity)):
+        return Solution(hold(points[0], 0.0), [Diagnostic("path", text="zero-length path: a "
+                        "zero-duration hold")], waypoint_times=np.zeros(len(problem.positions)))
+    if len(points) == 1:  # from the start state back to the same point with the end velocity
+        points = np.vstack([points, points])
+        index = np.zeros(len(problem.positions), dtype=int)
+    m = len(points)
+    rule = int(problem.option("pass_through", 0))
+    base = np.zeros((m, problem.dof))
+    rule_text = "stop at every waypoint"
+    if moving and m > 2:
+        given = problem.velocities
+        if given is not None and np.any(given[1:-1]):
+            base[1:-1] = np.asarray(given, dtype=float)[keep][1:-1]
+            rule_text = "caller-given pass-through velocities"
+            if np.any(np.abs(base) > vmax * (1 + 1e-12)):
+                raise SolverError("INFEASIBLE", "a given pass-through velocity exceeds its limit")
+        elif rule == 0:
+            v = _toppra_velocities(problem, points)
+            if v is not None:
+                base, rule_text = v, "TOPPRA's velocity at each waypoint"
+            else:
+                base, rule_text = heuristic_velocities(problem, points), \
+                    "heuristic velocities (TOPPRA failed)"
+        elif rule == 1:
+            base, rule_text = heuristic_velocities(problem, points), "heuristic velocities"
+    base = base * problem.option("velocity_scale", 1.0)
+    base = np.clip(base, -vmax, vmax)
+    base[0], base[-1] = problem.start_velocity, problem.end_velocity
+    if not moving:
+        base[:] = 0.0
+    last_err = None
+    start = time.perf_counter()
+    for scale in _SCALES:
+        vel = base.copy()
+        vel[1:-1] *= scale
+        try:
+            parts, seg_times, seg_end = _chain(problem, points, vel, vmax, amax, jmax)
+        except SolverError as err:
+            last_err = err
+            continue
+        traj = Trajectory.concatenate(parts)
+        pv, pa, pj = piece_extrema(traj)
+        tol = 1.0 + OVERSHOOT_RTOL
+        if np.all(pv <= vmax * tol) and np.all(pa <= amax * tol) and np.all(pj <= jmax * tol):
+            break
+        last_err = SolverError("INFEASIBLE", "a Ruckig segment exceeds a limit "
+                               f"(peaks v {pv}, a {pa}, j {pj})")
+    else:
+        raise last_err
+    chain_time = time.perf_counter() - start
+    seg_end[-1] = traj.duration
+    waypoint_times = seg_end[index]
+    path = build_path(points) if m > 1 and np.ptp(points, axis=0).any() else None
+    (dl, tl), (dsp, tsp) = _deviation(traj, seg_end, points, path)
+    diags = [
+        Diagnostic("pass_through_rule", text=rule_text + "; accelerations 0 at the waypoints"),
+        Diagnostic("pass_through_velocities", vel.tolist(), "rad/s",
+                   "per distinct waypoint (rows) and joint"),
+        Diagnostic("velocity_scale_applied", [scale], "",
+                   "factor on the interior pass-through velocities needed for feasibility"),
+        Diagnostic("synchronization", text={MotionType.COORDINATED: "Time",
+                                            MotionType.SIMULTANEOUS: "None (per joint)",
+                                            MotionType.AXIS_BY_AXIS: "one joint at a time"}
+                   [problem.motion]),
+        Diagnostic("segment_durations", np.diff(seg_end).tolist(), "s"),
+        Diagnostic("deviation_from_polyline", [dl, tl], "rad, s",
+                   "max Euclidean joint-space distance from the straight segments between "
+                   "the waypoints, and when"),
+        Diagnostic("deviation_from_spline_path", [dsp, tsp], "rad, s",
+                   "max Euclidean joint-space distance from the clamped spline path TOPPRA "
+                   "uses (nearest point of the same segment's arc), and when"),
+        Diagnostic("ruckig_solve_time_per_segment", seg_times, "s"),
+        Diagnostic("ruckig_chain_time", [chain_time], "s"),
+        Diagnostic("peaks", [pv.tolist(), pa.tolist(), pj.tolist()], "rad/s, rad/s^2, rad/s^3",
+                   "exact per-piece extrema of velocity, acceleration, jerk"),
+    ]
+    if problem.times is not None:
+        diags.append(Diagnostic("note", text="the requested waypoint times are not used: "
+                                "Ruckig gives the time-optimal jerk-limited timing"))
+    return Solution(traj, diags, waypoint_times=waypoint_times)
+
+
+METHOD = Method(
+    name="ruckig",
+    description="Jerk-limited time-optimal segments (Ruckig community) chained through the "
+    "waypoints with TOPPRA's pass-through velocities; exact cubic pieces.",
+    source="textbook §6; ruckig 0.19.4 (Berscheid & Kröger 2021)",
+    solve=solve,
+    options=(
+        Option("pass_through", "", 0, "interior velocities: 0 = TOPPRA's, 1 = heuristic, "
+               "2 = stop"),
+        Option("velocity_scale", "", 1.0, "factor on the interior pass-through velocities"),
+    ),
+)
