@@ -1,0 +1,113 @@
+"""The client library against the real server (fixture ``isochron_address``).
+
+Oracles: the server's ``Sample`` stream, computed by the server's own evaluator
+(``solvers.trajectory.Trajectory``), a code path separate from the client's
+:class:`isochron_client.Trajectory`; dense local sampling for the reported peaks; the
+request's own numbers for the field paths of errors.
+"""
+
+from __future__ import annotations
+
+import grpc
+import numpy as np
+import pytest
+from client_helpers import EXAMPLE_FILES, EXAMPLES, plan_or_skip
+from isochron_client import IsochronClient, IsochronError, load_request
+
+PERIOD = 0.004  # s
+
+
+@pytest.mark.parametrize("path", EXAMPLE_FILES, ids=lambda p: p.stem)
+def test_local_evaluation_equals_the_server_sample_stream(client, path):
+    plan = plan_or_skip(client, path)
+    request = load_request(path)
+    ok = [r for r in plan if r.ok]
+    assert ok, "no method produced a trajectory"
+    for result in ok:
+        streamed = client.sample(request, method=result.method, period=PERIOD, chunk_size=97)
+        local = result.trajectory.sample(PERIOD)
+        assert streamed.joint_names == plan.joint_names
+        assert len(streamed) == len(local) == streamed.total_points
+        # time_from_start travels as a Duration (ns), hence 0.5 ns.
+        np.testing.assert_allclose(streamed.times, local.times, rtol=0, atol=0.51e-9)
+        assert streamed.times[0] == 0.0
+        assert streamed.times[-1] == pytest.approx(result.duration, abs=1e-9)
+        for name in ("positions", "velocities", "accelerations"):
+            np.testing.assert_allclose(getattr(streamed, name), getattr(local, name),
+                                       rtol=0, atol=1e-9, err_msg=f"{result.method} {name}")
+
+
+@pytest.mark.parametrize("path", EXAMPLE_FILES, ids=lambda p: p.stem)
+def test_reported_peaks_match_dense_local_evaluation(client, path):
+    plan = plan_or_skip(client, path)
+    for result in (r for r in plan if r.ok):
+        traj = result.trajectory
+        t = np.union1d(np.linspace(0.0, traj.duration, 20001), traj.breakpoints)
+        for derivative, quantity in ((1, "velocity"), (2, "acceleration"), (3, "jerk")):
+            dense = np.abs(traj.evaluate(t, derivative)).max(axis=0)
+            for j, check in enumerate(result.checks(quantity)):
+                if check.unbounded:
+                    continue
+                # The server's dense sample may catch a peak between our samples: never lower.
+                assert check.peak >= dense[j] * (1 - 1e-6) - 1e-9, (result.method, quantity, j)
+                assert check.peak <= dense[j] * 1.01 + 1e-6, (result.method, quantity, j)
+
+
+def test_sample_chunks_stream_in_order_with_progress(client):
+    request = load_request(EXAMPLES / "ur5_joint.yaml")
+    seen = []
+    samples = client.sample(request, method="linear", period=0.001, chunk_size=100,
+                            progress=lambda done, total: seen.append((done, total)))
+    total = len(samples)
+    assert seen[-1] == (total, total)
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen)
+    assert len(seen) == -(-total // 100)
+    assert samples.result is not None and samples.result.method == "linear"
+    assert samples.result.trajectory is None  # omitted on the stream
+
+
+def test_methods_and_robots_are_listed(client):
+    methods = client.methods()
+    assert methods and all(m.name and m.description for m in methods)
+    robots = {r.name: r for r in client.robots()}
+    assert {"planar_2dof", "scara", "ur5"} <= set(robots)
+    assert len(robots["ur5"].joints) == 6 and robots["ur5"].max_velocity.shape == (6,)
+
+
+def test_bad_input_surfaces_reason_and_field_path(client):
+    with pytest.raises(IsochronError) as info:
+        client.plan(joint_names=["a", "b"], positions=[[0.0, 0.0], [1.0, float("nan")]],
+                    limits={"max_velocity": 1.0, "max_acceleration": 1.0})
+    err = info.value
+    assert err.code == grpc.StatusCode.INVALID_ARGUMENT
+    assert err.reason and err.reason == err.reason.upper() and err.domain
+    assert "joint_waypoints.points[1].positions[1]" in err.fields
+    assert "joint_waypoints.points[1].positions[1]" in str(err)
+
+
+def test_unknown_robot_and_method_have_their_reasons(client):
+    with pytest.raises(IsochronError) as info:
+        client.plan(robot="no_such_robot", joint_names=["a"], positions=[[0.0], [1.0]])
+    assert info.value.code == grpc.StatusCode.INVALID_ARGUMENT
+    assert info.value.reason == "UNKNOWN_ROBOT"
+    with pytest.raises(IsochronError) as info:
+        client.plan(robot="planar_2dof", joint_names=["joint1", "joint2"],
+                    positions=[[0.0, 0.0], [1.0, 1.0]], methods=["no_such_method"])
+    assert info.value.reason == "UNKNOWN_METHOD"
+    assert any(f.startswith("methods") for f in info.value.fields)
+
+
+def test_unreachable_server_is_unavailable_not_a_hang():
+    with IsochronClient("127.0.0.1:1", timeout=2.0) as c, pytest.raises(IsochronError) as info:
+        c.methods()
+    assert info.value.code in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.DEADLINE_EXCEEDED)
+
+
+def test_health_check_module_reports_serving(isochron_address):
+    from isochron_client import healthcheck
+
+    assert healthcheck.main(["--address", isochron_address]) == 0
+    assert healthcheck.main(["--address", "127.0.0.1:1", "--timeout", "0.5"]) == 1
+    with IsochronClient(isochron_address) as c:
+        assert c.health() == "SERVING"
+        assert c.health("isochron.v1.TrajectoryService") == "SERVING"
