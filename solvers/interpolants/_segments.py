@@ -13,7 +13,7 @@ from math import comb
 
 import numpy as np
 
-from solvers.problem import Diagnostic, Problem, SolverError
+from solvers.problem import Diagnostic, MotionType, Problem, SolverError
 from solvers.trajectory import Trajectory, hold
 
 
@@ -149,6 +149,7 @@ def knot_times(problem: Problem) -> tuple[np.ndarray, bool]:
     """The waypoint times to use and whether they were derived (eq. 13, slowest joint)."""
     from solvers.timing import waypoint_times
 
+    problem.deadline.check()
     times = waypoint_times(problem)
     check_times(problem, times)
     return times, problem.times is None
@@ -168,3 +169,11 @@ def fitted(problem: Problem, build, times: np.ndarray, derived: bool
         traj, k = fit_times(build, times, problem.limits, problem.deadline)
         return traj, times * k, k
     return build(times), times, 1.0
+
+
+def require_coordinated(problem: Problem, name: str) -> None:
+    if problem.motion != MotionType.COORDINATED:
+        raise SolverError(
+            "NOT_APPLICABLE", f"{name} moves every joint through the shared waypoint times "
+            f"(coordinated); the {problem.motion.value} motion type does not apply (use "
+            "trapezoid, sinusoidal or linear)", not_applicable=True)

@@ -24,11 +24,12 @@ from solvers.interpolants._segments import (
     fitted,
     knot_times,
     matrix,
+    require_coordinated,
     times_diagnostic,
     trivial,
 )
 from solvers.methods import Method, Option
-from solvers.problem import MotionType, Problem, Solution, SolverError
+from solvers.problem import Problem, Solution
 from solvers.trajectory import Trajectory, from_hermite
 
 
@@ -45,14 +46,6 @@ def heuristic_velocities(times: np.ndarray, positions: np.ndarray, start_velocit
         same = np.sign(dq[:-1]) == np.sign(dq[1:])
         v[1:-1] = np.where(same, 0.5 * (slope[:-1] + slope[1:]), 0.0)
     return v
-
-
-def require_coordinated(problem: Problem, name: str) -> None:
-    if problem.motion != MotionType.COORDINATED:
-        raise SolverError(
-            "NOT_APPLICABLE", f"{name} moves every joint through the shared waypoint times "
-            f"(coordinated); the {problem.motion.value} motion type does not apply (use "
-            "trapezoid, sinusoidal or linear)", not_applicable=True)
 
 
 def solve(problem: Problem) -> Solution:

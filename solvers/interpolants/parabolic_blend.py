@@ -39,10 +39,10 @@ from solvers.interpolants._segments import (
     fitted,
     knot_times,
     matrix,
+    require_coordinated,
     times_diagnostic,
     trivial,
 )
-from solvers.interpolants.cubic_heuristic import require_coordinated
 from solvers.methods import Method, Option
 from solvers.problem import Diagnostic, Limits, Problem, Solution
 from solvers.trajectory import Trajectory
