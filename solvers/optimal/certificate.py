@@ -107,7 +107,8 @@ def solve_certificate(path, grid: np.ndarray, max_velocity: np.ndarray,
                                        csc.indices.tolist()), csc.data)
     g_acc = casadi.mtimes(sparse, b)
     g_sqrt = c**2 - b
-    nlp = {"x": casadi.vertcat(b, c), "f": objective, "g": casadi.vertcat(g_acc, g_sqrt)}
+    g = casadi.densify(casadi.vertcat(g_acc, g_sqrt))  # a joint at rest leaves zero rows
+    nlp = {"x": casadi.vertcat(b, c), "f": objective, "g": g}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.tol": tol, "ipopt.max_iter": 500}
     solver = casadi.nlpsol("certificate", "ipopt", nlp, opts)

@@ -213,9 +213,10 @@ def solve(problem: Problem) -> Solution:
         if not (over_v.any() or over_a.any()):
             break
         problem.deadline.check()
-        v_used = np.where(over_v, np.maximum(v_used * vmax / pv * (1 - 2 * LIMIT_MARGIN),
-                                             v_floor), v_used)
-        a_used = np.where(over_a, a_used * amax / pa * (1 - 2 * LIMIT_MARGIN), a_used)
+        ratio_v = vmax / np.where(over_v, pv, 1.0) * (1 - 2 * LIMIT_MARGIN)
+        ratio_a = amax / np.where(over_a, pa, 1.0) * (1 - 2 * LIMIT_MARGIN)
+        v_used = np.where(over_v, np.maximum(v_used * ratio_v, v_floor), v_used)
+        a_used = np.where(over_a, a_used * ratio_a, a_used)
         sd_new, K = run_toppra(tpath, grid, v_used, a_used, path.sd_start, path.sd_end)
         if sd_new is None:
             break  # keep the last solution: the central dense check reports any excess

@@ -1,0 +1,91 @@
+"""CasADi minimum-time certificate: it bounds TOPPRA from below on the same path, grid and limits
+(TOPPRA's profile is feasible for the certificate's problem, checked here independently), and
+TOPPRA is within 1 % of it on seeded random 6-DOF problems."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solvers.methods import METHODS
+from solvers.optimal.certificate import constant_accel_duration, solve_certificate
+from solvers.optimal.path import build_path
+from solvers.plan import run_method
+from solvers.problem import Limits, Problem
+
+METHOD = METHODS["toppra"]
+
+
+def _random(seed, n=5, dof=6):
+    rng = np.random.default_rng(100 + seed)
+    lim = Limits(rng.uniform(1.0, 2.5, dof), rng.uniform(2.0, 6.0, dof), np.full(dof, np.inf))
+    return Problem(tuple(f"j{i}" for i in range(dof)), rng.uniform(-1.5, 1.5, (n, dof)), lim)
+
+
+def _diag(result, name):
+    return next(d for d in result.diagnostics if d.name == name).values
+
+
+def _joint_rates(problem, grid, b):
+    """Independent evaluation: joint velocities at the grid points and accelerations at both
+    ends of every interval for the profile b = sd^2 (constant sdd per interval)."""
+    path = build_path(problem.positions)
+    d1, d2 = path(grid, 1), path(grid, 2)
+    u = np.diff(b) / (2 * np.diff(grid))
+    vel = np.abs(d1 * np.sqrt(b)[:, None])
+    acc_start = np.abs(d1[:-1] * u[:, None] + d2[:-1] * b[:-1, None])
+    acc_end = np.abs(d1[1:] * u[:, None] + d2[1:] * b[1:, None])
+    return vel, np.maximum(acc_start, acc_end)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_certificate_never_above_toppra_and_toppra_within_one_percent(seed):
+    problem = _random(seed)
+    result = run_method(METHOD, problem.with_options({**METHOD.option_defaults(),
+                                                      "certificate": 2}))
+    assert result.ok, result.message
+    toppra_T = result.trajectory.duration
+    cert_T = _diag(result, "certificate_duration")[0]
+    ratio = _diag(result, "toppra_to_certificate_ratio")[0]
+    assert cert_T <= toppra_T * (1 + 1e-6)  # toppra (seidel) itself is feasible to ~1e-7
+    assert toppra_T <= 1.01 * cert_T
+    assert ratio == pytest.approx(toppra_T / cert_T, rel=1e-12)
+
+
+def test_toppra_profile_is_feasible_for_the_certificate_problem_and_costs_its_duration():
+    problem = _random(7)
+    result = run_method(METHOD, problem.with_options({**METHOD.option_defaults(),
+                                                      "certificate": 2}))
+    grid = np.asarray(_diag(result, "grid"))
+    sd = np.asarray(_diag(result, "path_velocity"))
+    scale = np.asarray(_diag(result, "limit_scale"))
+    vel, acc = _joint_rates(problem, grid, sd**2)
+    assert np.all(vel <= problem.limits.max_velocity * scale[0] * (1 + 1e-6))
+    assert np.all(acc <= problem.limits.max_acceleration * scale[1] * (1 + 1e-6))
+    # like with like: the objective on TOPPRA's b is its trajectory's duration
+    assert constant_accel_duration(grid, sd**2) == pytest.approx(result.trajectory.duration,
+                                                                 rel=1e-12)
+
+
+def test_certificate_solution_satisfies_its_constraints():
+    problem = _random(8)
+    path = build_path(problem.positions)
+    grid = np.linspace(0.0, path.length, 121)
+    grid = np.unique(np.concatenate([grid, path.knots]))
+    cert = solve_certificate(path, grid, problem.limits.max_velocity,
+                             problem.limits.max_acceleration)
+    assert cert.success, cert.status
+    vel, acc = _joint_rates(problem, grid, cert.b)
+    assert np.all(vel <= problem.limits.max_velocity * (1 + 1e-6))
+    assert np.all(acc <= problem.limits.max_acceleration * (1 + 1e-6))
+    assert cert.b[0] == 0.0 and cert.b[-1] == 0.0
+    assert np.isfinite(cert.duration) and cert.duration > 0
+
+
+def test_certificate_runs_by_default_for_small_grids_and_can_be_disabled():
+    problem = _random(9, n=3)
+    on = run_method(METHOD, problem.with_options(METHOD.option_defaults()))
+    off = run_method(METHOD, problem.with_options({**METHOD.option_defaults(),
+                                                   "certificate": 0}))
+    assert any(d.name == "certificate_duration" for d in on.diagnostics)
+    assert not any(d.name == "certificate_duration" for d in off.diagnostics)

@@ -1,0 +1,213 @@
+"""TOPPRA method: oracles are direct toppra calls, toppra's own trajectory evaluation, and dense
+finite differences of the positions (a difference quotient is a mean of the derivative, so it
+can never exceed the true peak)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import toppra
+import toppra.algorithm as ta
+import toppra.constraint as tc
+
+from solvers.methods import METHODS
+from solvers.plan import plan, run_method
+from solvers.problem import Limits, MotionType, Problem, SolverError
+
+METHOD = METHODS["toppra"]
+
+
+def _problem(q, vmax=1.5, amax=3.0, **kw):
+    q = np.asarray(q, dtype=float)
+    dof = q.shape[1]
+    lim = Limits(np.full(dof, vmax) if np.isscalar(vmax) else np.asarray(vmax, float),
+                 np.full(dof, amax) if np.isscalar(amax) else np.asarray(amax, float),
+                 np.full(dof, np.inf))
+    return Problem(tuple(f"j{i}" for i in range(dof)), q, lim, **kw)
+
+
+def _run(problem, **options):
+    return run_method(METHOD, problem.with_options({**METHOD.option_defaults(), **options}))
+
+
+def _diag(result, name):
+    return next(d for d in result.diagnostics if d.name == name)
+
+
+def _random(seed, n=6, dof=6, spread=1.5):
+    rng = np.random.default_rng(seed)
+    vmax = rng.uniform(1.0, 2.5, dof)
+    amax = rng.uniform(2.0, 6.0, dof)
+    return _problem(rng.uniform(-spread, spread, (n, dof)), vmax, amax)
+
+
+def _direct(problem, result):
+    """toppra called directly: chord-length clamped spline, the reported grid and limits."""
+    q = problem.positions
+    ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+    path = toppra.SplineInterpolator(ss, q, bc_type="clamped")
+    grid = np.asarray(_diag(result, "grid").values)
+    scale = np.asarray(_diag(result, "limit_scale").values)
+    vel = tc.JointVelocityConstraint(problem.limits.max_velocity * scale[0])
+    acc = tc.JointAccelerationConstraint(problem.limits.max_acceleration * scale[1])
+    inst = ta.TOPPRA([vel, acc], path, gridpoints=grid, solver_wrapper="seidel",
+                     parametrizer="ParametrizeConstAccel")
+    traj = inst.compute_trajectory(0.0, 0.0)
+    assert traj is not None
+    return traj
+
+
+def _fd_peaks(traj, h=1e-3):
+    """Peak |first|, |second| difference quotients of positions sampled every h."""
+    t = np.arange(0.0, traj.duration, h)
+    q = traj.evaluate(t)
+    v = np.abs(np.diff(q, axis=0)) / h
+    a = np.abs(np.diff(q, 2, axis=0)) / h**2
+    return v.max(axis=0), a.max(axis=0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_duration_equals_direct_toppra_call_on_same_path_and_grid(seed):
+    problem = _random(seed)
+    result = _run(problem, certificate=0)
+    assert result.ok, result.message
+    direct = _direct(problem, result)
+    assert result.trajectory.duration == pytest.approx(direct.duration, rel=1e-9)
+
+
+def test_direct_call_with_given_grid_count_matches():
+    problem = _random(3, n=4)
+    result = _run(problem, grid_points=137, certificate=0)
+    assert len(_diag(result, "grid").values) == 137
+    assert result.trajectory.duration == pytest.approx(_direct(problem, result).duration,
+                                                       rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 4])
+def test_exact_degree6_trajectory_equals_toppra_own_evaluation(seed):
+    problem = _random(seed)
+    result = _run(problem, certificate=0)
+    traj = result.trajectory
+    assert traj.poly.shape[1] == 7  # degree 6 in time
+    direct = _direct(problem, result)
+    t = np.linspace(0.0, traj.duration, 3001)
+    # avoid exact break times for the acceleration (it jumps there)
+    t_in = 0.5 * (traj.breaks[:-1] + traj.breaks[1:])
+    np.testing.assert_allclose(traj.evaluate(t), direct(t), atol=1e-9)
+    np.testing.assert_allclose(traj.evaluate(t, 1), direct(t, 1), atol=1e-9)
+    np.testing.assert_allclose(traj.evaluate(t_in, 2), direct(t_in, 2), atol=1e-8)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 5])
+def test_output_within_limits_on_dense_sample_and_by_finite_differences(seed):
+    problem = _random(seed)
+    [result] = plan(problem, ["toppra"], {"toppra": {"certificate": 0}})
+    assert result.ok and result.limits_ok, [(c.velocity, c.acceleration)
+                                             for c in result.joint_checks]
+    v, a = _fd_peaks(result.trajectory)
+    assert np.all(v <= problem.limits.max_velocity * (1 + 1e-6))
+    assert np.all(a <= problem.limits.max_acceleration * (1 + 1e-6) + 1e-6)
+    # time-optimal: some limit is actually reached
+    peaks_v = np.array([c.velocity.peak for c in result.joint_checks])
+    peaks_a = np.array([c.acceleration.peak for c in result.joint_checks])
+    assert np.max(np.maximum(peaks_v / problem.limits.max_velocity,
+                             peaks_a / problem.limits.max_acceleration)) > 0.999
+
+
+def test_limit_tightening_is_small_and_reported():
+    result = _run(_random(0), certificate=0)
+    scale = np.asarray(_diag(result, "limit_scale").values)
+    assert np.all(scale <= 1.0) and np.all(scale > 0.99)
+    assert _diag(result, "toppra_duration").values[0] >= \
+        _diag(result, "untightened_duration").values[0] - 1e-12
+
+
+def test_grid_contains_every_waypoint_and_is_strictly_increasing():
+    problem = _random(6, n=7)
+    result = _run(problem, certificate=0)
+    grid = np.asarray(_diag(result, "grid").values)
+    q = problem.positions
+    ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+    assert np.all(np.diff(grid) > 0)
+    for s in ss:
+        assert np.min(np.abs(grid - s)) <= 1e-12 * max(1.0, s)
+    assert _diag(result, "grid_point_count").values == [len(grid)]
+
+
+def test_passes_through_waypoints_at_reported_times():
+    problem = _random(7, n=5)
+    result = _run(problem, certificate=0)
+    assert result.passes_through_waypoints
+    np.testing.assert_allclose(result.trajectory.evaluate(result.solution.waypoint_times),
+                               problem.positions, atol=1e-9)
+
+
+def test_nonzero_start_and_end_velocity_are_realised():
+    q = [[0.0, 0.0, 0.0], [1.0, 0.5, 0.2], [2.0, 1.0, 1.0]]
+    v = np.array([[0.5, 0.2, 0.0], [0.0, 0.0, 0.0], [0.3, 0.0, 0.3]])
+    problem = _problem(q, 1.0, 2.0, velocities=v)
+    result = _run(problem)
+    assert result.ok and result.limits_ok, result.message
+    traj = result.trajectory
+    np.testing.assert_allclose(traj.one_sided(0.0, 1, "right"), v[0], atol=1e-9)
+    np.testing.assert_allclose(traj.one_sided(traj.duration, 1, "left"), v[-1], atol=1e-9)
+
+
+def test_unreachable_end_velocity_fails_saying_where_and_which_joint():
+    q = [[0.0, 0.0, 0.0], [1.0, 0.5, 0.2], [2.0, 1.0, 1.0]]
+    v = np.array([[0.0] * 3, [0.0] * 3, [1.0, 1.0, 1.0]])
+    result = _run(_problem(q, 1.0, 2.0, velocities=v))
+    assert result.status == "FAILED" and result.reason == "INFEASIBLE"
+    assert "grid point" in result.message and "joint" in result.message
+    assert "tried" in result.message
+
+
+def test_start_velocity_above_limit_is_a_clear_error():
+    v = np.array([[2.0, 0.0], [0.0, 0.0]])
+    result = _run(_problem([[0.0, 0.0], [1.0, 1.0]], 1.0, 2.0, velocities=v))
+    assert result.reason == "INFEASIBLE" and "exceeds its limit" in result.message
+
+
+def test_duplicate_waypoints_are_dropped_and_still_passed_through():
+    q = np.array([[0.0, 0.0], [1.0, 0.5], [1.0, 0.5], [1.0, 0.5], [0.0, 1.0]])
+    with_dups = _run(_problem(q, 1.0, 2.0), certificate=0)
+    without = _run(_problem(q[[0, 1, 4]], 1.0, 2.0), certificate=0)
+    assert with_dups.ok and with_dups.passes_through_waypoints
+    assert with_dups.trajectory.duration == pytest.approx(without.trajectory.duration, rel=1e-12)
+    wt = with_dups.solution.waypoint_times
+    assert wt[1] == wt[2] == wt[3]
+
+
+@pytest.mark.parametrize("q", [[[0.3, -0.2]], [[0.3, -0.2], [0.3, -0.2], [0.3, -0.2]]])
+def test_zero_length_path_is_a_clean_zero_duration_hold(q):
+    result = _run(_problem(q, 1.0, 2.0))
+    assert result.ok and result.limits_ok
+    traj = result.trajectory
+    assert traj.duration == 0.0 and np.all(np.isfinite(traj.poly))
+    np.testing.assert_array_equal(traj.evaluate(0.0), q[0])
+
+
+def test_zero_length_path_with_a_start_velocity_is_a_clear_error():
+    v = np.array([[0.1, 0.0], [0.0, 0.0]])
+    result = _run(_problem([[0.0, 0.0], [0.0, 0.0]], 1.0, 2.0, velocities=v))
+    assert result.status == "FAILED" and result.reason == "INFEASIBLE"
+    assert "zero-length" in result.message
+
+
+def test_single_joint_and_one_joint_not_moving():
+    q = np.array([[0.0, 1.0], [1.0, 1.0], [3.0, 1.0]])
+    result = _run(_problem(q, 1.0, 2.0))
+    assert result.ok and result.limits_ok and result.passes_through_waypoints
+    assert np.all(result.trajectory.evaluate(np.linspace(0, result.trajectory.duration, 50))
+                  [:, 1] == pytest.approx(1.0, abs=1e-12))
+
+
+def test_not_applicable_to_axis_by_axis_or_simultaneous():
+    for motion in (MotionType.AXIS_BY_AXIS, MotionType.SIMULTANEOUS):
+        result = _run(_problem([[0.0], [1.0]], 1.0, 2.0, motion=motion))
+        assert result.status == "NOT_APPLICABLE"
+
+
+def test_too_few_grid_points_is_a_clear_error():
+    with pytest.raises(SolverError, match="grid_points"):
+        METHOD.solve(_random(0, n=6).with_options({"grid_points": 3}))
