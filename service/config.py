@@ -34,6 +34,8 @@ class ServerConfig:
         0 = no metrics endpoint
     log_level : DEBUG, INFO, WARNING, ERROR
     grace_s : on SIGTERM, how long in-flight RPCs may still run, in s
+    drain_delay_s : on SIGTERM, how long health reports NOT_SERVING while RPCs are still
+        accepted (time for a load balancer to take the replica out), in s, before the grace
     """
 
     host: str = "[::]"
@@ -50,6 +52,7 @@ class ServerConfig:
     metrics_port: int = 9090
     log_level: str = "INFO"
     grace_s: float = 10.0
+    drain_delay_s: float = 0.0
 
     @property
     def address(self) -> str:
@@ -74,6 +77,7 @@ _HELP = {
     "metrics_port": "Prometheus port (0: off; process i serves port + i)",
     "log_level": "DEBUG, INFO, WARNING or ERROR",
     "grace_s": "shutdown grace in s",
+    "drain_delay_s": "NOT_SERVING time before the grace starts, in s",
 }
 
 

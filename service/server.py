@@ -213,11 +213,12 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
                 metadata={"method": s.method})
         traj = result.trajectory
         estimate = traj.duration / s.period
-        if not estimate + 2 <= self.config.max_samples:
+        count = validate.sample_count(traj.duration, s.period) if estimate < 1e15 else None
+        if count is None or count > self.config.max_samples:
             raise errors.invalid(
                 errors.TOO_MANY_SAMPLES, "sample_period",
-                f"{traj.duration!r} s at a period of {s.period!r} s gives about "
-                f"{math.floor(estimate) + 1} samples, over the cap of "
+                f"{traj.duration!r} s at a period of {s.period!r} s gives "
+                f"{count or f'about {estimate:.3g}'} samples, over the cap of "
                 f"{self.config.max_samples}: use a longer period")
         times = traj.sample_times(s.period)
         total = len(times)
@@ -293,11 +294,15 @@ def create_server(address: str = "[::]:0",
     return server, port
 
 
-def graceful_stop(server: grpc.Server, grace: float) -> threading.Event:
-    """Health NOT_SERVING, then stop accepting; in-flight RPCs get ``grace`` s to finish."""
+def graceful_stop(server: grpc.Server, grace: float,
+                  drain_delay: float = 0.0) -> threading.Event:
+    """Health NOT_SERVING, ``drain_delay`` s later stop accepting; in-flight RPCs then get
+    ``grace`` s to finish. Returns the event set when the server has stopped."""
     health_servicer = getattr(server, "isochron_health", None)
     if health_servicer is not None:
         health_servicer.enter_graceful_shutdown()
+    if drain_delay > 0:
+        time.sleep(drain_delay)
     return server.stop(grace)
 
 
@@ -330,7 +335,7 @@ def serve(config: ServerConfig | None = None, *, announce: bool = True,
         print(f"isochron listening on port {port}", flush=True)
     while not stop.wait(0.5):
         pass
-    graceful_stop(server, config.grace_s).wait()
+    graceful_stop(server, config.grace_s, config.drain_delay_s).wait()
     logger.info("stopped")
     return 0
 

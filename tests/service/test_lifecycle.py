@@ -1,0 +1,407 @@
+"""Operational behaviour: health, reflection (also through grpcurl and grpc-health-probe),
+deadlines, cancellation, the concurrency bound, metrics, JSON logs, SIGTERM draining and
+several server processes.
+
+Oracles: the gRPC standard services' own clients, wall-clock times measured against the
+solve time of the same request measured beforehand, the Prometheus exposition, and the
+operating system (process exit codes, signals).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from concurrent import futures
+from pathlib import Path
+
+import grpc
+import numpy as np
+import pytest
+from google.protobuf import descriptor_pool, message_factory
+from grpc_health.v1 import health_pb2, health_pb2_grpc
+from grpc_reflection.v1alpha.proto_reflection_descriptor_database import (
+    ProtoReflectionDescriptorDatabase,
+)
+from isochron.v1 import isochron_pb2 as pb
+from isochron.v1 import isochron_pb2_grpc as pb_grpc
+from prometheus_client import REGISTRY
+from svc_helpers import joint_request, random_walk, wait_until
+
+from service import metrics
+
+ROOT = Path(__file__).resolve().parents[2]
+SERVICE = "isochron.v1.TrajectoryService"
+
+
+def tool(name: str) -> str | None:
+    local = ROOT / ".tools" / "bin" / name
+    return str(local) if local.exists() else shutil.which(name)
+
+
+def counter(name: str, **labels) -> float:
+    return REGISTRY.get_sample_value(name, labels) or 0.0
+
+
+def stub_for(address: str):
+    channel = grpc.insecure_channel(address)
+    return channel, pb_grpc.TrajectoryServiceStub(channel)
+
+
+# --------------------------------------------------------------------------- slow request
+@pytest.fixture(scope="session")
+def slow_request(isochron_stub):
+    """A real all-methods 6-joint request whose plan takes >= 1.5 s here, and that time.
+
+    Waypoints double from 64 until the measured service time is long enough.
+    """
+    n = 64
+    while True:
+        req = joint_request(random_walk(n, 6, seed=11))
+        start = time.perf_counter()
+        isochron_stub.Plan(req, timeout=300)
+        elapsed = time.perf_counter() - start
+        if elapsed >= 1.5 or n >= 4096:
+            return req, elapsed
+        n = int(n * max(2.0, min(8.0, 1.6 / max(elapsed, 1e-3))))
+        n = min(n, 4096)
+
+
+# --------------------------------------------------------------------------- health
+def test_health_service_reports_serving_for_server_and_service(isochron_channel):
+    health = health_pb2_grpc.HealthStub(isochron_channel)
+    for name in ("", SERVICE):
+        response = health.Check(health_pb2.HealthCheckRequest(service=name), timeout=5)
+        assert response.status == health_pb2.HealthCheckResponse.SERVING
+    with pytest.raises(grpc.RpcError) as info:
+        health.Check(health_pb2.HealthCheckRequest(service="no.such.Service"), timeout=5)
+    assert info.value.code() == grpc.StatusCode.NOT_FOUND
+
+
+def test_reflection_describes_the_service_well_enough_to_call_it(isochron_channel):
+    db = ProtoReflectionDescriptorDatabase(isochron_channel)
+    services = db.get_services()
+    assert SERVICE in services and "grpc.health.v1.Health" in services
+    pool = descriptor_pool.DescriptorPool(db)
+    service = pool.FindServiceByName(SERVICE)
+    assert {m.name for m in service.methods} == {"Plan", "Sample", "ListRobots",
+                                                  "ListMethods"}
+    # call ListMethods with message classes built only from the reflected descriptors
+    method = service.FindMethodByName("ListMethods")
+    request_cls = message_factory.GetMessageClass(method.input_type)
+    response_cls = message_factory.GetMessageClass(method.output_type)
+    call = isochron_channel.unary_unary(f"/{SERVICE}/ListMethods",
+                                        request_serializer=request_cls.SerializeToString,
+                                        response_deserializer=response_cls.FromString)
+    response = call(request_cls(), timeout=5)
+    assert "linear" in [m.name for m in response.methods]
+
+
+@pytest.mark.skipif(tool("grpcurl") is None, reason="grpcurl not installed")
+def test_grpcurl_lists_describes_and_calls_through_reflection(isochron_address):
+    grpcurl = tool("grpcurl")
+    listed = subprocess.run([grpcurl, "-plaintext", isochron_address, "list"],
+                            capture_output=True, text=True, timeout=30, check=True).stdout
+    assert SERVICE in listed.split()
+    body = json.dumps({
+        "jointWaypoints": {"jointNames": ["a"], "points": [{"positions": [0]},
+                                                           {"positions": [2]}]},
+        "limits": [{"jointName": "a", "maxVelocity": 0.5, "maxAcceleration": 1}],
+        "methods": ["linear"]})
+    out = subprocess.run([grpcurl, "-plaintext", "-d", body, isochron_address,
+                          f"{SERVICE}/Plan"], capture_output=True, text=True, timeout=30,
+                         check=True).stdout
+    result = json.loads(out)["results"][0]
+    assert result["status"] == "METHOD_STATUS_OK" and result["duration"] == "4s"
+    bad = subprocess.run([grpcurl, "-plaintext", "-d", '{"methods": ["x"]}', isochron_address,
+                          f"{SERVICE}/Plan"], capture_output=True, text=True, timeout=30)
+    assert bad.returncode != 0 and "InvalidArgument" in bad.stderr + bad.stdout
+
+
+@pytest.mark.skipif(tool("grpc-health-probe") is None, reason="grpc-health-probe not installed")
+def test_grpc_health_probe_passes_for_server_and_service(isochron_address):
+    probe = tool("grpc-health-probe")
+    for args in ([], [f"-service={SERVICE}"]):
+        done = subprocess.run([probe, f"-addr={isochron_address}", *args],
+                              capture_output=True, text=True, timeout=30)
+        assert done.returncode == 0, done.stderr
+    unknown = subprocess.run([probe, f"-addr={isochron_address}", "-service=no.such"],
+                             capture_output=True, text=True, timeout=30)
+    assert unknown.returncode != 0
+
+
+# --------------------------------------------------------------------------- deadlines
+def test_deadline_shorter_than_the_solve_is_exceeded_promptly_and_frees_the_worker(
+        server_factory, slow_request):
+    request, full = slow_request
+    address = server_factory(workers=1)
+    channel, stub = stub_for(address)
+    before = counter("isochron_rpc_total", rpc="Plan", code="DEADLINE_EXCEEDED")
+    deadline = 0.3
+    start = time.perf_counter()
+    with pytest.raises(grpc.RpcError) as info:
+        stub.Plan(request, timeout=deadline)
+    answered = time.perf_counter() - start
+    assert info.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
+    assert answered < 3 * deadline
+    # the one worker is free again well before the solve would have ended
+    stub.ListMethods(pb.ListMethodsRequest(), timeout=full + 10)
+    freed = time.perf_counter() - start
+    assert freed < 0.75 * full, (freed, full)
+    assert wait_until(lambda: counter("isochron_rpc_total", rpc="Plan",
+                                      code="DEADLINE_EXCEEDED") == before + 1)
+    # and it plans again
+    small = joint_request(random_walk(3, 2), methods=["linear"])
+    assert stub.Plan(small, timeout=10).results[0].status == pb.METHOD_STATUS_OK
+    channel.close()
+
+
+def test_cancel_after_begin_frees_the_worker(server_factory, slow_request):
+    request, full = slow_request
+    address = server_factory(workers=1)
+    channel, stub = stub_for(address)
+    before = counter("isochron_rpc_total", rpc="Plan", code="CANCELLED")
+    in_flight = metrics.IN_FLIGHT.labels("Plan")._value.get()
+    start = time.perf_counter()
+    future = stub.Plan.future(request, timeout=full * 10)
+    assert wait_until(lambda: metrics.IN_FLIGHT.labels("Plan")._value.get() > in_flight)
+    time.sleep(0.1)
+    assert future.cancel()
+    stub.ListMethods(pb.ListMethodsRequest(), timeout=full + 10)
+    freed = time.perf_counter() - start
+    assert freed < 0.75 * full, (freed, full)
+    assert wait_until(lambda: counter("isochron_rpc_total", rpc="Plan",
+                                      code="CANCELLED") == before + 1)
+    channel.close()
+
+
+def test_sample_stream_stops_at_the_deadline(server_factory):
+    address = server_factory(workers=1)
+    channel, stub = stub_for(address)
+    # 1000 s at 1 ms: 1e6 samples in 1001 chunks; far more than 0.5 s of streaming
+    plan = joint_request([[0.0] * 6, [1.0] * 6], velocity=1 / 1000, acceleration=1.0,
+                         methods=["linear"])
+    req = pb.SampleRequest(plan=plan, method="linear", chunk_size=1000)
+    req.sample_period.FromNanoseconds(1_000_000)
+    received = 0
+    start = time.perf_counter()
+    with pytest.raises(grpc.RpcError) as info:
+        for chunk in stub.Sample(req, timeout=0.5):
+            received += len(chunk.points)
+    assert info.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
+    assert 0 < received < 1_000_001
+    stub.ListMethods(pb.ListMethodsRequest(), timeout=5)
+    assert time.perf_counter() - start < 3.0
+    channel.close()
+
+
+# --------------------------------------------------------------------------- load
+def test_over_the_concurrency_limit_is_resource_exhausted(server_factory, slow_request):
+    request, full = slow_request
+    address = server_factory(workers=4, max_concurrent_rpcs=1)
+    channel, stub = stub_for(address)
+    in_flight = metrics.IN_FLIGHT.labels("Plan")._value.get()
+    future = stub.Plan.future(request, timeout=full * 10)
+    assert wait_until(lambda: metrics.IN_FLIGHT.labels("Plan")._value.get() > in_flight)
+    with pytest.raises(grpc.RpcError) as info:
+        stub.ListMethods(pb.ListMethodsRequest(), timeout=5)
+    assert info.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
+    assert len(future.result().results) > 0  # the admitted call completes
+    stub.ListMethods(pb.ListMethodsRequest(), timeout=5)  # and capacity returns
+    channel.close()
+
+
+# --------------------------------------------------------------------------- metrics
+def test_metrics_count_rpcs_by_code_and_solver_methods_by_outcome(isochron_stub):
+    ok = counter("isochron_rpc_total", rpc="Plan", code="OK")
+    bad = counter("isochron_rpc_total", rpc="Plan", code="INVALID_ARGUMENT")
+    linear = counter("isochron_method_results_total", method="linear", status="OK", reason="")
+    latency = counter("isochron_rpc_latency_seconds_count", rpc="Plan")
+    isochron_stub.Plan(joint_request(random_walk(3, 2), methods=["linear"]), timeout=10)
+    with pytest.raises(grpc.RpcError):
+        isochron_stub.Plan(pb.PlanRequest(), timeout=10)
+    assert counter("isochron_rpc_total", rpc="Plan", code="OK") == ok + 1
+    assert counter("isochron_rpc_total", rpc="Plan", code="INVALID_ARGUMENT") == bad + 1
+    assert counter("isochron_method_results_total", method="linear", status="OK",
+                   reason="") == linear + 1
+    assert counter("isochron_rpc_latency_seconds_count", rpc="Plan") == latency + 2
+
+
+# --------------------------------------------------------------------------- processes
+def free_port(count: int = 1) -> int:
+    """A port p with p .. p + count - 1 all free now (checked by binding)."""
+    for _ in range(50):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            base = s.getsockname()[1]
+        if base + count > 65535:
+            continue
+        ok = True
+        for p in range(base, base + count):
+            with socket.socket() as s, contextlib.suppress(OSError):
+                s.bind(("127.0.0.1", p))
+                continue
+            ok = False
+        if ok:
+            return base
+    raise RuntimeError("no free ports")
+
+
+class ServerProcess:
+    """``python -m service.server`` as a real subprocess; reads the port it prints."""
+
+    def __init__(self, *args: str) -> None:
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "service.server", "--host", "127.0.0.1", "--port", "0",
+             *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+            env=env)
+        self.stderr_lines: list[str] = []
+        self._err = threading.Thread(target=self._drain, daemon=True)
+        self._err.start()
+        line = self.proc.stdout.readline()
+        assert "listening on port" in line, (line, self.stderr())
+        self.port = int(line.split("port")[1].split()[0])
+        self.address = f"127.0.0.1:{self.port}"
+
+    def _drain(self) -> None:
+        for line in self.proc.stderr:
+            self.stderr_lines.append(line)
+
+    def stderr(self) -> str:
+        return "".join(self.stderr_lines)
+
+    def logs(self) -> list[dict]:
+        out = []
+        for line in self.stderr_lines:
+            with contextlib.suppress(json.JSONDecodeError):
+                out.append(json.loads(line))
+        return out
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(10)
+
+
+def scrape(port: int) -> str:
+    import urllib.request
+
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/metrics", timeout=5) as r:
+        return r.read().decode()
+
+
+def metric_value(text: str, name: str, **labels) -> float:
+    want = ",".join(f'{k}="{v}"' for k, v in sorted(labels.items()))
+    for line in text.splitlines():
+        if line.startswith(name + "{"):
+            got = line[len(name) + 1:line.index("}")]
+            if ",".join(sorted(got.split(","))) == want:
+                return float(line.rsplit(" ", 1)[1])
+    return 0.0
+
+
+def test_sigterm_drains_an_in_flight_plan_and_refuses_new_calls(slow_request):
+    request, full = slow_request
+    mport = free_port()
+    server = ServerProcess("--metrics-port", str(mport), "--workers", "2", "--grace", "60",
+                           "--drain-delay", "0.5")
+    try:
+        channel, stub = stub_for(server.address)
+        future = stub.Plan.future(request, timeout=full * 20 + 30)
+        assert wait_until(lambda: metric_value(scrape(mport), "isochron_rpc_in_flight",
+                                               rpc="Plan") >= 1, timeout=30)
+        server.proc.send_signal(signal.SIGTERM)
+        health_channel = grpc.insecure_channel(server.address)
+        health = health_pb2_grpc.HealthStub(health_channel)
+        # during the drain delay health says NOT_SERVING
+        assert wait_until(lambda: _health(health) == health_pb2.HealthCheckResponse.NOT_SERVING,
+                          timeout=5)
+        # then new calls are refused while the in-flight one still runs
+        assert wait_until(lambda: _refused(server.address), timeout=10)
+        assert not future.done()
+        response = future.result()
+        assert len(response.results) > 0 and response.request_id
+        assert server.proc.wait(30) == 0
+        logs = server.logs()
+        mine = [r for r in logs if r.get("request_id") == response.request_id]
+        assert mine and mine[-1]["rpc"] == "Plan" and mine[-1]["code"] == "OK"
+        assert any("draining" in r.get("msg", "") for r in logs)
+        channel.close()
+        health_channel.close()
+    finally:
+        server.stop()
+
+
+def _health(health) -> int | None:
+    try:
+        return health.Check(health_pb2.HealthCheckRequest(service=SERVICE), timeout=1).status
+    except grpc.RpcError:
+        return None
+
+
+def _refused(address: str) -> bool:
+    channel = grpc.insecure_channel(address)
+    try:
+        pb_grpc.TrajectoryServiceStub(channel).ListMethods(pb.ListMethodsRequest(), timeout=1)
+        return False
+    except grpc.RpcError as err:
+        return err.code() == grpc.StatusCode.UNAVAILABLE
+    finally:
+        channel.close()
+
+
+def test_two_processes_share_one_port_and_both_serve(tmp_path):
+    mport = free_port(2)
+    server = ServerProcess("--processes", "2", "--metrics-port", str(mport), "--workers", "2")
+    try:
+        assert wait_until(lambda: _scrapes(mport) and _scrapes(mport + 1), timeout=30)
+        request = joint_request(random_walk(4, 3), methods=["linear"])
+        calls = 24
+
+        def one(_):
+            # one connection each (no sharing through the global subchannel pool)
+            channel = grpc.insecure_channel(server.address,
+                                            options=[("grpc.use_local_subchannel_pool", 1)])
+            stub = pb_grpc.TrajectoryServiceStub(channel)
+            try:
+                return stub.Plan(request, timeout=30).results[0].status
+            finally:
+                channel.close()
+
+        with futures.ThreadPoolExecutor(8) as pool:
+            statuses = list(pool.map(one, range(calls)))
+        assert statuses == [pb.METHOD_STATUS_OK] * calls
+        served = [metric_value(scrape(p), "isochron_rpc_total", rpc="Plan", code="OK")
+                  for p in (mport, mport + 1)]
+        assert sum(served) == calls and min(served) > 0, served
+        server.proc.send_signal(signal.SIGTERM)
+        assert server.proc.wait(30) == 0
+        assert not _scrapes(mport) and not _scrapes(mport + 1)
+    finally:
+        server.stop()
+
+
+def _scrapes(port: int) -> bool:
+    try:
+        scrape(port)
+        return True
+    except OSError:
+        return False
+
+
+def test_configuration_comes_from_flags_over_environment():
+    from service.config import from_args
+
+    config = from_args(["--workers", "3"], {"ISOCHRON_WORKERS": "5", "ISOCHRON_PORT": "6000",
+                                            "ISOCHRON_MAX_SAMPLES": "77"})
+    assert (config.workers, config.port, config.max_samples) == (3, 6000, 77)
+    assert from_args([], {}).port == 50051 and from_args([], {}).metrics_port == 9090
+    assert np.isclose(from_args(["--grace", "2.5"], {}).grace_s, 2.5)
