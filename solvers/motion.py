@@ -111,8 +111,8 @@ def rest_to_rest(problem: Problem, profile: Profile, refuse_velocities: bool = T
     slots = plan_slots(solo, problem.motion, given)
     move_start = np.concatenate([[0.0], np.cumsum(slots.move_durations)])
     total = float(move_start[-1])
-    if total <= 0.0:
-        return hold(q[0]), move_start, [], slots
+    if total <= 1e-12:  # nothing (or only a sub-picosecond sliver) to move: hold
+        return hold(q[-1]), move_start, [], slots
     breaks, polys, harmonics = [], [], []
     for j in range(dof):
         problem.deadline.check()

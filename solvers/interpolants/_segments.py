@@ -101,6 +101,8 @@ def check_times(problem: Problem, times: np.ndarray) -> None:
                           f"{len(times)} times for {len(problem.positions)} waypoints")
     if not np.all(np.isfinite(times)) or np.any(np.diff(times) < 0):
         raise SolverError("INVALID_TIMES", "waypoint times must be finite and increasing")
+    if problem.times is None:  # derived: zero only for (numerically) repeated waypoints
+        return
     moves = np.any(np.diff(problem.positions, axis=0) != 0, axis=1)
     bad = np.flatnonzero((np.diff(times) <= 0) & moves)
     if len(bad):
@@ -110,9 +112,11 @@ def check_times(problem: Problem, times: np.ndarray) -> None:
 
 def trivial(problem: Problem, times: np.ndarray) -> Trajectory | None:
     """The hold trajectory when there is nothing to interpolate (one waypoint or no time)."""
-    if len(problem.positions) == 1 or (times[-1] - times[0] <= 0.0
-                                       and np.all(problem.positions == problem.positions[0])):
-        return hold(problem.positions[0])
+    q = problem.positions
+    if len(q) == 1 or (times[-1] - times[0] <= 0.0 and np.all(q == q[0])):
+        return hold(q[0])
+    if problem.times is None and times[-1] - times[0] <= 1e-12:  # a sub-picosecond sliver
+        return hold(q[-1])
     return None
 
 
