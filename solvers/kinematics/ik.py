@@ -195,7 +195,7 @@ class _Solver:
         return pos, rot
 
     def solve(self, seed, target, max_iter: int = 60, max_step: float = 0.5,
-              damping: float = 1e-9) -> IkSolution:
+              damping: float = 1e-9, label: bool = True) -> IkSolution:
         q = np.clip(np.asarray(seed, dtype=float), self.lower, self.upper)
         eye = np.eye(self.dof)
         e, pos, rot, jac = self.error(q, target)
@@ -225,8 +225,8 @@ class _Solver:
             if step < 1e-15:
                 break
         converged = pos <= self.pos_tol and rot <= self.rot_tol
-        label = self.robot.branch_label(q) if self.robot.branch_indicators else ""
-        return IkSolution(q, label, pos, rot, converged, it)
+        name = self.robot.branch_label(q) if label and self.robot.branch_indicators else ""
+        return IkSolution(q, name, pos, rot, converged, it)
 
 
 _PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71, 73, 79,
@@ -578,7 +578,7 @@ def _follow(robot, solver: _Solver, targets, q0, max_joint_step, deadline):
         while s < 1.0:
             s_next = min(1.0, s + ds)
             target = b if s_next >= 1.0 else interpolate_pose(a, b, s_next)
-            sol = solver.solve(q, target)
+            sol = solver.solve(q, target, label=False)
             step = float(np.max(np.abs(sol.q - q)))
             new_signs = list(robot.branch_signs(sol.q)) if labelled else []
             ok_branch = _signs_compatible(signs, new_signs) if labelled else True

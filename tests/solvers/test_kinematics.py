@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from solvers.kinematics import model as km
 from solvers.kinematics.model import FrameError, UrdfError, builtin_robots, load_urdf
@@ -311,3 +313,36 @@ def test_malformed_urdf_raises_urdf_error_saying_why(text, message):
 def test_two_root_links_is_malformed():
     with pytest.raises(UrdfError, match="root link"):
         load_urdf(_robot(_GOOD_JOINT))  # link c is not connected
+
+
+def test_fixed_world_root_joint_and_branching_tree_load():
+    text = (km.robots_dir() / "planar_2dof.urdf").read_text().replace(
+        '<link name="base_link"/>',
+        '<link name="world"/><link name="base_link"/><link name="camera"/>'
+        '<joint name="world_joint" type="fixed"><parent link="world"/><child link="base_link"/>'
+        '<origin xyz="0 0 0.5"/></joint>'
+        '<joint name="cam_joint" type="fixed"><parent link="base_link"/><child link="camera"/>'
+        '<origin xyz="0.1 0 0"/></joint>')
+    robot = load_urdf(text)
+    assert robot.dof == 2 and robot.tool_frame == "tool0"
+    q = np.array([0.3, 0.5])
+    np.testing.assert_allclose(robot.fk(q)[0], planar_fk(q)[0] + [0, 0, 0.5], atol=1e-12)
+    np.testing.assert_allclose(robot.fk(q, "camera")[0], [0.1, 0, 0.5], atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_corrupted_urdf_either_loads_or_raises_urdf_error(data):
+    text = (km.robots_dir() / "scara.urdf").read_text()
+    n_cuts = data.draw(st.integers(1, 4))
+    for _ in range(n_cuts):
+        i = data.draw(st.integers(0, len(text) - 1))
+        j = data.draw(st.integers(i, min(len(text), i + 40)))
+        text = text[:i] + data.draw(st.sampled_from(["", "<", '"', "x", "nan", "-1"])) + text[j:]
+    try:
+        robot = load_urdf(text)
+    except UrdfError:
+        return
+    q = np.zeros(robot.dof)
+    p, r = robot.fk(np.clip(q, robot.lower, robot.upper))
+    assert np.all(np.isfinite(p)) and np.all(np.isfinite(r))
