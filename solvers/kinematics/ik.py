@@ -149,12 +149,13 @@ def quaternion_to_rotation(quat_xyzw) -> np.ndarray:
 class _Solver:
     """Scratch state for repeated solves on one robot/frame (one Pinocchio Data)."""
 
-    def __init__(self, robot, frame: str | None, pos_tol: float, rot_tol: float) -> None:
+    def __init__(self, robot, frame: str | None, pos_tol: float, rot_tol: float,
+                 mask=None) -> None:
         self.robot = robot
         self.model = robot.pin_model
         self.data = self.model.createData()
         self.fid = robot.frame_id(frame)
-        self.mask = np.array(robot.task_mask)
+        self.mask = np.array(robot.task_mask if mask is None else mask, dtype=int)
         self.pos_rows = self.mask[self.mask < 3]
         self.rot_rows = self.mask[self.mask >= 3]
         self.lower = robot.lower
@@ -355,16 +356,18 @@ def ik_branches(robot, pose, frame: str | None = None, seed=None, n_seeds: int |
 
 
 def best_attempt(robot, pose, frame: str | None = None, seed=None,
-                 n_seeds: int | None = None, deadline=None) -> IkSolution:
+                 n_seeds: int | None = None, deadline=None, mask=None) -> IkSolution:
     """The configuration closest to the pose: smallest residual over all seeds, refined by a
-    bounded least-squares solve. Its residual is the pose's distance from the workspace."""
+    bounded least-squares solve. Its residual is the pose's distance from the workspace.
+
+    ``mask``: task rows to use instead of ``robot.task_mask`` (e.g. position rows only)."""
     target = _as_pose(pose)
-    solver = _Solver(robot, frame, POSITION_TOL, ORIENTATION_TOL)
+    solver = _Solver(robot, frame, POSITION_TOL, ORIENTATION_TOL, mask)
     ref = robot.home if seed is None else np.asarray(seed, dtype=float)
     best = None
-    for s in [ref, *_seeds(robot, n_seeds or _default_seed_count(robot))]:
+    for s in [ref, *_seeds(robot, n_seeds or min(32, _default_seed_count(robot)))]:
         _deadline_check(deadline)
-        sol = solver.solve(s, target, max_iter=100)
+        sol = solver.solve(s, target, max_iter=100, label=False)
         if best is None or sol.residual < best.residual:
             best = sol
         if sol.converged:
@@ -376,15 +379,31 @@ def best_attempt(robot, pose, frame: str | None = None, seed=None,
     return IkSolution(q, label, pos, rot, pos <= POSITION_TOL and rot <= ORIENTATION_TOL)
 
 
-def _unreachable(robot, index: int, best: IkSolution) -> UnreachablePoseError:
-    parts = [f"position {best.position_error:.6g} m"]
-    if robot.controls_orientation:
-        parts.append(f"orientation {best.orientation_error:.6g} rad")
+def _unreachable(robot, index: int, best: IkSolution, target, frame,
+                 deadline) -> UnreachablePoseError:
+    """UNREACHABLE_POSE for waypoint ``index``, with the distance from the workspace.
+
+    ``distance`` is the position-only distance (the smallest |p_target − p(q)| over the joint
+    box), ``orientation_distance`` the orientation error of the closest full pose.
+    """
+    if not robot.controls_orientation:
+        return UnreachablePoseError(
+            index, best.position_error, 0.0,
+            f"waypoint {index} is unreachable for robot {robot.name!r}: its position is "
+            f"{best.position_error:.6g} m from the workspace")
+    pos_rows = [i for i in robot.task_mask if i < 3]
+    pos_only = best_attempt(robot, target, frame, best.q, deadline=deadline, mask=pos_rows)
+    if pos_only.converged:
+        return UnreachablePoseError(
+            index, 0.0, best.orientation_error,
+            f"waypoint {index} is unreachable for robot {robot.name!r}: its position is in the "
+            f"workspace but not with this orientation; the closest pose is "
+            f"{best.position_error:.6g} m and {best.orientation_error:.6g} rad away")
     return UnreachablePoseError(
-        index, best.position_error, best.orientation_error,
-        f"waypoint {index} is unreachable for robot {robot.name!r}: the closest the tool gets "
-        f"is {' and '.join(parts)} away (distance from the workspace)",
-    )
+        index, pos_only.position_error, best.orientation_error,
+        f"waypoint {index} is unreachable for robot {robot.name!r}: its position is "
+        f"{pos_only.position_error:.6g} m from the workspace (closest full pose: "
+        f"{best.position_error:.6g} m and {best.orientation_error:.6g} rad away)")
 
 
 def ik(robot, pose, seed=None, frame: str | None = None, deadline=None,
@@ -409,7 +428,7 @@ def ik(robot, pose, seed=None, frame: str | None = None, deadline=None,
     if sols:
         return sols[0]
     raise _unreachable(robot, index, best_attempt(robot, target, frame, start,
-                                                  deadline=deadline))
+                                                  deadline=deadline), target, frame, deadline)
 
 
 def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | None = None,
@@ -461,7 +480,8 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
                                position_tol=position_tol, orientation_tol=orientation_tol)
         if not branches and not tried:
             raise _unreachable(robot, 0, best_attempt(robot, targets[0], frame, ref,
-                                                      deadline=deadline))
+                                                      deadline=deadline),
+                               targets[0], frame, deadline)
         if branch is not None:
             chosen = [b for b in branches if b.label == branch]
             if not chosen and not tried:
@@ -488,7 +508,8 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
             if fail.reason == "UNREACHABLE":
                 best = best_attempt(robot, targets[fail.index], frame, fail.q, deadline=deadline)
                 if not best.converged:
-                    raise _unreachable(robot, fail.index, best) from None
+                    raise _unreachable(robot, fail.index, best, targets[fail.index], frame,
+                                       deadline) from None
                 where = f"waypoint {fail.index}"
                 if fail.fraction < 1.0:
                     best = best_attempt(robot, fail.target, frame, fail.q, deadline=deadline)

@@ -361,3 +361,22 @@ def test_expired_deadline_stops_the_search():
 def test_invalid_poses_are_rejected_with_value_error(pose):
     with pytest.raises(ValueError):
         ik(robots()["ur5"], pose)
+
+
+def test_ur5_point_beyond_reach_reports_its_position_distance_from_the_workspace():
+    from scipy.optimize import minimize
+
+    robot = robots()["ur5"]
+    target = np.array([1.2, 0.3, 0.4])
+    rot = ur5_fk(np.array([0.1, -1.0, 1.0, 0.2, 0.5, 0.3]))[:3, :3]
+    # oracle: the smallest |target - p(q)| by scipy from many starts, on the DH closed form
+    best = min(
+        minimize(lambda q: float(np.sum((ur5_fk(q)[:3, 3] - target) ** 2)), x0,
+                 method="BFGS", options={"gtol": 1e-12}).fun
+        for x0 in np.random.default_rng(5).uniform(-np.pi, np.pi, (12, 6))
+    )
+    with pytest.raises(UnreachablePoseError) as err:
+        ik_path(robot, [(target, rot)])
+    assert err.value.index == 0
+    assert err.value.distance == pytest.approx(np.sqrt(best), abs=1e-6)
+    assert f"{err.value.distance:.6g} m from the workspace" in err.value.message
