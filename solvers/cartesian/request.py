@@ -1,16 +1,42 @@
-"""The Cartesian request as solvers see it, and how it becomes a Problem.
+"""The Cartesian request as solvers see it, and how it becomes a Problem (lecture §1, §3, §5).
 
-INTERFACE STUB (to be implemented by the Cartesian work): service/ builds a
-:class:`CartesianRequest` from the proto and calls :func:`prepare`.
+Pipeline of :func:`prepare` and :class:`CartesianContext`:
+
+1. requested points -> :class:`solvers.cartesian.paths.Path` (lines eq. 3, arcs; orientation
+   by SLERP eq. 7 or Z-Y-Z Euler eq. 4-6) with the path parameter s in [0, 1];
+2. IK on a dense sample of the path, one continuous branch (seeded from ``request.seed``);
+3. the time law s(t) (:mod:`solvers.cartesian.timelaw`): the points' times interpolated
+   along the arc length, or derived from the joint limits;
+4. per joint method (:meth:`CartesianContext.solve`): knots chosen **for that interpolant**
+   (uniform: the smallest number of equidistant knots that meets the tolerance, by doubling
+   then bisection on the count; adaptive: from each knot the longest step that still meets
+   it, a search on the step length in the spirit of Taylor's bounded-deviation method, then
+   a global dense re-check that bisects any interval still out of tolerance), IK at the
+   knots (cached), the method on the knots with times t(s_k), and the dense FK check of
+   :mod:`solvers.cartesian.deviation` (the requested pose at the same path parameter).
+
+Element-wise matrix interpolation (``orientation="matrix_diagnostic"``) is a diagnostic only:
+``prepare`` succeeds (IK at the points only) and reports the orthonormality error in the
+shared diagnostics, and every method result is NOT_APPLICABLE: no motion is ever planned
+through non-rotations.
+
+The Problem's ``positions``/``times`` are the IK solutions at the requested points and their
+times (the initial knot choice); every method's knots include those points.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from solvers.problem import Deadline, Diagnostic, Limits, MotionType, Problem
+from solvers.cartesian import deviation as dev
+from solvers.cartesian import timelaw as tl
+from solvers.cartesian.inverse import KnotSolver, solve_path
+from solvers.cartesian.orientation import orthonormality_error
+from solvers.cartesian.paths import Path, Waypoint
+from solvers.problem import Deadline, Diagnostic, Limits, MotionType, Problem, Solution, SolverError
 
 
 @dataclass(frozen=True)
@@ -34,6 +60,31 @@ class CartesianRequest:
     tool_frame: str | None = None
 
 
+#: most knots any method gets (the search stops there and reports the best it found)
+MAX_KNOTS = 2000
+#: wall-clock budget of one method's knot search, s (the deadline is polled as well)
+MAX_SEARCH_SECONDS = 10.0
+#: dense samples per knot interval during the search and for the reported figure
+SEARCH_SAMPLES = 16
+REPORT_SAMPLES = 48
+#: methods that integrate along the path themselves (no knots to choose)
+PATH_INTEGRATORS = frozenset({"resolved_rate"})
+#: IK sample of the path: one per this many m of extent, 32..400 per segment
+GRID_SPACING = 0.005
+
+
+def _dense_grid(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(path parameters, point index each sample leads to)."""
+    parts, owner = [np.array([0.0])], [np.array([0])]
+    for i, (a, b) in enumerate(zip(path.boundaries[:-1], path.boundaries[1:], strict=True)):
+        n = int(np.clip(np.ceil(path.extents[i] / GRID_SPACING), 32, 400))
+        parts.append(np.linspace(a, b, n + 1)[1:])
+        owner.append(np.full(n, i + 1))
+    s = np.concatenate(parts)
+    s[-1] = 1.0
+    return s, np.concatenate(owner)
+
+
 def prepare(robot, request: CartesianRequest, limits: Limits, motion: MotionType,
             deadline: Deadline) -> tuple[Problem, list[Diagnostic]]:
     """Build the joint-space Problem for a Cartesian request.
@@ -46,4 +97,438 @@ def prepare(robot, request: CartesianRequest, limits: Limits, motion: MotionType
     UNREACHABLE_POSE / SINGULAR_PATH ...) for requests that cannot be planned at all, with
     the waypoint index and distance in the message.
     """
-    raise NotImplementedError
+    if robot is None:
+        raise SolverError("NOT_APPLICABLE", "Cartesian motion needs a robot model")
+    ctx = CartesianContext(robot, request, limits, motion, deadline)
+    problem = Problem(joint_names=tuple(robot.joint_names), positions=ctx.point_q,
+                      limits=limits, times=ctx.point_t, velocities=None, motion=motion,
+                      robot=robot, cartesian=ctx, deadline=deadline)
+    return problem, list(ctx.shared)
+
+
+@dataclass
+class KnotSet:
+    """What a joint method sees as ``problem.cartesian``: the knots it was given.
+
+    ``s`` (k,) path parameters, ``times`` (k,) s (as in ``problem.times``), ``offset`` the
+    absolute time of ``times[0]`` on the context's time law.
+    """
+
+    context: CartesianContext
+    s: np.ndarray
+    times: np.ndarray
+    offset: float = 0.0
+
+    def task_velocities(self) -> np.ndarray:
+        """Requested tool velocity at the knots, (k, 6): (v m/s, omega rad/s), base frame."""
+        return self.context.task_velocity_at(self.s, self.times + self.offset)
+
+
+class CartesianContext:
+    """The Cartesian side of one Plan call (immutable after construction, except caches)."""
+
+    def __init__(self, robot, request: CartesianRequest, limits: Limits, motion: MotionType,
+                 deadline: Deadline) -> None:
+        self.robot, self.request, self.limits, self.motion = robot, request, limits, motion
+        self.frame = request.tool_frame
+        self.tol_p = float(request.position_tolerance)
+        self.tol_o = float(request.orientation_tolerance)
+        if not (self.tol_p > 0 and self.tol_o > 0):
+            raise SolverError("INVALID_PATH", "Cartesian tolerances must be positive")
+        waypoints = [Waypoint(np.asarray(p.position, float), np.asarray(p.quaternion, float),
+                              p.shape or "line", p.arc_via, p.arc_center)
+                     for p in request.points]
+        self.path = Path(waypoints, request.orientation)
+        self.planned = request.orientation != "matrix_diagnostic"
+        self.errors = dev.PoseErrors(robot.task_mask)
+        self.shared: list[Diagnostic] = []
+        self.shared.append(Diagnostic(
+            "cartesian_path", self.path.boundaries.tolist(), "",
+            "segments " + ", ".join(s.shape for s in self.path.segments)
+            + f"; orientation {request.orientation}; values: path parameter of each point "
+            "(normalised arc length; 1 rad of rotation counts as 0.1 m)"))
+        seed = None if request.seed is None else np.asarray(request.seed, float)
+        if self.planned:
+            s_grid, owner = _dense_grid(self.path)
+        else:  # matrix diagnostic: the interior is not made of rotations, IK at the points
+            s_grid, owner = self.path.boundaries.copy(), np.arange(len(request.points))
+            self._matrix_diagnostics()
+        deadline.check()
+        p_grid, r_grid = self.path.poses(s_grid)
+        q_grid, res, branch, source = solve_path(robot, self.frame, p_grid, r_grid, seed, owner)
+        deadline.check()
+        self.s_grid, self.q_grid = s_grid, q_grid
+        self.branch = branch
+        self.ik = KnotSolver(robot, self.frame, self.path, s_grid, q_grid)
+        idx = np.searchsorted(s_grid, self.path.boundaries)
+        self.point_q = q_grid[idx]
+        self.shared.append(Diagnostic("ik_branch", [], "", branch or "(no branch indicators)"))
+        self.shared.append(Diagnostic("ik_max_residual", [float(np.max(res))], "m|rad",
+                                      f"largest task-space IK residual on the {len(s_grid)}-"
+                                      f"sample path ({source})"))
+        # time law
+        stops = self.path.corners()
+        given = [p.time for p in request.points]
+        if any(t is not None for t in given):
+            if any(t is None for t in given):
+                missing = next(i for i, t in enumerate(given) if t is None)
+                raise SolverError("INVALID_PATH", f"point {missing}: give a time on every "
+                                  "Cartesian point or on none")
+            self.timelaw = tl.from_point_times(np.array(given, float), self.path.boundaries,
+                                               stops)
+        else:
+            edges = np.concatenate([[0.0], self.path.boundaries[stops], [1.0]])
+            runs = list(zip(edges[:-1], edges[1:], strict=True))
+            self.timelaw = tl.from_limits(s_grid, q_grid, runs, limits.max_velocity,
+                                          limits.max_acceleration)
+        self.point_t = (np.array(given, float) if given[0] is not None
+                        else self.timelaw.time_of(self.path.boundaries))
+        self.point_t[0] = 0.0
+        self.shared.append(Diagnostic(
+            "cartesian_time_law", [self.timelaw.duration], "s",
+            self.timelaw.note + (f"; stops at points {stops.tolist()}" if len(stops) else "")))
+        self.shared.append(Diagnostic(
+            "knot_placement", [self.tol_p, self.tol_o], "m|rad",
+            f"{request.knot_placement} knots chosen per method for the tolerance "
+            "(values: position m, orientation rad); error = realised tool pose vs requested "
+            "pose at the same path parameter s(t) of the time law, on a dense FK sample "
+            f"({REPORT_SAMPLES} per knot interval)"))
+
+    # ------------------------------------------------------------------ diagnostics
+    def _matrix_diagnostics(self) -> None:
+        worst, where = [], []
+        for rot in self.path.rotations:
+            err, u = rot.max_orthonormality_error()
+            worst.append(err)
+            where.append(u)
+        self.shared.append(Diagnostic(
+            "matrix_interpolation_orthonormality_error", worst, "",
+            "largest ||M^T M - I||_F of element-wise interpolated rotation matrices per "
+            f"segment (at segment parameters {np.round(where, 3).tolist()}); these are not "
+            "rotations, so no motion is planned with this orientation interpolation"))
+
+    # ------------------------------------------------------------------ reference
+    def task_velocity_at(self, s: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """(k, 6) requested tool velocity at path parameters s reached at times t."""
+        return self.path.velocity(s) * self.timelaw.s_dot(t)[:, None]
+
+    def joint_velocities(self, q: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Joint velocities (k, dof) realising the requested tool velocity: J_task^+ x_dot."""
+        xd = self.task_velocity_at(s, t)[:, list(self.robot.task_mask)]
+        out = np.empty_like(q)
+        for i in range(len(q)):
+            out[i] = np.linalg.pinv(self.robot.task_jacobian(q[i], self.frame), rcond=1e-9) @ xd[i]
+        return out
+
+    def reference(self, t: np.ndarray):
+        """Requested (positions (m,3), rotations (m,3,3), velocity (m,6)) at times t (m,)."""
+        t = np.atleast_1d(np.asarray(t, float))
+        s = self.timelaw.s(t)
+        p, r = self.path.poses(s)
+        return p, r, self.task_velocity_at(s, t)
+
+    def cartesian_deviation(self, traj, knot_t=None, per_interval: int = REPORT_SAMPLES):
+        """Measure any trajectory against the time law (the same-parameter definition)."""
+        from solvers.plan import CartesianDeviation
+
+        if knot_t is None:
+            knot_t = traj.breaks
+        m = dev.measure(self.robot, self.frame, self.path, self.errors, traj,
+                        np.asarray(knot_t, float), dev.time_mapping(self.path, self.timelaw.s),
+                        per_interval)
+        return m, CartesianDeviation(m.max_position, m.max_orientation,
+                                     m.score(self.tol_p, self.tol_o) <= 1.0, len(knot_t),
+                                     m.s_of_max)
+
+    # ------------------------------------------------------------------ per method
+    def solve(self, method, problem: Problem):
+        """Choose knots for ``method``, run it, measure: (Solution, CartesianDeviation)."""
+        if not self.planned:
+            raise SolverError("NOT_APPLICABLE", "orientation interpolation matrix_diagnostic "
+                              "is a diagnostic only (its matrices are not rotations): no "
+                              "motion is planned; see matrix_interpolation_orthonormality_error",
+                              not_applicable=True)
+        if method.name in PATH_INTEGRATORS:
+            return self._solve_integrator(method, problem)
+        search = _KnotSearch(self, method, problem)
+        return search.run(self.request.knot_placement)
+
+    def _solve_integrator(self, method, problem):
+        sol = method.solve(replace(problem, cartesian=KnotSet(self, self.path.boundaries,
+                                                              self.point_t)))
+        m, d = self.cartesian_deviation(sol.trajectory)
+        sol.diagnostics.append(Diagnostic(
+            "cartesian_deviation_definition", [], "",
+            "dense FK of the integrated trajectory vs the requested pose at the same path "
+            f"parameter, {REPORT_SAMPLES} samples per integration step"))
+        return sol, d
+
+
+@dataclass
+class _Trial:
+    s: np.ndarray
+    solution: Solution
+    measure: dev.Measure
+    score: float
+    mode: str
+
+
+class _KnotSearch:
+    """Knot selection for one method (uniform or adaptive), with dense re-checks."""
+
+    def __init__(self, ctx: CartesianContext, method, problem: Problem) -> None:
+        self.ctx, self.method, self.problem = ctx, method, problem
+        self.started = time.perf_counter()
+        self.evaluations = 0
+        self.best: _Trial | None = None
+        self.out_of_budget = False
+        self.point_s = ctx.path.boundaries
+        self._nearest_map = None
+
+    # -------------------------------------------------------------- one trial
+    def _budget_left(self) -> bool:
+        self.ctx_deadline_check()
+        if time.perf_counter() - self.started > MAX_SEARCH_SECONDS:
+            self.out_of_budget = True
+        return not self.out_of_budget
+
+    def ctx_deadline_check(self) -> None:
+        self.problem.deadline.check()
+
+    def _run(self, s: np.ndarray, exact_velocities: bool = False):
+        """Run the method on knots s; returns (solution, absolute knot times).
+
+        ``exact_velocities``: give the requested joint velocities J^+ x_dot at every knot as
+        ``problem.velocities`` (local windows: their ends are not at rest).
+        """
+        ctx = self.ctx
+        q = ctx.ik(s)
+        t_abs = ctx.timelaw.time_of(s)
+        for i, sp in enumerate(s):  # the requested points keep their exact times
+            j = np.searchsorted(self.point_s, sp)
+            if j < len(self.point_s) and self.point_s[j] == sp:
+                t_abs[i] = ctx.point_t[j]
+        t0 = t_abs[0]
+        t_rel = t_abs - t0
+        vel = ctx.joint_velocities(q, s, t_abs) if exact_velocities else None
+        sub = replace(self.problem, positions=q, times=t_rel, velocities=vel,
+                      cartesian=KnotSet(ctx, s, t_rel, t0))
+        self.evaluations += 1
+        return self.method.solve(sub), t_abs
+
+    def _mapping(self, sol: Solution, s: np.ndarray, t_abs: np.ndarray):
+        """(mode, mapping, interval times) for measuring ``sol``'s trajectory."""
+        ctx = self.ctx
+        traj = sol.trajectory
+        t_rel = t_abs - t_abs[0]
+        wt = sol.waypoint_times
+        same_times = wt is not None and len(wt) == len(s) and np.allclose(wt, t_rel, atol=1e-9)
+        same_span = abs(traj.duration - t_rel[-1]) <= 1e-6 * max(1.0, t_rel[-1])
+        if same_times or (wt is None and same_span):
+            def s_of_t(t, t0=t_abs[0]):
+                return ctx.timelaw.s(np.asarray(t) + t0)
+            return "time_law", dev.time_mapping(ctx.path, s_of_t), t_rel
+        # the method re-timed the knots (or left them): the same parameter is undefined,
+        # compare with the nearest path point, grouped by knot interval along the path
+        if wt is not None and len(wt) == len(s) and np.all(np.diff(wt) > 0):
+            return "retimed", self._nearest(), np.asarray(wt, float)
+        return "nearest", self._nearest(), np.linspace(0.0, traj.duration, len(s))
+
+    def _nearest(self):
+        if self._nearest_map is None:
+            self._nearest_map = dev.nearest_mapping(self.ctx.path, self.ctx.errors.pos_axes)
+        return self._nearest_map
+
+    def trial(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES) -> _Trial:
+        sol, t_abs = self._run(s)
+        mode, mapping, t_int = self._mapping(sol, s, t_abs)
+        m = dev.measure(self.ctx.robot, self.ctx.frame, self.ctx.path, self.ctx.errors,
+                        sol.trajectory, t_int, mapping, per_interval,
+                        None if mode == "time_law" else s)
+        tr = _Trial(s, sol, m, m.score(self.ctx.tol_p, self.ctx.tol_o), mode)
+        if self.best is None or _better(tr, self.best):
+            self.best = tr
+        return tr
+
+    # -------------------------------------------------------------- uniform
+    def uniform_knots(self, m: int) -> np.ndarray:
+        b = self.point_s
+        parts = []
+        for a, c in zip(b[:-1], b[1:], strict=True):
+            n = max(1, int(np.ceil(m * (c - a) - 1e-9)))
+            parts.append(np.linspace(a, c, n + 1)[:-1])
+        return np.concatenate(parts + [[1.0]])
+
+    def uniform(self) -> _Trial:
+        m, lo, hi, hi_trial = 1, 0, None, None
+        while self._budget_left():
+            s = self.uniform_knots(m)
+            tr = self.trial(s)
+            if tr.score <= 1.0:
+                hi, hi_trial = m, tr
+                break
+            lo = m
+            if len(s) >= MAX_KNOTS:
+                break
+            m = min(2 * m, MAX_KNOTS)
+        if hi is None:
+            return self.best
+        while hi - lo > 1 and self._budget_left():
+            mid = (lo + hi) // 2
+            tr = self.trial(self.uniform_knots(mid))
+            if tr.score <= 1.0:
+                hi, hi_trial = mid, tr
+            else:
+                lo = mid
+        return hi_trial
+
+    # -------------------------------------------------------------- adaptive
+    def _local_ok(self, prev: float | None, a: float, b: float) -> bool:
+        """Does the interval [a, b] meet the tolerance, the method run on a local window?"""
+        nxt = min(1.0, b + (b - a))
+        window = ([prev] if prev is not None else []) + [a, b] + ([nxt] if nxt > b else [])
+        s = np.array(window)
+        try:
+            sol, t_abs = self._run(s, exact_velocities=True)
+        except SolverError:  # the method refuses moving ends: try it at rest
+            try:
+                sol, t_abs = self._run(s)
+            except SolverError:
+                return False
+        mode, mapping, t_int = self._mapping(sol, s, t_abs)
+        k = 1 if prev is not None else 0
+        m = dev.measure(self.ctx.robot, self.ctx.frame, self.ctx.path, self.ctx.errors,
+                        sol.trajectory, t_int[k:k + 2], mapping, SEARCH_SAMPLES)
+        return m.score(self.ctx.tol_p, self.ctx.tol_o) <= 1.0
+
+    def greedy(self) -> np.ndarray:
+        """From each knot, the longest step meeting the tolerance (doubling, then bisection)."""
+        b = self.point_s
+        knots = [0.0]
+        prev = None
+        h = float(np.min(np.diff(b)))
+        min_step = 1.0 / MAX_KNOTS
+        for a_seg, b_seg in zip(b[:-1], b[1:], strict=True):
+            cur = a_seg
+            while b_seg - cur > 1e-12:
+                if not self._budget_left() or len(knots) >= MAX_KNOTS:
+                    return np.unique(np.concatenate([knots, self.point_s[self.point_s > cur]]))
+                rest = b_seg - cur
+                h = min(h, rest)
+                if self._local_ok(prev, cur, cur + h):
+                    good, bad = h, None
+                    while good < rest:
+                        trial_h = min(2 * good, rest)
+                        if self._local_ok(prev, cur, cur + trial_h):
+                            good = trial_h
+                        else:
+                            bad = trial_h
+                            break
+                else:
+                    good, bad = None, h
+                    while bad > min_step:
+                        trial_h = bad / 2
+                        if self._local_ok(prev, cur, cur + trial_h):
+                            good = trial_h
+                            break
+                        bad = trial_h
+                    if good is None:
+                        good = bad
+                        bad = None
+                for _ in range(3 if bad is not None else 0):  # refine the step length
+                    mid = 0.5 * (good + bad)
+                    if self._local_ok(prev, cur, cur + mid):
+                        good = mid
+                    else:
+                        bad = mid
+                if rest - good < 0.05 * good:  # do not leave a sliver before the point
+                    good = rest
+                prev = cur
+                cur = b_seg if good >= rest else cur + good
+                knots.append(cur)
+                h = good
+            knots[-1] = b_seg
+        return np.unique(np.array(knots))
+
+    def refine(self, s: np.ndarray) -> _Trial:
+        """Dense global re-check; bisect every interval still out of tolerance (Taylor)."""
+        tr = self.trial(s)
+        while tr.score > 1.0 and len(tr.s) < MAX_KNOTS and self._budget_left():
+            bad = tr.measure.interval_scores(self.ctx.tol_p, self.ctx.tol_o) > 1.0
+            if not np.any(bad):
+                break
+            mids = 0.5 * (tr.s[:-1] + tr.s[1:])[bad]
+            tr = self.trial(np.unique(np.concatenate([tr.s, mids])))
+        return tr
+
+    # -------------------------------------------------------------- entry
+    def run(self, placement: str):
+        first = self.trial(self.point_s)
+        if placement == "uniform":
+            chosen = first if first.score <= 1.0 else self.uniform()
+        elif first.score <= 1.0:
+            chosen = first
+        elif first.mode == "time_law":
+            chosen = self.refine(self.greedy())
+        else:  # the method re-times or leaves the path: local windows mean nothing
+            chosen = self.refine(self.point_s)
+        if chosen.score > 1.0 and self.best is not None and self.best.score < chosen.score:
+            chosen = self.best
+        # the reported figure: a denser check of the chosen knots
+        final = self.trial(chosen.s, REPORT_SAMPLES)
+        if final.score > 1.0 and chosen.score <= 1.0 and self._budget_left():
+            final = self.refine(chosen.s)
+            final = self.trial(final.s, REPORT_SAMPLES)
+        return self._result(final, placement)
+
+    def _result(self, tr: _Trial, placement: str):
+        from solvers.plan import CartesianDeviation
+
+        sol = tr.solution
+        within = tr.score <= 1.0
+        notes = []
+        if not within:
+            notes.append("the tolerance was NOT met: best knots found are returned"
+                         + (" (search budget exhausted)" if self.out_of_budget else "")
+                         + (f" (knot cap {MAX_KNOTS})" if len(tr.s) >= MAX_KNOTS else ""))
+        definition = {
+            "time_law": "realised vs requested pose at the same path parameter s(t)",
+            "retimed": "the method re-timed the knots (same geometry, its own times): "
+                       "distance to the closest path point, orientation there",
+            "nearest": "the method leaves the knot timing: distance to the closest path point "
+                       "(weaker than the same-parameter error)",
+        }[tr.mode]
+        diags = list(sol.diagnostics)
+        diags.append(Diagnostic("cartesian_knots", tr.s.tolist(), "",
+                                f"{placement} knots, path parameters ({len(tr.s)} knots, "
+                                f"{self.evaluations} method runs in the search)"))
+        diags.append(Diagnostic(
+            "cartesian_deviation", [tr.measure.max_position, tr.measure.max_orientation],
+            "m|rad", f"{definition}; dense FK, {REPORT_SAMPLES} samples per knot interval"
+            + ("; " + "; ".join(notes) if notes else "")))
+        wt = None
+        if sol.waypoint_times is not None and len(sol.waypoint_times) == len(tr.s):
+            idx = np.searchsorted(tr.s, self.point_s)
+            if np.allclose(tr.s[np.clip(idx, 0, len(tr.s) - 1)], self.point_s):
+                wt = np.asarray(sol.waypoint_times, float)[idx]
+        out = Solution(sol.trajectory, diags, wt)
+        if hasattr(sol, "path_deviation"):
+            try:
+                out.path_deviation = sol.path_deviation
+            except AttributeError:
+                pass
+        return out, CartesianDeviation(tr.measure.max_position, tr.measure.max_orientation,
+                                       within, len(tr.s), tr.measure.s_of_max)
+
+
+def _better(a: _Trial, b: _Trial) -> bool:
+    """a is better than b: within tolerance with fewer knots, else a smaller error."""
+    if a.score <= 1.0 and b.score <= 1.0:
+        return len(a.s) < len(b.s)
+    if a.score <= 1.0 or b.score <= 1.0:
+        return a.score <= 1.0
+    return a.score < b.score
+
+
+__all__ = ["CartesianContext", "CartesianPoint", "CartesianRequest", "KnotSet", "prepare",
+           "orthonormality_error"]

@@ -1,0 +1,148 @@
+"""The time law s(t) of a Cartesian path: when the tool is where along the path.
+
+The requested Cartesian trajectory is ``x(t) = path(s(t))``: the path geometry (eq. 3, arcs,
+eq. 4-7 for the orientation) composed with a monotone time law s(t), s(0) = 0, s(T) = 1.
+
+- Times given on the points (``CartesianPoint.time``): s(t) is the cubic Hermite through
+  ``(t_i, S_i)`` (S_i the points' path parameters) with Fritsch-Carlson (PCHIP) slopes, so it
+  is monotone: between two points the tool moves along the arc length in the given time.
+  The slope is zero at the start, at the end and at every corner of the path (a waypoint
+  where the direction jumps, where any robot has to stop).
+- No times: derived from the joint limits (the slowest joint decides, as in
+  :mod:`solvers.timing`): each run between corners is a rest-to-rest three-segment
+  (trapezoidal, eq. 13) profile in s whose speed and acceleration keep
+  ``|q'(s) s_dot| <= margin V`` and ``|q''(s) s_dot^2 + q'(s) s_ddot| <= margin A`` on the
+  dense IK sample of the path (jerk is not bounded by this law).
+
+Everything is a :class:`scipy.interpolate.PPoly` in t; :meth:`TimeLaw.time_of` inverts it
+by bisection (s is monotone).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator, PPoly
+
+from solvers.problem import SolverError
+from solvers.timing import trapezoid_time
+
+
+class TimeLaw:
+    """A monotone s(t) on [0, T] as a piecewise polynomial."""
+
+    def __init__(self, pp: PPoly, note: str) -> None:
+        self.pp = pp
+        self.d1 = pp.derivative(1)
+        self.d2 = pp.derivative(2)
+        self.duration = float(pp.x[-1])
+        self.note = note
+
+    def s(self, t: np.ndarray) -> np.ndarray:
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        return np.clip(self.pp(t), 0.0, 1.0)
+
+    def s_dot(self, t: np.ndarray) -> np.ndarray:
+        return self.d1(np.clip(np.asarray(t, dtype=float), 0.0, self.duration))
+
+    def s_ddot(self, t: np.ndarray) -> np.ndarray:
+        return self.d2(np.clip(np.asarray(t, dtype=float), 0.0, self.duration))
+
+    def time_of(self, s: np.ndarray, iterations: int = 64) -> np.ndarray:
+        """t with s(t) = s, by vectorised bisection. (m,) -> (m,)."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        lo = np.zeros_like(s)
+        hi = np.full_like(s, self.duration)
+        for _ in range(iterations):
+            mid = 0.5 * (lo + hi)
+            below = self.pp(mid) < s
+            lo = np.where(below, mid, lo)
+            hi = np.where(below, hi, mid)
+        t = 0.5 * (lo + hi)
+        t[s <= 0.0] = 0.0
+        t[s >= 1.0] = self.duration
+        return t
+
+
+def from_point_times(times: np.ndarray, boundaries: np.ndarray, stops: np.ndarray) -> TimeLaw:
+    """The law through the caller's point times.
+
+    times : (n,) s, first 0, strictly increasing; boundaries : (n,) path parameters;
+    stops : indices of interior points where the tool must stop (corners).
+    """
+    times = np.asarray(times, dtype=float)
+    if times.shape != boundaries.shape:
+        raise SolverError("INVALID_PATH", "give a time on every Cartesian point or on none")
+    if abs(times[0]) > 1e-12 or np.any(np.diff(times) <= 0.0):
+        bad = int(np.argmax(np.diff(times) <= 0.0)) + 1 if abs(times[0]) <= 1e-12 else 0
+        raise SolverError("INVALID_PATH", f"point {bad}: point times must start at 0 and "
+                          "increase strictly")
+    slopes = PchipInterpolator(times, boundaries).derivative()(times)
+    slopes[0] = slopes[-1] = 0.0
+    slopes[np.asarray(stops, dtype=int)] = 0.0
+    pp = PPoly.from_bernstein_basis(_hermite_bernstein(times, boundaries, slopes))
+    return TimeLaw(pp, "given point times, arc length interpolated by a monotone cubic "
+                   "(PCHIP slopes; at rest at the ends and corners)")
+
+
+def _hermite_bernstein(x, y, dy):
+    from scipy.interpolate import BPoly
+
+    return BPoly.from_derivatives(x, np.stack([y, dy], axis=1))
+
+
+def from_limits(s_grid: np.ndarray, q_grid: np.ndarray, runs: list[tuple[float, float]],
+                max_velocity: np.ndarray, max_acceleration: np.ndarray,
+                margin: float = 0.8) -> TimeLaw:
+    """Rest-to-rest trapezoidal law per run, fast as the slowest joint allows.
+
+    s_grid : (m,) increasing path parameters with q_grid : (m, dof) the IK joint path there
+    (dense enough to estimate q'(s) and q''(s) by finite differences);
+    runs : [(s_start, s_end)] between stops, covering [0, 1].
+    """
+    dq = np.gradient(q_grid, s_grid, axis=0)
+    ddq = np.gradient(dq, s_grid, axis=0)
+    vmax = np.asarray(max_velocity, dtype=float) * margin
+    amax = np.asarray(max_acceleration, dtype=float) * margin
+    xs, coeffs = [0.0], []
+    t = 0.0
+    for a, b in runs:
+        sel = (s_grid >= a - 1e-12) & (s_grid <= b + 1e-12)
+        g = np.max(np.abs(dq[sel]), axis=0)  # max |dq/ds| per joint
+        h = np.max(np.abs(ddq[sel]), axis=0)
+        moving = g > 1e-12
+        if not np.any(moving):  # no joint moves (e.g. an uncontrolled re-orientation)
+            v_s, a_s = 1.0, 1.0
+        else:
+            v_s = float(np.min(vmax[moving] / g[moving]))
+            curved = h > 1e-12
+            if np.any(curved):  # leave half the acceleration for the centripetal term
+                v_s = min(v_s, float(np.min(np.sqrt(0.5 * amax[curved] / h[curved]))))
+            a_s = float(np.min((amax[moving] - h[moving] * v_s**2) / g[moving]))
+        dist = b - a
+        duration = float(trapezoid_time(np.array([dist]), np.array([v_s]), np.array([a_s]))[0])
+        if not np.isfinite(duration) or duration <= 0.0:
+            raise SolverError("SINGULAR_PATH", "cannot time the path from the joint limits "
+                              f"(path parameters {a:.4g}..{b:.4g})")
+        # pieces: accelerate, cruise, decelerate (cruise may vanish: triangular)
+        if a_s * dist >= v_s * v_s:
+            tau, v = v_s / a_s, v_s
+        else:
+            v = float(np.sqrt(a_s * dist))
+            tau = v / a_s
+        cruise = duration - 2.0 * tau
+        s0 = a
+        # accelerate: s = s0 + a t^2 / 2
+        xs.append(t + tau)
+        coeffs.append([0.5 * a_s, 0.0, s0])
+        s1 = s0 + 0.5 * a_s * tau * tau
+        if cruise > 1e-12:
+            xs.append(t + tau + cruise)
+            coeffs.append([0.0, v, s1])
+            s1 = s1 + v * cruise
+        xs.append(t + duration)
+        coeffs.append([-0.5 * a_s, v, s1])
+        t += duration
+    pp = PPoly(np.array(coeffs).T, np.array(xs))
+    return TimeLaw(pp, f"derived from the joint limits: rest-to-rest trapezoid in the path "
+                   f"parameter per run between corners, at {margin:g} of the velocity and "
+                   "acceleration limits on the dense IK sample (jerk not bounded)")
