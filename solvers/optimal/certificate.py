@@ -70,7 +70,8 @@ def constraint_matrix(dq: np.ndarray, ddq: np.ndarray, grid: np.ndarray) -> np.n
 
 def solve_certificate(path, grid: np.ndarray, max_velocity: np.ndarray,
                       max_acceleration: np.ndarray, sd_start: float = 0.0,
-                      sd_end: float = 0.0, tol: float = 1e-10) -> Certificate:
+                      sd_end: float = 0.0, tol: float = 1e-10,
+                      max_wall_time: float | None = None) -> Certificate:
     """Solve the convex minimum-time problem above.
 
     Parameters
@@ -79,6 +80,7 @@ def solve_certificate(path, grid: np.ndarray, max_velocity: np.ndarray,
     grid : ndarray, shape (N + 1,), in s
     max_velocity, max_acceleration : ndarray, shape (dof,)
     sd_start, sd_end : float, path velocities at the ends
+    max_wall_time : float, s, or None: IPOPT stops (unsuccessfully) after this long
     """
     start = time.perf_counter()
     grid = np.asarray(grid, dtype=float)
@@ -111,6 +113,8 @@ def solve_certificate(path, grid: np.ndarray, max_velocity: np.ndarray,
     nlp = {"x": casadi.vertcat(b, c), "f": objective, "g": g}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.tol": tol, "ipopt.max_iter": 500}
+    if max_wall_time is not None:
+        opts["ipopt.max_wall_time"] = max(float(max_wall_time), 1e-3)
     solver = casadi.nlpsol("certificate", "ipopt", nlp, opts)
     ub_b = np.where(np.isfinite(bcap), bcap, 1e20)
     lbx = np.concatenate([np.zeros(n + 1), np.zeros(n + 1)])

@@ -168,3 +168,15 @@ def _share(need: np.ndarray, total: int) -> np.ndarray:
         order = np.argsort(-(raw - counts), kind="stable")
         counts[order[:left]] += 1
     return counts + 1
+
+
+def validate_limits(limits, names: tuple[str, ...] = ("max_velocity", "max_acceleration")
+                    ) -> None:
+    """Raise INVALID_ARGUMENT unless every listed limit is finite and > 0 for every joint."""
+    for name in names:
+        values = np.asarray(getattr(limits, name), dtype=float)
+        bad = ~(np.isfinite(values) & (values > 0.0))
+        if bad.any():
+            j = int(np.argmax(bad))
+            raise SolverError("INVALID_ARGUMENT", f"{name} of joint {j} is {float(values[j])}: it "
+                              "must be finite and positive")

@@ -32,8 +32,9 @@ verified against ``at_time`` at the next boundary.
 
 Ruckig leaves the geometric path between the waypoints; the diagnostics give the largest
 joint-space (Euclidean, rad) distance of the trajectory from the polyline through the
-waypoints, and from the spline path TOPPRA uses (nearest sampled point of that segment's
-spline arc), both over a dense sample of each segment.
+waypoints, and from the spline path TOPPRA uses (nearest of 400 sampled points of that
+segment's spline arc, so an over-estimate by at most the squared half sample spacing over
+twice the distance), both over 200 samples of each segment.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ import ruckig
 
 from solvers import timing
 from solvers.methods import Method, Option
-from solvers.optimal.path import DUPLICATE_TOL, build_path
+from solvers.optimal.path import DUPLICATE_TOL, build_path, validate_limits
 from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
 from solvers.trajectory import Trajectory, hold
 
@@ -255,9 +256,11 @@ def _deviation(traj: Trajectory, seg_times: np.ndarray, points: np.ndarray, path
         if d_line[k] > worst_line[0]:
             worst_line = (float(d_line[k]), float(t[k]))
         if path is not None and path.spline is not None:
-            s = np.linspace(path.knots[i], path.knots[i + 1], 4 * DEVIATION_SAMPLES)
+            s = np.linspace(path.knots[i], path.knots[i + 1], 2 * DEVIATION_SAMPLES)
             curve = path(s)
-            d_sp = np.min(np.linalg.norm(q[:, None, :] - curve[None, :, :], axis=2), axis=1)
+            d2 = (np.sum(q * q, axis=1)[:, None] + np.sum(curve * curve, axis=1)[None, :]
+                  - 2.0 * q @ curve.T)
+            d_sp = np.sqrt(np.maximum(np.min(d2, axis=1), 0.0))
             k = int(np.argmax(d_sp))
             if d_sp[k] > worst_spline[0]:
                 worst_spline = (float(d_sp[k]), float(t[k]))
@@ -269,10 +272,11 @@ def solve(problem: Problem) -> Solution:
     vmax = np.asarray(lim.max_velocity, dtype=float)
     amax = np.asarray(lim.max_acceleration, dtype=float)
     jmax = np.asarray(lim.max_jerk, dtype=float)
-    if not np.all(np.isfinite(jmax)):
-        j = int(np.argmax(~np.isfinite(jmax)))
+    if np.any(np.isinf(jmax)):
+        j = int(np.argmax(np.isinf(jmax)))
         raise SolverError("NOT_APPLICABLE", f"Ruckig needs a jerk limit for every joint (joint "
                           f"{j} has none): give max_jerk", not_applicable=True)
+    validate_limits(lim, ("max_velocity", "max_acceleration", "max_jerk"))
     for name, v in (("start", problem.start_velocity), ("end", problem.end_velocity)):
         if np.any(np.abs(v) > vmax * (1 + 1e-12)):
             j = int(np.argmax(np.abs(v) > vmax))

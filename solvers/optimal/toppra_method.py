@@ -37,7 +37,7 @@ import toppra.constraint as tconstraint
 
 from solvers.methods import Method, Option
 from solvers.optimal.certificate import constant_accel_duration, solve_certificate
-from solvers.optimal.path import SplinePath, build_path, make_grid
+from solvers.optimal.path import SplinePath, build_path, make_grid, validate_limits
 from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
 from solvers.trajectory import Trajectory, hold
 
@@ -172,6 +172,7 @@ def solve(problem: Problem) -> Solution:
         raise SolverError("NOT_APPLICABLE", "TOPPRA times one geometric path for all joints "
                           "together: it applies to coordinated motion only", not_applicable=True)
     lim = problem.limits
+    validate_limits(lim)
     vmax = np.asarray(lim.max_velocity, dtype=float)
     amax = np.asarray(lim.max_acceleration, dtype=float)
     _check_endpoints(problem)
@@ -244,6 +245,9 @@ def solve(problem: Problem) -> Solution:
                    "rows: velocity, acceleration; the factors the limits were multiplied by "
                    "in the final toppra call so that the trajectory stays within the given "
                    "limits between grid points (1 = not tightened)"),
+        Diagnostic("jerk", text="TOPPRA has no jerk limit (toppra #133): the path "
+                   "acceleration is constant per grid interval, so the joint acceleration jumps "
+                   "at the grid points (C1); a finite max_jerk is reported as exceeded"),
         Diagnostic("toppra_duration", [duration], "s"),
         Diagnostic("untightened_duration", [first_duration], "s",
                    "toppra's duration with the given limits before tightening (it exceeds "
@@ -263,7 +267,8 @@ def _certificate(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.
                            f"{len(grid)} grid points; auto runs up to "
                            f"{CERTIFICATE_AUTO_POINTS})")]
     problem.deadline.check()
-    cert = solve_certificate(path, grid, vmax, amax, path.sd_start, path.sd_end)
+    cert = solve_certificate(path, grid, vmax, amax, path.sd_start, path.sd_end,
+                             max_wall_time=problem.deadline.remaining())
     text = (f"CasADi/IPOPT on the same path, grid and limits as the final toppra call "
             f"(limit_scale times the given ones); status "
             f"{cert.status}, max relative constraint violation {cert.max_violation:.2e}")

@@ -203,3 +203,10 @@ def test_zero_length_path_with_start_velocity_brakes_and_returns():
     traj = result.trajectory
     np.testing.assert_allclose(traj.evaluate(0.0, 1), v[0], atol=1e-12)
     np.testing.assert_allclose(traj.evaluate(traj.duration), [0.0, 0.0], atol=1e-10)
+
+
+@pytest.mark.parametrize("vmax, amax, jmax", [(0.0, 2.0, 5.0), (1.0, 0.0, 5.0),
+                                              (1.0, 2.0, 0.0), (np.nan, 2.0, 5.0)])
+def test_zero_or_non_finite_limits_are_invalid_argument(vmax, amax, jmax):
+    result = _run(_problem([[0.0, 0.0], [1.0, 1.0], [0.0, 2.0]], vmax, amax, jmax))
+    assert result.status == "FAILED" and result.reason == "INVALID_ARGUMENT"

@@ -211,3 +211,9 @@ def test_not_applicable_to_axis_by_axis_or_simultaneous():
 def test_too_few_grid_points_is_a_clear_error():
     with pytest.raises(SolverError, match="grid_points"):
         METHOD.solve(_random(0, n=6).with_options({"grid_points": 3}))
+
+
+@pytest.mark.parametrize("vmax, amax", [(0.0, 2.0), (1.0, 0.0), (np.nan, 2.0), (np.inf, 2.0)])
+def test_zero_or_non_finite_limits_are_invalid_argument(vmax, amax):
+    result = _run(_problem([[0.0, 0.0], [1.0, 1.0]], vmax, amax))
+    assert result.status == "FAILED" and result.reason == "INVALID_ARGUMENT"

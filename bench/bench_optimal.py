@@ -1,0 +1,164 @@
+"""Benchmark of the optimal alternatives (textbook §6): TOPPRA, the CasADi certificate, Ruckig.
+
+6 joints, 8 seeded random waypoints. Measures, in one run:
+
+- TOPPRA at 100, 200 and 1000 grid points: one direct toppra call, and the whole ``toppra``
+  method (grid, solve, limit tightening re-solves, exact composition), certificate off;
+- the certificate (CasADi / IPOPT) at the same grid counts, with TOPPRA's ratio to it;
+- Ruckig per segment (one ``calculate``) and per chain (the ``ruckig`` method, with the
+  stop-at-waypoints rule so that no TOPPRA solve is included, and with the default TOPPRA
+  pass-through velocities);
+- the durations of every registered method side by side (``solvers.plan.plan``).
+
+Run: ``python -m bench.bench_optimal``; writes ``bench/results/optimal.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from solvers.methods import METHODS
+from solvers.optimal import ruckig_method, toppra_method
+from solvers.optimal.certificate import solve_certificate
+from solvers.optimal.path import build_path, make_grid
+from solvers.plan import plan
+from solvers.problem import Limits, Problem
+
+RESULTS = Path(__file__).parent / "results" / "optimal.json"
+
+
+def make_problem(seed: int = 0) -> Problem:
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-1.5, 1.5, (8, 6))
+    lim = Limits(np.array([2.0, 2.0, 2.5, 3.0, 3.0, 3.5]),
+                 np.array([4.0, 4.0, 5.0, 8.0, 8.0, 10.0]),
+                 np.array([20.0, 20.0, 25.0, 40.0, 40.0, 50.0]))
+    return Problem(tuple(f"j{i}" for i in range(6)), q, lim)
+
+
+def _median_time(fn, repeats: int) -> tuple[float, object]:
+    times, out = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), out
+
+
+def bench_toppra(problem: Problem) -> list[dict]:
+    path = build_path(problem.positions)
+    tpath = toppra_method.toppra_path(path)
+    lim = problem.limits
+    rows = []
+    for n in (100, 200, 1000):
+        grid = make_grid(path, points=n)
+        repeats = 20 if n <= 200 else 5
+        t_direct, _ = _median_time(lambda g=grid: toppra_method.run_toppra(
+            tpath, g, lim.max_velocity, lim.max_acceleration, 0.0, 0.0), repeats)
+        sub = problem.with_options({"grid_points": n, "certificate": 0})
+        t_method, sol = _median_time(lambda s=sub: toppra_method.solve(s), repeats)
+        scale = next(d for d in sol.diagnostics if d.name == "limit_scale").array()
+        t_cert, cert = _median_time(lambda g=grid, s=scale: solve_certificate(
+            path, g, lim.max_velocity * s[0], lim.max_acceleration * s[1]), 3 if n <= 200 else 1)
+        rows.append({
+            "grid_points": n,
+            "toppra_direct_call_s": t_direct,
+            "toppra_method_s": t_method,
+            "toppra_duration_s": sol.trajectory.duration,
+            "min_limit_scale": float(scale.min()),
+            "certificate_s": t_cert,
+            "certificate_duration_s": cert.duration,
+            "certificate_status": cert.status,
+            "toppra_to_certificate_ratio": sol.trajectory.duration / cert.duration,
+        })
+    return rows
+
+
+def bench_ruckig(problem: Problem) -> dict:
+    q, lim = problem.positions, problem.limits
+    seg_times = []
+    for _ in range(50):
+        for i in range(len(q) - 1):
+            start = time.perf_counter()
+            ruckig_method.ruckig_segment(q[i], np.zeros(6), q[i + 1], np.zeros(6),
+                                         lim.max_velocity, lim.max_acceleration, lim.max_jerk)
+            seg_times.append(time.perf_counter() - start)
+    stop = problem.with_options({"pass_through": 2})
+    t_stop, sol_stop = _median_time(lambda: ruckig_method.solve(stop), 10)
+    default = problem.with_options({"pass_through": 0})
+    t_default, sol_default = _median_time(lambda: ruckig_method.solve(default), 10)
+
+    def diag(sol, name):
+        return next(d for d in sol.diagnostics if d.name == name).values
+
+    return {
+        "segment_calculate_median_s": statistics.median(seg_times),
+        "segment_calculate_p99_s": float(np.percentile(seg_times, 99)),
+        "segment_calculate_max_s": max(seg_times),
+        "chain_stop_at_waypoints_s": t_stop,
+        "chain_stop_duration_s": sol_stop.trajectory.duration,
+        "chain_toppra_pass_through_s": t_default,
+        "chain_toppra_pass_through_ruckig_part_s": diag(sol_default, "ruckig_chain_time")[0],
+        "chain_toppra_pass_through_duration_s": sol_default.trajectory.duration,
+        "deviation_from_polyline_rad": diag(sol_default, "deviation_from_polyline")[0],
+        "deviation_from_spline_path_rad": diag(sol_default, "deviation_from_spline_path")[0],
+    }
+
+
+def bench_plan(problem: Problem) -> list[dict]:
+    rows = []
+    for r in plan(problem, list(METHODS)):
+        rows.append({
+            "method": r.method,
+            "status": r.status,
+            "reason": r.reason,
+            "duration_s": None if r.trajectory is None else r.trajectory.duration,
+            "limits_ok": r.limits_ok,
+            "continuity": r.continuity,
+            "passes_through_waypoints": r.passes_through_waypoints,
+            "solve_time_s": r.solve_time,
+        })
+    return rows
+
+
+def main() -> dict:
+    problem = make_problem()
+    out = {
+        "problem": {"dof": 6, "waypoints": 8, "seed": 0,
+                    "max_velocity": problem.limits.max_velocity.tolist(),
+                    "max_acceleration": problem.limits.max_acceleration.tolist(),
+                    "max_jerk": problem.limits.max_jerk.tolist()},
+        "toppra": bench_toppra(problem),
+        "ruckig": bench_ruckig(problem),
+        "plan": bench_plan(problem),
+    }
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps(out, indent=2))
+    for row in out["toppra"]:
+        print(f"TOPPRA {row['grid_points']:5d} pts: direct {1e3 * row['toppra_direct_call_s']:.1f}"
+              f" ms, method {1e3 * row['toppra_method_s']:.1f} ms, T = "
+              f"{row['toppra_duration_s']:.4f} s; certificate {1e3 * row['certificate_s']:.0f} "
+              f"ms, T* = {row['certificate_duration_s']:.4f} s, ratio "
+              f"{row['toppra_to_certificate_ratio']:.6f}")
+    rk = out["ruckig"]
+    print(f"Ruckig segment median {1e6 * rk['segment_calculate_median_s']:.1f} us (max "
+          f"{1e6 * rk['segment_calculate_max_s']:.0f} us, p99 "
+          f"{1e6 * rk['segment_calculate_p99_s']:.0f} us); chain (stop) "
+          f"{1e3 * rk['chain_stop_at_waypoints_s']:.1f} ms, T = {rk['chain_stop_duration_s']:.4f}"
+          f" s; chain (TOPPRA velocities) {1e3 * rk['chain_toppra_pass_through_s']:.1f} ms, T = "
+          f"{rk['chain_toppra_pass_through_duration_s']:.4f} s")
+    for row in out["plan"]:
+        dur = "-" if row["duration_s"] is None else f"{row['duration_s']:.4f} s"
+        print(f"  {row['method']:24s} {row['status']:15s} {dur:>12s} limits_ok="
+              f"{row['limits_ok']} {row['continuity']} {1e3 * row['solve_time_s']:.1f} ms")
+    print(f"written to {RESULTS}")
+    return out
+
+
+if __name__ == "__main__":
+    main()
