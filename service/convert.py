@@ -188,3 +188,48 @@ def encode_method(method: Method) -> pb.MethodInfo:
         name=method.name, description=method.description, source=method.source,
         options=[pb.MethodOption(name=o.name, unit=o.unit, default_value=float(o.default),
                                  description=o.description) for o in method.options])
+
+
+# --------------------------------------------------------------------------- samples
+def _varint(n: int) -> bytes:
+    out = bytearray()
+    while True:
+        low = n & 0x7F
+        n >>= 7
+        if n:
+            out.append(low | 0x80)
+        else:
+            out.append(low)
+            return bytes(out)
+
+
+def encode_sample_points(times_ns: list[int], q: np.ndarray, v: np.ndarray,
+                         a: np.ndarray) -> bytes:
+    """Wire bytes of ``SampleResponse.points`` (field 2) for m samples, built with numpy.
+
+    The same bytes the protobuf library writes for ``TrajectoryPoint(positions=q[i],
+    velocities=v[i], accelerations=a[i], time_from_start=times_ns[i])`` (tested), about ten
+    times faster; merge them into a chunk with ``MergeFromString``. Shapes: q, v, a (m, dof);
+    times_ns: m non-negative ints (ns from the start).
+    """
+    m, dof = q.shape
+    length = _varint(8 * dof)
+    h = 1 + len(length)
+    width = h + 8 * dof
+    fixed = np.empty((m, 3 * width), dtype=np.uint8)
+    for k, (tag, values) in enumerate(((0x0A, q), (0x12, v), (0x1A, a))):
+        base = k * width
+        fixed[:, base] = tag
+        fixed[:, base + 1:base + h] = np.frombuffer(length, dtype=np.uint8)
+        fixed[:, base + h:base + width] = np.ascontiguousarray(
+            values, dtype="<f8").view(np.uint8).reshape(m, 8 * dof)
+    raw = fixed.tobytes()
+    row = 3 * width
+    out = []
+    for i, ns in enumerate(times_ns):
+        seconds, nanos = divmod(ns, 1_000_000_000)
+        d = (b"\x08" + _varint(seconds) if seconds else b"") + (
+            b"\x10" + _varint(nanos) if nanos else b"")
+        point = raw[i * row:(i + 1) * row] + b"\x22" + _varint(len(d)) + d
+        out.append(b"\x12" + _varint(len(point)) + point)
+    return b"".join(out)

@@ -248,16 +248,10 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
 
 
 def _fill_points(chunk: pb.SampleResponse, t, t0: float, traj) -> None:
-    q = traj.evaluate(t, 0).tolist()
-    v = traj.evaluate(t, 1).tolist()
-    a = traj.evaluate(t, 2).tolist()
+    """Append the samples at times ``t`` (s) to ``chunk``: positions, velocities, accels."""
     ns = [round((x - t0) * 1e9) for x in t.tolist()]
-    duration = convert.duration_pb2.Duration
-    chunk.points.extend(
-        pb.TrajectoryPoint(positions=qi, velocities=vi, accelerations=ai,
-                           time_from_start=duration(seconds=n // 1_000_000_000,
-                                                    nanos=n % 1_000_000_000))
-        for qi, vi, ai, n in zip(q, v, a, ns, strict=True))
+    chunk.MergeFromString(convert.encode_sample_points(
+        ns, traj.evaluate(t, 0), traj.evaluate(t, 1), traj.evaluate(t, 2)))
 
 
 # --------------------------------------------------------------------------- server

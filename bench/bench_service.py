@@ -1,0 +1,226 @@
+"""Service benchmark: what the gRPC layer costs over calling the solvers directly.
+
+Run: ``python -m bench.bench_service`` (``--calls N``, ``--quick``). Results go to
+``bench/results/service.json``. Loopback only; the server runs as a real subprocess
+(``python -m service.server``), the client here.
+
+1. Plan latency, 6 joints, 8 waypoints, every method: median and p99 over ``--calls`` calls
+   (default 200), and the ratio to :func:`solvers.plan.plan` called in this process on the
+   same Problem (target: median ratio <= 1.25). Direct and gRPC calls alternate, so both see
+   the same machine load.
+2. Sample stream throughput: a 60 s, 6-joint trajectory at 500 Hz (30 001 samples), in
+   samples per second received and decoded by the client.
+3. Throughput (Plans per second) with 1 and 2 server processes under concurrent load: a
+   bounded number of requests from several client connections at once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from concurrent import futures
+from pathlib import Path
+
+import grpc
+import numpy as np
+from isochron.v1 import isochron_pb2 as pb
+from isochron.v1 import isochron_pb2_grpc as pb_grpc
+
+from service.config import ServerConfig
+from service.convert import build_problem, duration
+from service.validate import validate_plan
+from solvers.plan import plan
+from solvers.problem import Deadline
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "bench" / "results" / "service.json"
+
+
+def request_6dof(n: int = 8, seed: int = 0) -> pb.PlanRequest:
+    rng = np.random.default_rng(seed)
+    q = np.cumsum(rng.uniform(-0.5, 0.5, (n, 6)), axis=0)
+    names = [f"j{i}" for i in range(6)]
+    return pb.PlanRequest(
+        joint_waypoints=pb.JointWaypoints(
+            joint_names=names, points=[pb.JointPoint(positions=row.tolist()) for row in q]),
+        limits=[pb.JointLimits(joint_name=n, max_velocity=1.0, max_acceleration=2.0,
+                               max_jerk=10.0) for n in names])
+
+
+class Server:
+    def __init__(self, processes: int = 1, workers: int = 4) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "service.server", "--host", "127.0.0.1", "--port", "0",
+             "--metrics-port", "0", "--processes", str(processes), "--workers", str(workers),
+             "--log-level", "WARNING"],
+            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
+        line = self.proc.stdout.readline()
+        if "listening on port" not in line:
+            raise RuntimeError(f"server did not start: {line!r}")
+        self.address = f"127.0.0.1:{int(line.split('port')[1].split()[0])}"
+
+    def channel(self) -> grpc.Channel:
+        ch = grpc.insecure_channel(self.address, options=[("grpc.use_local_subchannel_pool", 1)])
+        grpc.channel_ready_future(ch).result(timeout=30)
+        return ch
+
+    def close(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+
+
+def percentile(values, q):
+    return float(np.percentile(np.asarray(values), q))
+
+
+def bench_latency(calls: int) -> dict:
+    request = request_6dof()
+    inp = validate_plan(request, ServerConfig())
+    problem, _ = build_problem(inp, Deadline.none())
+    server = Server()
+    try:
+        channel = server.channel()
+        stub = pb_grpc.TrajectoryServiceStub(channel)
+        for _ in range(3):  # warm up both paths
+            stub.Plan(request, timeout=60)
+            plan(problem)
+        direct, remote = [], []
+        for _ in range(calls):
+            t = time.perf_counter()
+            plan(problem)
+            direct.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            response = stub.Plan(request, timeout=60)
+            remote.append(time.perf_counter() - t)
+        channel.close()
+    finally:
+        server.close()
+    methods = [(r.method, pb.MethodStatus.Name(r.status)) for r in response.results]
+    return {
+        "request": "6 joints, 8 waypoints, every method (limits V=1, A=2, J=10)",
+        "methods": methods,
+        "calls": calls,
+        "grpc_median_s": statistics.median(remote),
+        "grpc_p99_s": percentile(remote, 99),
+        "direct_median_s": statistics.median(direct),
+        "direct_p99_s": percentile(direct, 99),
+        "median_ratio": statistics.median(remote) / statistics.median(direct),
+        "p99_ratio": percentile(remote, 99) / percentile(direct, 99),
+        "median_overhead_s": statistics.median(remote) - statistics.median(direct),
+        "target_median_ratio": 1.25,
+    }
+
+
+def bench_sample(repeats: int) -> dict:
+    times = np.linspace(0.0, 60.0, 13)
+    rng = np.random.default_rng(3)
+    q = np.cumsum(rng.uniform(-0.5, 0.5, (13, 6)), axis=0)
+    names = [f"j{i}" for i in range(6)]
+    plan_request = pb.PlanRequest(
+        joint_waypoints=pb.JointWaypoints(joint_names=names, points=[
+            pb.JointPoint(positions=row.tolist(), time_from_start=duration(t))
+            for row, t in zip(q, times, strict=True)]),
+        limits=[pb.JointLimits(joint_name=n, max_velocity=10.0, max_acceleration=100.0)
+                for n in names],
+        methods=["linear"])
+    request = pb.SampleRequest(plan=plan_request, method="linear", sample_period=duration(0.002))
+    server = Server()
+    rates, counts = [], []
+    try:
+        channel = server.channel()
+        stub = pb_grpc.TrajectoryServiceStub(channel)
+        for _ in range(repeats + 1):
+            t = time.perf_counter()
+            n = 0
+            for chunk in stub.Sample(request, timeout=120):
+                n += len(chunk.points)
+                np.array([p.positions for p in chunk.points])  # the client decodes them
+            rates.append(n / (time.perf_counter() - t))
+            counts.append(n)
+        channel.close()
+    finally:
+        server.close()
+    rates = rates[1:]  # the first is warm-up
+    return {"stream": "60 s, 6 joints, 500 Hz, linear, 1000 points per chunk",
+            "samples": counts[-1], "repeats": repeats,
+            "samples_per_s_median": statistics.median(rates),
+            "samples_per_s_best": max(rates)}
+
+
+def bench_throughput(processes: int, requests: int, concurrency: int) -> dict:
+    request = request_6dof(seed=1)
+    server = Server(processes=processes, workers=2)
+    try:
+        channels = [server.channel() for _ in range(concurrency)]
+        stubs = [pb_grpc.TrajectoryServiceStub(c) for c in channels]
+        for s in stubs:
+            s.Plan(request, timeout=120)  # warm up every connection / process
+
+        def one(i: int) -> float:
+            t = time.perf_counter()
+            stubs[i % concurrency].Plan(request, timeout=300)
+            return time.perf_counter() - t
+
+        start = time.perf_counter()
+        with futures.ThreadPoolExecutor(concurrency) as pool:
+            latencies = list(pool.map(one, range(requests)))
+        wall = time.perf_counter() - start
+        for c in channels:
+            c.close()
+    finally:
+        server.close()
+    return {"processes": processes, "requests": requests, "concurrency": concurrency,
+            "wall_s": wall, "plans_per_s": requests / wall,
+            "latency_median_s": statistics.median(latencies)}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--calls", type=int, default=200, help="Plan calls (>= 200 for p99)")
+    parser.add_argument("--requests", type=int, default=24, help="requests per throughput run")
+    parser.add_argument("--concurrency", type=int, default=4)
+    parser.add_argument("--quick", action="store_true", help="fewer calls, for a smoke run")
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args(argv)
+    calls = 20 if args.quick else args.calls
+    requests = 8 if args.quick else args.requests
+    started = time.time()
+    result = {
+        "benchmark": "service",
+        "when_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                    "load_average_at_start": os.getloadavg()},
+        "plan_latency": bench_latency(calls),
+        "sample_stream": bench_sample(3 if not args.quick else 1),
+    }
+    one = bench_throughput(1, requests, args.concurrency)
+    two = bench_throughput(2, requests, args.concurrency)
+    result["throughput"] = {"one_process": one, "two_processes": two,
+                            "speedup_2_over_1": two["plans_per_s"] / one["plans_per_s"]}
+    result["machine"]["load_average_at_end"] = os.getloadavg()
+    result["total_s"] = time.time() - started
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    lat = result["plan_latency"]
+    print(f"Plan 6x8 all methods: gRPC median {lat['grpc_median_s'] * 1e3:.1f} ms, "
+          f"p99 {lat['grpc_p99_s'] * 1e3:.1f} ms; direct median "
+          f"{lat['direct_median_s'] * 1e3:.1f} ms; median ratio {lat['median_ratio']:.3f} "
+          f"(target <= 1.25)")
+    print(f"Sample stream: {result['sample_stream']['samples_per_s_median']:.0f} samples/s")
+    print(f"Throughput: 1 process {one['plans_per_s']:.2f} Plans/s, 2 processes "
+          f"{two['plans_per_s']:.2f} Plans/s (x{result['throughput']['speedup_2_over_1']:.2f})")
+    print(f"wrote {args.out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
