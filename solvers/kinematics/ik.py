@@ -93,7 +93,8 @@ class IkPathResult:
     q : ndarray (m, dof); branch : the label kept end to end; residuals : (m,) position error
     in m; orientation_residuals : (m,) in rad; max_residual, max_orientation_residual : their
     maxima; substeps : extra intermediate solves made to follow the branch; attempts : per
-    branch tried before the chosen one, (label, reason message).
+    branch tried before the chosen one, (label, reason message); seed_branch : the branch the
+    seed converged to at pose 0 (None without seed or if it did not converge there).
     """
 
     q: np.ndarray
@@ -104,6 +105,7 @@ class IkPathResult:
     max_orientation_residual: float
     substeps: int = 0
     attempts: list[tuple[str, str]] = field(default_factory=list)
+    seed_branch: str | None = None  # branch of the seed's own solution at pose 0, if any
 
 
 # ====================================================================== poses
@@ -434,7 +436,8 @@ def ik(robot, pose, seed=None, frame: str | None = None, deadline=None,
 def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | None = None,
             deadline=None, max_joint_step: float = 0.25,
             position_tol: float = POSITION_TOL,
-            orientation_tol: float = ORIENTATION_TOL) -> IkPathResult:
+            orientation_tol: float = ORIENTATION_TOL,
+            strict_seed_branch: bool = False) -> IkPathResult:
     """Joint knots for a sampled path, all on one IK branch.
 
     Parameters
@@ -447,6 +450,8 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
         Branch label to keep (as in :func:`ik_branches`); error if absent at the first pose.
     max_joint_step : float
         Largest |Δq_j| (rad or m) accepted between two solves without subdividing the step.
+    strict_seed_branch : bool
+        With a seed and no ``branch``: only the seed's branch is tried (the robot is there).
 
     Branch choice: ``branch`` if given; else the seed's branch, then the other branches of the
     first pose by joint distance from the seed (or home). The first branch that can be
@@ -468,14 +473,25 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
     if ref.shape != (robot.dof,) or not np.all(np.isfinite(ref)):
         raise ValueError(f"seed has shape {ref.shape} or is not finite; expected ({robot.dof},)")
 
+    seed_branch: list[str | None] = [None]
+
     def candidates():
         """Start configurations in order of preference (branches computed only if needed)."""
         tried: set[str] = set()
         if seed is not None:
             local = solver.solve(ref, targets[0], max_iter=100)
+            if local.converged:
+                seed_branch[0] = local.label
             if local.converged and (branch is None or local.label == branch):
                 tried.add(local.label)
                 yield local
+            if strict_seed_branch and branch is None:
+                if not local.converged:
+                    raise SolverError(
+                        "IK_BRANCH_NOT_FOUND", "the seed does not converge to an IK solution of "
+                        f"waypoint 0 (residual {local.position_error:.3g} m, "
+                        f"{local.orientation_error:.3g} rad)")
+                return
         branches = ik_branches(robot, targets[0], frame, seed=ref, deadline=deadline,
                                position_tol=position_tol, orientation_tol=orientation_tol)
         if not branches and not tried:
@@ -534,8 +550,9 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
             pos[i], rot[i] = solver.value(q, t)
         label = _path_label(robot, qs)
         return IkPathResult(qs, label, pos, float(pos.max()), rot, float(rot.max()), substeps,
-                            attempts)
-    assert first_error is not None
+                            attempts, seed_branch[0])
+    if first_error is None:  # pragma: no cover - candidates() raises before this
+        raise SolverError("IK_BRANCH_NOT_FOUND", "no start configuration for waypoint 0")
     tried = "; ".join(f"{lab or '(unlabelled)'}: {msg}" for lab, msg in attempts)
     raise SolverError(first_error.reason, f"no IK branch can be followed along the whole "
                                           f"path. Tried {tried}")

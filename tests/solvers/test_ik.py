@@ -380,3 +380,20 @@ def test_ur5_point_beyond_reach_reports_its_position_distance_from_the_workspace
     assert err.value.index == 0
     assert err.value.distance == pytest.approx(np.sqrt(best), abs=1e-6)
     assert f"{err.value.distance:.6g} m from the workspace" in err.value.message
+
+
+def test_path_singular_on_the_seed_branch_uses_another_branch_unless_strict():
+    robot = robots()["ur5"]
+    base = np.array([0.2, -1.3, 1.5, -0.7, 0.0, 0.4])
+    qs = np.array([base + np.array([0, 0, 0, 0, s, 0]) for s in np.linspace(-0.3, 0.3, 13)])
+    poses = [robot.fk(q) for q in qs]
+    with pytest.raises(SolverError) as err:
+        ik_path(robot, poses, seed=qs[0], strict_seed_branch=True)
+    assert err.value.reason == "SINGULAR_PATH"
+    res = ik_path(robot, poses, seed=qs[0])
+    assert res.seed_branch == robot.branch_label(qs[0]) != res.branch
+    assert res.attempts and res.attempts[0][0] == res.seed_branch
+    # the branch used is continuous and every knot is on it, at the requested poses
+    assert {robot.branch_label(q) for q in res.q} == {res.branch}
+    assert np.max(np.abs(np.diff(res.q, axis=0))) < 0.25
+    assert res.max_residual < 1e-9 and res.max_orientation_residual < 1e-9
