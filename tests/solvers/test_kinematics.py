@@ -8,6 +8,9 @@ manipulability l1 l2 |sin q2| of the planar arm.
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -346,3 +349,28 @@ def test_corrupted_urdf_either_loads_or_raises_urdf_error(data):
     q = np.zeros(robot.dof)
     p, r = robot.fk(np.clip(q, robot.lower, robot.upper))
     assert np.all(np.isfinite(p)) and np.all(np.isfinite(r))
+
+
+@pytest.mark.skipif(shutil.which("strace") is None, reason="needs strace")
+def test_loading_a_urdf_never_touches_the_files_it_names(tmp_path):
+    """strace as the oracle: no system call names any mesh or texture path of the URDF."""
+    script = tmp_path / "load.py"
+    script.write_text(
+        "import sys, pinocchio as pin\n"
+        "from solvers.kinematics.model import load_urdf\n"
+        "text = open(sys.argv[1]).read()\n"
+        "load_urdf(text)\n"
+        "pin.buildModelFromXML(text)\n"
+    )
+    log = tmp_path / "strace.log"
+    urdf = DATA / "planar_missing_meshes.urdf"
+    run = subprocess.run(["strace", "-f", "-e", "trace=file", "-o", str(log), sys.executable,
+                          str(script), str(urdf)], capture_output=True, text=True, timeout=120)
+    if run.returncode != 0 and "ptrace" in run.stderr:
+        pytest.skip(f"strace cannot trace here: {run.stderr.strip()[:200]}")
+    assert run.returncode == 0, run.stderr
+    calls = log.read_text()
+    assert str(urdf) in calls  # the trace works: it saw the test open the URDF itself
+    for name in ("/nonexistent/isochron", "no_such_package", "meshes/relative", "link2.dae",
+                 "texture.png"):
+        assert name not in calls
