@@ -1,0 +1,113 @@
+"""Resolved-rate tracking of the Cartesian trajectory (lecture eq. 1-2), method ``resolved_rate``.
+
+q_dot = J^-1(q) x_dot(t), integrated along the requested Cartesian trajectory
+x(t) = path(s(t)) by fixed-step fourth-order Runge-Kutta from the IK solution at the start,
+the Jacobian updated at every stage (the lecture: "mettre à jour en permanence les valeurs des
+éléments de la matrice J"). Redundant arms use the pseudo-inverse; near a singularity (smallest
+singular value of the task Jacobian below ``singular_threshold``) the damped least-squares
+inverse of :mod:`solvers.cartesian.jacobian` keeps the joint speeds finite and the tracking
+error this causes is reported. ``feedback_gain`` K (1/s, default 0 = the lecture's open loop)
+adds K times the pose error to x_dot (closed-loop inverse kinematics), pulling drift back.
+
+The trajectory is the piecewise cubic Hermite through the integrated (q, q_dot) at the
+integration steps (C1). Cartesian requests only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from solvers.cartesian.jacobian import dls_inverse
+from solvers.methods import Method, Option
+from solvers.problem import Diagnostic, Problem, Solution, SolverError
+from solvers.trajectory import from_hermite
+
+
+def _context(problem: Problem):
+    ctx = getattr(problem.cartesian, "context", None)
+    if ctx is None or problem.robot is None:
+        raise SolverError("NOT_APPLICABLE", "resolved_rate tracks a Cartesian path: it needs "
+                          "Cartesian waypoints and a robot", not_applicable=True)
+    return ctx
+
+
+def solve(problem: Problem) -> Solution:
+    ctx = _context(problem)
+    robot, frame = ctx.robot, ctx.frame
+    mask = list(robot.task_mask)
+    steps = int(problem.option("steps", 400))
+    if steps < 1 or steps > 100_000:
+        raise SolverError("INVALID_OPTION", f"steps must be in 1..100000, got {steps}")
+    gain = problem.option("feedback_gain", 0.0)
+    sigma0 = problem.option("singular_threshold", 0.02)
+    lam_max = problem.option("max_damping", 0.05)
+    duration = ctx.timelaw.duration
+    t = np.linspace(0.0, duration, steps + 1)
+    q = np.array(problem.positions[0], dtype=float)
+    smins = np.empty(steps + 1)
+    damped = np.zeros(steps + 1, dtype=bool)
+
+    def rate(tk: float, qk: np.ndarray):
+        p, rot, jac = robot.fk_jacobian(qk, frame)
+        p_ref, r_ref, v_ref = ctx.reference(np.array([tk]))
+        xd = v_ref[0][mask]
+        if gain > 0.0:
+            xd = xd + gain * robot.pose_error_vector(p, rot, p_ref[0], r_ref[0])[mask]
+        inv, smin, lam2 = dls_inverse(jac[mask], sigma0, lam_max)
+        return inv @ xd, smin, lam2 > 0.0
+
+    qs = np.empty((steps + 1, robot.dof))
+    qds = np.empty_like(qs)
+    for k in range(steps + 1):
+        if k % 64 == 0:
+            problem.deadline.check()
+        qds[k], smins[k], damped[k] = rate(t[k], q)
+        qs[k] = q
+        if k == steps:
+            break
+        h = t[k + 1] - t[k]
+        k1 = qds[k]
+        k2 = rate(t[k] + h / 2, q + h / 2 * k1)[0]
+        k3 = rate(t[k] + h / 2, q + h / 2 * k2)[0]
+        k4 = rate(t[k] + h, q + h * k3)[0]
+        q = q + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if not np.all(np.isfinite(q)):
+            raise SolverError("NUMERICAL_ERROR", f"integration diverged at t = {t[k]:.4g} s")
+    traj = from_hermite(t, qs, qds)
+    p_ref, r_ref, _ = ctx.reference(t)
+    p, rot = robot.fk_many(qs, frame)
+    pos_err, ori_err = ctx.errors(p, rot, p_ref, r_ref)
+    diags = [
+        Diagnostic("min_singular_value", smins.tolist(), "",
+                   f"smallest singular value of the task Jacobian at each of the {steps + 1} "
+                   f"integration steps (min {smins.min():.4g} at t = {t[np.argmin(smins)]:.4g} s)"),
+        Diagnostic("damped_steps", [int(damped.sum())], "",
+                   f"steps with sigma_min < {sigma0:g}: damped least squares "
+                   f"(lambda_max {lam_max:g}) was used there"
+                   + (" - the tool leaves the path there (see tracking_error)" if damped.any()
+                      else "")),
+        Diagnostic("tracking_error", [float(pos_err.max()), float(ori_err.max())], "m|rad",
+                   "largest pose error of the integrated joints at the integration steps "
+                   f"(position m, orientation rad); feedback gain {gain:g} 1/s"),
+        Diagnostic("peak_joint_speed", np.max(np.abs(qds), axis=0).tolist(), "rad/s",
+                   "largest |q_dot| per joint at the integration steps"),
+    ]
+    return Solution(traj, diags, waypoint_times=None)
+
+
+METHOD = Method(
+    name="resolved_rate",
+    description="Resolved-rate tracking q_dot = J^-1(q) x_dot integrated along the Cartesian "
+                "path (RK4), damped least squares near singularities; tracking error reported.",
+    source="lecture eq. 1-2 (§1); DLS: Nakamura & Hanafusa 1986, Wampler 1986",
+    solve=solve,
+    options=(
+        Option("steps", "", 400, "integration steps over the whole motion"),
+        Option("feedback_gain", "1/s", 0.0, "pose-error feedback K (0 = open loop, eq. 2)"),
+        Option("singular_threshold", "", 0.02,
+               "smallest singular value below which damped least squares is used"),
+        Option("max_damping", "", 0.05, "damping factor lambda at an exact singularity"),
+    ),
+    cartesian=True,
+    needs_robot=True,
+)
