@@ -23,6 +23,8 @@ METHOD_MODULES: tuple[str, ...] = (
     "solvers.interpolants.sinusoidal",
     "solvers.optimal.toppra_method",
     "solvers.optimal.ruckig_method",
+    "solvers.cartesian.task_velocity_cubic",
+    "solvers.cartesian.resolved_rate",
 )
 
 
