@@ -1,0 +1,73 @@
+"""Cartesian requests through the service: the lecture's 2-DOF straight line (Fig. 2-4).
+
+Oracles: the planar arm's closed-form forward kinematics (l1 = 1.0 m, l2 = 0.8 m,
+x = l1 cos q1 + l2 cos(q1 + q2), y = l1 sin q1 + l2 sin(q1 + q2)) applied to an independent
+evaluation of the returned pieces, and the geometric line from j1 to j4; the workspace
+radius l1 + l2 for the unreachable pose.
+"""
+
+from __future__ import annotations
+
+import grpc
+import numpy as np
+from isochron.v1 import isochron_pb2 as pb
+from svc_helpers import call_error, dur, evaluate_pieces
+
+L1, L2 = 1.0, 0.8
+J1, J4 = np.array([1.2, 0.4]), np.array([0.4, 1.2])
+
+
+def point(xy, t) -> pb.CartesianPoint:
+    return pb.CartesianPoint(pose=pb.Pose(position=pb.Vector3(x=xy[0], y=xy[1]),
+                                          orientation=pb.Quaternion(w=1.0)),
+                             time_from_start=dur(t), shape=pb.SEGMENT_SHAPE_LINE)
+
+
+def line_request(end=J4, methods=("linear", "cubic_spline")) -> pb.PlanRequest:
+    return pb.PlanRequest(
+        robot=pb.RobotSpec(name="planar_2dof"), methods=list(methods),
+        cartesian_waypoints=pb.CartesianWaypoints(points=[point(J1, 0.0), point(end, 2.0)]),
+        cartesian_tolerance=pb.CartesianTolerance(position=1e-3))
+
+
+def tip(q: np.ndarray) -> np.ndarray:
+    q1, q12 = q[:, 0], q[:, 0] + q[:, 1]
+    return np.stack([L1 * np.cos(q1) + L2 * np.cos(q12), L1 * np.sin(q1) + L2 * np.sin(q12)], 1)
+
+
+def distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = b - a
+    s = np.clip((p - a) @ d / (d @ d), 0.0, 1.0)
+    return np.linalg.norm(p - (a + s[:, None] * d), axis=1)
+
+
+def test_cartesian_line_stays_within_tolerance_of_the_line_by_closed_form_fk(isochron_stub):
+    response = isochron_stub.Plan(line_request(), timeout=300)
+    assert list(response.joint_names) == ["joint1", "joint2"]
+    assert {d.name for d in response.diagnostics} >= {"ik_branch"}
+    assert [r.method for r in response.results] == ["linear", "cubic_spline"]
+    for r in response.results:
+        assert r.status == pb.METHOD_STATUS_OK, (r.method, r.reason, r.message)
+        duration = r.duration.seconds + r.duration.nanos * 1e-9
+        assert abs(duration - 2.0) < 1e-9
+        t = np.linspace(0.0, duration, 4001)
+        xy = tip(evaluate_pieces(r.trajectory, t, 0))
+        np.testing.assert_allclose(xy[0], J1, atol=1e-6)
+        np.testing.assert_allclose(xy[-1], J4, atol=1e-6)
+        off_line = distance_to_segment(xy, J1, J4).max()
+        dev = r.cartesian_deviation
+        # the distance to the line is at most the distance to the same-parameter point
+        assert off_line <= dev.max_position_error * (1 + 1e-3) + 1e-9, r.method
+        if dev.within_tolerance:
+            assert dev.max_position_error <= 1e-3 * (1 + 1e-6)
+            assert off_line <= 1e-3 * (1 + 1e-3), r.method
+        assert dev.knot_count >= 2
+
+
+def test_unreachable_cartesian_pose_is_failed_precondition_naming_the_point(isochron_stub):
+    far = np.array([3.0, 0.0])  # beyond the reach l1 + l2 = 1.8 m
+    assert np.linalg.norm(far) > L1 + L2
+    err = call_error(isochron_stub.Plan, line_request(end=far), timeout=120)
+    assert err.code == grpc.StatusCode.FAILED_PRECONDITION
+    assert err.reason == "UNREACHABLE_POSE"
+    assert err.violations and err.violations[0][0].startswith("cartesian_waypoints.points")
