@@ -320,6 +320,7 @@ def ik_branches(robot, pose, frame: str | None = None, seed=None, n_seeds: int |
     Multi-start DLS from ``n_seeds`` Halton seeds over the joint box (plus ``seed``
     and the robot's home). Per branch label the solution nearest to ``seed`` (default: home)
     is kept, revolute joints moved by multiples of 2π towards it where the limits allow.
+    The search stops early once every sign combination of the indicators has been found.
     Robots without branch indicators (redundant URDF arms) get clusters of solutions more
     than 1e-3 rad apart, labelled ``"#0"``, ``"#1"``, ... by distance from the reference.
 
@@ -333,6 +334,8 @@ def ik_branches(robot, pose, frame: str | None = None, seed=None, n_seeds: int |
     ref = robot.home if seed is None else np.asarray(seed, dtype=float)
     seeds = [ref, robot.home, *_seeds(robot, n_seeds or _default_seed_count(robot))]
     found: list[IkSolution] = []
+    labels: set[str] = set()
+    all_labels = 2 ** len(robot.branch_indicators) if robot.branch_indicators else 0
     for s in seeds:
         _deadline_check(deadline)
         sol = solver.solve(s, target)
@@ -340,6 +343,9 @@ def ik_branches(robot, pose, frame: str | None = None, seed=None, n_seeds: int |
             q = _wrap_near(robot, sol.q, ref)
             found.append(IkSolution(q, sol.label, sol.position_error, sol.orientation_error,
                                     True, sol.iterations))
+            labels.add(sol.label)
+            if all_labels and len(labels) >= all_labels:
+                break  # every sign combination found: a label is one solution (mod 2π)
     found.sort(key=lambda s: float(np.linalg.norm(s.q - ref)))
     out: list[IkSolution] = []
     if robot.branch_indicators:
