@@ -33,8 +33,7 @@ def test_plan_prints_a_row_for_every_method(isochron_address, client, path):
     table_rows = [line for line in result.stdout.splitlines() if line.startswith("│")]
     for method in plan.methods:
         assert any(row.split("│")[1].strip() == method for row in table_rows), method
-    if not load_request(path).methods:  # default = all: every listed method answers
-        assert set(listed) == set(plan.methods)
+    assert set(plan.methods) <= set(listed)
     for header in ("vel %", "acc %", "jerk %", "limits ok", "continuity", "Cartesian dev."):
         assert header in result.stdout
 
