@@ -33,7 +33,7 @@ from grpc_reflection.v1alpha.proto_reflection_descriptor_database import (
 from isochron.v1 import isochron_pb2 as pb
 from isochron.v1 import isochron_pb2_grpc as pb_grpc
 from prometheus_client import REGISTRY
-from svc_helpers import joint_request, random_walk, wait_until
+from svc_helpers import call_error, joint_request, random_walk, wait_until
 
 from service import metrics
 
@@ -405,3 +405,30 @@ def test_configuration_comes_from_flags_over_environment():
     assert (config.workers, config.port, config.max_samples) == (3, 6000, 77)
     assert from_args([], {}).port == 50051 and from_args([], {}).metrics_port == 9090
     assert np.isclose(from_args(["--grace", "2.5"], {}).grace_s, 2.5)
+
+
+# --------------------------------------------------------------------------- internal errors
+def test_an_uncaught_exception_is_internal_with_the_request_id_never_unknown():
+    """A handler bug (here a servicer whose ListRobots raises) answers INTERNAL, not UNKNOWN."""
+    from service.config import ServerConfig
+    from service.server import TrajectoryService, _unary
+
+    class Broken(TrajectoryService):
+        @_unary("ListRobots")
+        def ListRobots(self, request, context, call):  # noqa: N802
+            raise ZeroDivisionError("a bug")
+
+    server = grpc.server(futures.ThreadPoolExecutor(max_workers=2))
+    pb_grpc.add_TrajectoryServiceServicer_to_server(Broken(ServerConfig()), server)
+    port = server.add_insecure_port("127.0.0.1:0")
+    server.start()
+    try:
+        channel, stub = stub_for(f"127.0.0.1:{port}")
+        err = call_error(stub.ListRobots, pb.ListRobotsRequest(), timeout=5)
+        assert err.code == grpc.StatusCode.INTERNAL and err.reason == "INTERNAL"
+        assert err.metadata["request_id"] in err.message
+        assert "ZeroDivisionError" not in err.message  # details stay in the server log
+        assert stub.ListMethods(pb.ListMethodsRequest(), timeout=5).methods  # still serving
+        channel.close()
+    finally:
+        server.stop(0)
