@@ -722,6 +722,9 @@ _BUILTIN_LOCK = threading.Lock()
 def _load_builtin(directory: Path) -> dict[str, RobotModel]:
     import yaml
 
+    if not directory.is_dir():
+        raise FileNotFoundError(f"built-in robots directory {directory} does not exist "
+                                "(set ISOCHRON_ROBOTS_DIR)")
     meta_path = directory / "robots.yaml"
     meta = yaml.safe_load(meta_path.read_text()) if meta_path.exists() else {}
     out: dict[str, RobotModel] = {}
