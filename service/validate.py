@@ -67,8 +67,9 @@ class PlanInput:
     joint_names : tuple of str, length dof (the robot model's order when there is a robot)
     positions : ndarray (n, dof) of joint waypoints in rad, or None for Cartesian requests
     times : ndarray (n,) in s, or None
-    velocities : ndarray (n, dof) in rad/s, or None. Unset start/end velocities are 0;
-        unset interior ones are NaN ("not given")
+    velocities : ndarray (n, dof) in rad/s, or None when none (or only zeros) are given.
+        Unset start/end velocities are 0; interior ones are given on every interior point
+        or on none (then 0)
     limits : Limits, arrays (dof,)
     motion : MotionType
     robot : RobotModel or None
@@ -318,13 +319,18 @@ def _joint_motion(bad: _Collector, wp: pb.JointWaypoints, robot, config: ServerC
                         f"{path}.points[{i}].positions[{k}]",
                         f"{_fmt(col[i])} is outside joint {name!r}'s range "
                         f"[{_fmt(lo)}, {_fmt(hi)}]")
-    if not any_velocity:
-        vel = None
-    else:
-        vel = velocities
-        for row in (0, n - 1):
-            if np.all(np.isnan(vel[row])):
-                vel[row] = 0.0
+    vel = None
+    if any_velocity:
+        given = [len(p.velocities) > 0 for p in wp.points]
+        interior = given[1:-1]
+        if any(interior) and not all(interior):
+            i = 1 + interior.index(False)
+            bad.add(errors.INVALID_VALUE, f"{path}.points[{i}].velocities",
+                    "pass-through velocities: give them on every interior point or on none "
+                    "(the first and last may be given alone)")
+        vel = np.where(np.isnan(velocities), 0.0, velocities)
+        if not np.any(vel):
+            vel = None  # all zero: the same as none given
     return names, positions, times, vel
 
 

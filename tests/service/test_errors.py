@@ -89,6 +89,9 @@ CASES = [
     ("wrong_velocity_count", edit(lambda r: r.joint_waypoints.points[2].velocities.extend(
         [0.0])), INVALID, "JOINT_COUNT_MISMATCH", "joint_waypoints.points[2].velocities",
      "1 velocities for 3"),
+    ("some_interior_velocities_missing", edit(lambda r: r.joint_waypoints.points[1].velocities
+        .extend([0.1, 0.2, 0.3])), INVALID, "INVALID_VALUE",
+     "joint_waypoints.points[2].velocities", "every interior point"),
     ("duplicate_joint_name", edit(lambda r: r.joint_waypoints.joint_names.__setitem__(2, "j0")),
      INVALID, "DUPLICATE_JOINT", "joint_waypoints.joint_names[2]", "'j0'"),
     ("unknown_joint_in_limits", edit(lambda r: setattr(r.limits[1], "joint_name", "elbow")),

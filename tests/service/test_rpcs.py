@@ -179,6 +179,22 @@ def test_plan_request_limit_overrides_the_model_limit(isochron_stub):
     assert result.joint_checks[0].velocity.limit == 0.25
 
 
+def test_given_pass_through_velocities_reach_the_method_that_takes_them(isochron_stub):
+    if "cubic_given_velocities" not in METHODS:
+        pytest.skip("cubic_given_velocities is not registered")
+    q = random_walk(4, 2, seed=5)
+    times = [0.0, 1.0, 2.0, 3.5]
+    v = np.array([[0.0, 0.0], [0.3, -0.2], [-0.1, 0.25], [0.0, 0.0]])
+    request = joint_request(q, times=times, velocity=10.0, acceleration=50.0,
+                            methods=["cubic_given_velocities"])
+    for point, row in zip(request.joint_waypoints.points[1:3], v[1:3], strict=True):
+        point.velocities.extend(row.tolist())
+    (r,) = isochron_stub.Plan(request, timeout=30).results
+    assert r.status == pb.METHOD_STATUS_OK, r.message
+    got = evaluate_pieces(r.trajectory, np.array(times[1:3]) + 1e-12, 1)
+    np.testing.assert_allclose(got, v[1:3], atol=1e-9)  # the request's own velocities
+
+
 def test_plan_returns_the_request_id_in_the_body_and_the_metadata(isochron_stub):
     request = joint_request(random_walk(3, 2), methods=["linear"])
     response, call = isochron_stub.Plan.with_call(request, timeout=10)
