@@ -30,8 +30,12 @@ from solvers.timing import trapezoid_time
 class TimeLaw:
     """A monotone s(t) on [0, T] as a piecewise polynomial."""
 
-    def __init__(self, pp: PPoly, note: str) -> None:
+    def __init__(self, pp: PPoly, note: str, exact_s=(), exact_t=()) -> None:
         self.pp = pp
+        # (s, t) pairs known exactly (points with given times, ends of runs): time_of
+        # returns these instead of a bisection, which is imprecise where the tool is at rest
+        self.exact_s = np.asarray(exact_s, dtype=float)
+        self.exact_t = np.asarray(exact_t, dtype=float)
         self.d1 = pp.derivative(1)
         self.d2 = pp.derivative(2)
         self.duration = float(pp.x[-1])
@@ -60,6 +64,10 @@ class TimeLaw:
         t = 0.5 * (lo + hi)
         t[s <= 0.0] = 0.0
         t[s >= 1.0] = self.duration
+        if self.exact_s.size:
+            j = np.clip(np.searchsorted(self.exact_s, s), 0, self.exact_s.size - 1)
+            hit = self.exact_s[j] == s
+            t[hit] = self.exact_t[j[hit]]
         return t
 
 
@@ -81,7 +89,7 @@ def from_point_times(times: np.ndarray, boundaries: np.ndarray, stops: np.ndarra
     slopes[np.asarray(stops, dtype=int)] = 0.0
     pp = PPoly.from_bernstein_basis(_hermite_bernstein(times, boundaries, slopes))
     return TimeLaw(pp, "given point times, arc length interpolated by a monotone cubic "
-                   "(PCHIP slopes; at rest at the ends and corners)")
+                   "(PCHIP slopes; at rest at the ends and corners)", boundaries, times)
 
 
 def _hermite_bernstein(x, y, dy):
@@ -105,6 +113,7 @@ def from_limits(s_grid: np.ndarray, q_grid: np.ndarray, runs: list[tuple[float, 
     amax = np.asarray(max_acceleration, dtype=float) * margin
     xs, coeffs = [0.0], []
     t = 0.0
+    exact_s, exact_t = [0.0], [0.0]
     for a, b in runs:
         sel = (s_grid >= a - 1e-12) & (s_grid <= b + 1e-12)
         g = np.max(np.abs(dq[sel]), axis=0)  # max |dq/ds| per joint
@@ -142,7 +151,10 @@ def from_limits(s_grid: np.ndarray, q_grid: np.ndarray, runs: list[tuple[float, 
         xs.append(t + duration)
         coeffs.append([-0.5 * a_s, v, s1])
         t += duration
+        exact_s.append(b)
+        exact_t.append(t)
     pp = PPoly(np.array(coeffs).T, np.array(xs))
     return TimeLaw(pp, f"derived from the joint limits: rest-to-rest trapezoid in the path "
                    f"parameter per run between corners, at {margin:g} of the velocity and "
-                   "acceleration limits on the dense IK sample (jerk not bounded)")
+                   "acceleration limits on the dense IK sample (jerk not bounded)",
+                   exact_s, exact_t)

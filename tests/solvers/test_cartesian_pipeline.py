@@ -1,0 +1,219 @@
+"""Cartesian Plan end to end (lecture §1, §5): deviation on an INDEPENDENT dense check.
+
+Oracle: forward kinematics by Pinocchio loaded directly from robots/*.urdf (not through
+RobotModel), and the requested path from the closed-form line / circle, sampled at many more
+points than the pipeline used.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path as FilePath
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.spatial.transform import Rotation
+
+from solvers.cartesian.request import CartesianPoint, CartesianRequest, prepare
+from solvers.kinematics.model import get_robot
+from solvers.plan import plan
+from solvers.problem import Cancelled, Deadline, MotionType, SolverError
+
+ROBOTS_DIR = FilePath(__file__).resolve().parents[2] / "robots"
+DENSE = 6000
+
+
+class RawFk:
+    """Pinocchio straight from the URDF file: the independent forward kinematics."""
+
+    def __init__(self, name: str) -> None:
+        self.model = pin.buildModelFromUrdf(str(ROBOTS_DIR / f"{name}.urdf"))
+        self.data = self.model.createData()
+        self.fid = self.model.getFrameId("tool0")
+
+    def __call__(self, qs: np.ndarray):
+        pos, rot = [], []
+        for q in qs:
+            pin.forwardKinematics(self.model, self.data, q)
+            pl = pin.updateFramePlacement(self.model, self.data, self.fid)
+            pos.append(pl.translation.copy())
+            rot.append(pl.rotation.copy())
+        return np.array(pos), np.array(rot)
+
+
+def _quat(rot: np.ndarray) -> np.ndarray:
+    return Rotation.from_matrix(rot).as_quat()
+
+
+def _plan(robot, points, methods, placement="adaptive", tol=1e-4, tol_o=1e-3, **kw):
+    req = CartesianRequest(tuple(points), knot_placement=placement, position_tolerance=tol,
+                           orientation_tolerance=tol_o, **kw)
+    problem, shared = prepare(robot, req, robot.default_limits(), MotionType.COORDINATED,
+                              Deadline.none())
+    return problem, shared, {r.method: r for r in plan(problem, methods)}
+
+
+def _line_distance(p, a, b):
+    d = (b - a) / np.linalg.norm(b - a)
+    rel = p - a
+    along = np.clip(rel @ d, 0.0, np.linalg.norm(b - a))
+    return np.linalg.norm(rel - along[:, None] * d, axis=1)
+
+
+def _ur5_line():
+    robot = get_robot("ur5")
+    p0, r0 = robot.fk(robot.home)
+    r1 = Rotation.from_rotvec([0.0, 0.0, 0.4]).as_matrix() @ r0
+    p1 = p0 + np.array([0.15, 0.2, -0.05])
+    return robot, [CartesianPoint(p0, _quat(r0)), CartesianPoint(p1, _quat(r1))], (p0, p1)
+
+
+def _scara_line():
+    robot = get_robot("scara")
+    p0, r0 = robot.fk(robot.home)
+    p1 = np.array([0.25, 0.45, 0.2])
+    r1 = Rotation.from_rotvec([0.0, 0.0, 0.8]).as_matrix() @ r0
+    return robot, [CartesianPoint(p0, _quat(r0)), CartesianPoint(p1, _quat(r1))], (p0, p1)
+
+
+@pytest.mark.parametrize("case", ["scara", "ur5"])
+@pytest.mark.parametrize("placement", ["uniform", "adaptive"])
+def test_line_deviation_within_tolerance_on_independent_dense_fk(case, placement):
+    robot, points, (a, b) = (_scara_line if case == "scara" else _ur5_line)()
+    tol = 1e-4
+    problem, _, results = _plan(robot, points, ["cubic_spline", "cubic_heuristic"], placement,
+                                tol=tol)
+    raw = RawFk(case)
+    law = problem.cartesian.timelaw
+    for name, res in results.items():
+        assert res.ok, (name, res.message)
+        dev = res.cartesian_deviation
+        assert dev.within_tolerance and dev.max_position_error <= tol
+        traj = res.trajectory
+        t = np.linspace(0.0, traj.duration, DENSE)
+        p, _ = raw(traj.evaluate(t))
+        # weaker than the same-parameter error, and independent of the time law:
+        assert np.max(_line_distance(p, a, b)) <= tol * 1.01
+        # the same-parameter error, geometry from eq. 3 directly
+        s = law.s(t)
+        requested = a + s[:, None] * (b - a)
+        err = np.linalg.norm(p - requested, axis=1)
+        assert np.max(err) <= tol * 1.02, name
+        # the reported figure is the one measured (within the sampling refinement)
+        assert dev.max_position_error >= 0.9 * np.max(err)
+
+
+@pytest.mark.parametrize("case", ["scara", "ur5"])
+def test_arc_through_three_points_stays_on_the_circle_on_independent_dense_fk(case):
+    robot = get_robot(case)
+    p0, r0 = robot.fk(robot.home)
+    if case == "scara":
+        center, radius, e1, e2 = np.array([0.35, 0.2, 0.22]), 0.12, np.array([1.0, 0, 0]), \
+            np.array([0, 1.0, 0])
+    else:
+        center, radius = p0 + np.array([0.0, 0.1, -0.05]), 0.1
+        e1, e2 = np.array([0.0, -1.0, 0.0]), np.array([np.sqrt(0.5), 0.0, np.sqrt(0.5)])
+    start = center + radius * e1
+    via = center + radius * (np.cos(1.2) * e1 + np.sin(1.2) * e2)
+    end = center + radius * (np.cos(2.4) * e1 + np.sin(2.4) * e2)
+    q0 = _quat(r0)
+    q1 = _quat(Rotation.from_rotvec([0.0, 0.0, 0.3]).as_matrix() @ r0)
+    points = [CartesianPoint(start, q0),
+              CartesianPoint(end, q1, shape="arc_through", arc_via=via)]
+    seed = robot.home
+    tol = 2e-4
+    problem, _, results = _plan(robot, points, ["cubic_spline", "linear"], "adaptive", tol=tol,
+                                seed=seed)
+    raw = RawFk(case)
+    normal = np.cross(e1, e2)
+    for name, res in results.items():
+        assert res.ok and res.cartesian_deviation.within_tolerance, (name, res.message)
+        traj = res.trajectory
+        t = np.linspace(0.0, traj.duration, DENSE)
+        p, rot = raw(traj.evaluate(t))
+        rel = p - center
+        in_plane = rel - (rel @ normal)[:, None] * normal
+        off_circle = np.hypot(np.linalg.norm(in_plane, axis=1) - radius, rel @ normal)
+        assert np.max(off_circle) <= tol * 1.01, name
+        np.testing.assert_allclose(p[0], start, atol=1e-8)
+        np.testing.assert_allclose(p[-1], end, atol=1e-8)
+        # SLERP about the world z: the yaw travels monotonically from 0 to 0.3 rad (R R0^T)
+        yaw = Rotation.from_matrix(np.einsum("mij,kj->mik", rot, r0)).as_rotvec()[:, 2]
+        assert yaw[0] == pytest.approx(0.0, abs=1e-8) and yaw[-1] == pytest.approx(0.3, abs=1e-7)
+        assert np.all(np.diff(yaw) >= -1e-7)
+
+
+def test_problem_knots_are_the_ik_of_the_requested_points_with_their_times():
+    robot, points, _ = _ur5_line()
+    points = [CartesianPoint(p.position, p.quaternion, time=t)
+              for p, t in zip(points, (0.0, 2.5), strict=True)]
+    problem, shared, results = _plan(robot, points, ["cubic_spline"])
+    raw = RawFk("ur5")
+    p, rot = raw(problem.positions)
+    for i, point in enumerate(points):
+        np.testing.assert_allclose(p[i], point.position, atol=1e-9)
+        np.testing.assert_allclose(_quat(rot[i]) * np.sign(_quat(rot[i]) @ point.quaternion),
+                                   point.quaternion, atol=1e-8)
+    np.testing.assert_allclose(problem.times, [0.0, 2.5])
+    res = results["cubic_spline"]
+    assert res.trajectory.duration == pytest.approx(2.5)
+    assert res.passes_through_waypoints
+    names = {d.name: d for d in shared}
+    assert names["ik_branch"].text  # e.g. "shoulder+,elbow-,wrist+"
+    assert names["ik_max_residual"].values[0] < 1e-6
+    knots = next(d for d in res.diagnostics if d.name == "cartesian_knots")
+    assert len(knots.values) == res.cartesian_deviation.knot_count
+
+
+def test_multi_segment_path_with_a_corner_meets_tolerance_and_the_request_stops_there():
+    robot = get_robot("scara")
+    p0, r0 = robot.fk(robot.home)
+    q = _quat(r0)
+    pts = [CartesianPoint(p0, q), CartesianPoint(p0 + [-0.1, 0.05, 0.0], q),
+           CartesianPoint(p0 + [-0.1, 0.15, -0.05], q)]
+    problem, shared, results = _plan(robot, pts, ["cubic_spline"], tol=1e-4)
+    res = results["cubic_spline"]
+    assert res.ok and res.cartesian_deviation.within_tolerance
+    t_corner = problem.times[1]
+    # the requested motion is at rest at the corner (the direction jumps there) ...
+    assert problem.cartesian.timelaw.s_dot(np.array([t_corner]))[0] == pytest.approx(0, abs=1e-12)
+    # ... and the trajectory passes through the corner pose at that time
+    raw = RawFk("scara")
+    p, _ = raw(res.trajectory.evaluate(np.array([t_corner])))
+    np.testing.assert_allclose(p[0], pts[1].position, atol=1e-9)
+
+
+def test_unreachable_point_is_an_error_naming_the_point():
+    robot = get_robot("planar_2dof")
+    q = np.array([0.0, 0.0, 0.0, 1.0])
+    pts = [CartesianPoint(np.array([1.2, 0.3, 0.0]), q),
+           CartesianPoint(np.array([2.5, 0.3, 0.0]), q)]
+    with pytest.raises(SolverError) as err:
+        _plan(robot, pts, ["linear"])
+    assert err.value.reason == "UNREACHABLE_POSE"
+    assert "point 1" in err.value.message
+
+
+def test_matrix_interpolation_plans_nothing_and_reports_its_orthonormality_error():
+    robot, points, _ = _ur5_line()
+    r0 = Rotation.from_quat(points[0].quaternion)
+    turned = (Rotation.from_rotvec([0.0, 0.0, np.pi / 2]) * r0).as_quat()
+    points = [points[0], CartesianPoint(points[1].position, turned)]
+    problem, shared, results = _plan(robot, points, ["linear", "cubic_spline"],
+                                     orientation="matrix_diagnostic")
+    diag = next(d for d in shared if d.name == "matrix_interpolation_orthonormality_error")
+    # 90 degrees: M(1/2) = R0 (I + Rz90) / 2, M^T M = diag(1/2, 1/2, 1): ||.||_F = sqrt(1/2)
+    assert diag.values[0] == pytest.approx(np.sqrt(0.5), rel=1e-9)
+    for res in results.values():
+        assert res.status == "NOT_APPLICABLE" and res.trajectory is None
+
+
+def test_expired_deadline_cancels_the_knot_search():
+    robot, points, _ = _ur5_line()
+    req = CartesianRequest(tuple(points), position_tolerance=1e-5)
+    problem, _ = prepare(robot, req, robot.default_limits(), MotionType.COORDINATED,
+                         Deadline.none())
+    from dataclasses import replace
+    problem = replace(problem, deadline=Deadline.after(-1.0))
+    with pytest.raises(Cancelled):
+        plan(problem, ["linear"])
