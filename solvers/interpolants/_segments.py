@@ -83,13 +83,21 @@ def stack_pieces(breaks: Sequence[np.ndarray], polys: Sequence[np.ndarray],
 def distinct_knots(times: np.ndarray, positions: np.ndarray,
                    velocities: np.ndarray | None = None
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Drop knots that repeat the previous knot's time (zero-length segments).
+    """Drop knots that repeat the previous knot's time (zero-length segments, or shorter
+    than 1e-12 of the duration).
 
     With derived times a zero-length segment only arises when the waypoint repeats the
-    previous one (no joint moves), so dropping it loses nothing; the caller still reports the
-    original waypoint times (the trajectory is at that waypoint then).
+    previous one (no joint moves), so dropping it loses nothing (a velocity given at the
+    dropped twin is lost; at the end the last knot is kept, with the end velocity); the caller
+    still reports the original waypoint times (the trajectory is at that waypoint then).
     """
-    keep = np.concatenate([[True], np.diff(times) > 0])
+    tol = 1e-12 * max(1.0, abs(float(times[-1]))) if len(times) else 0.0
+    keep = np.concatenate([[True], np.diff(times) > tol])
+    if len(keep) > 2 and not keep[-1]:
+        # a repeated last knot: keep it (it carries the end velocity), drop its twin before
+        twin = int(np.flatnonzero(keep[:-1])[-1])
+        if twin > 0:
+            keep[twin], keep[-1] = False, True
     v = None if velocities is None else velocities[keep]
     return times[keep], positions[keep], v
 
@@ -131,8 +139,9 @@ def times_diagnostic(times: np.ndarray, derived: bool, scale: float = 1.0) -> li
     how = "derived from the limits (per segment, the slowest joint)" if derived else "given"
     if scale != 1.0:
         how += f", stretched uniformly by {scale:.9g} to respect the limits"
-    out = [Diagnostic("waypoint_times", np.asarray(times, dtype=float), "s",
-                      f"waypoint times, {how}")]
+    times = np.asarray(times, dtype=float)
+    out = [Diagnostic("waypoint_times", times, "s", f"waypoint times, {how}"),
+           Diagnostic("segment_times", np.diff(times), "s", "duration of each segment")]
     if scale != 1.0:
         out.append(Diagnostic("time_scale", [scale], "",
                               "uniform stretch applied to the waypoint times"))

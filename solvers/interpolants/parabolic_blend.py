@@ -136,7 +136,9 @@ class Blends:
         keep = np.diff(breaks) > 1e-12 * max(1.0, breaks[-1])
         if not np.any(keep):
             keep[0] = True
-        return Trajectory(np.append(breaks[:-1][keep], breaks[-1]), poly[keep])
+        kept = np.append(breaks[:-1][keep], breaks[-1])
+        kept[0] = 0.0  # a dropped first sliver shifts the start by <= 1e-12 of the duration
+        return Trajectory(kept, poly[keep])
 
 
 def _two_point_tau(span: float, dist: np.ndarray, v0: np.ndarray, vn: np.ndarray,

@@ -92,3 +92,35 @@ def test_trapezoid_never_exceeds_its_limits_under_derived_times(p):
     [res] = plan(p, ["trapezoid"])
     assert res.limits_ok or any(not np.isfinite(c.jerk.limit) for c in res.joint_checks)
     assert all(c.velocity.ok and c.acceleration.ok for c in res.joint_checks)
+
+
+@st.composite
+def problems_with_end_velocities(draw):
+    p = draw(problems())
+    n, dof = p.positions.shape
+    vel = np.zeros((n, dof))
+    if n >= 2:
+        vel[0] = [draw(st.floats(-0.5, 0.5)) * p.limits.max_velocity[j] for j in range(dof)]
+        vel[-1] = [draw(st.floats(-0.5, 0.5)) * p.limits.max_velocity[j] for j in range(dof)]
+    return Problem(p.joint_names, p.positions, p.limits, velocities=vel)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(problems_with_end_velocities())
+def test_given_end_velocities_are_honoured_at_both_ends(p):
+    q = p.positions
+    if len(q) < 2 or np.all(q == q[0]):
+        return
+    for res in plan(p, ["cubic_heuristic", "cubic_spline", "cubic_given_velocities",
+                        "parabolic_blend"]):
+        assert res.ok, (res.method, res.message)
+        tr = res.trajectory
+        assert finite(tr)
+        if tr.duration <= 1e-9:
+            continue
+        np.testing.assert_allclose(tr.one_sided(tr.breaks[0], 1, "right"), p.velocities[0],
+                                   atol=1e-9)
+        np.testing.assert_allclose(tr.one_sided(tr.breaks[-1], 1, "left"), p.velocities[-1],
+                                   atol=1e-9)
+        np.testing.assert_allclose(tr.evaluate(np.array([0.0, tr.duration])), q[[0, -1]],
+                                   atol=1e-9)
