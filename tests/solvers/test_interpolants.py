@@ -263,6 +263,17 @@ def test_parabolic_blend_bounds_the_error_when_asked():
     assert any(d.name == "limits_not_met" for d in sol.diagnostics)  # costs acceleration
 
 
+def test_parabolic_blend_between_two_points_is_the_eq13_trapezoid():
+    # rest to rest over eq. 13's time, the end blends are the acceleration phases
+    V, a = 1.0, 2.0
+    sol = parabolic_blend.solve(problem([0.0, 2.0], v=V, a=a))
+    tr = sol.trajectory
+    assert tr.duration == pytest.approx(2.0 / V + V / a)
+    t = np.linspace(0, tr.duration, 1001)
+    np.testing.assert_allclose(tr.evaluate(t)[:, 0], eq13(t, 0.0, 2.0, V, a), atol=1e-9)
+    np.testing.assert_array_equal(sol.waypoint_times, [0.0, tr.duration])
+
+
 # ------------------------------------------------------------------ sinusoidal (eq. 16)
 def test_sinusoidal_equals_the_cycloid_formula_and_its_derivatives():
     times = np.array([0.0, 2.0, 5.0])
