@@ -6,22 +6,37 @@ community version has no intermediate waypoints (``intermediate_positions`` woul
 Ruckig's cloud API: never set here), so the segments are chained, each starting in the state
 the previous one ended in.
 
-Pass-through states (option ``pass_through``), acceleration always 0 at interior waypoints:
+Pass-through velocities (option ``pass_through``):
 
-- 0 (default): the velocity the TOPPRA solution (:mod:`solvers.optimal.toppra_method`) has
-  at that waypoint, i.e. the time-optimal speed along the spline path, times
-  ``velocity_scale``; if TOPPRA fails, the heuristic below;
+- 0 (default): without requested times, the velocity the TOPPRA solution
+  (:mod:`solvers.optimal.toppra_method`) has at that waypoint, i.e. the time-optimal speed
+  along the spline path (if TOPPRA fails, rule 1); with requested times in use, the
+  velocity of the C2 cubic spline through the waypoints at those times (lecture eq. 12,
+  clamped to the start / end velocities);
 - 1: the lecture's heuristic velocities (eq. 11 rule: 0 where the slope changes sign, else
-  the mean of the adjacent slopes, with the limits' default times), clipped to the limits;
+  the mean of the adjacent slopes; the requested times, or the limits' eq.-13 times),
+  clipped to the limits;
 - 2: stop at every waypoint.
 
-Caller-given interior velocities replace these; the start and end velocities are the
-problem's (start and end accelerations 0). If a segment fails or its exact extrema exceed a
-limit, the interior velocities are scaled down (x0.8, ..., down to 0, i.e. stopping)
-until every segment is feasible; the factor is reported.
+Caller-given interior velocities replace these; all are multiplied by ``velocity_scale``.
+The start and end velocities are the problem's, with accelerations 0.
+
+Pass-through accelerations: 0, except with requested times in use (and option
+``pass_through_acceleration`` = 1), where they are the C2 cubic spline's (lecture eq. 12,
+through the waypoints at those times), shrunk until the state is valid (|a| <= A and
+|v| + a^2 / (2 J) <= V, so a jerk-limited ramp of a to or from 0 stays within V).
+
+If a segment fails or its exact extrema exceed a limit, the interior velocities and
+accelerations are scaled down (x0.8, ..., down to 0, i.e. stopping) until every segment is
+feasible; the factor is reported.
+
+Requested waypoint times (coordinated motion, option ``use_times`` = 1): each segment's
+duration is given to Ruckig as its ``minimum_duration``, so a segment lasts as requested when
+the limits allow and longer otherwise (listed in the ``requested_times`` diagnostic); with
+``use_times`` = 0, or without times, every segment is time-optimal.
 
 Motion types: coordinated -> ``Synchronization.Time`` (all joints start and arrive together);
-simultaneous -> ``Synchronization.No_`` (all start together, each as fast as it can; it stops
+simultaneous -> ``Synchronization.No`` (all start together, each as fast as it can; it stops
 at every waypoint, since a joint arriving early can only wait at rest); axis by axis -> one
 joint at a time, each rest to rest, the others holding.
 
@@ -63,21 +78,28 @@ def _sync(motion: MotionType):
 
 
 def ruckig_segment(p0, v0, p1, v1, vmax, amax, jmax,
-                   synchronization=ruckig.Synchronization.Time):
-    """One direct Ruckig solve, rest acceleration at both ends. Returns (trajectory, result)."""
+                   synchronization=ruckig.Synchronization.Time, minimum_duration=None,
+                   a0=None, a1=None):
+    """One direct Ruckig solve. Returns (trajectory, result).
+
+    ``minimum_duration`` (s): Ruckig's own option; the segment lasts at least that long.
+    ``a0``, ``a1``: start / target accelerations (default 0).
+    """
     dof = len(p0)
     otg = ruckig.Ruckig(dof)
     inp = ruckig.InputParameter(dof)
     inp.current_position = list(map(float, p0))
     inp.current_velocity = list(map(float, v0))
-    inp.current_acceleration = [0.0] * dof
+    inp.current_acceleration = [0.0] * dof if a0 is None else list(map(float, a0))
     inp.target_position = list(map(float, p1))
     inp.target_velocity = list(map(float, v1))
-    inp.target_acceleration = [0.0] * dof
+    inp.target_acceleration = [0.0] * dof if a1 is None else list(map(float, a1))
     inp.max_velocity = list(map(float, vmax))
     inp.max_acceleration = list(map(float, amax))
     inp.max_jerk = list(map(float, jmax))
     inp.synchronization = synchronization
+    if minimum_duration is not None and minimum_duration > 0.0:
+        inp.minimum_duration = float(minimum_duration)
     out = ruckig.Trajectory(dof)
     result = otg.calculate(inp, out)
     return out, result
@@ -157,16 +179,47 @@ def piece_extrema(traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return vpk, apk, jpk
 
 
-def heuristic_velocities(problem: Problem, points: np.ndarray) -> np.ndarray:
-    """The lecture's heuristic pass-through velocities, clipped to the limits. (m, dof)."""
+def heuristic_velocities(problem: Problem, points: np.ndarray,
+                         times: np.ndarray | None = None) -> np.ndarray:
+    """The lecture's heuristic pass-through velocities, clipped to the limits. (m, dof).
+
+    ``times`` (m,): the waypoint times; default: the limits' eq.-13 times.
+    """
     vmax = problem.limits.max_velocity
-    h = timing.segment_durations(points, vmax, problem.limits.max_acceleration)
+    if times is None:
+        h = timing.segment_durations(points, vmax, problem.limits.max_acceleration)
+    else:
+        h = np.diff(np.asarray(times, dtype=float))
     slopes = np.diff(points, axis=0) / np.maximum(h, 1e-300)[:, None]
     v = np.zeros_like(points)
     left, right = slopes[:-1], slopes[1:]
     same = np.sign(left) == np.sign(right)
     v[1:-1] = np.where(same, 0.5 * (left + right), 0.0)
     return np.clip(v, -vmax, vmax)
+
+
+def spline_states(points: np.ndarray, times: np.ndarray, v_start: np.ndarray,
+                  v_end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Velocities and accelerations at the waypoints of the C2 cubic spline through them at
+    ``times``, clamped to the end velocities (lecture eq. 12); end accelerations 0.
+    Shapes (m, dof) x2."""
+    from scipy.interpolate import CubicSpline
+
+    cs = CubicSpline(times, points, bc_type=((1, v_start), (1, v_end)))
+    acc = cs(times, 2)
+    acc[0] = acc[-1] = 0.0
+    return cs(times, 1), acc
+
+
+def valid_accelerations(acc: np.ndarray, vel: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
+                        jmax: np.ndarray) -> np.ndarray:
+    """Accelerations shrunk so that every state (v, a) is one Ruckig accepts both as a target
+    and as a start: |a| <= A and |v| + a^2 / (2 J) <= V (the velocity a jerk-limited ramp of
+    a from or to 0 passes through, before arriving or after leaving)."""
+    a = np.clip(acc, -amax, amax)
+    room = np.maximum(vmax - np.abs(vel), 0.0)
+    cap = np.sqrt(2.0 * jmax * room) * (1.0 - 1e-9)
+    return np.sign(a) * np.minimum(np.abs(a), cap)
 
 
 def _toppra_velocities(problem: Problem, points: np.ndarray):
@@ -197,8 +250,10 @@ def _dedupe(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(keep), np.asarray(index)
 
 
-def _chain(problem, points, vel, vmax, amax, jmax):
+def _chain(problem, points, vel, vmax, amax, jmax, min_durations=None, acc=None):
     """Solve every segment. Returns (parts, per-solve times, segment end times (m,)).
+
+    ``min_durations`` (m - 1,) s or None: Ruckig's ``minimum_duration`` per segment.
 
     Raises SolverError when a segment fails.
     """
@@ -224,8 +279,15 @@ def _chain(problem, points, vel, vmax, amax, jmax):
                 parts.append(Trajectory(one.breaks, full))
         else:
             start = time.perf_counter()
-            rt, res = ruckig_segment(points[i], vel[i], points[i + 1], vel[i + 1], vmax, amax,
-                                     jmax, _sync(problem.motion))
+            try:
+                rt, res = ruckig_segment(points[i], vel[i], points[i + 1], vel[i + 1], vmax,
+                                         amax, jmax, _sync(problem.motion),
+                                         None if min_durations is None else min_durations[i],
+                                         None if acc is None else acc[i],
+                                         None if acc is None else acc[i + 1])
+            except ruckig.RuckigError as err:
+                raise SolverError("INFEASIBLE", f"Ruckig rejected segment {i}: "
+                                  f"{str(err).strip().splitlines()[0]}") from err
             times.append(time.perf_counter() - start)
             _raise_if_error(res, i, None)
             parts.append(exact_trajectory(rt, dof))
@@ -296,6 +358,14 @@ def solve(problem: Problem) -> Solution:
         points = np.vstack([points, points])
         index = np.zeros(len(problem.positions), dtype=int)
     m = len(points)
+    min_durations, t_given = None, None
+    if (problem.times is not None and moving and problem.option("use_times", 1) != 0
+            and len(problem.times) == len(problem.positions)):
+        t_given = np.asarray(problem.times, dtype=float)[keep]
+        if len(t_given) == m and np.all(np.diff(t_given) >= 0):
+            min_durations = np.diff(t_given)
+        else:
+            t_given = None
     rule = int(problem.option("pass_through", 0))
     base = np.zeros((m, problem.dof))
     rule_text = "stop at every waypoint"
@@ -306,27 +376,40 @@ def solve(problem: Problem) -> Solution:
             rule_text = "caller-given pass-through velocities"
             if np.any(np.abs(base) > vmax * (1 + 1e-12)):
                 raise SolverError("INFEASIBLE", "a given pass-through velocity exceeds its limit")
-        elif rule == 0:
+        elif rule == 0 and t_given is None:
             v = _toppra_velocities(problem, points)
             if v is not None:
                 base, rule_text = v, "TOPPRA's velocity at each waypoint"
             else:
                 base, rule_text = heuristic_velocities(problem, points), \
                     "heuristic velocities (TOPPRA failed)"
-        elif rule == 1:
-            base, rule_text = heuristic_velocities(problem, points), "heuristic velocities"
+        elif rule == 0 and np.all(np.diff(t_given) > 0):
+            base = spline_states(points, t_given, problem.start_velocity,
+                                 problem.end_velocity)[0]
+            rule_text = "velocities of the C2 spline through the waypoints at the requested times"
+        elif rule in (0, 1):
+            base = heuristic_velocities(problem, points, t_given)
+            rule_text = "heuristic velocities" + (" from the requested times"
+                                                  if t_given is not None else "")
     base = base * problem.option("velocity_scale", 1.0)
     base = np.clip(base, -vmax, vmax)
     base[0], base[-1] = problem.start_velocity, problem.end_velocity
     if not moving:
         base[:] = 0.0
+    acc_base = None
+    if t_given is not None and m > 2 and problem.option("pass_through_acceleration", 1) != 0 \
+            and np.all(np.diff(t_given) > 0):
+        acc = spline_states(points, t_given, problem.start_velocity, problem.end_velocity)[1]
+        acc_base = valid_accelerations(acc, base, vmax, amax, jmax)
     last_err = None
     start = time.perf_counter()
     for scale in _SCALES:
         vel = base.copy()
         vel[1:-1] *= scale
         try:
-            parts, seg_times, seg_end = _chain(problem, points, vel, vmax, amax, jmax)
+            parts, seg_times, seg_end = _chain(problem, points, vel, vmax, amax, jmax,
+                                               min_durations,
+                                               None if acc_base is None else acc_base * scale)
         except SolverError as err:
             last_err = err
             continue
@@ -345,7 +428,12 @@ def solve(problem: Problem) -> Solution:
     path = build_path(points) if m > 1 and np.ptp(points, axis=0).any() else None
     (dl, tl), (dsp, tsp) = _deviation(traj, seg_end, points, path)
     diags = [
-        Diagnostic("pass_through_rule", text=rule_text + "; accelerations 0 at the waypoints"),
+        Diagnostic("pass_through_rule", text=rule_text + ("; accelerations 0 at the waypoints"
+                   if acc_base is None else "; accelerations of the C2 spline through the "
+                   "waypoints at the requested times, made valid")),
+        Diagnostic("pass_through_accelerations",
+                   (np.zeros_like(vel) if acc_base is None else acc_base * scale).tolist(),
+                   "rad/s^2", "per distinct waypoint (rows) and joint"),
         Diagnostic("pass_through_velocities", vel.tolist(), "rad/s",
                    "per distinct waypoint (rows) and joint"),
         Diagnostic("velocity_scale_applied", [scale], "",
@@ -366,9 +454,17 @@ def solve(problem: Problem) -> Solution:
         Diagnostic("peaks", [pv.tolist(), pa.tolist(), pj.tolist()], "rad/s, rad/s^2, rad/s^3",
                    "exact per-piece extrema of velocity, acceleration, jerk"),
     ]
-    if problem.times is not None:
-        diags.append(Diagnostic("note", text="the requested waypoint times are not used: "
-                                "Ruckig gives the time-optimal jerk-limited timing"))
+    if min_durations is not None:
+        late = np.nonzero(np.diff(seg_end) > min_durations * (1 + 1e-9) + 1e-12)[0]
+        diags.append(Diagnostic("requested_times", late.tolist(), "", "the requested segment "
+                                "durations are Ruckig's minimum_duration; the listed segments "
+                                "need longer than requested under the limits"
+                                if len(late) else "the requested segment durations are met "
+                                "(Ruckig's minimum_duration)"))
+    elif problem.times is not None:
+        diags.append(Diagnostic("note", text="the requested waypoint times are not used "
+                                "(use_times = 0, or not coordinated motion): Ruckig gives the "
+                                "time-optimal jerk-limited timing"))
     return Solution(traj, diags, waypoint_times=waypoint_times)
 
 
@@ -382,5 +478,9 @@ METHOD = Method(
         Option("pass_through", "", 0, "interior velocities: 0 = TOPPRA's, 1 = heuristic, "
                "2 = stop"),
         Option("velocity_scale", "", 1.0, "factor on the interior pass-through velocities"),
+        Option("pass_through_acceleration", "", 1, "with requested times in use: 1 = the "
+               "C2 spline's acceleration at each waypoint (made valid), 0 = zero"),
+        Option("use_times", "", 1, "1 = requested waypoint times are each segment's minimum "
+               "duration (coordinated motion), 0 = ignore them (time-optimal)"),
     ),
 )

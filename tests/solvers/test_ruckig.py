@@ -210,3 +210,37 @@ def test_zero_length_path_with_start_velocity_brakes_and_returns():
 def test_zero_or_non_finite_limits_are_invalid_argument(vmax, amax, jmax):
     result = _run(_problem([[0.0, 0.0], [1.0, 1.0], [0.0, 2.0]], vmax, amax, jmax))
     assert result.status == "FAILED" and result.reason == "INVALID_ARGUMENT"
+
+
+def test_feasible_requested_times_are_met_and_short_ones_are_listed():
+    problem = _random(10, n=4)
+    free = _run(problem)
+    slow = np.concatenate([[0.0], np.cumsum(2.0 * np.diff(free.solution.waypoint_times))])
+    problem.times = slow
+    result = _run(problem)
+    assert result.ok and result.limits_ok and result.passes_through_waypoints
+    np.testing.assert_allclose(result.solution.waypoint_times, slow, rtol=1e-9, atol=1e-12)
+    assert _diag(result, "requested_times") == []
+    problem.times = 0.5 * slow / 2.0  # half the time-optimal durations: impossible
+    short = _run(problem)
+    assert short.ok and short.limits_ok
+    assert len(_diag(short, "requested_times")) == 3
+    ignored = _run(problem, use_times=0)
+    assert ignored.trajectory.duration == pytest.approx(free.trajectory.duration, rel=1e-12)
+
+
+def test_with_requested_times_waypoint_states_are_the_c2_spline_states():
+    from scipy.interpolate import CubicSpline
+
+    problem = _random(11, n=5)
+    free = _run(problem)
+    times = np.concatenate([[0.0], np.cumsum(3.0 * np.diff(free.solution.waypoint_times))])
+    problem.times = times
+    result = _run(problem)
+    assert result.ok and result.limits_ok
+    cs = CubicSpline(times, problem.positions, bc_type="clamped")
+    wt = result.solution.waypoint_times
+    np.testing.assert_allclose(wt, times, rtol=1e-9)
+    traj = result.trajectory
+    np.testing.assert_allclose(traj.evaluate(wt[1:-1], 1), cs(times[1:-1], 1), atol=1e-9)
+    np.testing.assert_allclose(traj.evaluate(wt[1:-1], 2), cs(times[1:-1], 2), atol=1e-9)
