@@ -450,15 +450,15 @@ class _KnotSearch:
             knots[-1] = b_seg
         return np.unique(np.array(knots))
 
-    def refine(self, s: np.ndarray) -> _Trial:
+    def refine(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES) -> _Trial:
         """Dense global re-check; bisect every interval still out of tolerance (Taylor)."""
-        tr = self.trial(s)
+        tr = self.trial(s, per_interval)
         while tr.score > 1.0 and len(tr.s) < MAX_KNOTS and self._budget_left():
             bad = tr.measure.interval_scores(self.ctx.tol_p, self.ctx.tol_o) > 1.0
             if not np.any(bad):
                 break
             mids = 0.5 * (tr.s[:-1] + tr.s[1:])[bad]
-            tr = self.trial(np.unique(np.concatenate([tr.s, mids])))
+            tr = self.trial(np.unique(np.concatenate([tr.s, mids])), per_interval)
         return tr
 
     # -------------------------------------------------------------- entry
@@ -470,15 +470,17 @@ class _KnotSearch:
             chosen = first
         elif first.mode == "time_law":
             chosen = self.refine(self.greedy())
-        else:  # the method re-times or leaves the path: local windows mean nothing
-            chosen = self.refine(self.point_s)
+        else:  # the method re-times or leaves the path: local windows mean nothing;
+            # bisection only halves, so it can need more knots than uniform: take the fewer
+            bisected = self.refine(self.point_s)
+            even = self.uniform() if self._budget_left() else bisected
+            chosen = bisected if _better(bisected, even) or even is None else even
         if chosen.score > 1.0 and self.best is not None and self.best.score < chosen.score:
             chosen = self.best
         # the reported figure: a denser check of the chosen knots
         final = self.trial(chosen.s, REPORT_SAMPLES)
         if final.score > 1.0 and chosen.score <= 1.0 and self._budget_left():
-            final = self.refine(chosen.s)
-            final = self.trial(final.s, REPORT_SAMPLES)
+            final = self.refine(chosen.s, REPORT_SAMPLES)
         return self._result(final, placement)
 
     def _result(self, tr: _Trial, placement: str):
