@@ -52,6 +52,12 @@ def with_velocities(p: Problem) -> Problem:
 
 
 def median_time(fn, budget: float = 0.5, max_repeats: int = 50) -> tuple[float, int]:
+    median, n, _ = timed(fn, budget, max_repeats)
+    return median, n
+
+
+def timed(fn, budget: float = 0.5, max_repeats: int = 50) -> tuple[float, int, float]:
+    """(median, repeats, best) wall time of ``fn`` over a time budget (>= 3 runs)."""
     times: list[float] = []
     spent = 0.0
     while len(times) < max_repeats and (spent < budget or len(times) < 3):
@@ -60,7 +66,7 @@ def median_time(fn, budget: float = 0.5, max_repeats: int = 50) -> tuple[float, 
         dt = time.perf_counter() - start
         times.append(dt)
         spent += dt
-    return statistics.median(times), len(times)
+    return statistics.median(times), len(times), min(times)
 
 
 def bench_solve(sizes: tuple[int, ...], budget: float) -> list[dict]:
@@ -115,16 +121,19 @@ def bench_evaluation(budget: float) -> list[dict]:
         traj = METHODS[name].solve(p).trajectory
         samples = traj.sample_times(1e-3)
         js = len(samples) * traj.dof
-        s_pos, _ = median_time(lambda tr=traj, s=samples: tr.evaluate(s, 0), budget, 20)
-        s_all, _ = median_time(
+        s_pos, _, best_pos = timed(lambda tr=traj, s=samples: tr.evaluate(s, 0), budget, 20)
+        s_all, _, best_all = timed(
             lambda tr=traj, s=samples: [tr.evaluate(s, d) for d in (0, 1, 2)], budget, 20)
         rows.append({"method": name, "duration_s": traj.duration, "pieces": traj.pieces,
                      "samples": len(samples), "joints": traj.dof,
                      "position_s": s_pos, "position_joint_samples_per_s": js / s_pos,
-                     "pos_vel_acc_s": s_all, "pos_vel_acc_joint_samples_per_s": 3 * js / s_all})
+                     "pos_vel_acc_s": s_all, "pos_vel_acc_joint_samples_per_s": 3 * js / s_all,
+                     "best_position_joint_samples_per_s": js / best_pos,
+                     "best_pos_vel_acc_joint_samples_per_s": 3 * js / best_all})
         print(f"evaluate {name:14s} {len(samples)} samples x {traj.dof}: position "
               f"{js / s_pos / 1e6:6.1f} M joint-samples/s, pos+vel+acc "
-              f"{3 * js / s_all / 1e6:6.1f} M/s", flush=True)
+              f"{3 * js / s_all / 1e6:6.1f} M/s (median; best {js / best_pos / 1e6:.1f} / "
+              f"{3 * js / best_all / 1e6:.1f})", flush=True)
     return rows
 
 
@@ -137,7 +146,8 @@ def main(argv: list[str] | None = None) -> dict:
         "python": platform.python_version(),
         "machine": platform.machine(),
         "note": "median wall time of METHOD.solve; central_checks_s is one run of "
-                "checks.check_limits + checks.continuity on the result (not part of solve)",
+                "checks.check_limits + checks.continuity on the result (not part of solve); "
+                "the machine is shared, so evaluation throughput also gives the best run",
         "solve": bench_solve(sizes, budget),
         "motion_types": bench_motion_types(64, budget),
         "evaluation": bench_evaluation(budget),
