@@ -102,7 +102,7 @@ def rest_to_rest(problem: Problem, profile: Profile, refuse_velocities: bool = T
     dq = np.diff(q, axis=0)
     lim = problem.limits
     solo = PROFILE_TIMES[profile.name](dq, lim.max_velocity[None, :],
-                                       lim.max_acceleration[None, :])
+                                       lim.max_acceleration[None, :], lim.max_jerk[None, :])
     given = None
     if problem.times is not None:
         times = np.asarray(problem.times, dtype=float)

@@ -23,10 +23,11 @@ from solvers.trajectory import Trajectory
 
 
 def trapezoid_time(distance: np.ndarray, max_velocity: np.ndarray,
-                   max_acceleration: np.ndarray) -> np.ndarray:
+                   max_acceleration: np.ndarray, max_jerk: object = None) -> np.ndarray:
     """Minimum rest-to-rest time of eq. 13 for |distance| under V and a (elementwise).
 
     T = |d|/V + V/a when a|d| >= V^2, else the triangular 2 sqrt(|d|/a); 0 for d = 0.
+    ``max_jerk`` is ignored: the profile's acceleration steps, its jerk is unbounded.
     """
     d = np.abs(np.asarray(distance, dtype=float))
     v = np.asarray(max_velocity, dtype=float)
@@ -38,25 +39,29 @@ def trapezoid_time(distance: np.ndarray, max_velocity: np.ndarray,
 
 
 def cycloid_time(distance: np.ndarray, max_velocity: np.ndarray,
-                 max_acceleration: np.ndarray) -> np.ndarray:
-    """Minimum time of the cycloid of eq. 16 (peak speed 2|d|/T, peak acceleration 2 pi |d|/T^2).
+                 max_acceleration: np.ndarray, max_jerk: np.ndarray | float = np.inf
+                 ) -> np.ndarray:
+    """Minimum time of the cycloid of eq. 16 (peak speed 2|d|/T, peak acceleration
+    2 pi |d|/T^2, peak jerk 4 pi^2 |d|/T^3).
 
-    T = max(2|d|/V, sqrt(2 pi |d| / a)); 0 for d = 0.
+    T = max(2|d|/V, sqrt(2 pi |d| / a), cbrt(4 pi^2 |d| / J)); 0 for d = 0.
     """
     d = np.abs(np.asarray(distance, dtype=float))
     v = np.asarray(max_velocity, dtype=float)
     a = np.asarray(max_acceleration, dtype=float)
-    return np.maximum(2.0 * d / v, np.sqrt(2.0 * np.pi * d / a))
+    j = np.asarray(max_jerk, dtype=float)
+    return np.maximum(np.maximum(2.0 * d / v, np.sqrt(2.0 * np.pi * d / a)),
+                      np.cbrt(4.0 * np.pi**2 * d / j))
 
 
 def linear_time(distance: np.ndarray, max_velocity: np.ndarray,
-                max_acceleration: np.ndarray) -> np.ndarray:
+                max_acceleration: np.ndarray, max_jerk: object = None) -> np.ndarray:
     """Time of the constant-speed move of eq. 8 at the velocity limit, |d|/V (a unused)."""
     d = np.abs(np.asarray(distance, dtype=float))
     return d / np.asarray(max_velocity, dtype=float) + 0.0 * np.asarray(max_acceleration)
 
 
-#: profile name -> per-joint minimum rest-to-rest time (distance, V, a) -> T, elementwise
+#: profile name -> per-joint minimum rest-to-rest time (distance, V, a, J) -> T, elementwise
 PROFILE_TIMES: dict[str, Callable[..., np.ndarray]] = {
     "trapezoid": trapezoid_time,
     "cycloid": cycloid_time,

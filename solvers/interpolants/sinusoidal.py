@@ -6,10 +6,12 @@ and zero acceleration at both ends) is the cycloid
     q(t) = q^0 + dq (t/T - sin(2 pi t / T) / (2 pi)),  w = 2 pi / T,
 
 stored exactly with the Trajectory harmonic term (not sampled). Peak speed 2|dq|/T at T/2,
-peak acceleration 2 pi |dq| / T^2 at T/4; the solo time is the smallest T meeting both
-limits (fractions of the limits via the options). Acceleration is continuous everywhere (C2),
-also across the via points where the robot is at rest. The motion type is honoured per
-segment as for the trapezoid (:mod:`solvers.motion`); stretching a cycloid lowers both peaks.
+peak acceleration 2 pi |dq| / T^2 at T/4, peak jerk 4 pi^2 |dq| / T^3 at the ends; the
+solo time is the smallest T meeting the velocity, acceleration and (when finite) jerk limits
+(fractions of the velocity and acceleration limits via the options). Acceleration is
+continuous everywhere (C2), also across the via points where the robot is at rest. The
+motion type is honoured per segment as for the trapezoid (:mod:`solvers.motion`);
+stretching a cycloid lowers all its peaks.
 """
 
 from __future__ import annotations

@@ -14,7 +14,9 @@ is honoured per segment (see :mod:`solvers.motion`): coordinated stretches every
 slowest one's time keeping its acceleration a and lowering its cruise speed (the smaller root
 of T = |dq|/V' + V'/a); simultaneous runs every joint's own eq.-13 profile; axis by axis runs
 them one after the other. With given times every segment lasts its given time (a joint that
-cannot make it within its limits is reported in ``limits_not_met``).
+cannot make it within its limits is reported in ``limits_not_met``). The acceleration
+steps at the phase changes, so a finite jerk limit is reported as unbounded (use
+``sinusoidal`` or the jerk-limited ``ruckig`` method for that).
 """
 
 from __future__ import annotations

@@ -305,6 +305,17 @@ def test_sinusoidal_solo_time_meets_both_limits():
     assert tr.duration == pytest.approx(20.0)
 
 
+def test_sinusoidal_respects_a_finite_jerk_limit():
+    d, J = 1.0, 2.0  # jerk-bound: T = cbrt(4 pi^2 d / J)
+    p = problem([0.0, d], v=10.0, a=10.0)
+    p = Problem(p.joint_names, p.positions, Limits(p.limits.max_velocity,
+                                                   p.limits.max_acceleration, np.array([J])))
+    [res] = plan(p, ["sinusoidal"])
+    assert res.trajectory.duration == pytest.approx(np.cbrt(4 * np.pi**2 * d / J))
+    assert res.limits_ok
+    assert res.joint_checks[0].jerk.peak == pytest.approx(J, rel=1e-6)
+
+
 # ------------------------------------------------------------------ continuity, measured
 def test_continuity_classes_measured_numerically():
     times = np.array([0.0, 1.0, 2.5, 3.0, 4.5])
