@@ -119,6 +119,9 @@ def bench_plan(problem: Problem) -> list[dict]:
             "reason": r.reason,
             "duration_s": None if r.trajectory is None else r.trajectory.duration,
             "limits_ok": r.limits_ok,
+            "limits_exceeded": sorted({kind for c in r.joint_checks
+                                       for kind in ("velocity", "acceleration", "jerk")
+                                       if not getattr(c, kind).ok}),
             "continuity": r.continuity,
             "passes_through_waypoints": r.passes_through_waypoints,
             "solve_time_s": r.solve_time,
@@ -154,8 +157,9 @@ def main() -> dict:
           f"{rk['chain_toppra_pass_through_duration_s']:.4f} s")
     for row in out["plan"]:
         dur = "-" if row["duration_s"] is None else f"{row['duration_s']:.4f} s"
-        print(f"  {row['method']:24s} {row['status']:15s} {dur:>12s} limits_ok="
-              f"{row['limits_ok']} {row['continuity']} {1e3 * row['solve_time_s']:.1f} ms")
+        print(f"  {row['method']:24s} {row['status']:15s} {dur:>12s} {row['continuity']:3s} "
+              f"{1e3 * row['solve_time_s']:7.1f} ms  exceeded: "
+              f"{','.join(row['limits_exceeded']) or '-'}")
     print(f"written to {RESULTS}")
     return out
 

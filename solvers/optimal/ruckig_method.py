@@ -443,16 +443,17 @@ def solve(problem: Problem) -> Solution:
                                             MotionType.AXIS_BY_AXIS: "one joint at a time"}
                    [problem.motion]),
         Diagnostic("segment_durations", np.diff(seg_end).tolist(), "s"),
-        Diagnostic("deviation_from_polyline", [dl, tl], "rad, s",
+        Diagnostic("deviation_from_polyline", [dl], "rad",
                    "max Euclidean joint-space distance from the straight segments between "
-                   "the waypoints, and when"),
-        Diagnostic("deviation_from_spline_path", [dsp, tsp], "rad, s",
+                   f"the waypoints (at t = {tl:.6g} s)"),
+        Diagnostic("deviation_from_spline_path", [dsp], "rad",
                    "max Euclidean joint-space distance from the clamped spline path TOPPRA "
-                   "uses (nearest point of the same segment's arc), and when"),
+                   f"uses (nearest point of the same segment's arc; at t = {tsp:.6g} s)"),
         Diagnostic("ruckig_solve_time_per_segment", seg_times, "s"),
         Diagnostic("ruckig_chain_time", [chain_time], "s"),
-        Diagnostic("peaks", [pv.tolist(), pa.tolist(), pj.tolist()], "rad/s, rad/s^2, rad/s^3",
-                   "exact per-piece extrema of velocity, acceleration, jerk"),
+        Diagnostic("peaks", [pv.tolist(), pa.tolist(), pj.tolist()], "",
+                   "exact per-piece extrema per joint; rows: velocity (rad/s), acceleration "
+                   "(rad/s^2), jerk (rad/s^3)"),
     ]
     if min_durations is not None:
         late = np.nonzero(np.diff(seg_end) > min_durations * (1 + 1e-9) + 1e-12)[0]

@@ -207,6 +207,7 @@ def solve(problem: Problem) -> Solution:
     # Tighten the limits of joints that exceed them between grid points; re-solve.
     v_used, a_used = vmax.copy(), amax.copy()
     v_floor = np.maximum(np.abs(problem.start_velocity), np.abs(problem.end_velocity))
+    tighten_note = ""
     for _ in range(MAX_TIGHTEN):
         pv, pa = peaks(path, grid, sd)
         over_v = pv > vmax * (1.0 - LIMIT_MARGIN)
@@ -220,8 +221,16 @@ def solve(problem: Problem) -> Solution:
         a_used = np.where(over_a, a_used * ratio_a, a_used)
         sd_new, K = run_toppra(tpath, grid, v_used, a_used, path.sd_start, path.sd_end)
         if sd_new is None:
-            break  # keep the last solution: the central dense check reports any excess
+            tighten_note = ("tightening stopped: toppra failed with the tightened limits; the "
+                            "last solution is returned (it may exceed the limits slightly "
+                            "between grid points, see the limit check)")
+            break
         sd = sd_new
+    else:
+        pv, pa = peaks(path, grid, sd)
+        if np.any(pv > vmax) or np.any(pa > amax):
+            tighten_note = (f"tightening stopped after {MAX_TIGHTEN} re-solves; the result "
+                            "may exceed the limits slightly between grid points")
     toppra_time = time.perf_counter() - start
     traj = compose(path, grid, sd)
     times = traj.breaks
@@ -255,6 +264,8 @@ def solve(problem: Problem) -> Solution:
                    "within them on this grid"),
         Diagnostic("toppra_solve_time", [toppra_time], "s"),
     ]
+    if tighten_note:
+        diags.append(Diagnostic("note", text=tighten_note))
     diags += _certificate(problem, path, grid, v_used, a_used, duration)
     return Solution(traj, diags + notes, waypoint_times=waypoint_times)
 
