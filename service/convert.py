@@ -94,19 +94,53 @@ def select_methods(inp: PlanInput, problem: Problem) -> list[str]:
 # --------------------------------------------------------------------------- results
 def encode_trajectory(traj: Trajectory) -> pb.PiecewiseTrajectory:
     """The exact parametric form: breakpoints, per piece one Polynomial per joint."""
-    breaks = traj.breaks - traj.breaks[0]
-    coeffs = np.transpose(traj.poly, (0, 2, 1)).tolist()  # (n, dof, k)
-    out = pb.PiecewiseTrajectory(breakpoints=breaks.tolist())
-    if traj.harmonic is None:
-        for piece in coeffs:
-            out.pieces.add(joints=[pb.Polynomial(coefficients=c) for c in piece])
-    else:
-        harm = np.transpose(traj.harmonic, (0, 2, 1)).tolist()  # (n, dof, 3)
-        for piece, hp in zip(coeffs, harm, strict=True):
-            out.pieces.add(joints=[
-                pb.Polynomial(coefficients=c, sine=h[0], cosine=h[1], angular_frequency=h[2])
-                for c, h in zip(piece, hp, strict=True)])
+    out = pb.PiecewiseTrajectory()
+    out.MergeFromString(encode_trajectory_bytes(traj))
     return out
+
+
+def encode_trajectory_bytes(traj: Trajectory) -> bytes:
+    """Wire bytes of the PiecewiseTrajectory of ``traj``, built with numpy.
+
+    The same bytes the protobuf library writes for ``breakpoints`` (from 0) and one
+    ``Piece`` per piece with one ``Polynomial`` per joint (coefficients lowest order first;
+    sine, cosine, angular_frequency when non-zero) -- tested -- without building thousands
+    of messages one by one.
+    """
+    breaks = np.ascontiguousarray(traj.breaks - traj.breaks[0], dtype="<f8")
+    n, k, dof = traj.poly.shape
+    head = b"\x0a" + _varint(8 * (n + 1)) + breaks.tobytes()
+    coeffs = np.ascontiguousarray(np.transpose(traj.poly, (0, 2, 1)), dtype="<f8")  # (n,dof,k)
+    clen = _varint(8 * k)
+    if traj.harmonic is None:
+        body = 1 + len(clen) + 8 * k  # one Polynomial: coefficients only
+        plen = _varint(body)
+        width = 1 + len(plen) + body
+        arr = np.empty((n, dof, width), dtype=np.uint8)
+        arr[..., 0] = 0x0A  # Piece.joints
+        arr[..., 1:1 + len(plen)] = np.frombuffer(plen, dtype=np.uint8)
+        at = 1 + len(plen)
+        arr[..., at] = 0x0A  # Polynomial.coefficients (packed)
+        arr[..., at + 1:at + 1 + len(clen)] = np.frombuffer(clen, dtype=np.uint8)
+        arr[..., at + 1 + len(clen):] = coeffs.view(np.uint8).reshape(n, dof, 8 * k)
+        piece = b"\x12" + _varint(dof * width)
+        rows = np.concatenate([np.tile(np.frombuffer(piece, dtype=np.uint8), (n, 1)),
+                               arr.reshape(n, dof * width)], axis=1)
+        return head + rows.tobytes()
+    harm = np.ascontiguousarray(np.transpose(traj.harmonic, (0, 2, 1)), dtype="<f8")
+    raw_c = coeffs.view(np.uint8).reshape(n, dof, 8 * k)
+    parts = [head]
+    for i in range(n):
+        joints = []
+        for j in range(dof):
+            poly = b"\x0a" + clen + raw_c[i, j].tobytes()
+            for tag, value in zip((b"\x11", b"\x19", b"\x21"), harm[i, j], strict=True):
+                if value != 0.0 or np.signbit(value):
+                    poly += tag + value.tobytes()
+            joints.append(b"\x0a" + _varint(len(poly)) + poly)
+        body = b"".join(joints)
+        parts.append(b"\x12" + _varint(len(body)) + body)
+    return b"".join(parts)
 
 
 def _limit_check(check) -> pb.LimitCheck:

@@ -32,3 +32,36 @@ def test_fast_sample_encoding_equals_the_protobuf_library(dof):
     parsed = pb.SampleResponse.FromString(raw)
     np.testing.assert_array_equal(np.array([p.positions for p in parsed.points]), q)
     assert parsed.points[0].HasField("time_from_start")
+
+
+def library_trajectory(traj) -> pb.PiecewiseTrajectory:
+    """The PiecewiseTrajectory built message by message with the protobuf library."""
+    out = pb.PiecewiseTrajectory(breakpoints=(traj.breaks - traj.breaks[0]).tolist())
+    for i in range(traj.pieces):
+        piece = out.pieces.add()
+        for j in range(traj.dof):
+            p = piece.joints.add(coefficients=traj.poly[i, :, j].tolist())
+            if traj.harmonic is not None:
+                p.sine, p.cosine, p.angular_frequency = traj.harmonic[i, :, j].tolist()
+    return out
+
+
+@pytest.mark.parametrize(("pieces", "order", "dof", "harmonic"),
+                         [(1, 1, 1, False), (7, 4, 6, False), (181, 7, 6, False),
+                          (3, 2, 20, False), (5, 2, 3, True), (4, 3, 2, True)])
+def test_fast_trajectory_encoding_equals_the_protobuf_library(pieces, order, dof, harmonic):
+    from service.convert import encode_trajectory_bytes
+    from solvers.trajectory import Trajectory
+
+    rng = np.random.default_rng(pieces * 100 + order)
+    breaks = np.concatenate([[0.0], np.cumsum(rng.uniform(0.1, 2.0, pieces))])
+    poly = rng.normal(size=(pieces, order, dof))
+    poly[0, 0, 0] = 0.0
+    harm = None
+    if harmonic:
+        harm = rng.normal(size=(pieces, 3, dof))
+        harm[0, 0, :] = 0.0  # a zero sine amplitude is omitted on the wire
+        harm[1 % pieces, 1, 0] = 0.0
+    traj = Trajectory(breaks, poly, harm)
+    expected = library_trajectory(traj)
+    assert encode_trajectory_bytes(traj) == expected.SerializeToString()
