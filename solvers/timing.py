@@ -137,23 +137,29 @@ def peak_velocity_acceleration(traj: Trajectory) -> tuple[np.ndarray, np.ndarray
 
 def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limits: Limits,
               deadline: Deadline | None = None, iterations: int = 40
-              ) -> tuple[Trajectory, float]:
+              ) -> tuple[Trajectory, float, float]:
     """Stretch ``times`` uniformly by the smallest factor k >= 1 that brings ``build(k*times)``
     within the velocity and acceleration limits.
 
     Exact in one step when the trajectory scales with time (rest-to-rest ends: velocity / k,
-    acceleration / k^2); otherwise (given non-zero end velocities, blends) iterated. Returns
-    ``(trajectory, k)``; if the limits cannot be met (e.g. an end velocity above V) the last
-    trajectory is returned and the central check reports the excess. Jerk is not fitted.
+    acceleration / k^2); otherwise (given non-zero velocities, blends) iterated. Stops when
+    a step no longer helps (e.g. a given velocity above V: no stretch can fix that) and keeps
+    the last helpful factor. Returns ``(trajectory, k, ratio)`` with ``ratio`` =
+    :func:`limit_ratio` of the result (> 1: the limits are still not met, and the central
+    check reports the excess). Jerk is not fitted.
     """
     k = 1.0
     traj = build(times)
+    r = limit_ratio(traj, limits)
     for _ in range(iterations):
         if deadline is not None:
             deadline.check()
-        r = limit_ratio(traj, limits)
         if not np.isfinite(r) or r <= 1.0 + 1e-12:
             break
-        k *= r * (1.0 + 1e-12)
-        traj = build(times * k)
-    return traj, k
+        k_new = k * r * (1.0 + 1e-12)
+        traj_new = build(times * k_new)
+        r_new = limit_ratio(traj_new, limits)
+        if not r_new < r * 0.999:  # no progress: what is left cannot be stretched away
+            break
+        k, traj, r = k_new, traj_new, r_new
+    return traj, k, r

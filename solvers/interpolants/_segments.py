@@ -169,19 +169,29 @@ def knot_times(problem: Problem) -> tuple[np.ndarray, bool]:
 
 
 def fitted(problem: Problem, build, times: np.ndarray, derived: bool
-           ) -> tuple[Trajectory, np.ndarray, float]:
+           ) -> tuple[Trajectory, np.ndarray, float, list[Diagnostic]]:
     """``build(times)``, stretched by :func:`solvers.timing.fit_times` when the options ask.
 
-    Returns ``(trajectory, times used, stretch factor)``.
+    Returns ``(trajectory, times used, stretch factor, diagnostics)``; the diagnostics say
+    when stretching could not meet the limits.
     """
     from solvers.timing import fit_times
 
-    want = problem.option("fit_derived_times" if derived else "fit_given_times",
-                          1.0 if derived else 0.0)
+    name = "fit_derived_times" if derived else "fit_given_times"
+    want = problem.option(name, 1.0 if derived else 0.0)
+    if want not in (0.0, 1.0):
+        raise SolverError("INVALID_OPTION", f"{name} must be 0 or 1, got {want}")
     if want:
-        traj, k = fit_times(build, times, problem.limits, problem.deadline)
-        return traj, times * k, k
-    return build(times), times, 1.0
+        traj, k, r = fit_times(build, times, problem.limits, problem.deadline)
+        notes = []
+        if r > 1.0 + 1e-9:
+            notes.append(Diagnostic(
+                "time_fit_incomplete", [r], "",
+                f"stretching the times (x{k:.6g}) cannot bring the velocity and acceleration "
+                f"within the limits (worst ratio {r:.6g}; e.g. a given velocity above the "
+                "limit)"))
+        return traj, times * k, k, notes
+    return build(times), times, 1.0, []
 
 
 def require_coordinated(problem: Problem, name: str) -> None:

@@ -69,8 +69,8 @@ def solve(problem: Problem) -> Solution:
     still = trivial(problem, times)
     if still is not None:
         return Solution(still, times_diagnostic(times, derived), waypoint_times=times)
-    traj, used, k = fitted(problem, lambda t: cubic_through(t, q, v), times, derived)
-    diags = times_diagnostic(used, derived, k) + [
+    traj, used, k, notes = fitted(problem, lambda t: cubic_through(t, q, v), times, derived)
+    diags = times_diagnostic(used, derived, k) + notes + [
         matrix("pass_through_velocities", v, "rad/s", "given velocity at each waypoint, "
                "waypoint x joint")]
     return Solution(traj, diags, waypoint_times=used)

@@ -61,9 +61,9 @@ def solve(problem: Problem) -> Solution:
         tk, qk, _ = distinct_knots(t, q)
         return from_hermite(tk, qk, heuristic_velocities(tk, qk, v0, vn))
 
-    traj, used, k = fitted(problem, build, times, derived)
+    traj, used, k, notes = fitted(problem, build, times, derived)
     tk, qk, _ = distinct_knots(used, q)
-    diags = times_diagnostic(used, derived, k) + [
+    diags = times_diagnostic(used, derived, k) + notes + [
         matrix("pass_through_velocities", heuristic_velocities(tk, qk, v0, vn), "rad/s",
                "velocity at each (distinct) waypoint, waypoint x joint")]
     return Solution(traj, diags, waypoint_times=used)

@@ -73,9 +73,9 @@ def solve(problem: Problem) -> Solution:
         return from_hermite(tk, qk, spline_velocities(tk, qk, v0, vn))
 
     problem.deadline.check()
-    traj, used, k = fitted(problem, build, times, derived)
+    traj, used, k, notes = fitted(problem, build, times, derived)
     tk, qk, _ = distinct_knots(used, q)
-    diags = times_diagnostic(used, derived, k) + [
+    diags = times_diagnostic(used, derived, k) + notes + [
         matrix("pass_through_velocities", spline_velocities(tk, qk, v0, vn), "rad/s",
                "velocity at each (distinct) waypoint from eq. 11-12, waypoint x joint")]
     return Solution(traj, diags, waypoint_times=used)

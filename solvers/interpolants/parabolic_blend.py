@@ -44,7 +44,7 @@ from solvers.interpolants._segments import (
     trivial,
 )
 from solvers.methods import Method, Option
-from solvers.problem import Diagnostic, Limits, Problem, Solution
+from solvers.problem import Diagnostic, Limits, Problem, Solution, SolverError
 from solvers.trajectory import Trajectory
 
 
@@ -172,15 +172,19 @@ def solve(problem: Problem) -> Solution:
     v0, vn = problem.start_velocity, problem.end_velocity
     blend_time = problem.option("blend_time", 0.0)
     max_error = problem.option("max_blend_error", 0.0)
+    for name, value in (("blend_time", blend_time), ("max_blend_error", max_error)):
+        if not (np.isfinite(value) and value >= 0.0):
+            raise SolverError("INVALID_OPTION", f"{name} must be >= 0 (0 = automatic), "
+                              f"got {value}")
     problem.deadline.check()
 
     def construct(t: np.ndarray) -> Blends:
         tk, qk, _ = distinct_knots(t, q)
         return Blends(tk, qk, v0, vn, problem.limits, blend_time, max_error)
 
-    traj, used, k = fitted(problem, lambda t: construct(t).trajectory(), times, derived)
+    traj, used, k, notes = fitted(problem, lambda t: construct(t).trajectory(), times, derived)
     b = construct(used)
-    diags = times_diagnostic(used, derived, k) + [
+    diags = times_diagnostic(used, derived, k) + notes + [
         Diagnostic("blend_half_widths", b.tau, "s",
                    "tau per blend (start, each via point, end); the blend lasts 2 tau"),
         matrix("blend_errors", b.errors, "rad",

@@ -364,6 +364,21 @@ def test_given_times_are_kept_unless_fitting_is_asked():
     assert any(d.name == "time_scale" for d in res.diagnostics)
 
 
+def test_fitting_stops_when_a_given_velocity_exceeds_the_limit():
+    q = np.array([0.0, 1.0, 2.0])
+    vel = np.array([[0.0], [3.0], [0.0]])  # 3 rad/s through the middle, limit 1 rad/s
+    [res] = plan(problem(q, v=1.0, a=2.0, velocities=vel), ["cubic_given_velocities"])
+    assert res.ok and res.trajectory.duration < 100.0  # not stretched without bound
+    assert any(d.name == "time_fit_incomplete" for d in res.diagnostics)
+    assert res.joint_checks[0].velocity.peak >= 3.0 and not res.joint_checks[0].velocity.ok
+
+
+def test_invalid_blend_options_are_refused():
+    [res] = plan(problem([0.0, 1.0, 0.0]), ["parabolic_blend"],
+                 {"parabolic_blend": {"blend_time": -1.0}})
+    assert res.status == "FAILED" and res.reason == "INVALID_OPTION"
+
+
 @pytest.mark.parametrize("name", ["linear", "cubic_heuristic", "cubic_spline", "trapezoid",
                                   "parabolic_blend", "sinusoidal"])
 def test_single_waypoint_and_all_equal_waypoints_hold_cleanly(name):
