@@ -81,6 +81,18 @@ def test_clamped_spline_with_given_end_velocities_equals_scipy():
                                        rtol=0, atol=1e-9)
 
 
+def test_clamped_spline_on_derived_times_equals_scipy_on_the_reported_times():
+    rng = np.random.default_rng(4)
+    q = rng.uniform(-2, 2, (12, 6))
+    sol = cubic_spline.solve(problem(q, v=1.5, a=3.0, options={"fit_derived_times": 1}))
+    times = sol.waypoint_times
+    assert np.all(np.diff(times) > 0)
+    ref = CubicSpline(times, q, bc_type="clamped")
+    t = np.linspace(0, times[-1], 3001)
+    for d in range(3):
+        np.testing.assert_allclose(sol.trajectory.evaluate(t, d), ref(t, d), rtol=0, atol=1e-9)
+
+
 def test_spline_with_two_waypoints_is_the_hermite_cubic():
     sol = cubic_spline.solve(problem([0.0, 1.0], [0.0, 2.0], v=10, a=10))
     t = np.linspace(0, 2, 11)
