@@ -126,8 +126,11 @@ def rest_to_rest(problem: Problem, profile: Profile, refuse_velocities: bool = T
                         else None)
     diags = [
         Diagnostic("waypoint_times", move_start, "s",
-                   "time of arrival (at rest) at each waypoint, "
-                   + ("given" if given is not None else f"derived ({problem.motion.value})")),
+                   "time of arrival at each waypoint"
+                   + (" (at rest)" if profile.name != "linear" else "") + ", "
+                   + ("given" if given is not None else
+                      f"derived from the limits ({problem.motion.value})")),
+        Diagnostic("segment_times", slots.move_durations, "s", "duration of each move"),
         matrix("joint_solo_times", solo, "s",
                "each joint's minimum time per move at its own limits (move x joint)"),
         matrix("joint_move_times", slots.duration, "s",

@@ -134,13 +134,15 @@ def matrix(name: str, values: np.ndarray, unit: str, text: str) -> Diagnostic:
     return Diagnostic(name, values, unit, f"{text} (shape {tuple(values.shape)})")
 
 
-def times_diagnostic(times: np.ndarray, derived: bool, scale: float = 1.0) -> list[Diagnostic]:
+def times_diagnostic(times: np.ndarray, derived: bool, scale: float = 1.0,
+                     what: str = "waypoint times (the trajectory passes through the waypoints "
+                                 "then)") -> list[Diagnostic]:
     """Waypoint times used, and how they were chosen."""
     how = "derived from the limits (per segment, the slowest joint)" if derived else "given"
     if scale != 1.0:
         how += f", stretched uniformly by {scale:.9g} to respect the limits"
     times = np.asarray(times, dtype=float)
-    out = [Diagnostic("waypoint_times", times, "s", f"waypoint times, {how}"),
+    out = [Diagnostic("waypoint_times", times, "s", f"{what}, {how}"),
            Diagnostic("segment_times", np.diff(times), "s", "duration of each segment")]
     if scale != 1.0:
         out.append(Diagnostic("time_scale", [scale], "",

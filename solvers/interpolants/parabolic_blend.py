@@ -184,7 +184,8 @@ def solve(problem: Problem) -> Solution:
 
     traj, used, k, notes = fitted(problem, lambda t: construct(t).trajectory(), times, derived)
     b = construct(used)
-    diags = times_diagnostic(used, derived, k) + notes + [
+    diags = times_diagnostic(used, derived, k, "via-point times (the trajectory passes "
+                             "near the via points then, see blend_errors)") + notes + [
         Diagnostic("blend_half_widths", b.tau, "s",
                    "tau per blend (start, each via point, end); the blend lasts 2 tau"),
         matrix("blend_errors", b.errors, "rad",
