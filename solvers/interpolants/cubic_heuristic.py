@@ -7,7 +7,8 @@ pass-through velocity at an interior waypoint i is
     qdot^i = (slope_{i-1,i} + slope_{i,i+1}) / 2  otherwise,
 
 so a joint stops where its motion reverses or pauses (a zero slope counts as a change of
-sign); the end velocities come from the problem (default 0). Velocity is continuous (C1);
+sign); the end velocities come from the problem (default 0; interior given velocities are
+not used, see ``cubic_given_velocities``). Velocity is continuous (C1);
 the acceleration jumps at the knots (no condition on it), so a finite jerk limit is reported
 as unbounded there. All joints share the waypoint times (coordinated by construction): the
 axis-by-axis and simultaneous motion types do not apply (NOT_APPLICABLE); use trapezoid,

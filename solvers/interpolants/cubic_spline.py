@@ -7,7 +7,8 @@ waypoint i,
     T^{i+1} qdot^{i-1} + 2 (T^i + T^{i+1}) qdot^i + T^i qdot^{i+1}
         = 3 / (T^i T^{i+1}) [ (T^i)^2 (q^{i+1} - q^i) + (T^{i+1})^2 (q^i - q^{i-1}) ],
 
-closed by eq. 12 (qdot^1 = qdot^k = 0) or by the problem's end velocities. This is the
+closed by eq. 12 (qdot^1 = qdot^k = 0) or by the problem's end velocities (interior given
+velocities are not used: the system sets them). This is the
 clamped spline (same curve as ``scipy.interpolate.CubicSpline(bc_type=((1, v0), (1, vn)))``);
 the system is solved here with a banded LU, one right-hand side per joint. Acceleration is
 continuous (C2); it jumps at the two ends (from rest), so a finite jerk limit is reported as

@@ -14,10 +14,10 @@ reported per via point and joint (diagnostic ``blend_errors``, signed: q(t^i) - 
 ``Solution.waypoint_times`` is therefore None for three or more waypoints.
 
 Ends: the trajectory starts at q^0 at t = 0 with the problem's start velocity v0 (default 0)
-and ends at q^n at t^n with v_n. It does so with a blend of half-width tau_0 centred on the
-virtual point (tau_0, q^0 + v0 tau_0) (resp. (t^n - tau_n, q^n - v_n tau_n)): the line of the
-first segment goes through that point and q^1, and the blend [0, 2 tau_0] joins it from the
-start state. The total duration is t^n.
+and ends at q^n at t^n with v_n (interior given velocities are not used). It does so with
+a blend of half-width tau_0 centred on the virtual point (tau_0, q^0 + v0 tau_0) (resp.
+(t^n - tau_n, q^n - v_n tau_n)): the line of the first segment goes through that point and
+q^1, and the blend [0, 2 tau_0] joins it from the start state. The total duration is t^n.
 
 Choice of tau (common to all joints at a via point, so every joint blends in the same
 window): by default the smallest one that keeps every joint within its acceleration limit
