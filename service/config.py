@@ -30,6 +30,9 @@ class ServerConfig:
     max_grid_points : cap on any method option whose name contains ``grid``
     max_chunk_size : cap on SampleRequest.chunk_size
     max_message_bytes : largest request accepted (gRPC receive limit), in bytes
+    max_response_bytes : largest Plan response sent (RESOURCE_EXHAUSTED beyond, reason
+        RESPONSE_TOO_LARGE); clients must raise their own receive limit (gRPC default
+        4 MiB) for responses above 4 MiB, or stream with Sample
     metrics_port : Prometheus /metrics port (process i of N serves metrics_port + i);
         0 = no metrics endpoint
     log_level : DEBUG, INFO, WARNING, ERROR
@@ -49,6 +52,7 @@ class ServerConfig:
     max_grid_points: int = 100_000
     max_chunk_size: int = 10_000
     max_message_bytes: int = 16 * 1024 * 1024
+    max_response_bytes: int = 64 * 1024 * 1024
     metrics_port: int = 9090
     log_level: str = "INFO"
     grace_s: float = 10.0
@@ -74,6 +78,7 @@ _HELP = {
     "max_grid_points": "cap on grid-point options",
     "max_chunk_size": "cap on points per streamed chunk",
     "max_message_bytes": "largest request in bytes",
+    "max_response_bytes": "largest Plan response in bytes",
     "metrics_port": "Prometheus port (0: off; process i serves port + i)",
     "log_level": "DEBUG, INFO, WARNING or ERROR",
     "grace_s": "shutdown grace in s",

@@ -198,6 +198,14 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
                 r, inp.joint_names, sample_period=inp.sample_period))
         response.diagnostics.extend(convert.encode_diagnostic(d) for d in shared)
         deadline.check()
+        size = response.ByteSize()
+        call.fields["response_bytes"] = size
+        if size > self.config.max_response_bytes:
+            raise ServiceError(
+                grpc.StatusCode.RESOURCE_EXHAUSTED, errors.RESPONSE_TOO_LARGE,
+                f"the response would be {size} bytes, over the cap of "
+                f"{self.config.max_response_bytes}: ask for fewer methods or waypoints, or "
+                "stream one method with Sample", metadata={"response_bytes": str(size)})
         return response
 
     @_stream("Sample")

@@ -50,25 +50,31 @@ def counter(name: str, **labels) -> float:
     return REGISTRY.get_sample_value(name, labels) or 0.0
 
 
+#: large requests (1000+ waypoints, every method) answer more than gRPC's default 4 MiB
+BIG = [("grpc.max_receive_message_length", 64 * 1024 * 1024)]
+
+
 def stub_for(address: str):
-    channel = grpc.insecure_channel(address)
+    channel = grpc.insecure_channel(address, options=BIG)
     return channel, pb_grpc.TrajectoryServiceStub(channel)
 
 
 # --------------------------------------------------------------------------- slow request
 @pytest.fixture(scope="session")
-def slow_request(isochron_stub):
+def slow_request(isochron_address):
     """A real all-methods 6-joint request whose plan takes >= 1.5 s here, and that time.
 
     Waypoints double from 64 until the measured service time is long enough.
     """
+    channel, stub = stub_for(isochron_address)
     n = 64
     while True:
         req = joint_request(random_walk(n, 6, seed=11))
         start = time.perf_counter()
-        isochron_stub.Plan(req, timeout=300)
+        stub.Plan(req, timeout=300)
         elapsed = time.perf_counter() - start
         if elapsed >= 1.5 or n >= 4096:
+            channel.close()
             return req, elapsed
         n = int(n * max(2.0, min(8.0, 1.6 / max(elapsed, 1e-3))))
         n = min(n, 4096)
@@ -219,6 +225,18 @@ def test_over_the_concurrency_limit_is_resource_exhausted(server_factory, slow_r
 
 
 # --------------------------------------------------------------------------- metrics
+def test_a_response_over_the_size_cap_is_resource_exhausted_with_its_size(server_factory):
+    address = server_factory(max_response_bytes=10_000)
+    channel, stub = stub_for(address)
+    request = joint_request(random_walk(200, 6), methods=["linear"])  # ~60 kB of pieces
+    err = call_error(stub.Plan, request, timeout=30)
+    assert (err.code, err.reason) == (grpc.StatusCode.RESOURCE_EXHAUSTED, "RESPONSE_TOO_LARGE")
+    assert int(err.metadata["response_bytes"]) > 10_000
+    small = joint_request(random_walk(3, 2), methods=["linear"])
+    assert stub.Plan(small, timeout=10).results  # small answers still fit
+    channel.close()
+
+
 def test_metrics_count_rpcs_by_code_and_solver_methods_by_outcome(isochron_stub):
     ok = counter("isochron_rpc_total", rpc="Plan", code="OK")
     bad = counter("isochron_rpc_total", rpc="Plan", code="INVALID_ARGUMENT")
