@@ -6,7 +6,10 @@ written out here; the limits checked densely by solvers.checks.
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from solvers import checks
 from solvers.interpolants import cubic_spline, linear, sinusoidal, trapezoid
 from solvers.plan import plan
 from solvers.problem import Limits, MotionType, Problem
@@ -166,3 +169,49 @@ def test_through_methods_refuse_the_non_coordinated_motion_types():
 def test_module_docstrings_name_their_equation():
     for mod in MODULES.values():
         assert "eq. 1" in mod.__doc__
+
+
+# ------------------------------------------------------------------ properties (hypothesis)
+@st.composite
+def paths(draw):
+    dof = draw(st.integers(2, 4))
+    n = draw(st.integers(2, 5))
+    q = np.array([[draw(st.floats(-2, 2)) for _ in range(dof)] for _ in range(n)])
+    v = np.array([draw(st.floats(0.3, 3.0)) for _ in range(dof)])
+    a = np.array([draw(st.floats(0.3, 6.0)) for _ in range(dof)])
+    return q, v, a, draw(st.sampled_from(["trapezoid", "sinusoidal", "linear"]))
+
+
+def solo_problem(q, v, a, j, motion):
+    return Problem((f"j{j}",), q[:, j:j + 1], Limits(v[j:j + 1], a[j:j + 1], np.full(1, np.inf)),
+                   motion=motion)
+
+
+@settings(max_examples=25, deadline=None)
+@given(paths())
+def test_each_joint_alone_explains_every_motion_type(case):
+    q, v, a, name = case
+    dof = q.shape[1]
+    mod = {"trapezoid": trapezoid, "sinusoidal": sinusoidal, "linear": linear}[name]
+    lim = Limits(v, a, np.full(dof, np.inf))
+    alone = [[mod.solve(solo_problem(q[i:i + 2], v, a, j, MotionType.COORDINATED)).trajectory
+              for j in range(dof)] for i in range(len(q) - 1)]
+    solo = np.array([[tr.duration for tr in row] for row in alone])  # (segments, dof)
+    for motion, total in ((MotionType.COORDINATED, solo.max(axis=1).sum()),
+                          (MotionType.SIMULTANEOUS, solo.max(axis=1).sum()),
+                          (MotionType.AXIS_BY_AXIS, solo.sum())):
+        p = Problem(tuple(f"j{j}" for j in range(dof)), q, lim, motion=motion)
+        sol = mod.solve(p)
+        assert sol.trajectory.duration == pytest.approx(total, rel=1e-9, abs=1e-12)
+        assert checks.passes_through(sol.trajectory, sol.waypoint_times, q)
+        if motion == MotionType.SIMULTANEOUS:  # every joint runs exactly its solo profile
+            for i, row in enumerate(alone):
+                for j, tr in enumerate(row):
+                    t = np.linspace(0, solo[i].max(), 101)
+                    np.testing.assert_allclose(
+                        sol.trajectory.evaluate(t + sol.waypoint_times[i])[:, j],
+                        tr.evaluate(t)[:, 0], atol=1e-9)
+        checked = checks.check_limits(sol.trajectory, lim)
+        assert all(c.velocity.ok for c in checked)
+        if name != "linear":
+            assert all(c.acceleration.ok for c in checked)
