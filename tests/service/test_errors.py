@@ -65,6 +65,14 @@ def _no_accel_urdf(req):
                                     pb.JointPoint(positions=[0.5])]))
 
 
+def _missing_robot_joint(req, full=False):
+    req.ClearField("limits")
+    req.robot.name = "planar_2dof"
+    names = ["joint1", "joint2"] if full else ["joint1"]
+    req.joint_waypoints.CopyFrom(pb.JointWaypoints(
+        joint_names=names, points=[pb.JointPoint(positions=[0.0] * len(names))]))
+
+
 def _out_of_range(req):
     req.ClearField("limits")
     req.robot.name = "planar_2dof"
@@ -101,6 +109,15 @@ CASES = [
     ("unknown_robot_joint", edit(lambda r: (r.ClearField("limits"),
                                             setattr(r.robot, "name", "planar_2dof"))),
      INVALID, "UNKNOWN_JOINT", "joint_waypoints.joint_names[0]", "'j0'"),
+    ("robot_joint_missing", edit(_missing_robot_joint), INVALID, "MISSING_JOINT",
+     "joint_waypoints.joint_names", "joint2"),
+    ("unknown_tool_frame", edit(lambda r: (r.ClearField("limits"),
+                                           r.robot.MergeFrom(pb.RobotSpec(
+                                               name="planar_2dof", tool_frame="gripper")),
+                                           _missing_robot_joint(r, full=True))),
+     INVALID, "UNKNOWN_FRAME", "robot.tool_frame", "'gripper'"),
+    ("unknown_motion_type", edit(lambda r: setattr(r, "motion_type", 42)), INVALID,
+     "INVALID_VALUE", "motion_type", "42"),
     ("non_increasing_times", lambda r: with_times(r, [0, 1, 1, 2, 3]), INVALID,
      "NON_INCREASING_TIMES", "joint_waypoints.points[2].time_from_start", "1.0 s after 1.0"),
     ("decreasing_times", lambda r: with_times(r, [0, 1, 2, 1.5, 3]), INVALID,
@@ -292,3 +309,13 @@ def test_arbitrary_requests_never_crash_hang_or_return_nan(isochron_stub, req):
         for c in r.joint_checks:
             assert all(math.isfinite(x) for x in (c.velocity.peak, c.acceleration.peak,
                                                   c.jerk.peak))
+
+
+def test_an_error_carries_the_same_request_id_in_metadata_and_error_info(isochron_stub):
+    from svc_helpers import rich_error
+
+    with pytest.raises(grpc.RpcError) as info:
+        isochron_stub.Plan(pb.PlanRequest(), timeout=10,
+                           metadata=(("x-request-id", "plc-3.cycle-9"),))
+    assert dict(info.value.initial_metadata())["x-request-id"] == "plc-3.cycle-9"
+    assert rich_error(info.value).metadata["request_id"] == "plc-3.cycle-9"
