@@ -112,6 +112,9 @@ def rest_to_rest(problem: Problem, profile: Profile, refuse_velocities: bool = T
     move_start = np.concatenate([[0.0], np.cumsum(slots.move_durations)])
     total = float(move_start[-1])
     if total <= 1e-12:  # nothing (or only a sub-picosecond sliver) to move: hold
+        if given is not None and np.any(q != q[0]):
+            raise SolverError("INVALID_TIMES", f"the given times span {total:.3g} s, too short "
+                              "to move between different waypoints")
         return hold(q[-1]), move_start, [], slots
     breaks, polys, harmonics = [], [], []
     for j in range(dof):

@@ -53,7 +53,7 @@ def solve(problem: Problem) -> Solution:
             matrix("cruise_velocity", cruise * np.sign(dq), "rad/s",
                    "signed peak (cruise) velocity per segment and joint; |.| < V when "
                    "triangular or stretched"),
-            matrix("profile_acceleration", acc, "rad/s^2",
+            matrix("profile_acceleration", np.where(dq != 0, acc, 0.0), "rad/s^2",
                    "acceleration a used per segment and joint"),
         ]
     return Solution(traj, diags, waypoint_times=times)
