@@ -359,10 +359,23 @@ class _KnotSearch:
             parts.append(np.linspace(a, c, n + 1)[:-1])
         return np.concatenate(parts + [[1.0]])
 
-    def uniform(self) -> _Trial:
+    def uniform(self, limit: int = MAX_KNOTS) -> _Trial | None:
+        """Smallest uniform count meeting the tolerance (doubling, then bisection), searched
+        up to ``limit`` knots; None when ``limit < MAX_KNOTS`` and nothing up to it does."""
         m, lo, hi, hi_trial = 1, 0, None, None
         while self._budget_left():
             s = self.uniform_knots(m)
+            if len(s) > limit and limit < MAX_KNOTS:  # try the largest count under the limit
+                while m > lo + 1 and len(self.uniform_knots(m)) > limit:
+                    m -= 1
+                s = self.uniform_knots(m)
+                if m <= lo or len(s) > limit:
+                    return None
+                tr = self.trial(s)
+                if tr.score > 1.0:
+                    return None
+                hi, hi_trial = m, tr
+                break
             tr = self.trial(s)
             if tr.score <= 1.0:
                 hi, hi_trial = m, tr
@@ -372,7 +385,7 @@ class _KnotSearch:
                 break
             m = min(2 * m, MAX_KNOTS)
         if hi is None:
-            return self.best
+            return None if limit < MAX_KNOTS else self.best
         while hi - lo > 1 and self._budget_left():
             mid = (lo + hi) // 2
             tr = self.trial(self.uniform_knots(mid))
@@ -470,11 +483,18 @@ class _KnotSearch:
             chosen = first
         elif first.mode == "time_law":
             chosen = self.refine(self.greedy())
+            # the step search is exact for local interpolants (linear, Hermite); for a global
+            # one (the C2 spline) its local windows are an approximation, so check that no
+            # uniform choice with fewer knots exists (searched only below that count)
+            if chosen.score <= 1.0 and len(chosen.s) > 2 and self._budget_left():
+                even = self.uniform(limit=len(chosen.s) - 1)
+                if even is not None and _better(even, chosen):
+                    chosen = even
         else:  # the method re-times or leaves the path: local windows mean nothing;
             # bisection only halves, so it can need more knots than uniform: take the fewer
             bisected = self.refine(self.point_s)
-            even = self.uniform() if self._budget_left() else bisected
-            chosen = bisected if _better(bisected, even) or even is None else even
+            even = self.uniform() if self._budget_left() else None
+            chosen = even if even is not None and _better(even, bisected) else bisected
         if chosen.score > 1.0 and self.best is not None and self.best.score < chosen.score:
             chosen = self.best
         # the reported figure: a denser check of the chosen knots

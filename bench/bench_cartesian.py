@@ -1,0 +1,135 @@
+"""Cartesian sampling density (lecture §5): knot counts, measured deviation, time per plan.
+
+For lines and an arc on the built-in robots, for position tolerances 1 mm, 0.1 mm and
+0.01 mm (orientation tolerance 10x the position one in rad per m... fixed at 1e-3 rad x
+tol / 1e-4 m), for uniform and adaptive knot placement and for several joint interpolants:
+the knot count chosen, the measured maximum deviation (dense FK, same path parameter),
+whether it meets the tolerance, and the wall-clock time of the whole Cartesian plan
+(``prepare`` + the knot searches of every method, one run).
+
+Run: ``python -m bench.bench_cartesian`` -> ``bench/results/cartesian.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from solvers.cartesian.request import CartesianPoint, CartesianRequest, prepare
+from solvers.kinematics.model import get_robot
+from solvers.plan import plan
+from solvers.problem import Deadline, MotionType
+
+TOLERANCES = (1e-3, 1e-4, 1e-5)
+METHODS = ("linear", "cubic_spline", "cubic_task_velocities")
+IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _q(rot):
+    return Rotation.from_matrix(rot).as_quat()
+
+
+def cases():
+    """(name, robot, points) of the benchmark paths."""
+    out = []
+    planar = get_robot("planar_2dof")
+    out.append(("planar_2dof line near full extension", planar, [
+        CartesianPoint(np.array([1.78, -0.2, 0.0]), IDENTITY),
+        CartesianPoint(np.array([1.78, 0.2, 0.0]), IDENTITY)]))
+    scara = get_robot("scara")
+    p0, r0 = scara.fk(scara.home)
+    out.append(("scara line with yaw", scara, [
+        CartesianPoint(p0, _q(r0)),
+        CartesianPoint(np.array([0.25, 0.45, 0.2]),
+                       _q(Rotation.from_rotvec([0, 0, 0.8]).as_matrix() @ r0))]))
+    ur5 = get_robot("ur5")
+    p0, r0 = ur5.fk(ur5.home)
+    out.append(("ur5 line with SLERP", ur5, [
+        CartesianPoint(p0, _q(r0)),
+        CartesianPoint(p0 + np.array([0.15, 0.2, -0.05]),
+                       _q(Rotation.from_rotvec([0, 0, 0.4]).as_matrix() @ r0))]))
+    c = p0 + np.array([0.0, 0.1, -0.05])
+    e1, e2 = np.array([0.0, -1.0, 0.0]), np.array([np.sqrt(0.5), 0.0, np.sqrt(0.5)])
+    out.append(("ur5 arc through three points", ur5, [
+        CartesianPoint(c + 0.1 * e1, _q(r0)),
+        CartesianPoint(c + 0.1 * (np.cos(2.4) * e1 + np.sin(2.4) * e2),
+                       _q(Rotation.from_rotvec([0, 0, 0.3]).as_matrix() @ r0),
+                       shape="arc_through",
+                       arc_via=c + 0.1 * (np.cos(1.2) * e1 + np.sin(1.2) * e2))]))
+    return out
+
+
+def run() -> dict:
+    rows = []
+    for name, robot, points in cases():
+        for tol in TOLERANCES:
+            for placement in ("uniform", "adaptive"):
+                req = CartesianRequest(tuple(points), knot_placement=placement,
+                                       position_tolerance=tol, orientation_tolerance=10 * tol,
+                                       seed=robot.home)
+                start = time.perf_counter()
+                problem, _ = prepare(robot, req, robot.default_limits(),
+                                     MotionType.COORDINATED, Deadline.none())
+                prepared = time.perf_counter() - start
+                results = plan(problem, list(METHODS))
+                total = time.perf_counter() - start
+                for r in results:
+                    d = r.cartesian_deviation
+                    rows.append({
+                        "case": name, "robot": robot.name, "tolerance_m": tol,
+                        "placement": placement, "method": r.method, "status": r.status,
+                        "knot_count": None if d is None else d.knot_count,
+                        "max_position_error_m": None if d is None else d.max_position_error,
+                        "max_orientation_error_rad":
+                            None if d is None else d.max_orientation_error,
+                        "within_tolerance": None if d is None else d.within_tolerance,
+                        "method_time_s": r.solve_time,
+                    })
+                rows.append({"case": name, "robot": robot.name, "tolerance_m": tol,
+                             "placement": placement, "method": "(whole plan)",
+                             "prepare_time_s": prepared, "plan_time_s": total})
+                print(f"{name:38s} tol {tol:7.0e} {placement:8s} "
+                      + " ".join(f"{r.method}={r.cartesian_deviation.knot_count}"
+                                 if r.cartesian_deviation else f"{r.method}={r.status}"
+                                 for r in results) + f"  {total:.2f} s", flush=True)
+    return {"rows": rows, "summary": summarise(rows)}
+
+
+def summarise(rows) -> list[dict]:
+    """Per case, tolerance and method: adaptive / uniform knot ratio (one run)."""
+    out = []
+    key = {(r["case"], r["tolerance_m"], r["method"], r["placement"]): r for r in rows
+           if "knot_count" in r}
+    for (case, tol, method, placement), r in key.items():
+        if placement != "uniform":
+            continue
+        a = key.get((case, tol, method, "adaptive"))
+        if a is None or not r["knot_count"] or not a["knot_count"]:
+            continue
+        out.append({"case": case, "tolerance_m": tol, "method": method,
+                    "uniform_knots": r["knot_count"], "adaptive_knots": a["knot_count"],
+                    "adaptive_over_uniform": a["knot_count"] / r["knot_count"],
+                    "uniform_within": r["within_tolerance"],
+                    "adaptive_within": a["within_tolerance"]})
+    return out
+
+
+def main() -> None:
+    start = time.perf_counter()
+    result = run()
+    result["meta"] = {"python": platform.python_version(), "machine": platform.machine(),
+                      "total_s": time.perf_counter() - start,
+                      "note": "one run; times are wall clock on a shared machine"}
+    path = Path(__file__).parent / "results" / "cartesian.json"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(json.dumps(result, indent=1))
+    print(f"wrote {path} in {result['meta']['total_s']:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
