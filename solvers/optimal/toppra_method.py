@@ -12,10 +12,12 @@ every spline knot, q(s(tau)) is a cubic composed with a quadratic: a degree-6 po
 time per grid interval, stored as such in the :class:`~solvers.trajectory.Trajectory`.
 
 The limits are imposed at the grid points only; between them the realised velocity and
-acceleration can exceed them slightly. The result is therefore checked on a dense sample of
-every grid interval and, where a joint exceeds its limit, TOPPRA is re-run with that joint's
-limit tightened by the ratio (reported as ``limit_scale``), so the returned trajectory is
-within the limits it was given, never clipped.
+acceleration can exceed them slightly. The result's exact extrema on every grid interval are
+therefore computed (the joint acceleration is a quadratic in s there, see :func:`interval_peaks`)
+and TOPPRA is re-run: grid intervals that exceed a limit by more than ``REFINE_ABOVE`` are
+split in two (the excess shrinks about 4x per split), and a remaining small excess is removed
+by tightening that joint's limit by the ratio (reported as ``limit_scale``). The returned
+trajectory is within the limits it was given, never clipped; the final grid is reported.
 
 The geometric path is the spline itself, whatever the timing: a Cartesian deviation measured
 for this path carries over unchanged (only the timing differs).
@@ -43,9 +45,11 @@ from solvers.trajectory import Trajectory, hold
 
 toppra.setup_logging("CRITICAL")
 
-#: tightening stops when every peak is below limit * (1 - LIMIT_MARGIN) ... or after MAX_TIGHTEN
+#: the remedies stop when every peak is below limit * (1 - LIMIT_MARGIN), or after MAX_REMEDIES
 LIMIT_MARGIN = 1e-7
-MAX_TIGHTEN = 8
+MAX_REMEDIES = 16
+#: grid intervals whose peak exceeds a limit by more than this (relative) are split in two
+REFINE_ABOVE = 1e-4
 #: the certificate runs by default up to this many grid points (option certificate = 1)
 CERTIFICATE_AUTO_POINTS = 300
 
@@ -96,7 +100,14 @@ def compose(path: SplinePath, grid: np.ndarray, sd: np.ndarray) -> Trajectory:
 
 
 def peaks(path: SplinePath, grid: np.ndarray, sd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact peak |q_dot|, |q_ddot| per joint over every grid interval. Shapes (dof,), (dof,).
+    """Exact peak |q_dot|, |q_ddot| per joint over the whole path. Shapes (dof,), (dof,)."""
+    vpk, apk = interval_peaks(path, grid, sd)
+    return vpk.max(axis=0), apk.max(axis=0)
+
+
+def interval_peaks(path: SplinePath, grid: np.ndarray,
+                   sd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact peak |q_dot|, |q_ddot| per grid interval and joint. Shapes (N, dof), (N, dof).
 
     On grid interval i, in the spline's local tau = s - knot, x = sd^2 = alpha + 2 u tau is
     linear and the joint acceleration q'(s) u + q''(s) x is a quadratic A0 + A1 tau + A2 tau^2
@@ -134,7 +145,7 @@ def peaks(path: SplinePath, grid: np.ndarray, sd: np.ndarray) -> tuple[np.ndarra
         acc = np.abs(a0 + a1 * t + a2 * t * t)
         vpk = np.maximum(vpk, np.where(inside, vel, 0.0))
         apk = np.maximum(apk, np.where(inside, acc, 0.0))
-    return vpk.max(axis=0), apk.max(axis=0)
+    return vpk, apk
 
 
 def _explain_failure(path: SplinePath, grid: np.ndarray, K, vmax, amax) -> str:
@@ -204,33 +215,48 @@ def solve(problem: Problem) -> Solution:
                           + "; tried " + "; ".join(attempts)
                           + " (no other toppra solver wrapper is installed)")
     first_duration = constant_accel_duration(grid, sd**2)
-    # Tighten the limits of joints that exceed them between grid points; re-solve.
+    last_grid = grid
+    # Between grid points the limits can be exceeded slightly. Remedy, re-solving each time:
+    # where a joint exceeds by more than REFINE_ABOVE, split the offending grid intervals
+    # (the excess shrinks ~4x per split); smaller excesses: tighten that joint's limit.
     v_used, a_used = vmax.copy(), amax.copy()
     v_floor = np.maximum(np.abs(problem.start_velocity), np.abs(problem.end_velocity))
     tighten_note = ""
-    for _ in range(MAX_TIGHTEN):
-        pv, pa = peaks(path, grid, sd)
+    refined = 0
+    max_points = 4 * len(grid) + 16
+    for _ in range(MAX_REMEDIES):
+        pv_i, pa_i = interval_peaks(path, grid, sd)
+        pv, pa = pv_i.max(axis=0), pa_i.max(axis=0)
         over_v = pv > vmax * (1.0 - LIMIT_MARGIN)
         over_a = pa > amax * (1.0 - LIMIT_MARGIN)
         if not (over_v.any() or over_a.any()):
             break
         problem.deadline.check()
-        ratio_v = vmax / np.where(over_v, pv, 1.0) * (1 - 2 * LIMIT_MARGIN)
-        ratio_a = amax / np.where(over_a, pa, 1.0) * (1 - 2 * LIMIT_MARGIN)
-        v_used = np.where(over_v, np.maximum(v_used * ratio_v, v_floor), v_used)
-        a_used = np.where(over_a, a_used * ratio_a, a_used)
+        excess_i = np.maximum(np.max(pv_i / vmax, axis=1), np.max(pa_i / amax, axis=1)) - 1.0
+        bad = excess_i > REFINE_ABOVE
+        if bad.any() and len(grid) + int(bad.sum()) <= max_points:
+            grid = _split(grid, bad)
+            refined += int(bad.sum())
+        else:
+            ratio_v = vmax / np.where(over_v, pv, 1.0) * (1 - 2 * LIMIT_MARGIN)
+            ratio_a = amax / np.where(over_a, pa, 1.0) * (1 - 2 * LIMIT_MARGIN)
+            v_used = np.where(over_v, np.maximum(v_used * ratio_v, v_floor), v_used)
+            a_used = np.where(over_a, a_used * ratio_a, a_used)
         sd_new, K = run_toppra(tpath, grid, v_used, a_used, path.sd_start, path.sd_end)
         if sd_new is None:
-            tighten_note = ("tightening stopped: toppra failed with the tightened limits; the "
-                            "last solution is returned (it may exceed the limits slightly "
-                            "between grid points, see the limit check)")
+            tighten_note = ("the limit remedies stopped: toppra failed on the refined grid / "
+                            "tightened limits; the last solution is returned (it may exceed "
+                            "the limits slightly between grid points, see the limit check)")
+            grid = last_grid
             break
-        sd = sd_new
+        sd, last_grid = sd_new, grid
     else:
         pv, pa = peaks(path, grid, sd)
         if np.any(pv > vmax) or np.any(pa > amax):
-            tighten_note = (f"tightening stopped after {MAX_TIGHTEN} re-solves; the result "
-                            "may exceed the limits slightly between grid points")
+            tighten_note = (f"the limit remedies stopped after {MAX_REMEDIES} re-solves; the "
+                            "result may exceed the limits slightly between grid points")
+    attempts.append(f"{refined} grid intervals split to keep within the limits between grid "
+                    "points")
     toppra_time = time.perf_counter() - start
     traj = compose(path, grid, sd)
     times = traj.breaks
@@ -288,6 +314,12 @@ def _certificate(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.
     if cert.success and cert.duration > 0:
         out.append(Diagnostic("toppra_to_certificate_ratio", [duration / cert.duration], ""))
     return out
+
+
+def _split(grid: np.ndarray, which: np.ndarray) -> np.ndarray:
+    """The grid with the intervals flagged in ``which`` (N,) split at their midpoints."""
+    mids = 0.5 * (grid[:-1] + grid[1:])[which]
+    return np.sort(np.concatenate([grid, mids]))
 
 
 def _refine(grid: np.ndarray, factor: int) -> np.ndarray:
