@@ -14,9 +14,11 @@ time per grid interval, stored as such in the :class:`~solvers.trajectory.Trajec
 The limits are imposed at the grid points only; between them the realised velocity and
 acceleration can exceed them slightly. The result's exact extrema on every grid interval are
 therefore computed (the joint acceleration is a quadratic in s there, see :func:`interval_peaks`)
-and TOPPRA is re-run: grid intervals that exceed a limit by more than ``REFINE_ABOVE`` are
-split in two (the excess shrinks about 4x per split), and a remaining small excess is removed
-by tightening that joint's limit by the ratio (reported as ``limit_scale``). The returned
+and TOPPRA is re-run with the offending joint's limit tightened by the ratio (reported as
+``limit_scale``); where two such rounds do not suffice (the excess sits where another
+constraint binds at the next grid point, so tightening converges slowly), the grid intervals
+still exceeding a limit by more than ``REFINE_ABOVE`` are split in two (the excess shrinks
+about 4x per split; not done when the grid point count was requested). The returned
 trajectory is within the limits it was given, never clipped; the final grid is reported.
 
 The geometric path is the spline itself, whatever the timing: a Cartesian deviation measured
@@ -48,7 +50,9 @@ toppra.setup_logging("CRITICAL")
 #: the remedies stop when every peak is below limit * (1 - LIMIT_MARGIN), or after MAX_REMEDIES
 LIMIT_MARGIN = 1e-7
 MAX_REMEDIES = 16
-#: grid intervals whose peak exceeds a limit by more than this (relative) are split in two
+#: after TIGHTEN_FIRST tightening rounds, grid intervals whose peak still exceeds a limit by
+#: more than REFINE_ABOVE (relative) are split in two
+TIGHTEN_FIRST = 2
 REFINE_ABOVE = 1e-4
 #: the certificate runs by default up to this many grid points (option certificate = 1)
 CERTIFICATE_AUTO_POINTS = 300
@@ -224,7 +228,8 @@ def solve(problem: Problem) -> Solution:
     tighten_note = ""
     refined = 0
     max_points = 4 * len(grid) + 16
-    for _ in range(MAX_REMEDIES):
+    may_split = int(problem.option("grid_points", 0)) <= 0  # a requested count is kept
+    for it in range(MAX_REMEDIES):
         pv_i, pa_i = interval_peaks(path, grid, sd)
         pv, pa = pv_i.max(axis=0), pa_i.max(axis=0)
         over_v = pv > vmax * (1.0 - LIMIT_MARGIN)
@@ -234,7 +239,8 @@ def solve(problem: Problem) -> Solution:
         problem.deadline.check()
         excess_i = np.maximum(np.max(pv_i / vmax, axis=1), np.max(pa_i / amax, axis=1)) - 1.0
         bad = excess_i > REFINE_ABOVE
-        if bad.any() and len(grid) + int(bad.sum()) <= max_points:
+        if (may_split and it >= TIGHTEN_FIRST and bad.any()
+                and len(grid) + int(bad.sum()) <= max_points):
             grid = _split(grid, bad)
             refined += int(bad.sum())
         else:
