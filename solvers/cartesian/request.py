@@ -69,6 +69,10 @@ SEARCH_SAMPLES = 16
 REPORT_SAMPLES = 48
 #: methods that integrate along the path themselves (no knots to choose)
 PATH_INTEGRATORS = frozenset({"resolved_rate"})
+#: methods that re-time a spline through the knots: first try the knots already chosen for
+#: that spline (TOPPRA changes the timing, not the geometry, so the bound carries over; it is
+#: measured anyway)
+RETIMES = {"toppra": "cubic_spline"}
 #: IK sample of the path: one per this many m of extent, 32..400 per segment
 GRID_SPACING = 0.005
 
@@ -140,6 +144,7 @@ class CartesianContext:
                      for p in request.points]
         self.path = Path(waypoints, request.orientation)
         self.planned = request.orientation != "matrix_diagnostic"
+        self.chosen: dict[str, np.ndarray] = {}  # knots chosen per method (this plan)
         self.errors = dev.PoseErrors(robot.task_mask)
         self.shared: list[Diagnostic] = []
         self.shared.append(Diagnostic(
@@ -251,7 +256,10 @@ class CartesianContext:
         if method.name in PATH_INTEGRATORS:
             return self._solve_integrator(method, problem)
         search = _KnotSearch(self, method, problem)
-        return search.run(self.request.knot_placement)
+        out = search.run(self.request.knot_placement, self.chosen.get(RETIMES.get(method.name)))
+        self.chosen[method.name] = np.array(
+            next(d.values for d in out[0].diagnostics if d.name == "cartesian_knots"))
+        return out
 
     def _solve_integrator(self, method, problem):
         sol = method.solve(replace(problem, cartesian=KnotSet(self, self.path.boundaries,
@@ -279,6 +287,10 @@ class _KnotSearch:
     def __init__(self, ctx: CartesianContext, method, problem: Problem) -> None:
         self.ctx, self.method, self.problem = ctx, method, problem
         self.started = time.perf_counter()
+        # leave time for the other methods of the plan: at most a quarter of what is left
+        remaining = problem.deadline.remaining()
+        self.budget = MAX_SEARCH_SECONDS if remaining is None else max(
+            0.0, min(MAX_SEARCH_SECONDS, 0.25 * remaining))
         self.evaluations = 0
         self.best: _Trial | None = None
         self.out_of_budget = False
@@ -288,7 +300,7 @@ class _KnotSearch:
     # -------------------------------------------------------------- one trial
     def _budget_left(self) -> bool:
         self.ctx_deadline_check()
-        if time.perf_counter() - self.started > MAX_SEARCH_SECONDS:
+        if time.perf_counter() - self.started > self.budget:
             self.out_of_budget = True
         return not self.out_of_budget
 
@@ -475,7 +487,11 @@ class _KnotSearch:
         return tr
 
     # -------------------------------------------------------------- entry
-    def run(self, placement: str):
+    def run(self, placement: str, reuse: np.ndarray | None = None):
+        if reuse is not None:  # the knots of the spline this method re-times
+            tr = self.trial(reuse, REPORT_SAMPLES)
+            if tr.score <= 1.0:
+                return self._result(tr, placement + " (knots of the re-timed spline)")
         first = self.trial(self.point_s)
         if placement == "uniform":
             chosen = first if first.score <= 1.0 else self.uniform()
