@@ -3,7 +3,8 @@
 6 joints, 8 seeded random waypoints. Measures, in one run:
 
 - TOPPRA at 100, 200 and 1000 grid points: one direct toppra call, and the whole ``toppra``
-  method (grid, solve, limit tightening re-solves, exact composition), certificate off;
+  method (grid, solve, limit tightening re-solves, exact composition), certificate off; and
+  one direct call at 4000 points as the reference for the discretisation effect;
 - the certificate (CasADi / IPOPT) at the same grid counts, with TOPPRA's ratio to it;
 - Ruckig per segment (one ``calculate``) and per chain (the ``ruckig`` method, with the
   stop-at-waypoints rule so that no TOPPRA solve is included, and with the default TOPPRA
@@ -76,6 +77,15 @@ def bench_toppra(problem: Problem) -> list[dict]:
             "certificate_status": cert.status,
             "toppra_to_certificate_ratio": sol.trajectory.duration / cert.duration,
         })
+    # reference for the discretisation effect: a 4000-point grid (no certificate)
+    grid = make_grid(path, points=4000)
+    t_ref, (sd_ref, _) = _median_time(lambda: toppra_method.run_toppra(
+        tpath, grid, lim.max_velocity, lim.max_acceleration, 0.0, 0.0), 1)
+    ref = float(np.sum(2.0 * np.diff(grid) / (sd_ref[:-1] + sd_ref[1:])))
+    for row in rows:
+        row["duration_over_4000_point_duration"] = row["toppra_duration_s"] / ref
+    rows.append({"grid_points": 4000, "toppra_direct_call_s": t_ref,
+                 "toppra_direct_duration_s": ref})
     return rows
 
 
@@ -142,12 +152,16 @@ def main() -> dict:
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(out, indent=2))
-    for row in out["toppra"]:
+    for row in out["toppra"][:-1]:
         print(f"TOPPRA {row['grid_points']:5d} pts: direct {1e3 * row['toppra_direct_call_s']:.1f}"
               f" ms, method {1e3 * row['toppra_method_s']:.1f} ms, T = "
               f"{row['toppra_duration_s']:.4f} s; certificate {1e3 * row['certificate_s']:.0f} "
               f"ms, T* = {row['certificate_duration_s']:.4f} s, ratio "
-              f"{row['toppra_to_certificate_ratio']:.6f}")
+              f"{row['toppra_to_certificate_ratio']:.6f}; T / T(4000 pts) "
+              f"{row['duration_over_4000_point_duration']:.4f}")
+    ref = out["toppra"][-1]
+    print(f"TOPPRA  4000 pts: direct {1e3 * ref['toppra_direct_call_s']:.1f} ms, T = "
+          f"{ref['toppra_direct_duration_s']:.4f} s (untightened reference)")
     rk = out["ruckig"]
     print(f"Ruckig segment median {1e6 * rk['segment_calculate_median_s']:.1f} us (max "
           f"{1e6 * rk['segment_calculate_max_s']:.0f} us, p99 "

@@ -291,13 +291,14 @@ def solve(problem: Problem) -> Solution:
                    "at the grid points (C1); a finite max_jerk is reported as exceeded"),
         Diagnostic("toppra_duration", [duration], "s"),
         Diagnostic("untightened_duration", [first_duration], "s",
-                   "toppra's duration with the given limits before tightening (it exceeds "
-                   "them slightly between grid points); the gap is the cost of staying "
-                   "within them on this grid"),
+                   "toppra's duration with the given limits on the initial grid, before the "
+                   "remedies (it exceeds them slightly between grid points); the gap is the "
+                   "cost of staying within them"),
         Diagnostic("toppra_solve_time", [toppra_time], "s"),
     ]
     if tighten_note:
         diags.append(Diagnostic("note", text=tighten_note))
+    diags += _grid_check(problem, tpath, base, vmax, amax, path, first_duration)
     diags += _certificate(problem, path, grid, v_used, a_used, duration)
     return Solution(traj, diags + notes, waypoint_times=waypoint_times)
 
@@ -326,6 +327,25 @@ def _split(grid: np.ndarray, which: np.ndarray) -> np.ndarray:
     """The grid with the intervals flagged in ``which`` (N,) split at their midpoints."""
     mids = 0.5 * (grid[:-1] + grid[1:])[which]
     return np.sort(np.concatenate([grid, mids]))
+
+
+def _grid_check(problem: Problem, tpath, grid: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
+                path: SplinePath, first_duration: float) -> list[Diagnostic]:
+    """The untightened duration on the grid split in two: what a denser grid would gain."""
+    if int(problem.option("grid_check", 1)) == 0:
+        return []
+    problem.deadline.check()
+    fine = _refine(grid, 2)
+    sd, _ = run_toppra(tpath, fine, vmax, amax, path.sd_start, path.sd_end)
+    if sd is None:
+        return [Diagnostic("doubled_grid_duration", text="toppra failed on the doubled grid")]
+    doubled = constant_accel_duration(fine, sd**2)
+    return [Diagnostic("doubled_grid_duration", [doubled], "s",
+                       f"toppra with the given limits on the initial grid split in two "
+                       f"({len(fine)} points); the untightened duration on the initial grid "
+                       f"is {first_duration / doubled - 1.0:.3%} longer. With the "
+                       "interpolation discretisation the duration converges about as 1/N, "
+                       "so the fine-grid limit is roughly that gain again below it")]
 
 
 def _refine(grid: np.ndarray, factor: int) -> np.ndarray:
@@ -358,6 +378,8 @@ METHOD = Method(
         Option("max_error", "rad", 5e-3, "bound on 0.5 max|q''| ds^2 per grid interval"),
         Option("max_step", "rad", 0.2, "largest grid step in s"),
         Option("min_grid_points", "", 100, "at least this many grid points"),
+        Option("grid_check", "", 1, "1 = also solve on the doubled grid and report the "
+               "duration there (the discretisation effect), 0 = off"),
         Option("certificate", "", 1, "0 = off, 1 = when the grid has <= 300 points, 2 = always"),
     ),
 )

@@ -217,3 +217,19 @@ def test_too_few_grid_points_is_a_clear_error():
 def test_zero_or_non_finite_limits_are_invalid_argument(vmax, amax):
     result = _run(_problem([[0.0, 0.0], [1.0, 1.0]], vmax, amax))
     assert result.status == "FAILED" and result.reason == "INVALID_ARGUMENT"
+
+
+def test_doubled_grid_duration_equals_direct_toppra_call_on_the_split_grid():
+    problem = _random(2, n=4)
+    result = _run(problem, certificate=0, grid_points=80)
+    grid = np.asarray(_diag(result, "grid").values)
+    fine = np.sort(np.concatenate([grid, 0.5 * (grid[:-1] + grid[1:])]))
+    q = problem.positions
+    ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+    inst = ta.TOPPRA([tc.JointVelocityConstraint(problem.limits.max_velocity),
+                      tc.JointAccelerationConstraint(problem.limits.max_acceleration)],
+                     toppra.SplineInterpolator(ss, q, bc_type="clamped"), gridpoints=fine,
+                     solver_wrapper="seidel", parametrizer="ParametrizeConstAccel")
+    direct = inst.compute_trajectory(0.0, 0.0).duration
+    assert _diag(result, "doubled_grid_duration").values[0] == pytest.approx(direct, rel=1e-9)
+    assert direct < _diag(result, "untightened_duration").values[0]
