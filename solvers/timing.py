@@ -7,8 +7,8 @@ segment lasts as long as the slowest joint (coordinated motion), so every interp
 defined duration. The rest-to-rest methods use their own profile's minimum time
 (:data:`PROFILE_TIMES`: linear ``|d|/V``, trapezoid eq. 13, cycloid eq. 16).
 
-:func:`fit_times` stretches a set of times uniformly until a method's trajectory respects
-the velocity and acceleration limits (an explicit, reported option of the cubic and blend
+:func:`fit_times` lengthens the segments of a set of times until a method's trajectory
+respects the velocity and acceleration limits (an explicit, reported option of the cubic and blend
 methods; never applied silently).
 """
 
@@ -104,53 +104,89 @@ def limit_ratio(traj: Trajectory, limits: Limits) -> float:
     velocity's vertex); otherwise sampled densely.
     """
     v_peak, a_peak = peak_velocity_acceleration(traj)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rv = np.where(v_peak > 0, v_peak / limits.max_velocity, 0.0)
-        ra = np.where(a_peak > 0, np.sqrt(a_peak / limits.max_acceleration), 0.0)
-    return float(max(np.max(rv, initial=0.0), np.max(ra, initial=0.0)))
+    return float(_ratio(v_peak, a_peak, limits))
 
 
-def peak_velocity_acceleration(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """Per joint peak |velocity| and |acceleration|, shapes (dof,)."""
+def piece_peaks(traj: Trajectory) -> tuple[np.ndarray, np.ndarray] | None:
+    """Exact per-piece peak |velocity| and |acceleration| of a piecewise cubic (no harmonic
+    term), shapes (pieces, dof); None for other trajectories."""
     if traj.harmonic is not None or traj.poly.shape[1] > 4:
-        from solvers.checks import dense_times
-
-        t = dense_times(traj)
-        return (np.max(np.abs(traj.evaluate(t, 1)), axis=0),
-                np.max(np.abs(traj.evaluate(t, 2)), axis=0))
+        return None
     c = traj.with_order(4).poly  # (n, 4, dof)
     h = np.diff(traj.breaks)[:, None]
     c1, c2, c3 = c[:, 1], c[:, 2], c[:, 3]
     v0 = np.abs(c1)
     v1 = np.abs(c1 + 2 * c2 * h + 3 * c3 * h * h)
     with np.errstate(divide="ignore", invalid="ignore"):
-        tv = np.where(c3 != 0, -c2 / (3 * c3), -1.0)
+        tv = np.where(c3 != 0, -c2 / np.where(c3 != 0, 3 * c3, 1.0), -1.0)
     inside = (tv > 0) & (tv < h)
     tv = np.where(inside, tv, 0.0)
     vv = np.where(inside, np.abs(c1 + 2 * c2 * tv + 3 * c3 * tv * tv), 0.0)
     a0 = np.abs(2 * c2)
     a1 = np.abs(2 * c2 + 6 * c3 * h)
-    v_peak = np.max(np.maximum(np.maximum(v0, v1), vv), axis=0)
-    a_peak = np.max(np.maximum(a0, a1), axis=0)
-    return v_peak, a_peak
+    return np.maximum(np.maximum(v0, v1), vv), np.maximum(a0, a1)
+
+
+def peak_velocity_acceleration(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint peak |velocity| and |acceleration|, shapes (dof,)."""
+    pieces = piece_peaks(traj)
+    if pieces is None:
+        from solvers.checks import dense_times
+
+        t = dense_times(traj)
+        return (np.max(np.abs(traj.evaluate(t, 1)), axis=0),
+                np.max(np.abs(traj.evaluate(t, 2)), axis=0))
+    return np.max(pieces[0], axis=0), np.max(pieces[1], axis=0)
+
+
+def _ratio(v_peak: np.ndarray, a_peak: np.ndarray, limits: Limits) -> np.ndarray:
+    """max over joints (last axis) of |v|/V and sqrt(|a|/A)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rv = np.where(v_peak > 0, v_peak / limits.max_velocity, 0.0)
+        ra = np.where(a_peak > 0, np.sqrt(a_peak / limits.max_acceleration), 0.0)
+    return np.maximum(np.max(rv, axis=-1, initial=0.0), np.max(ra, axis=-1, initial=0.0))
 
 
 def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limits: Limits,
               deadline: Deadline | None = None, iterations: int = 40
-              ) -> tuple[Trajectory, float, float]:
-    """Stretch ``times`` uniformly by the smallest factor k >= 1 that brings ``build(k*times)``
-    within the velocity and acceleration limits.
+              ) -> tuple[Trajectory, np.ndarray, float]:
+    """Stretch ``times`` until ``build(times)`` is within the velocity and acceleration limits.
 
-    Exact in one step when the trajectory scales with time (rest-to-rest ends: velocity / k,
-    acceleration / k^2); otherwise (given non-zero velocities, blends) iterated. Stops when
-    a step no longer helps (e.g. a given velocity above V: no stretch can fix that) and keeps
-    the last helpful factor. Returns ``(trajectory, k, ratio)`` with ``ratio`` =
-    :func:`limit_ratio` of the result (> 1: the limits are still not met, and the central
-    check reports the excess). Jerk is not fitted.
+    First segment by segment: every segment whose pieces exceed a limit is lengthened by
+    its worst ratio (peak |v|/V or sqrt(peak |a|/A)), repeated while that helps (exact in one
+    step for an isolated segment; neighbours interact through the pass-through velocities).
+    Then one uniform stretch by the smallest factor that brings the whole within the limits
+    (exact when the trajectory scales with time, iterated otherwise). Segments within the
+    limits keep their derived length as far as the neighbours allow, so one demanding
+    segment (e.g. a large end velocity on a short last segment) does not slow every other.
+    Stops when a step no longer helps (e.g. a given velocity above V: no stretch can fix
+    that). Returns ``(trajectory, times used, ratio)`` with ``ratio`` = :func:`limit_ratio`
+    of the result (> 1: the limits are still not met; the central check reports the
+    excess). Jerk is not fitted.
     """
-    k = 1.0
+    times = np.asarray(times, dtype=float).copy()
     traj = build(times)
     r = limit_ratio(traj, limits)
+    if len(times) > 2:
+        for _ in range(iterations):
+            if deadline is not None:
+                deadline.check()
+            peaks = piece_peaks(traj)
+            if peaks is None or r <= 1.0 + 1e-9:
+                break
+            per_piece = _ratio(peaks[0], peaks[1], limits)
+            mids = 0.5 * (traj.breaks[:-1] + traj.breaks[1:]) + times[0]
+            seg = np.clip(np.searchsorted(times, mids, side="right") - 1, 0, len(times) - 2)
+            r_seg = np.zeros(len(times) - 1)
+            np.maximum.at(r_seg, seg, per_piece)
+            grow = np.where(r_seg > 1.0 + 1e-9, r_seg, 1.0)
+            new_times = times[0] + np.concatenate([[0.0], np.cumsum(np.diff(times) * grow)])
+            new_traj = build(new_times)
+            r_new = limit_ratio(new_traj, limits)
+            if not (r_new - 1.0 < 0.9 * (r - 1.0) or r_new <= 1.0 + 1e-9):
+                break
+            times, traj, r = new_times, new_traj, r_new
+    k = 1.0
     for _ in range(iterations):
         if deadline is not None:
             deadline.check()
@@ -159,7 +195,7 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
         k_new = k * r * (1.0 + 1e-12)
         traj_new = build(times * k_new)
         r_new = limit_ratio(traj_new, limits)
-        if not r_new < r * 0.999:  # no progress: what is left cannot be stretched away
+        if not (r_new - 1.0 < 0.9 * (r - 1.0) or r_new <= 1.0 + 1e-12):  # no progress
             break
         k, traj, r = k_new, traj_new, r_new
-    return traj, k, r
+    return traj, times * k, r

@@ -140,21 +140,22 @@ def times_diagnostic(times: np.ndarray, derived: bool, scale: float = 1.0,
     """Waypoint times used, and how they were chosen."""
     how = "derived from the limits (per segment, the slowest joint)" if derived else "given"
     if scale != 1.0:
-        how += f", stretched uniformly by {scale:.9g} to respect the limits"
+        how += (f", stretched (x{scale:.9g} overall, see segment_stretch) to respect the "
+                "limits")
     times = np.asarray(times, dtype=float)
     out = [Diagnostic("waypoint_times", times, "s", f"{what}, {how}"),
            Diagnostic("segment_times", np.diff(times), "s", "duration of each segment")]
     if scale != 1.0:
         out.append(Diagnostic("time_scale", [scale], "",
-                              "uniform stretch applied to the waypoint times"))
+                              "total duration / derived (or given) duration"))
     return out
 
 
 #: options of the methods whose times may be stretched to respect the limits
 FIT_OPTIONS_DOC = (
     ("fit_derived_times", "when no times are given (derived per segment from the slowest "
-     "joint, eq. 13), stretch them uniformly until the velocity and acceleration limits hold "
-     "(1 = yes, 0 = no); reported as time_scale"),
+     "joint, eq. 13), lengthen the segments that exceed the velocity or acceleration limits "
+     "until they hold (1 = yes, 0 = no); reported as time_scale and segment_stretch"),
     ("fit_given_times", "also stretch caller-given times that violate the limits (1 = yes, "
      "0 = keep the caller's times and let the check report the excess)"),
 )
@@ -184,15 +185,23 @@ def fitted(problem: Problem, build, times: np.ndarray, derived: bool
     if want not in (0.0, 1.0):
         raise SolverError("INVALID_OPTION", f"{name} must be 0 or 1, got {want}")
     if want:
-        traj, k, r = fit_times(build, times, problem.limits, problem.deadline)
+        traj, used, r = fit_times(build, times, problem.limits, problem.deadline)
+        k = float(used[-1] / times[-1]) if times[-1] > 0 else 1.0
         notes = []
+        if k != 1.0:
+            h0, h1 = np.diff(times), np.diff(used)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                per = np.where(h0 > 0, h1 / np.where(h0 > 0, h0, 1.0), 1.0)
+            notes.append(Diagnostic("segment_stretch", per, "",
+                                    "factor each segment was lengthened by to respect the "
+                                    "velocity and acceleration limits"))
         if r > 1.0 + 1e-9:
             notes.append(Diagnostic(
                 "time_fit_incomplete", [r], "",
-                f"stretching the times (x{k:.6g}) cannot bring the velocity and acceleration "
-                f"within the limits (worst ratio {r:.6g}; e.g. a given velocity above the "
-                "limit)"))
-        return traj, times * k, k, notes
+                f"stretching the times (x{k:.6g} overall) cannot bring the velocity and "
+                f"acceleration within the limits (worst ratio {r:.6g}; e.g. a given velocity "
+                "above the limit)"))
+        return traj, used, k, notes
     return build(times), times, 1.0, []
 
 

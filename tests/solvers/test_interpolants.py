@@ -376,6 +376,20 @@ def test_given_times_are_kept_unless_fitting_is_asked():
     assert any(d.name == "time_scale" for d in res.diagnostics)
 
 
+def test_fitting_lengthens_only_the_demanding_segment():
+    # the last move is tiny but must end at 0.5 rad/s: only that segment needs more time
+    q = np.array([0.0, 2.0, 4.0, 4.0 + 1e-6])
+    vel = np.zeros((4, 1))
+    vel[-1] = 0.5
+    p = problem(q, v=1.0, a=1.0, velocities=vel)
+    for name in ("cubic_heuristic", "cubic_spline", "parabolic_blend"):
+        [res] = plan(p, [name])
+        assert res.limits_ok, name
+        assert res.trajectory.duration < 20.0, name  # eq. 13 alone gives 6 s
+        stretch = next(d for d in res.diagnostics if d.name == "segment_stretch").array()
+        assert stretch[-1] > 100 * stretch[0], name
+
+
 def test_fitting_stops_when_a_given_velocity_exceeds_the_limit():
     q = np.array([0.0, 1.0, 2.0])
     vel = np.array([[0.0], [3.0], [0.0]])  # 3 rad/s through the middle, limit 1 rad/s
