@@ -11,7 +11,8 @@ Run: ``python -m bench.bench_service`` (``--calls N``, ``--quick``). Results go 
 2. Sample stream throughput: a 60 s, 6-joint trajectory at 500 Hz (30 001 samples), in
    samples per second received and decoded by the client.
 3. Throughput (Plans per second) with 1 and 2 server processes under concurrent load: a
-   bounded number of requests from several client connections at once.
+   bounded number of requests from several client connections at once (runs alternate
+   between 1 and 2 processes; the best of each is reported).
 """
 
 from __future__ import annotations
@@ -202,10 +203,19 @@ def main(argv: list[str] | None = None) -> dict:
         "plan_latency": bench_latency(calls),
         "sample_stream": bench_sample(3 if not args.quick else 1),
     }
-    one = bench_throughput(1, requests, args.concurrency)
-    two = bench_throughput(2, requests, args.concurrency)
-    result["throughput"] = {"one_process": one, "two_processes": two,
-                            "speedup_2_over_1": two["plans_per_s"] / one["plans_per_s"]}
+    # alternate 1 and 2 processes so both see the same (shared-machine) load
+    runs = {1: [], 2: []}
+    for _ in range(1 if args.quick else 2):
+        for p in (1, 2):
+            runs[p].append(bench_throughput(p, requests, args.concurrency))
+    one = max(runs[1], key=lambda r: r["plans_per_s"])
+    two = max(runs[2], key=lambda r: r["plans_per_s"])
+    result["throughput"] = {
+        "one_process": one, "two_processes": two,
+        "runs_plans_per_s": {str(p): [r["plans_per_s"] for r in rs] for p, rs in runs.items()},
+        "speedup_2_over_1": two["plans_per_s"] / one["plans_per_s"],
+        "note": "best of the alternating runs; the machine's cores are shared with other work "
+                "(see load_average), so the speedup is a lower bound of what 2 free cores give"}
     result["machine"]["load_average_at_end"] = os.getloadavg()
     result["total_s"] = time.time() - started
     args.out.parent.mkdir(parents=True, exist_ok=True)
