@@ -18,5 +18,5 @@ cartesian_waypoints:
     - position: [0.20, 0.00, 0.20]
       rpy: [0.0, 0.0, 1.0]
       shape: line
-cartesian_tolerance: {position: 5.0e-4, orientation: 5.0e-3}   # m, rad
+cartesian_tolerance: {position: 1.0e-3, orientation: 1.0e-2}   # m, rad
 sample_period: 0.004

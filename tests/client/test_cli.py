@@ -11,7 +11,7 @@ import struct
 
 import numpy as np
 import pytest
-from client_helpers import EXAMPLE_FILES, EXAMPLES, plan_or_skip
+from client_helpers import EXAMPLE_FILES, EXAMPLES, planned_or_skip
 from isochron_client import IsochronClient, load_request
 from isochron_client.cli import app, format_use
 from typer.testing import CliRunner
@@ -25,17 +25,18 @@ def _run(*args: str, address: str):
 
 @pytest.mark.parametrize("path", EXAMPLE_FILES, ids=lambda p: p.stem)
 def test_plan_prints_a_row_for_every_method(isochron_address, client, path):
-    plan = plan_or_skip(client, path)  # skips where this build lacks the feature
-    result = _run("plan", str(path), address=isochron_address)
-    assert result.exit_code == 0, result.output
+    run = planned_or_skip(isochron_address, path)  # `isochron plan PATH`, once per session
     listed = [m.name for m in client.methods()]
-    assert plan.methods, "the plan has no results"
-    table_rows = [line for line in result.stdout.splitlines() if line.startswith("│")]
-    for method in plan.methods:
-        assert any(row.split("│")[1].strip() == method for row in table_rows), method
-    assert set(plan.methods) <= set(listed)
+    assert run.plan.methods, "the plan has no results"
+    assert set(run.plan.methods) <= set(listed)
+    table_rows = [line for line in run.stdout.splitlines() if line.startswith("│")]
+    assert [row.split("│")[1].strip() for row in table_rows] == run.plan.methods
     for header in ("vel %", "acc %", "jerk %", "limits ok", "continuity", "Cartesian dev."):
-        assert header in result.stdout
+        assert header in run.stdout
+    if run.cartesian:  # every OK method reports its measured deviation in mm
+        for row, result in zip(table_rows, run.plan.results, strict=True):
+            if result.ok and result.cartesian_deviation is not None:
+                assert " mm / " in row.split("│")[10]
 
 
 def test_plan_env_address_and_method_override(isochron_address, monkeypatch):

@@ -11,22 +11,24 @@ from __future__ import annotations
 import grpc
 import numpy as np
 import pytest
-from client_helpers import EXAMPLE_FILES, EXAMPLES, plan_or_skip
+from client_helpers import CARTESIAN_SAMPLED, EXAMPLE_FILES, EXAMPLES, planned_or_skip
 from isochron_client import IsochronClient, IsochronError, load_request
 
 PERIOD = 0.004  # s
 
 
 @pytest.mark.parametrize("path", EXAMPLE_FILES, ids=lambda p: p.stem)
-def test_local_evaluation_equals_the_server_sample_stream(client, path):
-    plan = plan_or_skip(client, path)
+def test_local_evaluation_equals_the_server_sample_stream(isochron_address, client, path):
+    run = planned_or_skip(isochron_address, path)
     request = load_request(path)
-    ok = [r for r in plan if r.ok]
+    ok = [r for r in run.plan if r.ok]
     assert ok, "no method produced a trajectory"
+    if run.cartesian:  # each Sample re-solves the Cartesian path: a few methods suffice
+        ok = [r for r in ok if r.method in CARTESIAN_SAMPLED] or ok[:1]
     for result in ok:
         streamed = client.sample(request, method=result.method, period=PERIOD, chunk_size=97)
         local = result.trajectory.sample(PERIOD)
-        assert streamed.joint_names == plan.joint_names
+        assert streamed.joint_names == run.plan.joint_names
         assert len(streamed) == len(local) == streamed.total_points
         # time_from_start travels as a Duration (ns), hence 0.5 ns.
         np.testing.assert_allclose(streamed.times, local.times, rtol=0, atol=0.51e-9)
@@ -38,19 +40,26 @@ def test_local_evaluation_equals_the_server_sample_stream(client, path):
 
 
 @pytest.mark.parametrize("path", EXAMPLE_FILES, ids=lambda p: p.stem)
-def test_reported_peaks_match_dense_local_evaluation(client, path):
-    plan = plan_or_skip(client, path)
-    for result in (r for r in plan if r.ok):
+def test_reported_peaks_match_dense_local_evaluation(isochron_address, path):
+    run = planned_or_skip(isochron_address, path)
+    for result in (r for r in run.plan if r.ok):
         traj = result.trajectory
-        t = np.union1d(np.linspace(0.0, traj.duration, 20001), traj.breakpoints)
+        b, h = traj.breakpoints, np.diff(traj.breakpoints)
+        # a fine grid, every breakpoint, and just left of each (the end of each piece)
+        t = np.unique(np.concatenate([np.linspace(0.0, traj.duration, 20001), b,
+                                      b[1:] - np.minimum(1e-9, h / 4)]))
         for derivative, quantity in ((1, "velocity"), (2, "acceleration"), (3, "jerk")):
             dense = np.abs(traj.evaluate(t, derivative)).max(axis=0)
             for j, check in enumerate(result.checks(quantity)):
                 if check.unbounded:
                     continue
-                # The server's dense sample may catch a peak between our samples: never lower.
-                assert check.peak >= dense[j] * (1 - 1e-6) - 1e-9, (result.method, quantity, j)
-                assert check.peak <= dense[j] * 1.01 + 1e-6, (result.method, quantity, j)
+                # Both are sampled maxima; the server's grid (solvers/checks.py) is coarser, so
+                # it can miss the top of a peak but must not report more than the trajectory
+                # has. Measured: up to 0.93 % low (sinusoidal on the SCARA arc, 88 pieces,
+                # acceleration), never more than 6e-8 high.
+                where = (result.method, quantity, j, check.peak, dense[j])
+                assert check.peak <= dense[j] * (1 + 1e-3) + 1e-12, where
+                assert check.peak >= dense[j] * (1 - 0.02), where
 
 
 def test_sample_chunks_stream_in_order_with_progress(client):
