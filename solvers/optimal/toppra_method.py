@@ -219,10 +219,10 @@ def solve(problem: Problem) -> Solution:
                           + "; tried " + "; ".join(attempts)
                           + " (no other toppra solver wrapper is installed)")
     first_duration = constant_accel_duration(grid, sd**2)
-    last_grid = grid
+    initial = last_grid = grid
     # Between grid points the limits can be exceeded slightly. Remedy, re-solving each time:
-    # where a joint exceeds by more than REFINE_ABOVE, split the offending grid intervals
-    # (the excess shrinks ~4x per split); smaller excesses: tighten that joint's limit.
+    # tighten the offending joint's limit by the ratio; after TIGHTEN_FIRST rounds, split the
+    # grid intervals still exceeding by more than REFINE_ABOVE (the excess shrinks ~4x).
     v_used, a_used = vmax.copy(), amax.copy()
     v_floor = np.maximum(np.abs(problem.start_velocity), np.abs(problem.end_velocity))
     tighten_note = ""
@@ -298,7 +298,7 @@ def solve(problem: Problem) -> Solution:
     ]
     if tighten_note:
         diags.append(Diagnostic("note", text=tighten_note))
-    diags += _grid_check(problem, tpath, base, vmax, amax, path, first_duration)
+    diags += _grid_check(problem, tpath, initial, vmax, amax, path, first_duration)
     diags += _certificate(problem, path, grid, v_used, a_used, duration)
     return Solution(traj, diags + notes, waypoint_times=waypoint_times)
 
