@@ -193,6 +193,13 @@ def test_given_pass_through_velocities_reach_the_method_that_takes_them(isochron
     assert r.status == pb.METHOD_STATUS_OK, r.message
     got = evaluate_pieces(r.trajectory, np.array(times[1:3]) + 1e-12, 1)
     np.testing.assert_allclose(got, v[1:3], atol=1e-9)  # the request's own velocities
+    # matrix diagnostics travel row-major with their shape
+    matrices = [d for d in r.diagnostics if len(d.shape) >= 2]
+    for d in matrices:
+        assert int(np.prod(d.shape)) == len(d.values), d.name
+    given = [d for d in matrices if list(d.shape) == [4, 2]
+             and np.allclose(np.reshape(d.values, (4, 2)), v)]
+    assert given, [(d.name, list(d.shape)) for d in r.diagnostics]
 
 
 def test_plan_returns_the_request_id_in_the_body_and_the_metadata(isochron_stub):
@@ -286,3 +293,20 @@ def test_sample_of_every_method_equals_its_planned_pieces(isochron_stub, method)
         np.testing.assert_allclose(got[1:-1], want[1:-1], atol=1e-6, err_msg=method)
     np.testing.assert_allclose(points[-1].positions,
                                evaluate_pieces(planned.trajectory, t[-1:], 0)[0], atol=1e-9)
+
+
+def test_plan_with_inline_urdf_takes_its_velocity_limits_and_request_accelerations(
+        isochron_stub):
+    from pathlib import Path
+
+    urdf = (Path(__file__).resolve().parents[2] / "robots" / "planar_2dof.urdf").read_text()
+    q = np.array([[0.0, 0.0], [1.0, -0.5]])
+    request = joint_request(q, names=["joint1", "joint2"], velocity=None, methods=["linear"])
+    request.robot.urdf = urdf
+    # a URDF holds no acceleration limits: the request gives them
+    request.limits.extend(pb.JointLimits(joint_name=n, max_acceleration=5.0)
+                          for n in ("joint1", "joint2"))
+    (result,) = isochron_stub.Plan(request, timeout=30).results
+    # velocity="2.0" in the URDF: eq. 8-9 segment time max |dq| / V
+    assert seconds(result.duration) == pytest.approx(1.0 / 2.0, abs=1e-9)
+    assert [c.velocity.limit for c in result.joint_checks] == [2.0, 2.0]
