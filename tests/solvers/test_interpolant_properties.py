@@ -90,7 +90,7 @@ def test_given_times_no_nan_and_waypoints_hit_at_the_given_times(p):
 @given(problems())
 def test_trapezoid_never_exceeds_its_limits_under_derived_times(p):
     [res] = plan(p, ["trapezoid"])
-    assert res.limits_ok or any(not np.isfinite(c.jerk.limit) for c in res.joint_checks)
+    assert res.limits_ok  # jerk unlimited here; velocity and acceleration within limits
     assert all(c.velocity.ok and c.acceleration.ok for c in res.joint_checks)
 
 

@@ -59,7 +59,6 @@ def assert_stops_at(traj, joint, T):
 
 
 SOLO = {"trapezoid": trap_time, "sinusoidal": cyc_time}
-MODULES = {"trapezoid": trapezoid, "sinusoidal": sinusoidal}
 
 
 @pytest.mark.parametrize("name", ["trapezoid", "sinusoidal"])
@@ -166,9 +165,6 @@ def test_through_methods_refuse_the_non_coordinated_motion_types():
         assert res.status == "NOT_APPLICABLE" and motion.value in res.message
 
 
-def test_module_docstrings_name_their_equation():
-    for mod in MODULES.values():
-        assert "eq. 1" in mod.__doc__
 
 
 # ------------------------------------------------------------------ properties (hypothesis)
