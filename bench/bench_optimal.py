@@ -61,7 +61,7 @@ def bench_toppra(problem: Problem) -> list[dict]:
         repeats = 20 if n <= 200 else 5
         t_direct, _ = _median_time(lambda g=grid: toppra_method.run_toppra(
             tpath, g, lim.max_velocity, lim.max_acceleration, 0.0, 0.0), repeats)
-        sub = problem.with_options({"grid_points": n, "certificate": 0, "grid_check": 0})
+        sub = problem.with_options({"grid_points": n, "certificate": 0, "doubling_check": 0})
         t_method, sol = _median_time(lambda s=sub: toppra_method.solve(s), repeats)
         scale = next(d for d in sol.diagnostics if d.name == "limit_scale").array()
         t_cert, cert = _median_time(lambda g=grid, s=scale: solve_certificate(

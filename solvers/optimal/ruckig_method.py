@@ -230,7 +230,7 @@ def _toppra_velocities(problem: Problem, points: np.ndarray):
                   velocities=None if problem.velocities is None else
                   np.vstack([problem.start_velocity, np.zeros((len(points) - 2, problem.dof)),
                              problem.end_velocity]),
-                  motion=MotionType.COORDINATED, options={"certificate": 0},
+                  motion=MotionType.COORDINATED, options={"certificate": 0, "doubling_check": 0},
                   deadline=problem.deadline)
     try:
         sol = toppra_method.solve(sub)

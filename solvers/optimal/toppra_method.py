@@ -298,7 +298,7 @@ def solve(problem: Problem) -> Solution:
     ]
     if tighten_note:
         diags.append(Diagnostic("note", text=tighten_note))
-    diags += _grid_check(problem, tpath, initial, vmax, amax, path, first_duration)
+    diags += _doubling_check(problem, tpath, initial, vmax, amax, path, first_duration)
     diags += _certificate(problem, path, grid, v_used, a_used, duration)
     return Solution(traj, diags + notes, waypoint_times=waypoint_times)
 
@@ -329,10 +329,11 @@ def _split(grid: np.ndarray, which: np.ndarray) -> np.ndarray:
     return np.sort(np.concatenate([grid, mids]))
 
 
-def _grid_check(problem: Problem, tpath, grid: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
-                path: SplinePath, first_duration: float) -> list[Diagnostic]:
+def _doubling_check(problem: Problem, tpath, grid: np.ndarray, vmax: np.ndarray,
+                    amax: np.ndarray, path: SplinePath,
+                    first_duration: float) -> list[Diagnostic]:
     """The untightened duration on the grid split in two: what a denser grid would gain."""
-    if int(problem.option("grid_check", 1)) == 0:
+    if int(problem.option("doubling_check", 1)) == 0:
         return []
     problem.deadline.check()
     fine = _refine(grid, 2)
@@ -378,7 +379,7 @@ METHOD = Method(
         Option("max_error", "rad", 5e-3, "bound on 0.5 max|q''| ds^2 per grid interval"),
         Option("max_step", "rad", 0.2, "largest grid step in s"),
         Option("min_grid_points", "", 100, "at least this many grid points"),
-        Option("grid_check", "", 1, "1 = also solve on the doubled grid and report the "
+        Option("doubling_check", "", 1, "1 = also solve on the doubled grid and report the "
                "duration there (the discretisation effect), 0 = off"),
         Option("certificate", "", 1, "0 = off, 1 = when the grid has <= 300 points, 2 = always"),
     ),
