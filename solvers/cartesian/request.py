@@ -168,6 +168,7 @@ class CartesianContext:
         idx = np.searchsorted(s_grid, self.path.boundaries)
         self.point_q = q_grid[idx]
         self.shared.append(Diagnostic("ik_branch", [], "", branch or "(no branch indicators)"))
+        self._uncontrolled(idx)
         self.shared.append(Diagnostic("ik_max_residual", [float(np.max(res))], "m|rad",
                                       f"largest task-space IK residual on the {len(s_grid)}-"
                                       f"sample path ({source})"))
@@ -200,6 +201,23 @@ class CartesianContext:
             f"({REPORT_SAMPLES} per knot interval)"))
 
     # ------------------------------------------------------------------ diagnostics
+    def _uncontrolled(self, idx: np.ndarray) -> None:
+        """Say so when the points ask for pose components the robot does not control."""
+        free = [i for i in range(6) if i not in self.robot.task_mask]
+        if not free:
+            return
+        p, rot = self.robot.fk_many(self.q_grid[idx], self.frame)
+        p_req, rot_req = self.path.poses(self.path.boundaries)
+        gap = np.array([np.abs(self.robot.pose_error_vector(p[i], rot[i], p_req[i],
+                                                            rot_req[i])[free])
+                        for i in range(len(idx))])
+        axes = ("x", "y", "z", "rx", "ry", "rz")
+        self.shared.append(Diagnostic(
+            "uncontrolled_pose_error", gap.max(axis=0).tolist(), "m|rad",
+            f"the robot controls only {[axes[i] for i in self.robot.task_mask]}: largest "
+            f"difference at the points in the free components {[axes[i] for i in free]} "
+            "(not planned, not counted in the deviation)"))
+
     def _matrix_diagnostics(self) -> None:
         worst, where = [], []
         for rot in self.path.rotations:

@@ -217,3 +217,53 @@ def test_expired_deadline_cancels_the_knot_search():
     problem = replace(problem, deadline=Deadline.after(-1.0))
     with pytest.raises(Cancelled):
         plan(problem, ["linear"])
+
+
+def test_euler_zyz_orientation_is_followed_and_differs_from_slerp():
+    """The realised orientation follows linear Z-Y-Z angles (scipy's intrinsic 'ZYZ')."""
+    robot, points, _ = _ur5_line()
+    # tilt the start away from the Z-Y-Z gimbal lock (the UR5's home tool points straight down)
+    r0 = Rotation.from_rotvec([0.3, 0.2, 0.0]) * Rotation.from_quat(points[0].quaternion)
+    r1 = Rotation.from_rotvec([0.4, -0.3, 0.6]) * r0
+    points = [CartesianPoint(points[0].position, r0.as_quat()),
+              CartesianPoint(points[1].position, r1.as_quat())]
+    raw = RawFk("ur5")
+    realised = {}
+    for orientation in ("euler_zyz", "slerp"):
+        problem, _, results = _plan(robot, points, ["cubic_spline"], tol_o=1e-3,
+                                    orientation=orientation)
+        res = results["cubic_spline"]
+        assert res.ok and res.cartesian_deviation.within_tolerance
+        t = np.linspace(0.0, res.trajectory.duration, 801)
+        _, rot = raw(res.trajectory.evaluate(t))
+        realised[orientation] = Rotation.from_matrix(rot)
+        if orientation == "euler_zyz":
+            a0, a1 = r0.as_euler("ZYZ"), r1.as_euler("ZYZ")
+            a1 = a0 + np.arctan2(np.sin(a1 - a0), np.cos(a1 - a0))
+            s = problem.cartesian.timelaw.s(t)
+            wanted = Rotation.from_euler("ZYZ", a0[None] + s[:, None] * (a1 - a0)[None])
+            assert np.max((wanted.inv() * realised[orientation]).magnitude()) <= 1e-3 * 1.02
+    gap = (realised["slerp"][400].inv() * realised["euler_zyz"][400]).magnitude()
+    assert gap > 0.01
+
+
+def test_time_law_from_the_limits_keeps_joint_speeds_within_the_limits():
+    robot, points, _ = _scara_line()
+    _, shared, results = _plan(robot, points, ["cubic_spline", "cubic_task_velocities"])
+    assert "joint limits" in next(d for d in shared if d.name == "cartesian_time_law").text
+    for res in results.values():
+        assert res.ok
+        assert all(c.velocity.ok and c.acceleration.ok for c in res.joint_checks), res.method
+
+
+def test_requested_orientation_a_scara_cannot_reach_is_reported_not_hidden():
+    robot = get_robot("scara")
+    p0, r0 = robot.fk(robot.home)
+    tilted = Rotation.from_rotvec([0.2, 0.0, 0.0]).as_matrix() @ r0  # roll: not controllable
+    points = [CartesianPoint(p0, _quat(r0)), CartesianPoint(p0 + [-0.05, 0.05, 0.0],
+                                                            _quat(tilted))]
+    req = CartesianRequest(tuple(points))
+    _, shared = prepare(robot, req, robot.default_limits(), MotionType.COORDINATED,
+                        Deadline.none())
+    gap = next(d for d in shared if d.name == "uncontrolled_pose_error")
+    assert max(gap.values) == pytest.approx(0.2, abs=1e-6)
