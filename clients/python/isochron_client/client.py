@@ -142,6 +142,12 @@ class MethodResult:
         finite = [u for u in uses if not np.isnan(u)]
         return max(finite) if finite else float("nan")
 
+    @property
+    def broken_limits(self) -> list[str]:
+        """The quantities ("velocity", "acceleration", "jerk") whose check fails on some joint."""
+        return [q for q in ("velocity", "acceleration", "jerk")
+                if any(not c.ok for c in self.checks(q))]
+
     @classmethod
     def from_proto(cls, m: pb.MethodResult, joint_names: Sequence[str]) -> MethodResult:
         trajectory = None
