@@ -172,3 +172,38 @@ def test_jacobian_methods_do_not_apply_to_joint_space_requests():
         with pytest.raises(SolverError) as err:
             METHODS[name].solve(problem)
         assert err.value.not_applicable
+
+
+def test_redundant_arm_uses_the_minimum_norm_pseudo_inverse():
+    """7 joints, 6 task rows: q_dot^i reproduces x_dot^i (J q_dot = x_dot) and has no
+    component in the Jacobian's null space (scipy.linalg.null_space): the pseudo-inverse."""
+    from scipy.linalg import null_space
+
+    from solvers.kinematics.model import load_urdf
+
+    text = (FilePath(__file__).resolve().parents[1] / "data" / "arm7_redundant.urdf").read_text()
+    robot = load_urdf(text)
+    q0 = np.array([0.2, 0.6, -0.3, -1.2, 0.4, 0.8, 0.1])
+    p0, r0 = robot.fk(q0)
+    quat = Rotation.from_matrix(r0).as_quat()
+    problem = _prepare(robot, [CartesianPoint(p0, quat, time=0.0),
+                               CartesianPoint(p0 + np.array([0.0, 0.15, -0.05]), quat,
+                                              time=2.0)],
+                       seed=q0, position_tolerance=1e-4)
+    results = {r.method: r for r in plan(problem, ["cubic_task_velocities", "resolved_rate"])}
+    res = results["cubic_task_velocities"]
+    assert res.ok and res.cartesian_deviation.within_tolerance
+    s_knots = np.array(_diag(res, "cartesian_knots").values)
+    velocities = np.asarray(_diag(res, "pass_through_velocities").values)
+    knots_q = res.trajectory.evaluate(
+        problem.cartesian.timelaw.time_of(s_knots))
+    for i, s in enumerate(s_knots):
+        tau = 0.0 if s == 0 else 1.0 if s == 1 else brentq(lambda x, s=s: smoothstep(x) - s,
+                                                            0, 1)
+        xdot = np.concatenate([[0.0, 0.15, -0.05], np.zeros(3)]) * 6 * tau * (1 - tau) / 2.0
+        jac = robot.jacobian(knots_q[i])
+        np.testing.assert_allclose(jac @ velocities[i], xdot, atol=1e-8)
+        assert np.max(np.abs(null_space(jac).T @ velocities[i])) < 1e-8
+    rr = results["resolved_rate"]
+    assert rr.ok and rr.cartesian_deviation.within_tolerance
+    assert _diag(rr, "tracking_error").values[0] < 1e-6
