@@ -103,6 +103,12 @@ def prepare(robot, request: CartesianRequest, limits: Limits, motion: MotionType
     """
     if robot is None:
         raise SolverError("NOT_APPLICABLE", "Cartesian motion needs a robot model")
+    if motion != MotionType.COORDINATED:
+        err = SolverError("INVALID_MOTION_TYPE", "Cartesian waypoints are a continuous path "
+                          "(lecture §2): every joint moves together along it, so the motion "
+                          f"type must be coordinated (or unspecified), not {motion.value}")
+        err.field = "motion_type"
+        raise err
     ctx = CartesianContext(robot, request, limits, motion, deadline)
     problem = Problem(joint_names=tuple(robot.joint_names), positions=ctx.point_q,
                       limits=limits, times=ctx.point_t, velocities=None, motion=motion,

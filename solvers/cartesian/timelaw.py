@@ -122,6 +122,10 @@ def from_limits(s_grid: np.ndarray, q_grid: np.ndarray, runs: list[tuple[float, 
         if not np.any(moving):  # no joint moves (e.g. an uncontrolled re-orientation)
             v_s, a_s = 1.0, 1.0
         else:
+            if not (np.all(np.isfinite(vmax[moving])) and np.all(np.isfinite(amax[moving]))):
+                raise SolverError("MISSING_LIMITS", "the Cartesian path has no point times "
+                                  "and some moving joints have no finite velocity or "
+                                  "acceleration limit: give times or limits")
             v_s = float(np.min(vmax[moving] / g[moving]))
             curved = h > 1e-12
             if np.any(curved):  # leave half the acceleration for the centripetal term

@@ -267,3 +267,22 @@ def test_requested_orientation_a_scara_cannot_reach_is_reported_not_hidden():
                         Deadline.none())
     gap = next(d for d in shared if d.name == "uncontrolled_pose_error")
     assert max(gap.values) == pytest.approx(0.2, abs=1e-6)
+
+
+def test_cartesian_path_with_axis_by_axis_motion_is_a_clear_error():
+    robot, points, _ = _ur5_line()
+    req = CartesianRequest(tuple(points))
+    for motion in (MotionType.AXIS_BY_AXIS, MotionType.SIMULTANEOUS):
+        with pytest.raises(SolverError) as err:
+            prepare(robot, req, robot.default_limits(), motion, Deadline.none())
+        assert err.value.reason == "INVALID_MOTION_TYPE" and err.value.field == "motion_type"
+
+
+def test_no_times_and_no_limits_is_a_clear_error():
+    from solvers.problem import Limits
+
+    robot, points, _ = _ur5_line()
+    with pytest.raises(SolverError) as err:
+        prepare(robot, CartesianRequest(tuple(points)), Limits.uniform(6, np.inf, np.inf),
+                MotionType.COORDINATED, Deadline.none())
+    assert err.value.reason == "MISSING_LIMITS"
