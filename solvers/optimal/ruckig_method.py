@@ -47,9 +47,10 @@ verified against ``at_time`` at the next boundary.
 
 Ruckig leaves the geometric path between the waypoints; the diagnostics give the largest
 joint-space (Euclidean, rad) distance of the trajectory from the polyline through the
-waypoints, and from the spline path TOPPRA uses (nearest of 400 sampled points of that
+waypoints, and from the spline path TOPPRA uses (nearest of 2n sampled points of that
 segment's spline arc, so an over-estimate by at most the squared half sample spacing over
-twice the distance), both over 200 samples of each segment.
+twice the distance), both over n = 200 samples of each segment (fewer, down to 16, when
+there are more than 100 segments).
 """
 
 from __future__ import annotations
@@ -67,8 +68,10 @@ from solvers.trajectory import Trajectory, hold
 
 #: relative excess over a limit that makes a segment count as overshooting
 OVERSHOOT_RTOL = 1e-9
-#: samples per segment of the path-deviation measure
+#: samples per segment of the path-deviation measure (fewer, down to 16, beyond
+#: DEVIATION_BUDGET samples in all)
 DEVIATION_SAMPLES = 200
+DEVIATION_BUDGET = 20_000
 _SCALES = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)
 
 
@@ -137,24 +140,22 @@ def exact_trajectory(rtraj, dof: int) -> Trajectory:
             keep.append(b)
     keep[-1] = total
     breaks = np.array(keep)
-    n = len(breaks) - 1
-    poly = np.zeros((n, 4, dof))
-    states = [np.asarray(rtraj.at_time(float(b)), dtype=float) for b in breaks]  # (3, dof)
-    for i in range(n):
-        mid = 0.5 * (breaks[i] + breaks[i + 1])
-        p, v, a = states[i]
-        jerk = np.zeros(dof)
-        for d in range(dof):
-            for start, end, j in phases[d]:
-                if start <= mid < end:
-                    jerk[d] = j
-                    break
-        poly[i] = np.stack([p, v, 0.5 * a, jerk / 6.0])
+    states = np.array([rtraj.at_time(float(b)) for b in breaks], dtype=float)  # (n+1, 3, dof)
+    mids = 0.5 * (breaks[:-1] + breaks[1:])
+    jerk = np.zeros((len(mids), dof))
+    for d in range(dof):
+        if not phases[d]:
+            continue
+        start, end, j = (np.array(col, dtype=float) for col in zip(*phases[d], strict=True))
+        k = np.minimum(np.searchsorted(end, mids, side="right"), len(end) - 1)
+        inside = (start[k] <= mids) & (mids < end[k])
+        jerk[:, d] = np.where(inside, j[k], 0.0)
+    poly = np.stack([states[:-1, 0], states[:-1, 1], 0.5 * states[:-1, 2], jerk / 6.0], axis=1)
     traj = Trajectory(breaks, poly)
     # verify every piece end against Ruckig's own evaluation
     h = np.diff(breaks)[:, None]
     end_p = poly[:, 0] + h * (poly[:, 1] + h * (poly[:, 2] + h * poly[:, 3]))
-    want = np.array([s[0] for s in states[1:]])
+    want = states[1:, 0]
     scale = max(1.0, float(np.max(np.abs(want))))
     if np.max(np.abs(end_p - want)) > 1e-8 * scale:
         raise SolverError("NUMERICAL_ERROR", "the cubic pieces built from the Ruckig profile "
@@ -258,6 +259,7 @@ def _chain(problem, points, vel, vmax, amax, jmax, min_durations=None, acc=None)
     Raises SolverError when a segment fails.
     """
     parts, times, ends = [], [], [0.0]
+    counted = 0  # parts whose durations are in ends[-1]
     dof = problem.dof
     for i in range(len(points) - 1):
         problem.deadline.check()
@@ -291,7 +293,11 @@ def _chain(problem, points, vel, vmax, amax, jmax, min_durations=None, acc=None)
             times.append(time.perf_counter() - start)
             _raise_if_error(res, i, None)
             parts.append(exact_trajectory(rt, dof))
-        ends.append(float(sum(p.duration for p in parts)))
+        t_end = ends[-1]
+        for p in parts[counted:]:  # same order of additions as Trajectory.concatenate
+            t_end += p.duration
+        ends.append(t_end)
+        counted = len(parts)
     if not parts:
         parts.append(hold(points[0], 0.0))
     return parts, times, np.array(ends)
@@ -307,8 +313,9 @@ def _deviation(traj: Trajectory, seg_times: np.ndarray, points: np.ndarray, path
     """Max distance (rad) from the polyline and from the spline path, and where."""
     worst_line = (0.0, 0.0)
     worst_spline = (0.0, 0.0)
+    per = int(np.clip(DEVIATION_BUDGET // max(len(points) - 1, 1), 16, DEVIATION_SAMPLES))
     for i in range(len(points) - 1):
-        t = np.linspace(seg_times[i], seg_times[i + 1], DEVIATION_SAMPLES)
+        t = np.linspace(seg_times[i], seg_times[i + 1], per)
         q = traj.evaluate(t)
         a, b = points[i], points[i + 1]
         ab = b - a
@@ -318,7 +325,7 @@ def _deviation(traj: Trajectory, seg_times: np.ndarray, points: np.ndarray, path
         if d_line[k] > worst_line[0]:
             worst_line = (float(d_line[k]), float(t[k]))
         if path is not None and path.spline is not None:
-            s = np.linspace(path.knots[i], path.knots[i + 1], 2 * DEVIATION_SAMPLES)
+            s = np.linspace(path.knots[i], path.knots[i + 1], 2 * per)
             curve = path(s)
             d2 = (np.sum(q * q, axis=1)[:, None] + np.sum(curve * curve, axis=1)[None, :]
                   - 2.0 * q @ curve.T)

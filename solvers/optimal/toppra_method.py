@@ -306,6 +306,9 @@ def solve(problem: Problem) -> Solution:
 def _certificate(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.ndarray,
                  amax: np.ndarray, duration: float) -> list[Diagnostic]:
     mode = int(problem.option("certificate", 1))
+    if mode == 1 and problem.cartesian is not None:
+        return [Diagnostic("certificate", text="not run in a Cartesian request's knot search "
+                           "(the method is solved many times there); certificate = 2 forces it")]
     if mode == 0 or (mode == 1 and len(grid) > CERTIFICATE_AUTO_POINTS):
         return [Diagnostic("certificate", text=f"not run (option certificate = {mode}, "
                            f"{len(grid)} grid points; auto runs up to "
@@ -333,7 +336,8 @@ def _doubling_check(problem: Problem, tpath, grid: np.ndarray, vmax: np.ndarray,
                     amax: np.ndarray, path: SplinePath,
                     first_duration: float) -> list[Diagnostic]:
     """The untightened duration on the grid split in two: what a denser grid would gain."""
-    if int(problem.option("doubling_check", 1)) == 0:
+    mode = int(problem.option("doubling_check", 1))
+    if mode == 0 or (mode == 1 and problem.cartesian is not None):
         return []
     problem.deadline.check()
     fine = _refine(grid, 2)
@@ -380,7 +384,9 @@ METHOD = Method(
         Option("max_step", "rad", 0.2, "largest grid step in s"),
         Option("min_grid_points", "", 100, "at least this many grid points"),
         Option("doubling_check", "", 1, "1 = also solve on the doubled grid and report the "
-               "duration there (the discretisation effect), 0 = off"),
-        Option("certificate", "", 1, "0 = off, 1 = when the grid has <= 300 points, 2 = always"),
+               "duration there (the discretisation effect; not in Cartesian knot searches), "
+               "2 = always, 0 = off"),
+        Option("certificate", "", 1, "0 = off, 1 = when the grid has <= 300 points (not in "
+               "Cartesian knot searches), 2 = always"),
     ),
 )
