@@ -89,3 +89,13 @@ def test_certificate_runs_by_default_for_small_grids_and_can_be_disabled():
                                                    "certificate": 0}))
     assert any(d.name == "certificate_duration" for d in on.diagnostics)
     assert not any(d.name == "certificate_duration" for d in off.diagnostics)
+
+
+def test_certificate_is_skipped_by_default_inside_a_cartesian_knot_search_but_can_be_forced():
+    from dataclasses import replace
+
+    problem = replace(_random(10, n=3), cartesian=object())  # any Cartesian context
+    auto = METHOD.solve(problem.with_options(METHOD.option_defaults()))
+    forced = METHOD.solve(problem.with_options({**METHOD.option_defaults(), "certificate": 2}))
+    assert not any(d.name == "certificate_duration" for d in auto.diagnostics)
+    assert any(d.name == "certificate_duration" for d in forced.diagnostics)
