@@ -116,3 +116,10 @@ def test_values_are_left_for_the_service_to_validate():
 def test_every_example_file_loads(path):
     request = load_request(path)
     assert request.WhichOneof("motion") in ("joint_waypoints", "cartesian_waypoints")
+
+
+def test_json_example_for_grpcurl_is_the_yaml_example():
+    from google.protobuf import json_format
+
+    parsed = json_format.Parse((EXAMPLES / "point_to_point.json").read_text(), pb.PlanRequest())
+    assert parsed == load_request(EXAMPLES / "point_to_point.yaml")
