@@ -99,3 +99,32 @@ def test_certificate_is_skipped_by_default_inside_a_cartesian_knot_search_but_ca
     forced = METHOD.solve(problem.with_options({**METHOD.option_defaults(), "certificate": 2}))
     assert not any(d.name == "certificate_duration" for d in auto.diagnostics)
     assert any(d.name == "certificate_duration" for d in forced.diagnostics)
+
+
+class _StraightLine:
+    """q(s) = q0 + s d, |d| = 1: a path with q'' = 0 (callable like a SplinePath)."""
+
+    def __init__(self, q0, q1):
+        self.q0 = np.asarray(q0, float)
+        self.length = float(np.linalg.norm(np.subtract(q1, q0)))
+        self.d = (np.asarray(q1, float) - self.q0) / self.length
+
+    def __call__(self, s, order=0):
+        s = np.atleast_1d(np.asarray(s, float))
+        if order == 0:
+            return self.q0 + s[:, None] * self.d
+        return np.tile(self.d if order == 1 else 0.0 * self.d, (len(s), 1))
+
+
+@pytest.mark.parametrize("q1", [[2.0, -1.0, 0.5], [0.2, 0.1, -0.05]])
+def test_certificate_on_a_straight_line_equals_the_eq13_trapezoid_time(q1):
+    vmax, amax = np.array([1.0, 0.8, 2.0]), np.array([2.0, 3.0, 1.0])
+    line = _StraightLine([0.0, 0.0, 0.0], q1)
+    L, d = line.length, np.abs(line.d)
+    V, A = np.min(vmax / d), np.min(amax / d)  # path-speed and path-acceleration limits
+    ramp = min(V * V / (2 * A), L / 2)  # where the profile switches: keep it on the grid
+    grid = np.unique(np.concatenate([np.linspace(0, L, 61), [ramp, L - ramp]]))
+    cert = solve_certificate(line, grid, vmax, amax)
+    expected = L / V + V / A if L >= V * V / A else 2 * np.sqrt(L / A)  # lecture eq. 13
+    assert cert.success
+    assert cert.duration == pytest.approx(expected, rel=1e-6)
