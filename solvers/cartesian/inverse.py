@@ -71,8 +71,15 @@ def solve_path(robot, frame, positions, rotations, seed, point_of_sample):
         try:
             result = _call_ik_path(kin_ik, robot, poses, seed, frame)
         except SolverError as err:
-            raise SolverError(err.reason, _point_message(err.message, point_of_sample),
-                              not_applicable=err.not_applicable) from err
+            if err.reason == "UNREACHABLE_POSE" and hasattr(kin_ik, "ik"):
+                _check_points(kin_ik, robot, frame, positions, rotations, seed,
+                              point_of_sample)
+            out = SolverError(err.reason, _point_message(err.message, point_of_sample,
+                                                         positions),
+                              not_applicable=err.not_applicable)
+            out.index = int(point_of_sample[getattr(err, "index", 0) or 0]) \
+                if 0 <= (getattr(err, "index", 0) or 0) < len(point_of_sample) else None
+            raise out from err
         q = np.asarray(_field(result, ("q", "positions", "qs", "solutions")), dtype=float)
         res = np.asarray(_field(result, ("residuals", "residual"), default=np.zeros(len(q))),
                          dtype=float)
@@ -80,6 +87,28 @@ def solve_path(robot, frame, positions, rotations, seed, point_of_sample):
         return q, np.broadcast_to(res, (len(q),)).copy(), str(branch), "solvers.kinematics.ik"
     q, res, branch = _own_ik_path(robot, frame, positions, rotations, seed, point_of_sample)
     return q, res, branch, "solvers.cartesian.inverse (sequential DLS adapter)"
+
+
+def _check_points(kin_ik, robot, frame, positions, rotations, seed, point_of_sample):
+    """Raise UNREACHABLE_POSE naming the first requested point that is itself unreachable
+    (with its own distance from the workspace), if any."""
+    firsts = {}
+    for i, k in enumerate(point_of_sample):
+        firsts.setdefault(int(k), i)
+    last = {}
+    for i, k in enumerate(point_of_sample):
+        last[int(k)] = i  # the last sample of segment k is point k itself
+    for k in sorted(last):
+        i = last[k]
+        try:
+            kin_ik.ik(robot, (positions[i], rotations[i]), seed=seed, frame=frame, index=k)
+        except SolverError as err:
+            dist = getattr(err, "distance", None)
+            out = SolverError("UNREACHABLE_POSE", f"point {k} is unreachable"
+                              + ("" if dist is None else f": {dist:.6g} m from the workspace")
+                              + f" ({err.message})")
+            out.index = k
+            raise out from err
 
 
 def _call_ik_path(kin_ik, robot, poses, seed, frame):
@@ -103,17 +132,22 @@ def _field(obj, names, default=None):
     raise AttributeError(f"IK path result has none of {names}")
 
 
-def _point_message(message: str, point_of_sample) -> str:
-    """Translate 'pose/sample i' in an IK message into the Cartesian point it belongs to."""
+def _point_message(message: str, point_of_sample, positions=None) -> str:
+    """Translate 'waypoint/pose i' of an IK message on the dense path sample into the
+    Cartesian point whose segment contains that sample."""
     import re
 
-    m = re.search(r"(?:pose|sample|waypoint|index)\D{0,3}(\d+)", message)
+    m = re.search(r"(?:waypoint|pose|sample|index)\D{0,3}(\d+)", message)
     if not m:
         return message
     i = int(m.group(1))
-    if 0 <= i < len(point_of_sample):
-        return f"point {int(point_of_sample[i])}: {message} (path sample {i})"
-    return message
+    if not 0 <= i < len(point_of_sample):
+        return message
+    k = int(point_of_sample[i])
+    where = "" if positions is None else f" at {np.round(positions[i], 6).tolist()} m"
+    rest = message[:m.start()] + "that pose" + message[m.end():]
+    lead = "the point" if i == 0 or k == 0 else "the segment to this point"
+    return f"point {k}: {lead} leaves the workspace{where} (dense path sample {i}): {rest}"
 
 
 class KnotSolver:

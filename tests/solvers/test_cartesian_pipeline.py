@@ -191,7 +191,23 @@ def test_unreachable_point_is_an_error_naming_the_point():
     with pytest.raises(SolverError) as err:
         _plan(robot, pts, ["linear"])
     assert err.value.reason == "UNREACHABLE_POSE"
-    assert "point 1" in err.value.message
+    assert "point 1" in err.value.message and err.value.index == 1
+    reach = np.hypot(2.5, 0.3) - 1.8  # distance from the workspace disc of radius l1 + l2
+    assert f"{reach:.6g} m" in err.value.message
+
+
+def test_segment_leaving_the_workspace_names_the_segment_and_where():
+    """Both ends reachable, the line between them crosses the planar arm's inner hole
+    (radius |l1 - l2| = 0.2 m) at y = 0.1 m."""
+    robot = get_robot("planar_2dof")
+    q = np.array([0.0, 0.0, 0.0, 1.0])
+    pts = [CartesianPoint(np.array([1.2, 0.3, 0.0]), q),
+           CartesianPoint(np.array([0.5, 0.1, 0.0]), q),
+           CartesianPoint(np.array([-0.5, 0.1, 0.0]), q)]
+    with pytest.raises(SolverError) as err:
+        _plan(robot, pts, ["linear"])
+    assert err.value.reason == "UNREACHABLE_POSE" and err.value.index == 2
+    assert err.value.message.startswith("point 2: the segment")
 
 
 def test_matrix_interpolation_plans_nothing_and_reports_its_orthonormality_error():
