@@ -37,6 +37,7 @@ from solvers.cartesian.inverse import KnotSolver, solve_path
 from solvers.cartesian.orientation import orthonormality_error
 from solvers.cartesian.paths import Path, Waypoint
 from solvers.problem import Deadline, Diagnostic, Limits, MotionType, Problem, Solution, SolverError
+from solvers.trajectory import Trajectory
 
 
 @dataclass(frozen=True)
@@ -320,6 +321,8 @@ class _KnotSearch:
         self.out_of_budget = False
         self.point_s = ctx.path.boundaries
         self._nearest_map = None
+        self.split_at_stops = False
+        self.stop_s = ctx.path.boundaries[ctx.path.corners()]
 
     # -------------------------------------------------------------- one trial
     def _budget_left(self) -> bool:
@@ -347,10 +350,41 @@ class _KnotSearch:
         t0 = t_abs[0]
         t_rel = t_abs - t0
         vel = ctx.joint_velocities(q, s, t_abs) if exact_velocities else None
+        self.evaluations += 1
+        if self.split_at_stops:
+            return self._run_split(s, q, t_abs), t_abs
         sub = replace(self.problem, positions=q, times=t_rel, velocities=vel,
                       cartesian=KnotSet(ctx, s, t_rel, t0))
-        self.evaluations += 1
         return self.method.solve(sub), t_abs
+
+    def _run_split(self, s: np.ndarray, q: np.ndarray, t_abs: np.ndarray) -> Solution:
+        """The method run separately on each stretch between stops, chained in time.
+
+        The requested tool is at rest at every corner, so a method that re-times its own
+        spline (which would round the corner) is run on each corner-free stretch instead.
+        """
+        ctx = self.ctx
+        cuts = [0] + [int(np.searchsorted(s, b)) for b in self.stop_s] + [len(s) - 1]
+        parts, times, diags = [], [0.0], []
+        offset = 0.0
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            if b <= a:
+                continue
+            sl = slice(a, b + 1)
+            t_rel = t_abs[sl] - t_abs[a]
+            sub = replace(self.problem, positions=q[sl], times=t_rel, velocities=None,
+                          cartesian=KnotSet(ctx, s[sl], t_rel, t_abs[a]))
+            sol = self.method.solve(sub)
+            parts.append(sol.trajectory)
+            wt = sol.waypoint_times if sol.waypoint_times is not None else np.linspace(
+                0.0, sol.trajectory.duration, b - a + 1)
+            times.extend(offset + np.asarray(wt[1:], float))
+            offset += sol.trajectory.duration
+            diags.extend(sol.diagnostics)
+        diags.append(Diagnostic("cartesian_stretches", list(self.stop_s), "",
+                                "the method was run separately between the stops at these "
+                                "path parameters (corners, where the tool is at rest)"))
+        return Solution(Trajectory.concatenate(parts), diags, np.array(times))
 
     def _mapping(self, sol: Solution, s: np.ndarray, t_abs: np.ndarray):
         """(mode, mapping, interval times) for measuring ``sol``'s trajectory."""
@@ -517,6 +551,11 @@ class _KnotSearch:
             if tr.score <= 1.0:
                 return self._result(tr, placement + " (knots of the re-timed spline)")
         first = self.trial(self.point_s)
+        if first.mode != "time_law" and len(self.stop_s):
+            # re-timing method on a path with corners: run it between the stops
+            self.split_at_stops = True
+            self.best = None
+            first = self.trial(self.point_s)
         if placement == "uniform":
             chosen = first if first.score <= 1.0 else self.uniform()
         elif first.score <= 1.0:

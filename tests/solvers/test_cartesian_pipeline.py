@@ -302,3 +302,27 @@ def test_no_times_and_no_limits_is_a_clear_error():
         prepare(robot, CartesianRequest(tuple(points)), Limits.uniform(6, np.inf, np.inf),
                 MotionType.COORDINATED, Deadline.none())
     assert err.value.reason == "MISSING_LIMITS"
+
+
+def _polyline_distance(p, corners):
+    return np.min([_line_distance(p, a, b) for a, b in zip(corners[:-1], corners[1:],
+                                                          strict=True)], axis=0)
+
+
+def test_toppra_retimes_each_stretch_between_corners_and_stays_near_the_path():
+    """TOPPRA re-times its own spline (it would round a corner): run between the stops, its
+    measured deviation is the distance to the path, checked here with raw FK."""
+    robot = get_robot("scara")
+    p0, r0 = robot.fk(robot.home)
+    q = _quat(r0)
+    corners = [p0, p0 + [-0.1, 0.05, 0.0], p0 + [-0.1, 0.15, -0.05]]
+    pts = [CartesianPoint(c, q) for c in corners]
+    tol = 2e-4
+    _, _, results = _plan(robot, pts, ["toppra"], tol=tol)
+    res = results["toppra"]
+    assert res.ok and res.cartesian_deviation.within_tolerance, res.message
+    assert any(d.name == "cartesian_stretches" for d in res.diagnostics)
+    t = np.linspace(0.0, res.trajectory.duration, DENSE)
+    p, _ = RawFk("scara")(res.trajectory.evaluate(t))
+    assert np.max(_polyline_distance(p, corners)) <= tol * 1.01
+    assert res.passes_through_waypoints
