@@ -18,6 +18,14 @@ toppra's own error estimate of ``propose_gridpoints``, 0.5 max|q''| ds^2, stays 
 ``max_error`` (rad) and ds below ``max_step``. With a requested total count, the intervals
 are shared out in proportion to those needs. Uniform cuts inside a knot interval never put two
 grid points close together (the near-duplicate grid points of toppra #226 / #183).
+
+At an end with a zero tangent (a start or end at rest), |q'(s)| grows from 0 linearly in s, so
+q' changes by a factor of order one across the first grid interval whatever its length, and
+TOPPRA's acceleration constraint at both ends of that interval (one path acceleration for
+both) loses time of the order of the interval: the duration then converges only as 1/N. The
+first (last) ``END_INTERVALS`` grid intervals are therefore each cut into ``END_SPLIT``; on
+the 6-joint, 8-waypoint benchmark this brings TOPPRA at 100 (200) grid points from 4 % (2 %)
+to 1.7 % (0.6 %) above its 4000-point duration (part of a requested grid point count).
 """
 
 from __future__ import annotations
@@ -31,6 +39,9 @@ from solvers.problem import SolverError
 
 #: consecutive waypoints closer than this (rad, Euclidean in joint space) are one waypoint
 DUPLICATE_TOL = 1e-9
+#: at an end with a zero tangent, the first END_INTERVALS grid intervals are cut in END_SPLIT
+END_INTERVALS = 2
+END_SPLIT = 8
 
 
 @dataclass
@@ -150,9 +161,23 @@ def make_grid(path: SplinePath, max_error: float = 1e-3, max_step: float = 0.1,
             )
     else:
         total = max(int(np.sum(np.ceil(need))), int(min_points) - 1, m)
+    zero_ends = [bool(np.all(path.bc_type[e][1] == 0.0)) for e in (0, 1)] if path.bc_type \
+        else [False, False]
+    per_end = END_INTERVALS * (END_SPLIT - 1)
+    if points > 0:  # the end refinement comes out of the requested count
+        while sum(zero_ends) and total - per_end * sum(zero_ends) < m + 2 * END_INTERVALS:
+            zero_ends[zero_ends.index(True)] = False
+        total -= per_end * sum(zero_ends)
     counts = _share(need, total)
     pieces = [np.linspace(k[i], k[i + 1], counts[i] + 1)[:-1] for i in range(m)]
     grid = np.concatenate(pieces + [k[-1:]])
+    if len(grid) - 1 >= 2 * END_INTERVALS:
+        split = np.zeros(len(grid) - 1, dtype=bool)
+        split[:END_INTERVALS] = zero_ends[0]
+        split[len(split) - END_INTERVALS:] |= zero_ends[1]
+        frac = np.arange(1, END_SPLIT) / END_SPLIT
+        extra = (grid[:-1, None] + np.diff(grid)[:, None] * frac[None, :])[split].ravel()
+        grid = np.sort(np.concatenate([grid, extra]))
     return grid
 
 

@@ -348,9 +348,8 @@ def _doubling_check(problem: Problem, tpath, grid: np.ndarray, vmax: np.ndarray,
     return [Diagnostic("doubled_grid_duration", [doubled], "s",
                        f"toppra with the given limits on the initial grid split in two "
                        f"({len(fine)} points); the untightened duration on the initial grid "
-                       f"is {first_duration / doubled - 1.0:.3%} longer. With the "
-                       "interpolation discretisation the duration converges about as 1/N, "
-                       "so the fine-grid limit is roughly that gain again below it")]
+                       f"is {first_duration / doubled - 1.0:.3%} longer: the order of what "
+                       "the discretisation costs (denser grids gain less each time)")]
 
 
 def _refine(grid: np.ndarray, factor: int) -> np.ndarray:

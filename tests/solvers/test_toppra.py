@@ -233,3 +233,21 @@ def test_doubled_grid_duration_equals_direct_toppra_call_on_the_split_grid():
     direct = inst.compute_trajectory(0.0, 0.0).duration
     assert _diag(result, "doubled_grid_duration").values[0] == pytest.approx(direct, rel=1e-9)
     assert direct < _diag(result, "untightened_duration").values[0]
+
+
+@pytest.mark.parametrize("q1", [[2.0, -1.0, 0.5], [0.2, 0.1, -0.05]])
+def test_straight_move_is_never_faster_than_eq13_and_converges_to_it(q1):
+    """Two waypoints: the path is the straight segment, so the time-optimal motion along it is
+    the trapezoid (triangle) of lecture eq. 13 in the path's speed and acceleration limits
+    V = min_j V_j / |d_j|, A = min_j A_j / |d_j| (d the unit direction)."""
+    vmax, amax = np.array([1.0, 0.8, 2.0]), np.array([2.0, 3.0, 1.0])
+    problem = _problem([[0.0, 0.0, 0.0], q1], vmax, amax)
+    length = float(np.linalg.norm(q1))
+    d = np.abs(np.asarray(q1)) / length
+    V, A = np.min(vmax / d), np.min(amax / d)
+    eq13 = length / V + V / A if length >= V * V / A else 2.0 * np.sqrt(length / A)
+    default = _run(problem, certificate=0).trajectory.duration
+    fine = _run(problem, certificate=0, grid_points=2000).trajectory.duration
+    assert eq13 <= fine <= default
+    assert default <= 1.01 * eq13
+    assert fine <= 1.001 * eq13
