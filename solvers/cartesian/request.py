@@ -322,6 +322,7 @@ class _KnotSearch:
         self.point_s = ctx.path.boundaries
         self._nearest_map = None
         self.split_at_stops = False
+        self.refusals: list[str] = []
         self.stop_s = ctx.path.boundaries[ctx.path.corners()]
 
     # -------------------------------------------------------------- one trial
@@ -410,7 +411,16 @@ class _KnotSearch:
         return self._nearest_map
 
     def trial(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES) -> _Trial:
-        sol, t_abs = self._run(s)
+        try:
+            sol, t_abs = self._run(s)
+        except SolverError as err:
+            if self.best is None:  # the method cannot run on these knots at all
+                raise
+            # it refuses this knot set (too many knots, ...): a failed trial, keep the best
+            inf = np.full(len(s) - 1, np.inf)
+            self.refusals.append(f"{len(s)} knots: {err.reason}")
+            return _Trial(s, self.best.solution,
+                          dev.Measure(inf, inf, np.inf, np.inf, 0.0, 0), np.inf, "refused")
         mode, mapping, t_int = self._mapping(sol, s, t_abs)
         m = dev.measure(self.ctx.robot, self.ctx.frame, self.ctx.path, self.ctx.errors,
                         sol.trajectory, t_int, mapping, per_interval,
@@ -451,7 +461,7 @@ class _KnotSearch:
                 hi, hi_trial = m, tr
                 break
             lo = m
-            if len(s) >= MAX_KNOTS:
+            if len(s) >= MAX_KNOTS or tr.mode == "refused":  # more knots will not help
                 break
             m = min(2 * m, MAX_KNOTS)
         if hi is None:
@@ -536,7 +546,8 @@ class _KnotSearch:
     def refine(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES) -> _Trial:
         """Dense global re-check; bisect every interval still out of tolerance (Taylor)."""
         tr = self.trial(s, per_interval)
-        while tr.score > 1.0 and len(tr.s) < MAX_KNOTS and self._budget_left():
+        while (tr.score > 1.0 and tr.mode != "refused" and len(tr.s) < MAX_KNOTS
+               and self._budget_left()):
             bad = tr.measure.interval_scores(self.ctx.tol_p, self.ctx.tol_o) > 1.0
             if not np.any(bad):
                 break
@@ -588,6 +599,9 @@ class _KnotSearch:
         sol = tr.solution
         within = tr.score <= 1.0
         notes = []
+        if self.refusals:
+            notes.append("the method refused some knot sets (" + "; ".join(self.refusals[:3])
+                         + ")")
         if not within:
             notes.append("the tolerance was NOT met: best knots found are returned"
                          + (" (search budget exhausted)" if self.out_of_budget else "")
@@ -596,6 +610,7 @@ class _KnotSearch:
             "time_law": "realised vs requested pose at the same path parameter s(t)",
             "retimed": "the method re-timed the knots (same geometry, its own times): "
                        "distance to the closest path point, orientation there",
+            "refused": "the method refused these knots",
             "nearest": "the method leaves the knot timing: distance to the closest path point "
                        "(weaker than the same-parameter error)",
         }[tr.mode]

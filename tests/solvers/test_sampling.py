@@ -134,3 +134,21 @@ def test_unmeetable_tolerance_returns_the_best_flagged_and_stops_at_the_knot_cap
     assert 0.01 * 1.78 <= dev.max_position_error < 0.02
     note = next(d for d in sol.diagnostics if d.name == "cartesian_deviation").text
     assert "NOT met" in note
+
+
+@pytest.mark.parametrize("placement", ["uniform", "adaptive"])
+def test_a_method_refusing_many_knots_returns_its_best_flagged(placement):
+    from solvers.problem import SolverError
+
+    def solve(problem):
+        if len(problem.positions) > 6:
+            raise SolverError("TOO_MANY_WAYPOINTS", "at most 6 waypoints")
+        return METHODS["linear"].solve(problem)
+
+    problem = _prepare(placement, 1e-4)
+    sol, dev = problem.cartesian.solve(Method("few", "test", "test", solve),
+                                       replace(problem, options={}))
+    assert dev.knot_count <= 6 and not dev.within_tolerance
+    assert len(sol.trajectory.breaks) - 1 == dev.knot_count - 1
+    note = next(d for d in sol.diagnostics if d.name == "cartesian_deviation").text
+    assert "refused" in note and "NOT met" in note
