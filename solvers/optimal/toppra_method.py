@@ -134,9 +134,11 @@ def interval_peaks(path: SplinePath, grid: np.ndarray,
     cands = [np.broadcast_to(lo, a0.shape), np.broadcast_to(hi, a0.shape)]
     with np.errstate(divide="ignore", invalid="ignore"):
         vertex = np.where(a2 != 0.0, -a1 / (2.0 * a2), np.nan)
+        # roots without cancellation (a2 is often tiny: u ~ 0 on cruise intervals)
         disc = np.sqrt(np.maximum(a1 * a1 - 4.0 * a2 * a0, 0.0))
-        r1 = np.where(a2 != 0.0, (-a1 + disc) / (2.0 * a2), np.where(a1 != 0, -a0 / a1, np.nan))
-        r2 = np.where(a2 != 0.0, (-a1 - disc) / (2.0 * a2), np.nan)
+        half = -0.5 * (a1 + np.copysign(disc, a1))
+        r1 = half / a2
+        r2 = a0 / half
     cands += [vertex, r1, r2]
     vpk = np.zeros(a0.shape)
     apk = np.zeros(a0.shape)

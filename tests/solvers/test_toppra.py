@@ -251,3 +251,33 @@ def test_straight_move_is_never_faster_than_eq13_and_converges_to_it(q1):
     assert eq13 <= fine <= default
     assert default <= 1.01 * eq13
     assert fine <= 1.001 * eq13
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_exact_interval_peaks_match_a_dense_sample_of_each_interval(seed):
+    from solvers.optimal.path import build_path
+    from solvers.optimal.toppra_method import interval_peaks
+
+    problem = _random(seed, n=4)
+    result = _run(problem, certificate=0)
+    grid = np.asarray(_diag(result, "grid").values)
+    sd = np.asarray(_diag(result, "path_velocity").values)
+    path = build_path(problem.positions)
+    vp, ap = interval_peaks(path, grid, sd)
+    frac = np.linspace(0.0, 1.0, 401)
+    for i in range(0, len(grid) - 1, 7):
+        s = grid[i] + (grid[i + 1] - grid[i]) * frac
+        u = (sd[i + 1] ** 2 - sd[i] ** 2) / (2 * (grid[i + 1] - grid[i]))
+        x = sd[i] ** 2 + 2 * u * (s - grid[i])
+        vel = np.abs(path(s, 1) * np.sqrt(x)[:, None]).max(axis=0)
+        acc = np.abs(path(s, 1) * u + path(s, 2) * x[:, None]).max(axis=0)
+        assert np.all(vp[i] >= vel - 1e-12) and np.all(vp[i] <= vel * (1 + 1e-6) + 1e-12)
+        assert np.all(ap[i] >= acc - 1e-12) and np.all(ap[i] <= acc * (1 + 1e-6) + 1e-12)
+
+
+def test_single_joint_cruise_stays_within_its_velocity_limit():
+    """Found by the property test: on cruise intervals sd is constant, the acceleration's
+    quadratic has a ~0 leading coefficient, and a naive root formula lost the velocity peak."""
+    q = np.array([[0.19856613], [-1.79808027], [-1.79808027]])
+    [result] = plan(_problem(q, 1.35544224, 0.95010623), ["toppra"])
+    assert result.ok and all(c.velocity.ok and c.acceleration.ok for c in result.joint_checks)
