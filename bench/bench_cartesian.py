@@ -1,11 +1,12 @@
 """Cartesian sampling density (lecture §5): knot counts, measured deviation, time per plan.
 
 For lines and an arc on the built-in robots, for position tolerances 1 mm, 0.1 mm and
-0.01 mm (orientation tolerance 10x the position one in rad per m... fixed at 1e-3 rad x
-tol / 1e-4 m), for uniform and adaptive knot placement and for several joint interpolants:
+0.01 mm (orientation tolerance 10 rad/m times the position one), for uniform and adaptive
+knot placement and for three joint interpolants (linear, cubic spline, task-velocity cubic):
 the knot count chosen, the measured maximum deviation (dense FK, same path parameter),
 whether it meets the tolerance, and the wall-clock time of the whole Cartesian plan
-(``prepare`` + the knot searches of every method, one run).
+(``prepare`` + the knot searches of every method, one run); and one default Plan with every
+registered method on the SCARA example.
 
 Run: ``python -m bench.bench_cartesian`` -> ``bench/results/cartesian.json``.
 """
@@ -97,7 +98,36 @@ def run() -> dict:
                       + " ".join(f"{r.method}={r.cartesian_deviation.knot_count}"
                                  if r.cartesian_deviation else f"{r.method}={r.status}"
                                  for r in results) + f"  {total:.2f} s", flush=True)
-    return {"rows": rows, "summary": summarise(rows)}
+    return {"rows": rows, "summary": summarise(rows), "all_methods": all_methods()}
+
+
+def all_methods() -> dict:
+    """examples/scara_arc.yaml (arc through a via point, then a descent): every registered
+    method, 1 mm / 0.01 rad, adaptive - the time of one whole default Cartesian Plan."""
+    robot = get_robot("scara")
+    q0 = IDENTITY
+    q1 = Rotation.from_rotvec([0.0, 0.0, 1.0]).as_quat()
+    pts = (CartesianPoint(np.array([0.5, 0.0, 0.25]), q0),
+           CartesianPoint(np.array([0.2, 0.0, 0.25]), q1, shape="arc_through",
+                          arc_via=np.array([0.35, 0.15, 0.25])),
+           CartesianPoint(np.array([0.2, 0.0, 0.2]), q1))
+    start = time.perf_counter()
+    problem, _ = prepare(robot, CartesianRequest(pts), robot.default_limits(),
+                         MotionType.COORDINATED, Deadline.none())
+    results = plan(problem)
+    total = time.perf_counter() - start
+    out = {"case": "scara arc + line (examples/scara_arc.yaml)", "plan_time_s": total,
+           "methods": {}}
+    for r in results:
+        d = r.cartesian_deviation
+        out["methods"][r.method] = {
+            "status": r.status, "time_s": r.solve_time,
+            "knot_count": None if d is None else d.knot_count,
+            "max_position_error_m": None if d is None else d.max_position_error,
+            "within_tolerance": None if d is None else d.within_tolerance}
+    print(f"all methods, scara arc + line: {total:.2f} s "
+          + " ".join(f"{k}={v['knot_count']}" for k, v in out["methods"].items()))
+    return out
 
 
 def summarise(rows) -> list[dict]:

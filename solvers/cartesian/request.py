@@ -15,6 +15,21 @@ Pipeline of :func:`prepare` and :class:`CartesianContext`:
    knots (cached), the method on the knots with times t(s_k), and the dense FK check of
    :mod:`solvers.cartesian.deviation` (the requested pose at the same path parameter).
 
+Deviation definition: the realised pose FK(q(t)) against the requested pose path(s(t)) at
+the same path parameter, s(t) the time law the knots were timed with (at the knots: their
+own path parameters). A method that re-times the knots (TOPPRA, Ruckig) is measured by the
+distance to the closest path point instead, and is run separately on each stretch between
+corners (where the requested tool is at rest) so that its spline does not round them.
+
+Consequence worth knowing: the requested motion starts and ends at rest, while joint-linear
+interpolation moves at constant speed between knots, so the same-parameter error of
+``linear`` in the first and last knot interval shrinks only like h (not h^2): uniform knots
+need about L / (4 tol) of them, adaptive knots are short there and long elsewhere.
+
+Search limits: at most :data:`MAX_KNOTS` knots and :data:`MAX_SEARCH_SECONDS` per method (at
+most a quarter of the remaining deadline); past them the best knots found are returned with
+``within_tolerance = False`` and a note. The deadline is polled throughout.
+
 Element-wise matrix interpolation (``orientation="matrix_diagnostic"``) is a diagnostic only:
 ``prepare`` succeeds (IK at the points only) and reports the orthonormality error in the
 shared diagnostics, and every method result is NOT_APPLICABLE: no motion is ever planned
