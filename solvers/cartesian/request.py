@@ -302,13 +302,31 @@ class CartesianContext:
         return out
 
     def _solve_integrator(self, method, problem):
-        sol = method.solve(replace(problem, cartesian=KnotSet(self, self.path.boundaries,
-                                                              self.point_t)))
-        m, d = self.cartesian_deviation(sol.trajectory)
+        """Run a path integrator; with ``steps = 0`` (auto) double the step count from 16
+        until the measured deviation meets the tolerance (at most 4096 steps), keeping the
+        best; damping-limited errors (near singularities) stop the doubling early."""
+        knots = KnotSet(self, self.path.boundaries, self.point_t)
+        auto = float(problem.options.get("steps", 0)) == 0
+        steps = 16 if auto else int(problem.options["steps"])
+        best = None
+        while True:
+            problem.deadline.check()
+            opts = {**dict(problem.options), "steps": steps}
+            sol = method.solve(replace(problem, cartesian=knots, options=opts))
+            m, d = self.cartesian_deviation(sol.trajectory)
+            if best is None or m.score(self.tol_p, self.tol_o) < best[2] * 0.9:
+                best = (sol, d, m.score(self.tol_p, self.tol_o))
+            elif auto:  # no longer improving: damping, not the step size, limits it
+                break
+            if not auto or d.within_tolerance or steps >= 4096:
+                break
+            steps *= 2
+        sol, d, _ = best
         sol.diagnostics.append(Diagnostic(
             "cartesian_deviation_definition", [], "",
             "dense FK of the integrated trajectory vs the requested pose at the same path "
-            f"parameter, {REPORT_SAMPLES} samples per integration step"))
+            f"parameter, {REPORT_SAMPLES} samples per integration step"
+            + (" (step count chosen for the tolerance)" if auto else "")))
         return sol, d
 
 

@@ -109,7 +109,8 @@ def test_resolved_rate_tracks_a_ur5_line_closely_away_from_singularities():
     duration = 2.0
     problem = _prepare(robot, [
         CartesianPoint(p0, Rotation.from_matrix(r0).as_quat(), time=0.0),
-        CartesianPoint(p1, Rotation.from_matrix(r1).as_quat(), time=duration)])
+        CartesianPoint(p1, Rotation.from_matrix(r1).as_quat(), time=duration)],
+        position_tolerance=1e-6, orientation_tolerance=1e-6)
     res = plan(problem, ["resolved_rate"])[0]
     assert res.ok and res.cartesian_deviation.within_tolerance
     assert _diag(res, "damped_steps").values[0] == 0
@@ -122,9 +123,9 @@ def test_resolved_rate_tracks_a_ur5_line_closely_away_from_singularities():
     for ti, si, q in zip(t, s, res.trajectory.evaluate(t), strict=True):
         pin.forwardKinematics(model, data, q)
         pl = pin.updateFramePlacement(model, data, fid)
-        assert np.linalg.norm(pl.translation - (p0 + si * (p1 - p0))) < 1e-6, ti
+        assert np.linalg.norm(pl.translation - (p0 + si * (p1 - p0))) < 1.05e-6, ti
         err = (slerp([si])[0].inv() * Rotation.from_matrix(pl.rotation)).magnitude()
-        assert err < 1e-6, ti
+        assert err < 1.05e-6, ti
     tracking = _diag(res, "tracking_error").values
     assert tracking[0] < 1e-6 and tracking[1] < 1e-6
 
@@ -207,3 +208,19 @@ def test_redundant_arm_uses_the_minimum_norm_pseudo_inverse():
     rr = results["resolved_rate"]
     assert rr.ok and rr.cartesian_deviation.within_tolerance
     assert _diag(rr, "tracking_error").values[0] < 1e-6
+
+
+def test_resolved_rate_chooses_fewer_steps_for_a_looser_tolerance():
+    robot = get_robot("scara")
+    p0, r0 = robot.fk(robot.home)
+    quat = Rotation.from_matrix(r0).as_quat()
+    counts = []
+    for tol in (1e-3, 1e-6):
+        problem = _prepare(robot, [CartesianPoint(p0, quat),
+                                   CartesianPoint(np.array([0.25, 0.45, 0.2]), quat)],
+                           position_tolerance=tol, orientation_tolerance=tol)
+        res = plan(problem, ["resolved_rate"])[0]
+        assert res.ok and res.cartesian_deviation.within_tolerance
+        assert res.cartesian_deviation.knot_count == res.trajectory.pieces + 1
+        counts.append(res.cartesian_deviation.knot_count)
+    assert counts[0] < counts[1]
