@@ -171,7 +171,10 @@ def _explain_failure(path: SplinePath, grid: np.ndarray, K, vmax, amax) -> str:
             f"(s = {s:.6g} of {path.length:.6g} rad); binding there: velocity limit of joint "
             f"{jv} (sd^2 <= {xv[jv]:.4g}) and acceleration limit of joint {ja} "
             f"(sd^2 <= {xa[ja]:.4g} at zero path acceleration); requested end path velocities "
-            f"sd^2 = {path.sd_start**2:.4g} (start), {path.sd_end**2:.4g} (end)")
+            f"sd^2 = {path.sd_start**2:.4g} (start), {path.sd_end**2:.4g} (end)"
+            + ("; a non-zero start / end velocity fixes the path's tangent and speed there, "
+               "and the limits cannot follow the path's curvature at that speed (or stop / "
+               "reach it in time): lower it" if path.sd_start > 0 or path.sd_end > 0 else ""))
 
 
 def _check_endpoints(problem: Problem) -> None:
