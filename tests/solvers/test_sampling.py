@@ -152,3 +152,35 @@ def test_a_method_refusing_many_knots_returns_its_best_flagged(placement):
     assert len(sol.trajectory.breaks) - 1 == dev.knot_count - 1
     note = next(d for d in sol.diagnostics if d.name == "cartesian_deviation").text
     assert "refused" in note and "NOT met" in note
+
+
+def test_dense_check_finds_an_error_that_the_midpoint_check_misses():
+    """Error y(t) = c sin(2 pi t / h) between knots: zero at the knots AND at the midpoints,
+    c at the quarter points. A fake robot whose tool position is its joint vector."""
+    from solvers.cartesian import deviation as dev
+    from solvers.cartesian.paths import Path, Waypoint
+    from solvers.trajectory import Trajectory
+
+    class PointRobot:
+        task_mask = (0, 1, 2)
+
+        def fk_many(self, qs, frame=None):
+            return np.asarray(qs), np.tile(np.eye(3), (len(qs), 1, 1))
+
+    path = Path([Waypoint(np.zeros(3), IDENTITY), Waypoint(np.array([1.0, 0, 0]), IDENTITY)])
+    knots_t = np.linspace(0.0, 1.0, 5)  # 4 intervals, h = 0.25 s, s(t) = t
+    c, h = 1e-3, 0.25
+    t = np.linspace(0.0, 1.0, 4001)
+    q = np.stack([t, c * np.sin(2 * np.pi * t / h), 0 * t], axis=1)
+    # exact representation is not needed: a fine Hermite through the samples
+    from solvers.trajectory import from_hermite
+    qd = np.stack([np.ones_like(t), c * 2 * np.pi / h * np.cos(2 * np.pi * t / h), 0 * t], 1)
+    traj = from_hermite(t, q, qd)
+    assert isinstance(traj, Trajectory)
+    mapping = dev.time_mapping(path, lambda tt: np.clip(tt, 0, 1))
+    m = dev.measure(PointRobot(), None, path, dev.PoseErrors((0, 1, 2)), traj, knots_t,
+                    mapping, per_interval=16)
+    assert m.max_position == pytest.approx(c, rel=1e-6)
+    mids = dev.measure(PointRobot(), None, path, dev.PoseErrors((0, 1, 2)), traj, knots_t,
+                       mapping, per_interval=2)  # knots and midpoints only
+    assert mids.max_position < 1e-9
