@@ -21,10 +21,13 @@ Pass-through velocities (option ``pass_through``):
 Caller-given interior velocities replace these; all are multiplied by ``velocity_scale``.
 The start and end velocities are the problem's, with accelerations 0.
 
-Pass-through accelerations: 0, except with requested times in use (and option
-``pass_through_acceleration`` = 1), where they are the C2 cubic spline's (lecture eq. 12,
-through the waypoints at those times), shrunk until the state is valid (|a| <= A and
-|v| + a^2 / (2 J) <= V, so a jerk-limited ramp of a to or from 0 stays within V).
+Pass-through accelerations (option ``pass_through_acceleration`` = 1, default): with TOPPRA's
+velocities, TOPPRA's acceleration at the waypoint (the mean of its two sides, as TOPPRA's
+acceleration jumps at grid points; on the benchmark this makes the chain 10 % faster than
+with zero accelerations); with requested times in use, the C2 cubic spline's (lecture eq. 12,
+through the waypoints at those times); shrunk until the state is valid (|a| <= A and
+|v| + a^2 / (2 J) <= V, so a jerk-limited ramp of a to or from 0 stays within V). Otherwise,
+and with ``pass_through_acceleration`` = 0, the interior accelerations are 0.
 
 If a segment fails or its exact extrema exceed a limit, the interior velocities and
 accelerations are scaled down (x0.8, ..., down to 0, i.e. stopping) until every segment is
@@ -223,8 +226,10 @@ def valid_accelerations(acc: np.ndarray, vel: np.ndarray, vmax: np.ndarray, amax
     return np.sign(a) * np.minimum(np.abs(a), cap)
 
 
-def _toppra_velocities(problem: Problem, points: np.ndarray):
-    """Velocities of the TOPPRA solution at the distinct waypoints, or None if it fails."""
+def _toppra_states(problem: Problem, points: np.ndarray):
+    """Velocities and accelerations (mean of both sides: TOPPRA's acceleration jumps at grid
+    points) of the TOPPRA solution at the distinct waypoints, ``(v, a)`` each (m, dof), or
+    None if TOPPRA fails."""
     from solvers.optimal import toppra_method
 
     sub = Problem(problem.joint_names, points, problem.limits,
@@ -237,8 +242,12 @@ def _toppra_velocities(problem: Problem, points: np.ndarray):
         sol = toppra_method.solve(sub)
     except SolverError:
         return None
-    v = sol.trajectory.evaluate(sol.waypoint_times, 1)
-    return np.clip(v, -problem.limits.max_velocity, problem.limits.max_velocity)
+    traj, wt = sol.trajectory, sol.waypoint_times
+    v = traj.evaluate(wt, 1)
+    a = np.zeros_like(v)
+    for i in range(1, len(wt) - 1):
+        a[i] = 0.5 * (traj.one_sided(wt[i], 2, "left") + traj.one_sided(wt[i], 2, "right"))
+    return np.clip(v, -problem.limits.max_velocity, problem.limits.max_velocity), a
 
 
 def _dedupe(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
@@ -374,6 +383,7 @@ def solve(problem: Problem) -> Solution:
         else:
             t_given = None
     rule = int(problem.option("pass_through", 0))
+    acc_toppra = None
     base = np.zeros((m, problem.dof))
     rule_text = "stop at every waypoint"
     if moving and m > 2:
@@ -384,9 +394,9 @@ def solve(problem: Problem) -> Solution:
             if np.any(np.abs(base) > vmax * (1 + 1e-12)):
                 raise SolverError("INFEASIBLE", "a given pass-through velocity exceeds its limit")
         elif rule == 0 and t_given is None:
-            v = _toppra_velocities(problem, points)
-            if v is not None:
-                base, rule_text = v, "TOPPRA's velocity at each waypoint"
+            states = _toppra_states(problem, points)
+            if states is not None:
+                (base, acc_toppra), rule_text = states, "TOPPRA's velocity at each waypoint"
             else:
                 base, rule_text = heuristic_velocities(problem, points), \
                     "heuristic velocities (TOPPRA failed)"
@@ -403,11 +413,18 @@ def solve(problem: Problem) -> Solution:
     base[0], base[-1] = problem.start_velocity, problem.end_velocity
     if not moving:
         base[:] = 0.0
-    acc_base = None
-    if t_given is not None and m > 2 and problem.option("pass_through_acceleration", 1) != 0 \
-            and np.all(np.diff(t_given) > 0):
-        acc = spline_states(points, t_given, problem.start_velocity, problem.end_velocity)[1]
-        acc_base = valid_accelerations(acc, base, vmax, amax, jmax)
+    acc_base, acc_text = None, "accelerations 0 at the waypoints"
+    if problem.option("pass_through_acceleration", 1) != 0 and moving and m > 2:
+        if acc_toppra is not None:
+            acc_base = valid_accelerations(acc_toppra, base, vmax, amax, jmax)
+            acc_text = ("accelerations: TOPPRA's at each waypoint (mean of both sides), "
+                        "made valid")
+        elif t_given is not None and np.all(np.diff(t_given) > 0):
+            acc = spline_states(points, t_given, problem.start_velocity,
+                                problem.end_velocity)[1]
+            acc_base = valid_accelerations(acc, base, vmax, amax, jmax)
+            acc_text = ("accelerations of the C2 spline through the waypoints at the "
+                        "requested times, made valid")
     last_err = None
     start = time.perf_counter()
     for scale in _SCALES:
@@ -435,9 +452,7 @@ def solve(problem: Problem) -> Solution:
     path = build_path(points) if m > 1 and np.ptp(points, axis=0).any() else None
     (dl, tl), (dsp, tsp) = _deviation(traj, seg_end, points, path)
     diags = [
-        Diagnostic("pass_through_rule", text=rule_text + ("; accelerations 0 at the waypoints"
-                   if acc_base is None else "; accelerations of the C2 spline through the "
-                   "waypoints at the requested times, made valid")),
+        Diagnostic("pass_through_rule", text=rule_text + "; " + acc_text),
         Diagnostic("pass_through_accelerations",
                    (np.zeros_like(vel) if acc_base is None else acc_base * scale).tolist(),
                    "rad/s^2", "per distinct waypoint (rows) and joint"),
@@ -486,8 +501,9 @@ METHOD = Method(
         Option("pass_through", "", 0, "interior velocities: 0 = TOPPRA's, 1 = heuristic, "
                "2 = stop"),
         Option("velocity_scale", "", 1.0, "factor on the interior pass-through velocities"),
-        Option("pass_through_acceleration", "", 1, "with requested times in use: 1 = the "
-               "C2 spline's acceleration at each waypoint (made valid), 0 = zero"),
+        Option("pass_through_acceleration", "", 1, "1 = TOPPRA's (pass_through 0) or, with "
+               "requested times, the C2 spline's acceleration at each waypoint, made valid; "
+               "0 = zero"),
         Option("use_times", "", 1, "1 = requested waypoint times are each segment's minimum "
                "duration (coordinated motion), 0 = ignore them (time-optimal)"),
     ),

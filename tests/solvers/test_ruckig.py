@@ -122,7 +122,7 @@ def test_within_limits_jerk_included_dense_and_finite_differences(seed, motion):
         assert np.all(peak <= cap * (1 + 1e-6) + 1e-5), (k, peak, cap)
 
 
-def test_interior_pass_through_velocity_is_toppra_velocity_at_the_waypoint():
+def test_interior_pass_through_state_is_toppra_velocity_and_acceleration():
     problem = _random(4, n=5)
     result = _run(problem)
     assert _diag(result, "velocity_scale_applied") == [1.0]
@@ -131,8 +131,19 @@ def test_interior_pass_through_velocity_is_toppra_velocity_at_the_waypoint():
     v_toppra = toppra.trajectory.evaluate(toppra.solution.waypoint_times, 1)
     v_ruckig = result.trajectory.evaluate(result.solution.waypoint_times, 1)
     np.testing.assert_allclose(v_ruckig[1:-1], v_toppra[1:-1], atol=1e-9)
+    # accelerations: the mean of TOPPRA's two sides, shrunk to a valid Ruckig state
+    tt, lim = toppra.trajectory, problem.limits
+    want = np.array([0.5 * (tt.one_sided(t, 2, "left") + tt.one_sided(t, 2, "right"))
+                     for t in toppra.solution.waypoint_times[1:-1]])
+    room = np.maximum(lim.max_velocity - np.abs(v_toppra[1:-1]), 0.0)
+    cap = np.minimum(lim.max_acceleration, np.sqrt(2 * lim.max_jerk * room))
+    want = np.clip(want, -cap, cap)
     a = result.trajectory.evaluate(result.solution.waypoint_times[1:-1], 2)
-    np.testing.assert_allclose(a, 0.0, atol=1e-9)
+    np.testing.assert_allclose(a, want, atol=1e-6 * np.max(lim.max_acceleration))
+    zero = _run(problem, pass_through_acceleration=0)
+    a0 = zero.trajectory.evaluate(zero.solution.waypoint_times[1:-1], 2)
+    np.testing.assert_allclose(a0, 0.0, atol=1e-9)
+    assert result.trajectory.duration < zero.trajectory.duration
 
 
 def test_simultaneous_segment_lasts_as_long_as_the_slowest_joint_alone():
