@@ -326,3 +326,29 @@ def test_toppra_retimes_each_stretch_between_corners_and_stays_near_the_path():
     p, _ = RawFk("scara")(res.trajectory.evaluate(t))
     assert np.max(_polyline_distance(p, corners)) <= tol * 1.01
     assert res.passes_through_waypoints
+
+
+def test_line_into_a_tangent_arc_does_not_stop_at_the_junction():
+    """A line tangent to the arc that follows it: no corner, the tool keeps moving there."""
+    robot = get_robot("scara")
+    p0, r0 = robot.fk(robot.home)
+    q = _quat(r0)
+    a = p0
+    b = p0 + np.array([-0.1, 0.0, 0.0])  # moving along -x
+    center = b + np.array([0.0, -0.08, 0.0])  # the arc about it starts tangent to -x
+    end = center + 0.08 * np.array([-1.0, 0.0, 0.0])
+    pts = [CartesianPoint(a, q), CartesianPoint(b, q),
+           CartesianPoint(end, q, shape="arc_center", arc_center=center)]
+    problem, shared, results = _plan(robot, pts, ["cubic_spline"], tol=1e-4)
+    law = problem.cartesian.timelaw
+    assert law.s_dot(np.array([problem.times[1]]))[0] > 0.1 * law.s_dot(
+        np.linspace(0, law.duration, 200)).max()
+    res = results["cubic_spline"]
+    assert res.ok and res.cartesian_deviation.within_tolerance
+    t = np.linspace(0.0, res.trajectory.duration, DENSE)
+    p, _ = RawFk("scara")(res.trajectory.evaluate(t))
+    rel = p - center
+    # every sample is within the tolerance of the line or of the arc (distance to the path)
+    d_line = _line_distance(p, a, b)
+    d_arc = np.abs(np.linalg.norm(rel[:, :2], axis=1) - 0.08)
+    assert np.max(np.minimum(d_line, np.hypot(d_arc, rel[:, 2]))) <= 1e-4 * 1.01
