@@ -13,7 +13,12 @@ RUN python -m venv /opt/isochron
 ENV PATH=/opt/isochron/bin:$PATH
 WORKDIR /src
 COPY requirements.txt ./
-RUN pip install --no-cache-dir -r requirements.txt
+# C++ headers and static libraries of the Pinocchio and CasADi wheels are not needed at run
+# time (about 230 MB).
+RUN pip install --no-cache-dir -r requirements.txt \
+    && site="$(python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" \
+    && rm -rf "$site/cmeel.prefix/include" "$site/casadi/include" \
+    && find "$site" -name '*.a' -delete
 COPY pyproject.toml ./
 COPY proto/ proto/
 RUN mkdir -p gen/python \
@@ -38,6 +43,7 @@ RUN useradd --uid 10001 --user-group --no-create-home --shell /usr/sbin/nologin 
 ENV PATH=/opt/isochron/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
+    MPLCONFIGDIR=/tmp/matplotlib \
     ISOCHRON_ROBOTS_DIR=/opt/isochron/robots \
     ISOCHRON_PORT=50051 \
     ISOCHRON_METRICS_PORT=9090 \
