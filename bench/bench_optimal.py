@@ -8,7 +8,7 @@
 - the certificate (CasADi / IPOPT) at the same grid counts, with TOPPRA's ratio to it;
 - Ruckig per segment (one ``calculate``) and per chain (the ``ruckig`` method, with the
   stop-at-waypoints rule so that no TOPPRA solve is included, and with the default TOPPRA
-  pass-through velocities);
+  pass-through velocities and accelerations);
 - the durations of every registered method side by side (``solvers.plan.plan``).
 
 Run: ``python -m bench.bench_optimal``; writes ``bench/results/optimal.json``.
@@ -167,7 +167,8 @@ def main() -> dict:
           f"{1e6 * rk['segment_calculate_max_s']:.0f} us, p99 "
           f"{1e6 * rk['segment_calculate_p99_s']:.0f} us); chain (stop) "
           f"{1e3 * rk['chain_stop_at_waypoints_s']:.1f} ms, T = {rk['chain_stop_duration_s']:.4f}"
-          f" s; chain (TOPPRA velocities) {1e3 * rk['chain_toppra_pass_through_s']:.1f} ms, T = "
+          f" s; chain (TOPPRA pass-through states) "
+          f"{1e3 * rk['chain_toppra_pass_through_s']:.1f} ms, T = "
           f"{rk['chain_toppra_pass_through_duration_s']:.4f} s")
     for row in out["plan"]:
         dur = "-" if row["duration_s"] is None else f"{row['duration_s']:.4f} s"
