@@ -124,3 +124,32 @@ def test_peak_use_formatting():
     assert format_use(float("inf")) == "∞"
     assert format_use(float("nan")) == "—"
     assert format_use(0.8754) == "87.5"
+
+
+def test_long_sample_stream_with_progress_bar_arrives_complete(isochron_address, tmp_path):
+    # > 20 000 samples: the progress bar path runs; the CSV holds every announced point.
+    out = tmp_path / "long.csv"
+    result = _run("sample", str(EXAMPLES / "point_to_point.yaml"), "--method", "linear",
+                  "--period", "0.0001", "--out", str(out), address=isochron_address)
+    assert result.exit_code == 0, result.output
+    total = int(result.stdout.split(" samples")[0].split()[-1])
+    assert total > 20_000
+    assert np.loadtxt(out, delimiter=",", skiprows=1).shape == (total, 1 + 3 * 2)
+
+
+def test_strict_exits_3_when_a_method_breaks_a_limit(isochron_address):
+    # linear interpolation always has an unbounded acceleration at the knots
+    result = _run("plan", str(EXAMPLES / "point_to_point.yaml"), "--methods", "linear",
+                  "--strict", address=isochron_address)
+    assert result.exit_code == 3, result.output
+
+
+def test_json_output_is_the_plan_response(isochron_address):
+    from google.protobuf import json_format
+    from isochron.v1 import isochron_pb2 as pb
+
+    result = _run("plan", str(EXAMPLES / "point_to_point.yaml"), "--methods", "linear,ruckig",
+                  "--json", address=isochron_address)
+    assert result.exit_code == 0, result.output
+    response = json_format.Parse(result.stdout, pb.PlanResponse())
+    assert [r.method for r in response.results] == ["linear", "ruckig"]
