@@ -24,6 +24,14 @@ trajectory is within the limits it was given, never clipped; the final grid is r
 The geometric path is the spline itself, whatever the timing: a Cartesian deviation measured
 for this path carries over unchanged (only the timing differs).
 
+Grid (:func:`solvers.optimal.path.make_grid`): every knot, uniform cuts per knot interval
+bounding toppra's error estimate, denser at ends at rest; option ``grid_points`` fixes the
+count. Reported: the grid, sd at every grid point, the limit scales and the solver attempts,
+so a direct toppra call reproduces the result. Also reported: the duration on the grid split
+in two (``doubled_grid_duration``, the order of what the discretisation costs) and the CasADi
+certificate (:mod:`solvers.optimal.certificate`: the same discrete problem solved
+independently, ``certificate_duration`` and ``toppra_to_certificate_ratio``).
+
 Failures: the remedies tried in order are the proposed grid, then a grid twice and four times
 as dense (toppra #226 / #14 / #16 / #183). Only the ``seidel`` solver wrapper is installed
 (qpOASES / ecos / cvxpy are not), so "another wrapper" is not available and is reported so.
@@ -224,7 +232,7 @@ def solve(problem: Problem) -> Solution:
                           + "; tried " + "; ".join(attempts)
                           + " (no other toppra solver wrapper is installed)")
     first_duration = constant_accel_duration(grid, sd**2)
-    initial = last_grid = grid
+    initial = grid
     # Between grid points the limits can be exceeded slightly. Remedy, re-solving each time:
     # tighten the offending joint's limit by the ratio; after TIGHTEN_FIRST rounds, split the
     # grid intervals still exceeding by more than REFINE_ABOVE (the excess shrinks ~4x).
@@ -244,23 +252,24 @@ def solve(problem: Problem) -> Solution:
         problem.deadline.check()
         excess_i = np.maximum(np.max(pv_i / vmax, axis=1), np.max(pa_i / amax, axis=1)) - 1.0
         bad = excess_i > REFINE_ABOVE
-        if (may_split and it >= TIGHTEN_FIRST and bad.any()
-                and len(grid) + int(bad.sum()) <= max_points):
-            grid = _split(grid, bad)
-            refined += int(bad.sum())
+        new_grid, new_v, new_a = grid, v_used, a_used
+        split = (may_split and it >= TIGHTEN_FIRST and bad.any()
+                 and len(grid) + int(bad.sum()) <= max_points)
+        if split:
+            new_grid = _split(grid, bad)
         else:
             ratio_v = vmax / np.where(over_v, pv, 1.0) * (1 - 2 * LIMIT_MARGIN)
             ratio_a = amax / np.where(over_a, pa, 1.0) * (1 - 2 * LIMIT_MARGIN)
-            v_used = np.where(over_v, np.maximum(v_used * ratio_v, v_floor), v_used)
-            a_used = np.where(over_a, a_used * ratio_a, a_used)
-        sd_new, K = run_toppra(tpath, grid, v_used, a_used, path.sd_start, path.sd_end)
-        if sd_new is None:
+            new_v = np.where(over_v, np.maximum(v_used * ratio_v, v_floor), v_used)
+            new_a = np.where(over_a, a_used * ratio_a, a_used)
+        sd_new, K = run_toppra(tpath, new_grid, new_v, new_a, path.sd_start, path.sd_end)
+        if sd_new is None:  # keep the last solution (and its grid and limits)
             tighten_note = ("the limit remedies stopped: toppra failed on the refined grid / "
                             "tightened limits; the last solution is returned (it may exceed "
                             "the limits slightly between grid points, see the limit check)")
-            grid = last_grid
             break
-        sd, last_grid = sd_new, grid
+        sd, grid, v_used, a_used = sd_new, new_grid, new_v, new_a
+        refined += int(bad.sum()) if split else 0
     else:
         pv, pa = peaks(path, grid, sd)
         if np.any(pv > vmax) or np.any(pa > amax):
