@@ -120,3 +120,14 @@ def test_health_check_module_reports_serving(isochron_address):
     with IsochronClient(isochron_address) as c:
         assert c.health() == "SERVING"
         assert c.health("isochron.v1.TrajectoryService") == "SERVING"
+
+
+def test_request_id_travels_to_the_server_and_back(client):
+    plan = client.plan(joint_names=["a"], positions=[[0.0], [1.0]], methods=["linear"],
+                       limits={"max_velocity": 1.0, "max_acceleration": 1.0},
+                       request_id="cell-7.job-42")
+    assert plan.request_id == "cell-7.job-42"
+    with pytest.raises(IsochronError) as info:
+        client.plan(joint_names=["a"], positions=[[0.0], [float("inf")]],
+                    request_id="cell-7.job-43")
+    assert info.value.request_id == "cell-7.job-43"

@@ -385,7 +385,8 @@ class IsochronClient:
 
     # -- RPCs
     def plan(self, request: Mapping[str, Any] | pb.PlanRequest | None = None, *,
-             timeout: float | None = None, **fields: Any) -> PlanResult:
+             timeout: float | None = None, request_id: str | None = None,
+             **fields: Any) -> PlanResult:
         """Plan every requested method side by side.
 
         Parameters
@@ -393,12 +394,15 @@ class IsochronClient:
         request : mapping (a spec, see :mod:`isochron_client.request`) or PlanRequest
         timeout : float, optional
             Deadline in s (default: the client's).
+        request_id : str, optional
+            Sent as ``x-request-id`` (1-64 of ``A-Za-z0-9._:-``); the server logs and returns
+            it. Default: the server makes one (``PlanResult.request_id``).
         **fields
             Spec keys (``robot``, ``joint_names``, ``positions`` (n, dof), ``times`` (n,),
             ``limits``, ``methods``...), merged over ``request``.
         """
         message = build_plan_request(request, **fields)
-        return PlanResult.from_proto(self._call(self._stub.Plan, message, timeout))
+        return PlanResult.from_proto(self._call(self._stub.Plan, message, timeout, request_id))
 
     def plan_raw(self, request: pb.PlanRequest, timeout: float | None = None) -> pb.PlanResponse:
         """Send a ``PlanRequest`` as is; the ``PlanResponse`` message back."""
@@ -406,7 +410,8 @@ class IsochronClient:
 
     def sample_chunks(self, request: Mapping[str, Any] | pb.PlanRequest | None = None, *,
                       method: str, period: float, chunk_size: int | None = None,
-                      timeout: float | None = None, **fields: Any) -> Iterator[SampleChunk]:
+                      timeout: float | None = None, request_id: str | None = None,
+                      **fields: Any) -> Iterator[SampleChunk]:
         """Stream one method's trajectory sampled every ``period`` s, chunk by chunk.
 
         The first sample is at t = 0, the last exactly at the end. The deadline
@@ -416,7 +421,8 @@ class IsochronClient:
         set_duration(message.sample_period, float(period), "period")
         if chunk_size:
             message.chunk_size = int(chunk_size)
-        stream = self._stub.Sample(message, timeout=self._timeout(timeout))
+        stream = self._stub.Sample(message, timeout=self._timeout(timeout),
+                                   metadata=_metadata(request_id))
         try:
             for chunk in stream:
                 yield SampleChunk.from_proto(chunk)
@@ -427,7 +433,7 @@ class IsochronClient:
 
     def sample(self, request: Mapping[str, Any] | pb.PlanRequest | None = None, *,
                method: str, period: float, chunk_size: int | None = None,
-               timeout: float | None = None,
+               timeout: float | None = None, request_id: str | None = None,
                progress: Callable[[int, int], None] | None = None,
                **fields: Any) -> SampledTrajectory:
         """The whole ``Sample`` stream collected into numpy arrays.
@@ -437,7 +443,8 @@ class IsochronClient:
         chunks: list[SampleChunk] = []
         done = 0
         for chunk in self.sample_chunks(request, method=method, period=period,
-                                        chunk_size=chunk_size, timeout=timeout, **fields):
+                                        chunk_size=chunk_size, timeout=timeout,
+                                        request_id=request_id, **fields):
             chunks.append(chunk)
             done += len(chunk.times)
             if progress is not None:
@@ -486,11 +493,15 @@ class IsochronClient:
     def _timeout(self, timeout: float | None) -> float | None:
         return self.timeout if timeout is None else timeout
 
-    def _call(self, rpc, message, timeout: float | None):
+    def _call(self, rpc, message, timeout: float | None, request_id: str | None = None):
         try:
-            return rpc(message, timeout=self._timeout(timeout))
+            return rpc(message, timeout=self._timeout(timeout), metadata=_metadata(request_id))
         except grpc.RpcError as exc:
             raise IsochronError.from_rpc_error(exc) from None
+
+
+def _metadata(request_id: str | None) -> tuple[tuple[str, str], ...] | None:
+    return (("x-request-id", request_id),) if request_id else None
 
 
 @dataclass(frozen=True)

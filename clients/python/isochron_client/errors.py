@@ -60,6 +60,11 @@ class IsochronError(Exception):
         return text
 
     @property
+    def request_id(self) -> str:
+        """The server's request id of the failed call (also in its logs), "" if unknown."""
+        return self.metadata.get("request_id", "")
+
+    @property
     def fields(self) -> list[str]:
         """The paths of the violated fields."""
         return [v.field for v in self.field_violations]
