@@ -449,7 +449,8 @@ def solve(problem: Problem) -> Solution:
     chain_time = time.perf_counter() - start
     seg_end[-1] = traj.duration
     waypoint_times = seg_end[index]
-    path = build_path(points) if m > 1 and np.ptp(points, axis=0).any() else None
+    path = (build_path(points, problem.start_velocity, problem.end_velocity)
+            if m > 1 and np.ptp(points, axis=0).any() else None)
     (dl, tl), (dsp, tsp) = _deviation(traj, seg_end, points, path)
     diags = [
         Diagnostic("pass_through_rule", text=rule_text + "; " + acc_text),
@@ -459,7 +460,8 @@ def solve(problem: Problem) -> Solution:
         Diagnostic("pass_through_velocities", vel.tolist(), "rad/s",
                    "per distinct waypoint (rows) and joint"),
         Diagnostic("velocity_scale_applied", [scale], "",
-                   "factor on the interior pass-through velocities needed for feasibility"),
+                   "factor on the interior pass-through velocities and accelerations needed "
+                   "for every segment to be feasible and within the limits"),
         Diagnostic("synchronization", text={MotionType.COORDINATED: "Time",
                                             MotionType.SIMULTANEOUS: "None (per joint)",
                                             MotionType.AXIS_BY_AXIS: "one joint at a time"}
