@@ -131,3 +131,37 @@ def test_request_id_travels_to_the_server_and_back(client):
         client.plan(joint_names=["a"], positions=[[0.0], [float("inf")]],
                     request_id="cell-7.job-43")
     assert info.value.request_id == "cell-7.job-43"
+
+
+def _two_concurrent_plans(client: IsochronClient) -> list[str]:
+    """Outcome ("OK" or the status code name) of two Plans sent at the same time."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    request = load_request(EXAMPLES / "planar_2dof_line.yaml")
+
+    def call(_):
+        try:
+            client.plan(request, methods=["toppra", "resolved_rate"])
+            return "OK"
+        except IsochronError as exc:
+            return exc.code.name
+
+    with ThreadPoolExecutor(2) as pool:
+        return sorted(pool.map(call, range(2)))
+
+
+def test_round_robin_spreads_concurrent_calls_over_replicas(server_factory):
+    # Two replicas that each take ONE call at a time (RESOURCE_EXHAUSTED beyond). Two calls at
+    # once both succeed only if they went to different replicas.
+    a = server_factory(workers=1, max_concurrent_rpcs=1)
+    b = server_factory(workers=1, max_concurrent_rpcs=1)
+    target = f"ipv4:{a},{b}"
+    with IsochronClient(target, timeout=60.0, load_balancing="round_robin") as spread:
+        spread.wait_ready(10.0)
+        for _ in range(4):  # connect every subchannel
+            spread.methods()
+        assert _two_concurrent_plans(spread) == ["OK", "OK"]
+    # Control: the default pick_first policy sends both to one replica, which refuses one.
+    with IsochronClient(target, timeout=60.0) as pinned:
+        pinned.wait_ready(10.0)
+        assert _two_concurrent_plans(pinned) == ["OK", "RESOURCE_EXHAUSTED"]
