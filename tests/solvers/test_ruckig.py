@@ -255,3 +255,19 @@ def test_with_requested_times_waypoint_states_are_the_c2_spline_states():
     traj = result.trajectory
     np.testing.assert_allclose(traj.evaluate(wt[1:-1], 1), cs(times[1:-1], 1), atol=1e-9)
     np.testing.assert_allclose(traj.evaluate(wt[1:-1], 2), cs(times[1:-1], 2), atol=1e-9)
+
+
+def test_exact_piece_extrema_match_a_dense_sample_of_each_piece():
+    from solvers.optimal.ruckig_method import piece_extrema
+
+    result = _run(_random(12, n=5))
+    traj = result.trajectory
+    vp, ap, jp = piece_extrema(traj)
+    want = np.zeros((3, traj.dof))
+    for i in range(traj.pieces):
+        a, b = traj.breaks[i], traj.breaks[i + 1]
+        t = a + (b - a) * np.linspace(0.0, 1.0, 201)[:-1]
+        t = np.append(t, b - 1e-12 * max(1.0, b))
+        for d in range(3):
+            want[d] = np.maximum(want[d], np.abs(traj.evaluate(t, d + 1)).max(axis=0))
+    np.testing.assert_allclose([vp, ap, jp], want, rtol=1e-6, atol=1e-9)
