@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from solvers.cartesian.jacobian import dls_inverse
-from solvers.methods import Method, Option
+from solvers.method import Method, Option
 from solvers.problem import Diagnostic, Problem, Solution, SolverError
 from solvers.trajectory import from_hermite
 

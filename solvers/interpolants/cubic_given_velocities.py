@@ -22,7 +22,7 @@ from solvers.interpolants._segments import (
     times_diagnostic,
     trivial,
 )
-from solvers.methods import Method, Option
+from solvers.method import Method, Option
 from solvers.problem import Problem, Solution, SolverError
 from solvers.trajectory import Trajectory, from_hermite
 

@@ -31,7 +31,7 @@ from solvers.interpolants._segments import (
     times_diagnostic,
     trivial,
 )
-from solvers.methods import Method, Option
+from solvers.method import Method, Option
 from solvers.problem import Problem, Solution
 from solvers.trajectory import Trajectory, from_hermite
 

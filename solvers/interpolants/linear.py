@@ -15,7 +15,7 @@ reports the start/end velocity mismatch.
 
 from __future__ import annotations
 
-from solvers.methods import Method
+from solvers.method import Method
 from solvers.motion import LINEAR, rest_to_rest
 from solvers.problem import Problem, Solution
 

@@ -43,7 +43,7 @@ from solvers.interpolants._segments import (
     times_diagnostic,
     trivial,
 )
-from solvers.methods import Method, Option
+from solvers.method import Method, Option
 from solvers.problem import Diagnostic, Limits, Problem, Solution, SolverError
 from solvers.trajectory import Trajectory
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from solvers.interpolants.trapezoid import scaled_limits
-from solvers.methods import Method, Option
+from solvers.method import Method, Option
 from solvers.motion import CYCLOID, rest_to_rest
 from solvers.problem import Problem, Solution
 

@@ -26,7 +26,7 @@ from dataclasses import replace
 import numpy as np
 
 from solvers.interpolants._segments import matrix
-from solvers.methods import Method, Option
+from solvers.method import Method, Option
 from solvers.motion import TRAPEZOID, rest_to_rest, trapezoid_shape
 from solvers.problem import Limits, Problem, Solution, SolverError
 

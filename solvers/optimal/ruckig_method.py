@@ -64,7 +64,7 @@ import numpy as np
 import ruckig
 
 from solvers import timing
-from solvers.methods import Method, Option
+from solvers.method import Method, Option
 from solvers.optimal.path import DUPLICATE_TOL, build_path, validate_limits
 from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
 from solvers.trajectory import Trajectory, hold

@@ -47,7 +47,7 @@ import toppra
 import toppra.algorithm as talgo
 import toppra.constraint as tconstraint
 
-from solvers.methods import Method, Option
+from solvers.method import Method, Option
 from solvers.optimal.certificate import constant_accel_duration, solve_certificate
 from solvers.optimal.path import SplinePath, build_path, make_grid, validate_limits
 from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError

@@ -1,0 +1,45 @@
+"""What a planning method is: :class:`Method` and its :class:`Option` s.
+
+A method module defines ``METHOD = Method(...)``; the registry (:mod:`solvers.methods`)
+lists the modules. Kept apart from the registry so a method module can be imported on its
+own (no circular import).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from solvers.problem import Problem, Solution
+
+
+@dataclass(frozen=True)
+class Option:
+    """One option of a method, passed in ``Problem.options`` by name."""
+
+    name: str
+    unit: str
+    default: float
+    description: str
+
+
+@dataclass(frozen=True)
+class Method:
+    """A planning method.
+
+    ``solve(problem) -> Solution`` raises :class:`solvers.problem.SolverError` when it cannot
+    produce a trajectory, and polls ``problem.deadline.check()`` in long loops.
+    ``cartesian``: whether the method can be run on Cartesian requests (through the IK
+    knots, see solvers.cartesian); ``needs_robot``: whether it needs a kinematic model.
+    """
+
+    name: str
+    description: str
+    source: str
+    solve: Callable[[Problem], Solution]
+    options: tuple[Option, ...] = field(default_factory=tuple)
+    cartesian: bool = True
+    needs_robot: bool = False
+
+    def option_defaults(self) -> dict[str, float]:
+        return {o.name: o.default for o in self.options}
