@@ -153,3 +153,15 @@ def test_json_output_is_the_plan_response(isochron_address):
     assert result.exit_code == 0, result.output
     response = json_format.Parse(result.stdout, pb.PlanResponse())
     assert [r.method for r in response.results] == ["linear", "ruckig"]
+
+
+def test_diagnostics_flag_prints_every_method_diagnostic(isochron_address, client):
+    path = EXAMPLES / "ur5_joint.yaml"
+    result = _run("plan", str(path), "--methods", "cubic_spline,ruckig", "-d",
+                  address=isochron_address)
+    assert result.exit_code == 0, result.output
+    plan = client.plan(load_request(path), methods=["cubic_spline", "ruckig"])
+    names = [n for r in plan for n in r.diagnostics] + list(plan.diagnostics)
+    assert names
+    for name in names:
+        assert name in result.stdout

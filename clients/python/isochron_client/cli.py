@@ -127,7 +127,7 @@ def _row(r: MethodResult) -> list[str]:
         d = r.cartesian_deviation
         colour = "green" if d.within_tolerance else "red"
         dev = (f"[{colour}]{1e3 * d.max_position_error:.3g} mm / "
-               f"{1e3 * d.max_orientation_error:.3g} mrad[/{colour}]")
+               f"{1e3 * d.max_orientation_error:.3g} mrad[/{colour}], {d.knot_count} knots")
     return [
         r.method,
         "[green]OK[/green]",
@@ -141,6 +141,31 @@ def _row(r: MethodResult) -> list[str]:
         dev,
         solve,
     ]
+
+
+def _format_values(values, unit: str, limit: int = 6) -> str:
+    flat = [float(x) for x in values.reshape(-1)]
+    text = ", ".join(f"{x:.4g}" for x in flat[:limit])
+    if len(flat) > limit:
+        text += f", … ({len(flat)} values)"
+    if values.ndim > 1:
+        text = f"{'x'.join(str(n) for n in values.shape)}: {text}"
+    return f"{text} {unit}".strip() if flat else ""
+
+
+def diagnostics_table(plan: PlanResult) -> Table:
+    """The shared diagnostics of a plan, then each method's own."""
+    table = Table(title="diagnostics")
+    table.add_column("method", no_wrap=True, style="bold")
+    table.add_column("name", no_wrap=True)
+    table.add_column("values")
+    table.add_column("note")
+    for d in plan.diagnostics.values():
+        table.add_row("(shared)", d.name, _format_values(d.values, d.unit), d.text)
+    for r in plan.results:
+        for d in r.diagnostics.values():
+            table.add_row(r.method, d.name, _format_values(d.values, d.unit), d.text)
+    return table
 
 
 def _parse_size(text: str) -> tuple[int, int]:
@@ -167,6 +192,8 @@ def plan(
         "--json", help="Print the PlanResponse as JSON instead of the table.")] = False,
     strict: Annotated[bool, typer.Option(
         "--strict", help="Exit 3 when a method failed or broke a limit.")] = False,
+    diagnostics: Annotated[bool, typer.Option(
+        "--diagnostics", "-d", help="Also print the shared and per-method diagnostics.")] = False,
     address: Address = DEFAULT_ADDRESS,
     timeout: Timeout = 120.0,
 ) -> None:
@@ -189,6 +216,8 @@ def plan(
             if not r.ok:
                 out.print(f"[bold]{r.method}[/bold]: {r.reason or r.status}: {r.message}",
                           highlight=False)
+        if diagnostics:
+            out.print(diagnostics_table(result))
     if plot:
         from isochron_client.plot import plot_plan
 
