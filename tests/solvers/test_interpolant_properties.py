@@ -60,6 +60,9 @@ def test_derived_times_no_nan_pass_through_and_limits_where_claimed(p):
         assert res.passes_through_waypoints == claims, res.method
         if res.method != "parabolic_blend" or len(p.positions) <= 2:
             assert claims, res.method
+        if claims:  # evaluated directly, not only through checks.passes_through
+            np.testing.assert_allclose(res.trajectory.evaluate(res.solution.waypoint_times),
+                                       p.positions, rtol=0, atol=1e-9)
         for c in res.joint_checks:
             assert c.velocity.ok, (res.method, c.velocity)
             if res.method != "linear":
@@ -78,6 +81,8 @@ def test_given_times_no_nan_and_waypoints_hit_at_the_given_times(p):
         if res.solution.waypoint_times is not None:
             assert res.passes_through_waypoints, res.method
             np.testing.assert_allclose(res.solution.waypoint_times, p.times)
+            np.testing.assert_allclose(res.trajectory.evaluate(p.times), p.positions,
+                                       rtol=0, atol=1e-9)
         assert res.trajectory.duration == np.float64(p.times[-1]) or len(p.positions) == 1 \
             or np.all(p.positions == p.positions[0])
         # the check never hides an excess: a violation shows up as a failed limit

@@ -447,3 +447,31 @@ def test_plan_runs_every_interpolant_with_the_expected_classes():
         assert results[name].limits_ok, name
     lin = results["linear"]
     assert all(c.velocity.ok and c.acceleration.unbounded for c in lin.joint_checks)
+
+
+# ------------------------------------------------------------------ honesty: which limit, how much
+def test_squeezed_linear_and_trapezoid_report_the_closed_form_excess():
+    """Given 1 s for 2 rad at V = 1 rad/s, a = 2 rad/s^2. Linear (eq. 8): speed 2 rad/s, so the
+    velocity limit is exceeded by exactly 1 rad/s and the acceleration is unbounded at the
+    ends. Trapezoid squeezed to T = 1 s: triangular with a = 4 d / T^2 = 8 rad/s^2 and peak
+    speed a T / 2 = 4 rad/s (eq. 13 solved for a): excesses 3 rad/s and 6 rad/s^2."""
+    p = problem([0.0, 2.0], [0.0, 1.0], v=1.0, a=2.0)
+    [lin] = plan(p, ["linear"])
+    [vc] = [c.velocity for c in lin.joint_checks]
+    assert vc.peak == pytest.approx(2.0, abs=1e-12) and vc.worst_excess == pytest.approx(1.0)
+    assert lin.joint_checks[0].acceleration.unbounded and not lin.limits_ok
+    [trap] = plan(p, ["trapezoid"])
+    c = trap.joint_checks[0]
+    assert c.velocity.worst_excess == pytest.approx(3.0, rel=1e-6)
+    assert c.acceleration.worst_excess == pytest.approx(6.0, rel=1e-9)
+    assert c.velocity.time_of_peak == pytest.approx(0.5, abs=1e-3)  # the triangle's apex
+
+
+@pytest.mark.parametrize("name", ["linear", "cubic_heuristic", "cubic_spline",
+                                  "cubic_given_velocities", "trapezoid", "parabolic_blend",
+                                  "sinusoidal"])
+@pytest.mark.parametrize("times", [[0.0, 2.0, 1.0], [0.0, np.nan, 2.0], [0.0, 1.0, np.inf]])
+def test_given_times_that_decrease_or_are_not_finite_are_refused(name, times):
+    vel = np.zeros((3, 1))
+    [res] = plan(problem([0.0, 1.0, 2.0], times, velocities=vel), [name])
+    assert res.status == "FAILED" and res.reason == "INVALID_TIMES", (res.status, res.message)
