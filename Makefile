@@ -10,17 +10,21 @@ export PATH := $(TOOLS)/bin:$(PATH)
 
 .PHONY: setup run test pytest lint docker-smoke bench fmt clean
 
-$(VENV)/.installed: requirements.txt requirements-dev.txt pyproject.toml
+$(VENV)/.deps: requirements.txt requirements-dev.txt
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(VENV)/bin/pip install -q --disable-pip-version-check -U pip
 	$(VENV)/bin/pip install -q --disable-pip-version-check -r requirements-dev.txt
-	$(VENV)/bin/pip install -q --disable-pip-version-check --no-deps -e .
 	touch $@
 
-$(GEN): proto/isochron/v1/isochron.proto $(VENV)/.installed
+$(GEN): proto/isochron/v1/isochron.proto $(VENV)/.deps
 	mkdir -p gen/python
 	$(PY) -m grpc_tools.protoc -I proto --python_out=gen/python --pyi_out=gen/python \
 	  --grpc_python_out=gen/python proto/isochron/v1/isochron.proto
+
+# The editable install maps the generated package too, so it comes after the stubs.
+$(VENV)/.installed: $(GEN) pyproject.toml
+	$(VENV)/bin/pip install -q --disable-pip-version-check --no-deps -e .
+	touch $@
 
 # Real gRPC clients the tests drive the server with (grpcurl, grpc-health-probe) and buf.
 $(TOOLS)/.installed:
@@ -30,7 +34,7 @@ $(TOOLS)/.installed:
 	npm install --silent --no-audit --no-fund --prefix $(TOOLS) @bufbuild/buf@1.75.0
 	touch $@
 
-setup: $(VENV)/.installed $(GEN)
+setup: $(VENV)/.installed
 
 run: setup
 	$(PY) -m service.server $(ARGS)
