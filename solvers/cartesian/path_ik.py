@@ -1,17 +1,20 @@
 """IK along a Cartesian path: one continuous branch, knots on demand (lecture §1 step 3).
 
-The branch is fixed once on a dense sample of the path by the kinematics work's
-``solvers.kinematics.ik.ik_path`` (continuous branch, seeded from the request's seed); when
-that module is not available a minimal adapter here does the same by sequential damped
-least squares from the seed (or the robot's home). Knots anywhere on the path are then
-solved by a few damped Newton steps seeded from the nearest already-solved path parameter,
-so they stay on the branch; every result is cached by path parameter.
+The branch is fixed once on a dense sample of the path by
+:func:`solvers.kinematics.ik.ik_path` (continuous branch, seeded from the request's seed).
+Its errors carry the dense sample's ``index`` (and, when unreachable, the ``distance`` from
+the workspace); they are re-addressed here to the requested Cartesian point whose segment
+holds that sample, from those attributes. Knots anywhere on the path are then solved by a
+few damped Newton steps (the damped least squares of eq. 2) seeded from the nearest
+already-solved path parameter, so they stay on the branch; every result is cached by path
+parameter.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from solvers.kinematics.ik import PathTrackingError, UnreachablePoseError, ik, ik_path
 from solvers.problem import SolverError
 
 #: converged when the task-space residual norm is below this (m / rad)
@@ -41,113 +44,69 @@ def dls_refine(robot, frame, q: np.ndarray, p_target: np.ndarray, rot_target: np
     return q, res
 
 
-def _own_ik_path(robot, frame, positions, rotations, seed, point_of_sample):
-    """Sequential DLS along the samples from the seed (adapter when ik_path is missing)."""
-    q = np.array(robot.home if seed is None else seed, dtype=float)
-    out = np.empty((len(positions), robot.dof))
-    residuals = np.empty(len(positions))
-    for i in range(len(positions)):
-        q, res = dls_refine(robot, frame, q, positions[i], rotations[i], robot.task_mask,
-                            iterations=200 if i == 0 else 60)
-        if res > UNREACHABLE_TOL:
-            k = int(point_of_sample[i])
-            raise SolverError("UNREACHABLE_POSE", f"point {k}: the path leaves the workspace "
-                              f"(IK residual {res:.3g} m/rad at sample {i})")
-        out[i], residuals[i] = q, res
-    return out, residuals, robot.branch_label(out[0]) if hasattr(robot, "branch_label") else ""
-
-
 def solve_path(robot, frame, positions, rotations, seed, point_of_sample):
-    """IK on the dense path sample, one continuous branch.
+    """IK on the dense path sample, one continuous branch (:func:`solvers.kinematics.ik.ik_path`).
 
-    Returns (q (m, dof), residuals (m,), branch label, source note).
+    Parameters
+    ----------
+    positions : ndarray (m, 3), m; rotations : ndarray (m, 3, 3)
+        The dense path sample.
+    seed : ndarray (dof,) or None
+    point_of_sample : ndarray (m,) of int
+        Per sample, the requested Cartesian point whose segment holds it (0 for the start).
+
+    Returns
+    -------
+    (q (m, dof), residuals (m,) in m, branch label, source note)
+
+    Raises
+    ------
+    SolverError ``UNREACHABLE_POSE`` or the path-tracking reason, with ``index`` the
+    requested point (not the dense sample) and a message naming it.
     """
+    poses = list(zip(positions, rotations, strict=True))
     try:
-        from solvers.kinematics import ik as kin_ik
-    except ImportError:
-        kin_ik = None
-    if kin_ik is not None and hasattr(kin_ik, "ik_path"):
-        poses = [(positions[i], rotations[i]) for i in range(len(positions))]
-        try:
-            result = _call_ik_path(kin_ik, robot, poses, seed, frame)
-        except SolverError as err:
-            if err.reason == "UNREACHABLE_POSE" and hasattr(kin_ik, "ik"):
-                _check_points(kin_ik, robot, frame, positions, rotations, seed,
-                              point_of_sample)
-            out = SolverError(err.reason, _point_message(err.message, point_of_sample,
-                                                         positions),
-                              not_applicable=err.not_applicable)
-            out.index = int(point_of_sample[getattr(err, "index", 0) or 0]) \
-                if 0 <= (getattr(err, "index", 0) or 0) < len(point_of_sample) else None
-            raise out from err
-        q = np.asarray(_field(result, ("q", "positions", "qs", "solutions")), dtype=float)
-        res = np.asarray(_field(result, ("residuals", "residual"), default=np.zeros(len(q))),
-                         dtype=float)
-        branch = _field(result, ("branch", "branch_label", "label"), default="")
-        return q, np.broadcast_to(res, (len(q),)).copy(), str(branch), "solvers.kinematics.ik"
-    q, res, branch = _own_ik_path(robot, frame, positions, rotations, seed, point_of_sample)
-    return q, res, branch, "solvers.cartesian.inverse (sequential DLS adapter)"
+        result = ik_path(robot, poses, seed=seed, frame=frame)
+    except UnreachablePoseError as err:
+        _check_points(robot, frame, positions, rotations, seed, point_of_sample)
+        raise _on_path(err, point_of_sample, positions,
+                       f"leaves the workspace ({err.distance:.6g} m from it)") from err
+    except PathTrackingError as err:
+        raise _on_path(err, point_of_sample, positions,
+                       "cannot be followed on one IK branch") from err
+    res = np.broadcast_to(np.asarray(result.residuals, dtype=float), (len(result.q),)).copy()
+    return np.asarray(result.q, dtype=float), res, result.branch, "solvers.kinematics.ik"
 
 
-def _check_points(kin_ik, robot, frame, positions, rotations, seed, point_of_sample):
+def _check_points(robot, frame, positions, rotations, seed, point_of_sample):
     """Raise UNREACHABLE_POSE naming the first requested point that is itself unreachable
     (with its own distance from the workspace), if any."""
-    firsts = {}
-    for i, k in enumerate(point_of_sample):
-        firsts.setdefault(int(k), i)
     last = {}
     for i, k in enumerate(point_of_sample):
         last[int(k)] = i  # the last sample of segment k is point k itself
     for k in sorted(last):
         i = last[k]
         try:
-            kin_ik.ik(robot, (positions[i], rotations[i]), seed=seed, frame=frame, index=k)
-        except SolverError as err:
-            dist = getattr(err, "distance", None)
-            out = SolverError("UNREACHABLE_POSE", f"point {k} is unreachable"
-                              + ("" if dist is None else f": {dist:.6g} m from the workspace")
-                              + f" ({err.message})")
+            ik(robot, (positions[i], rotations[i]), seed=seed, frame=frame, index=k)
+        except UnreachablePoseError as err:
+            out = SolverError("UNREACHABLE_POSE", f"point {k} is unreachable: "
+                              f"{err.distance:.6g} m from the workspace ({err.message})")
             out.index = k
             raise out from err
 
 
-def _call_ik_path(kin_ik, robot, poses, seed, frame):
-    import inspect
-
-    params = inspect.signature(kin_ik.ik_path).parameters
-    kwargs = {}
-    if "seed" in params:
-        kwargs["seed"] = seed
-    if "frame" in params:
-        kwargs["frame"] = frame
-    return kin_ik.ik_path(robot, poses, **kwargs)
-
-
-def _field(obj, names, default=None):
-    for n in names:
-        if hasattr(obj, n):
-            return getattr(obj, n)
-    if default is not None:
-        return default
-    raise AttributeError(f"IK path result has none of {names}")
-
-
-def _point_message(message: str, point_of_sample, positions=None) -> str:
-    """Translate 'waypoint/pose i' of an IK message on the dense path sample into the
-    Cartesian point whose segment contains that sample."""
-    import re
-
-    m = re.search(r"(?:waypoint|pose|sample|index)\D{0,3}(\d+)", message)
-    if not m:
-        return message
-    i = int(m.group(1))
-    if not 0 <= i < len(point_of_sample):
-        return message
-    k = int(point_of_sample[i])
-    where = "" if positions is None else f" at {np.round(positions[i], 6).tolist()} m"
-    rest = message[:m.start()] + "that pose" + message[m.end():]
+def _on_path(err: SolverError, point_of_sample, positions, what: str) -> SolverError:
+    """``err`` raised at dense path sample ``err.index``, re-addressed to the requested point
+    whose segment holds that sample (the inner message numbers the samples as waypoints)."""
+    i = int(err.index)
+    k = int(point_of_sample[i]) if 0 <= i < len(point_of_sample) else None
+    where = f" at {np.round(positions[i], 6).tolist()} m" if k is not None else ""
     lead = "the point" if i == 0 or k == 0 else "the segment to this point"
-    return f"point {k}: {lead} leaves the workspace{where} (dense path sample {i}): {rest}"
+    head = f"point {k}: {lead} {what}{where}" if k is not None else f"the path {what}"
+    out = SolverError(err.reason, f"{head} (dense path sample {i}; IK on the samples: "
+                      f"{err.message})", not_applicable=err.not_applicable)
+    out.index = k
+    return out
 
 
 class KnotSolver:

@@ -48,8 +48,8 @@ import numpy as np
 
 from solvers.cartesian import deviation as dev
 from solvers.cartesian import timelaw as tl
-from solvers.cartesian.inverse import KnotSolver, solve_path
 from solvers.cartesian.orientation import orthonormality_error
+from solvers.cartesian.path_ik import KnotSolver, solve_path
 from solvers.cartesian.paths import Path, Waypoint
 from solvers.problem import Deadline, Diagnostic, Limits, MotionType, Problem, Solution, SolverError
 from solvers.trajectory import Trajectory

@@ -65,6 +65,15 @@ class UnreachablePoseError(SolverError):
         self.orientation_distance = orientation_distance  # rad
 
 
+class PathTrackingError(SolverError):
+    """No IK branch can be followed along a whole path (``SINGULAR_PATH``, ``JOINT_LIMIT``,
+    ``IK_BRANCH_LOST``); ``index`` is the pose where the first branch tried was lost."""
+
+    def __init__(self, reason: str, index: int, message: str) -> None:
+        super().__init__(reason, message)
+        self.index = index
+
+
 @dataclass(frozen=True)
 class IkSolution:
     """One IK result.
@@ -466,7 +475,8 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
     Raises
     ------
     UnreachablePoseError  a pose no branch reaches (index, distance).
-    SolverError           SINGULAR_PATH / JOINT_LIMIT: no branch can be followed end to end;
+    PathTrackingError     SINGULAR_PATH / JOINT_LIMIT: no branch can be followed end to end
+                          (``index``: where the first branch tried was lost);
                           IK_BRANCH_NOT_FOUND: ``branch`` has no solution at the first pose.
     """
     targets = [_as_pose(p, i) for i, p in enumerate(poses)]
@@ -522,7 +532,7 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
                 return
 
     attempts: list[tuple[str, str]] = []
-    first_error: SolverError | None = None
+    first_error: PathTrackingError | None = None
     for cand in candidates():
         try:
             qs, substeps = _follow(robot, solver, targets, cand.q, max_joint_step, deadline)
@@ -545,7 +555,7 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
                     where = (f"the pose at fraction {fail.fraction:.4f} between waypoints "
                              f"{fail.index - 1} and {fail.index}")
                 fail = _classify_lost_branch(robot, frame, fail, where, cand.label)
-            err = SolverError(fail.reason, fail.message)
+            err = PathTrackingError(fail.reason, fail.index, fail.message)
             attempts.append((cand.label, fail.message))
             if first_error is None:
                 first_error = err
@@ -560,8 +570,8 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
     if first_error is None:  # pragma: no cover - candidates() raises before this
         raise SolverError("IK_BRANCH_NOT_FOUND", "no start configuration for waypoint 0")
     tried = "; ".join(f"{lab or '(unlabelled)'}: {msg}" for lab, msg in attempts)
-    raise SolverError(first_error.reason, f"no IK branch can be followed along the whole "
-                                          f"path. Tried {tried}")
+    raise PathTrackingError(first_error.reason, first_error.index, "no IK branch can be "
+                            f"followed along the whole path. Tried {tried}")
 
 
 def _classify_lost_branch(robot, frame, fail, where: str, label: str) -> _TrackFailure:

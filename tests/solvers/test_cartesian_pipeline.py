@@ -352,3 +352,38 @@ def test_line_into_a_tangent_arc_does_not_stop_at_the_junction():
     d_line = _line_distance(p, a, b)
     d_arc = np.abs(np.linalg.norm(rel[:, :2], axis=1) - 0.08)
     assert np.max(np.minimum(d_line, np.hypot(d_arc, rel[:, 2]))) <= 1e-4 * 1.01
+
+
+def test_path_ik_errors_are_readdressed_to_the_point_from_their_attributes(monkeypatch):
+    """The dense-sample index and the distance come from the exception's attributes (the
+    inner messages here carry neither), mapped through point_of_sample."""
+    from solvers.cartesian import path_ik
+    from solvers.kinematics.ik import PathTrackingError, UnreachablePoseError
+
+    robot = get_robot("planar_2dof")
+    m = 10
+    positions = np.tile([1.2, 0.3, 0.0], (m, 1))
+    rotations = np.tile(np.eye(3), (m, 1, 1))
+    owner = np.array([0, 1, 1, 1, 2, 2, 2, 3, 3, 3])
+
+    def raising(err):
+        def fake(*args, **kwargs):
+            raise err
+        return fake
+
+    monkeypatch.setattr(path_ik, "ik", lambda *a, **k: None)  # every point itself reachable
+    monkeypatch.setattr(path_ik, "ik_path", raising(
+        UnreachablePoseError(5, 0.0123, 0.0, "no index and no distance in this text")))
+    with pytest.raises(SolverError) as err:
+        path_ik.solve_path(robot, None, positions, rotations, None, owner)
+    assert err.value.reason == "UNREACHABLE_POSE" and err.value.index == 2
+    assert err.value.message.startswith("point 2: the segment to this point leaves the "
+                                        "workspace (0.0123 m from it)")
+    assert "dense path sample 5" in err.value.message
+    monkeypatch.setattr(path_ik, "ik_path", raising(
+        PathTrackingError("SINGULAR_PATH", 8, "the branch runs into a singularity")))
+    with pytest.raises(SolverError) as err:
+        path_ik.solve_path(robot, None, positions, rotations, None, owner)
+    assert err.value.reason == "SINGULAR_PATH" and err.value.index == 3
+    assert err.value.message.startswith("point 3: the segment to this point cannot be "
+                                        "followed on one IK branch")
