@@ -165,3 +165,10 @@ def test_round_robin_spreads_concurrent_calls_over_replicas(server_factory):
     with IsochronClient(target, timeout=60.0) as pinned:
         pinned.wait_ready(10.0)
         assert _two_concurrent_plans(pinned) == ["OK", "RESOURCE_EXHAUSTED"]
+
+
+def test_a_yaml_path_is_a_request(client):
+    by_path = client.plan(str(EXAMPLES / "point_to_point.yaml"), methods=["trapezoid"])
+    by_message = client.plan(load_request(EXAMPLES / "point_to_point.yaml"),
+                             methods=["trapezoid"])
+    assert by_path.proto.results[0].trajectory == by_message.proto.results[0].trajectory

@@ -123,3 +123,16 @@ def test_json_example_for_grpcurl_is_the_yaml_example():
 
     parsed = json_format.Parse((EXAMPLES / "point_to_point.json").read_text(), pb.PlanRequest())
     assert parsed == load_request(EXAMPLES / "point_to_point.yaml")
+
+
+def test_keyword_fields_replace_those_of_a_plan_request():
+    base = build_plan_request(joint_names=["a", "b"], positions=[[0, 0], [1, 1]],
+                              methods=["linear"], limits={"a": {"max_velocity": 1.0}})
+    changed = build_plan_request(base, methods=["toppra", "ruckig"],
+                                 limits={"max_velocity": 2.0}, motion_type="simultaneous")
+    assert list(changed.methods) == ["toppra", "ruckig"]
+    assert [(lim.joint_name, lim.max_velocity) for lim in changed.limits] == [("a", 2.0),
+                                                                               ("b", 2.0)]
+    assert changed.joint_waypoints == base.joint_waypoints
+    assert changed.motion_type == pb.MOTION_TYPE_SIMULTANEOUS
+    assert list(base.methods) == ["linear"]  # the original is untouched

@@ -20,6 +20,7 @@ Every call raises :class:`~isochron_client.errors.IsochronError` on failure, wit
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,10 +31,17 @@ from isochron.v1 import isochron_pb2 as pb
 from isochron.v1 import isochron_pb2_grpc as pb_grpc
 
 from isochron_client.errors import IsochronError
-from isochron_client.request import build_plan_request, duration_seconds, set_duration
+from isochron_client.request import (
+    build_plan_request,
+    duration_seconds,
+    load_request,
+    set_duration,
+)
 from isochron_client.trajectory import Samples, Trajectory
 
 DEFAULT_ADDRESS = "localhost:50051"
+#: what plan() and sample() accept as a request: a spec mapping, a PlanRequest, a YAML path
+RequestLike = Mapping[str, Any] | pb.PlanRequest | str | os.PathLike | None
 _MAX_MESSAGE = 64 * 1024 * 1024  # bytes a client accepts in one message
 _CONTINUITY = {pb.CONTINUITY_DISCONTINUOUS: "discontinuous", pb.CONTINUITY_C0: "C0",
                pb.CONTINUITY_C1: "C1", pb.CONTINUITY_C2: "C2"}
@@ -384,14 +392,15 @@ class IsochronClient:
         return health_pb2.HealthCheckResponse.ServingStatus.Name(reply.status)
 
     # -- RPCs
-    def plan(self, request: Mapping[str, Any] | pb.PlanRequest | None = None, *,
+    def plan(self, request: RequestLike = None, *,
              timeout: float | None = None, request_id: str | None = None,
              **fields: Any) -> PlanResult:
         """Plan every requested method side by side.
 
         Parameters
         ----------
-        request : mapping (a spec, see :mod:`isochron_client.request`) or PlanRequest
+        request : mapping (a spec, see :mod:`isochron_client.request`), PlanRequest, or the
+            path of a YAML request file
         timeout : float, optional
             Deadline in s (default: the client's).
         request_id : str, optional
@@ -401,14 +410,14 @@ class IsochronClient:
             Spec keys (``robot``, ``joint_names``, ``positions`` (n, dof), ``times`` (n,),
             ``limits``, ``methods``...), merged over ``request``.
         """
-        message = build_plan_request(request, **fields)
+        message = _request(request, fields)
         return PlanResult.from_proto(self._call(self._stub.Plan, message, timeout, request_id))
 
     def plan_raw(self, request: pb.PlanRequest, timeout: float | None = None) -> pb.PlanResponse:
         """Send a ``PlanRequest`` as is; the ``PlanResponse`` message back."""
         return self._call(self._stub.Plan, request, timeout)
 
-    def sample_chunks(self, request: Mapping[str, Any] | pb.PlanRequest | None = None, *,
+    def sample_chunks(self, request: RequestLike = None, *,
                       method: str, period: float, chunk_size: int | None = None,
                       timeout: float | None = None, request_id: str | None = None,
                       **fields: Any) -> Iterator[SampleChunk]:
@@ -417,7 +426,7 @@ class IsochronClient:
         The first sample is at t = 0, the last exactly at the end. The deadline
         (``timeout``, s) covers the whole stream.
         """
-        message = pb.SampleRequest(plan=build_plan_request(request, **fields), method=method)
+        message = pb.SampleRequest(plan=_request(request, fields), method=method)
         set_duration(message.sample_period, float(period), "period")
         if chunk_size:
             message.chunk_size = int(chunk_size)
@@ -431,7 +440,7 @@ class IsochronClient:
         finally:
             stream.cancel()  # no-op once complete; frees the server if the caller stops early
 
-    def sample(self, request: Mapping[str, Any] | pb.PlanRequest | None = None, *,
+    def sample(self, request: RequestLike = None, *,
                method: str, period: float, chunk_size: int | None = None,
                timeout: float | None = None, request_id: str | None = None,
                progress: Callable[[int, int], None] | None = None,
@@ -498,6 +507,12 @@ class IsochronClient:
             return rpc(message, timeout=self._timeout(timeout), metadata=_metadata(request_id))
         except grpc.RpcError as exc:
             raise IsochronError.from_rpc_error(exc) from None
+
+
+def _request(request, fields: Mapping[str, Any]) -> pb.PlanRequest:
+    if isinstance(request, str | os.PathLike):
+        request = load_request(request)
+    return build_plan_request(request, **fields)
 
 
 def _metadata(request_id: str | None) -> tuple[tuple[str, str], ...] | None:

@@ -80,17 +80,26 @@ def build_plan_request(spec: Mapping[str, Any] | pb.PlanRequest | None = None,
                        base_dir: str | Path | None = None, **fields: Any) -> pb.PlanRequest:
     """A ``PlanRequest`` from a spec mapping (see the module docstring) and keyword fields.
 
-    ``spec`` may already be a ``PlanRequest`` (returned as a copy, with ``fields`` merged in).
-    Keyword fields override the spec's keys.
+    ``spec`` may already be a ``PlanRequest`` (returned as a copy). Keyword fields override
+    the spec's keys (a given field replaces the old one whole, e.g. ``methods``, ``limits``).
     """
     if isinstance(spec, pb.PlanRequest):
         request = pb.PlanRequest()
         request.CopyFrom(spec)
         if fields:
-            request.MergeFrom(build_plan_request(None, base_dir, **fields))
+            names = list(spec.joint_waypoints.joint_names)
+            extra = _build(dict(fields), base_dir, names)
+            for descriptor, _value in extra.ListFields():  # each given field replaces the old
+                request.ClearField(descriptor.name)
+            request.MergeFrom(extra)
         return request
     merged: dict[str, Any] = dict(spec or {})
     merged.update(fields)
+    return _build(merged, base_dir, [])
+
+
+def _build(merged: dict[str, Any], base_dir: str | Path | None,
+           default_names: Sequence[str]) -> pb.PlanRequest:
     unknown = sorted(set(merged) - _TOP_KEYS)
     if unknown:
         raise RequestError(unknown[0], f"unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
@@ -119,7 +128,7 @@ def build_plan_request(spec: Mapping[str, Any] | pb.PlanRequest | None = None,
         _cartesian_waypoints(cart, request.cartesian_waypoints)
 
     if merged.get("limits") is not None:
-        _limits(merged["limits"], request, names)
+        _limits(merged["limits"], request, names or list(default_names))
     if merged.get("methods") is not None:
         methods = merged["methods"]
         if isinstance(methods, str):
