@@ -8,13 +8,14 @@ re-expanded on the merged breaks), in NumPy without a Python loop over pieces, s
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from math import comb
 
 import numpy as np
 
-from solvers.problem import Diagnostic, MotionType, Problem, SolverError
-from solvers.trajectory import Trajectory, hold
+from solvers.method import Option
+from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
+from solvers.trajectory import Trajectory, from_hermite, hold
 
 
 def merge_breaks(all_breaks: Sequence[np.ndarray], end: float) -> np.ndarray:
@@ -151,13 +152,15 @@ def times_diagnostic(times: np.ndarray, derived: bool, scale: float = 1.0,
     return out
 
 
-#: options of the methods whose times may be stretched to respect the limits
-FIT_OPTIONS_DOC = (
-    ("fit_derived_times", "when no times are given (derived per segment from the slowest "
-     "joint, eq. 13), lengthen the segments that exceed the velocity or acceleration limits "
-     "until they hold (1 = yes, 0 = no); reported as time_scale and segment_stretch"),
-    ("fit_given_times", "also stretch caller-given times that violate the limits (1 = yes, "
-     "0 = keep the caller's times and let the check report the excess)"),
+#: options of the methods whose times may be stretched to respect the limits (see fitted)
+FIT_OPTIONS: tuple[Option, ...] = (
+    Option("fit_derived_times", "", 1.0, "when no times are given (derived per segment from "
+           "the slowest joint, eq. 13), lengthen the segments that exceed the velocity or "
+           "acceleration limits until they hold (1 = yes, 0 = no); reported as time_scale "
+           "and segment_stretch"),
+    Option("fit_given_times", "", 0.0, "also stretch caller-given times that violate the "
+           "limits (1 = yes, 0 = keep the caller's times and let the check report the "
+           "excess)"),
 )
 
 
@@ -203,6 +206,53 @@ def fitted(problem: Problem, build, times: np.ndarray, derived: bool
                 "above the limit)"))
         return traj, used, k, notes
     return build(times), times, 1.0, []
+
+
+def start_through(problem: Problem, name: str
+                  ) -> tuple[np.ndarray, bool, Solution | None]:
+    """Common start of the methods that pass through (or near) every waypoint at shared
+    times: coordinated only, the knot times (given, or derived by eq. 13), and the hold
+    Solution when there is nothing to interpolate.
+
+    Returns ``(times (n,), derived, held)``; ``held`` is None when there is motion.
+    """
+    require_coordinated(problem, name)
+    times, derived = knot_times(problem)
+    still = trivial(problem, times)
+    held = None if still is None else Solution(still, times_diagnostic(times, derived),
+                                               waypoint_times=times)
+    return times, derived, held
+
+
+def hermite_through(problem: Problem, name: str,
+                    rule: Callable[[np.ndarray, np.ndarray, np.ndarray | None], np.ndarray],
+                    text: str, reported: np.ndarray | None = None) -> Solution:
+    """The cubic of eq. 10 through every waypoint with the pass-through velocities of
+    ``rule``, on fitted times (see :func:`fitted`); the shared body of the cubic methods.
+
+    Parameters
+    ----------
+    rule : (times (k,), positions (k, dof), given velocities (k, dof) or None) -> (k, dof)
+        Velocities at the distinct knots (see :func:`distinct_knots`), rad/s.
+    text : description of the ``pass_through_velocities`` diagnostic
+    reported : values of that diagnostic instead of ``rule``'s on the times used
+    """
+    q = np.asarray(problem.positions, dtype=float)
+    given = None if problem.velocities is None else np.asarray(problem.velocities, float)
+    times, derived, held = start_through(problem, name)
+    if held is not None:
+        return held
+
+    def knots(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        tk, qk, vk = distinct_knots(t, q, given)
+        return tk, qk, rule(tk, qk, vk)
+
+    problem.deadline.check()
+    traj, used, k, notes = fitted(problem, lambda t: from_hermite(*knots(t)), times, derived)
+    values = knots(used)[2] if reported is None else reported
+    diags = times_diagnostic(used, derived, k) + notes + [
+        matrix("pass_through_velocities", values, "rad/s", text)]
+    return Solution(traj, diags, waypoint_times=used)
 
 
 def require_coordinated(problem: Problem, name: str) -> None:

@@ -13,16 +13,12 @@ from __future__ import annotations
 import numpy as np
 
 from solvers.interpolants._segments import (
-    FIT_OPTIONS_DOC,
+    FIT_OPTIONS,
     distinct_knots,
-    fitted,
-    knot_times,
-    matrix,
+    hermite_through,
     require_coordinated,
-    times_diagnostic,
-    trivial,
 )
-from solvers.method import Method, Option
+from solvers.method import Method
 from solvers.problem import Problem, Solution, SolverError
 from solvers.trajectory import Trajectory, from_hermite
 
@@ -65,15 +61,8 @@ def solve(problem: Problem) -> Solution:
     if v.shape != q.shape or not np.all(np.isfinite(v)):
         raise SolverError("INVALID_VELOCITIES",
                           f"velocities must be finite with shape {q.shape}, got {v.shape}")
-    times, derived = knot_times(problem)
-    still = trivial(problem, times)
-    if still is not None:
-        return Solution(still, times_diagnostic(times, derived), waypoint_times=times)
-    traj, used, k, notes = fitted(problem, lambda t: cubic_through(t, q, v), times, derived)
-    diags = times_diagnostic(used, derived, k) + notes + [
-        matrix("pass_through_velocities", v, "rad/s", "given velocity at each waypoint, "
-               "waypoint x joint")]
-    return Solution(traj, diags, waypoint_times=used)
+    return hermite_through(problem, "cubic_given_velocities", lambda t, q, vk: vk,
+                           "given velocity at each waypoint, waypoint x joint", reported=v)
 
 
 METHOD = Method(
@@ -82,8 +71,5 @@ METHOD = Method(
                 "velocities.",
     source="lecture eq. 10, §4.2 (velocities from the task space)",
     solve=solve,
-    options=(
-        Option(FIT_OPTIONS_DOC[0][0], "", 1.0, FIT_OPTIONS_DOC[0][1]),
-        Option(FIT_OPTIONS_DOC[1][0], "", 0.0, FIT_OPTIONS_DOC[1][1]),
-    ),
+    options=FIT_OPTIONS,
 )

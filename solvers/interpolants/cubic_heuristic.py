@@ -19,19 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from solvers.interpolants._segments import (
-    FIT_OPTIONS_DOC,
-    distinct_knots,
-    fitted,
-    knot_times,
-    matrix,
-    require_coordinated,
-    times_diagnostic,
-    trivial,
-)
-from solvers.method import Method, Option
+from solvers.interpolants._segments import FIT_OPTIONS, hermite_through
+from solvers.method import Method
 from solvers.problem import Problem, Solution
-from solvers.trajectory import Trajectory, from_hermite
 
 
 def heuristic_velocities(times: np.ndarray, positions: np.ndarray, start_velocity: np.ndarray,
@@ -50,24 +40,10 @@ def heuristic_velocities(times: np.ndarray, positions: np.ndarray, start_velocit
 
 
 def solve(problem: Problem) -> Solution:
-    require_coordinated(problem, "cubic_heuristic")
-    q = np.asarray(problem.positions, dtype=float)
-    times, derived = knot_times(problem)
-    still = trivial(problem, times)
-    if still is not None:
-        return Solution(still, times_diagnostic(times, derived), waypoint_times=times)
     v0, vn = problem.start_velocity, problem.end_velocity
-
-    def build(t: np.ndarray) -> Trajectory:
-        tk, qk, _ = distinct_knots(t, q)
-        return from_hermite(tk, qk, heuristic_velocities(tk, qk, v0, vn))
-
-    traj, used, k, notes = fitted(problem, build, times, derived)
-    tk, qk, _ = distinct_knots(used, q)
-    diags = times_diagnostic(used, derived, k) + notes + [
-        matrix("pass_through_velocities", heuristic_velocities(tk, qk, v0, vn), "rad/s",
-               "velocity at each (distinct) waypoint, waypoint x joint")]
-    return Solution(traj, diags, waypoint_times=used)
+    return hermite_through(problem, "cubic_heuristic",
+                           lambda t, q, _: heuristic_velocities(t, q, v0, vn),
+                           "velocity at each (distinct) waypoint, waypoint x joint")
 
 
 METHOD = Method(
@@ -76,8 +52,5 @@ METHOD = Method(
                 "mean of the adjacent slopes.",
     source="lecture eq. 10 and the sign rule of §4.2",
     solve=solve,
-    options=(
-        Option(FIT_OPTIONS_DOC[0][0], "", 1.0, FIT_OPTIONS_DOC[0][1]),
-        Option(FIT_OPTIONS_DOC[1][0], "", 0.0, FIT_OPTIONS_DOC[1][1]),
-    ),
+    options=FIT_OPTIONS,
 )

@@ -21,19 +21,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_banded
 
-from solvers.interpolants._segments import (
-    FIT_OPTIONS_DOC,
-    distinct_knots,
-    fitted,
-    knot_times,
-    matrix,
-    require_coordinated,
-    times_diagnostic,
-    trivial,
-)
-from solvers.method import Method, Option
+from solvers.interpolants._segments import FIT_OPTIONS, hermite_through
+from solvers.method import Method
 from solvers.problem import Problem, Solution
-from solvers.trajectory import Trajectory, from_hermite
 
 
 def spline_velocities(times: np.ndarray, positions: np.ndarray, start_velocity: np.ndarray,
@@ -61,25 +51,11 @@ def spline_velocities(times: np.ndarray, positions: np.ndarray, start_velocity: 
 
 
 def solve(problem: Problem) -> Solution:
-    require_coordinated(problem, "cubic_spline")
-    q = np.asarray(problem.positions, dtype=float)
-    times, derived = knot_times(problem)
-    still = trivial(problem, times)
-    if still is not None:
-        return Solution(still, times_diagnostic(times, derived), waypoint_times=times)
     v0, vn = problem.start_velocity, problem.end_velocity
-
-    def build(t: np.ndarray) -> Trajectory:
-        tk, qk, _ = distinct_knots(t, q)
-        return from_hermite(tk, qk, spline_velocities(tk, qk, v0, vn))
-
-    problem.deadline.check()
-    traj, used, k, notes = fitted(problem, build, times, derived)
-    tk, qk, _ = distinct_knots(used, q)
-    diags = times_diagnostic(used, derived, k) + notes + [
-        matrix("pass_through_velocities", spline_velocities(tk, qk, v0, vn), "rad/s",
-               "velocity at each (distinct) waypoint from eq. 11-12, waypoint x joint")]
-    return Solution(traj, diags, waypoint_times=used)
+    return hermite_through(problem, "cubic_spline",
+                           lambda t, q, _: spline_velocities(t, q, v0, vn),
+                           "velocity at each (distinct) waypoint from eq. 11-12, waypoint x "
+                           "joint")
 
 
 METHOD = Method(
@@ -88,8 +64,5 @@ METHOD = Method(
                 "acceleration.",
     source="lecture eq. 10-12",
     solve=solve,
-    options=(
-        Option(FIT_OPTIONS_DOC[0][0], "", 1.0, FIT_OPTIONS_DOC[0][1]),
-        Option(FIT_OPTIONS_DOC[1][0], "", 0.0, FIT_OPTIONS_DOC[1][1]),
-    ),
+    options=FIT_OPTIONS,
 )

@@ -34,14 +34,12 @@ from __future__ import annotations
 import numpy as np
 
 from solvers.interpolants._segments import (
-    FIT_OPTIONS_DOC,
+    FIT_OPTIONS,
     distinct_knots,
     fitted,
-    knot_times,
     matrix,
-    require_coordinated,
+    start_through,
     times_diagnostic,
-    trivial,
 )
 from solvers.method import Method, Option
 from solvers.problem import Diagnostic, Limits, Problem, Solution, SolverError
@@ -163,12 +161,10 @@ def _two_point_tau(span: float, dist: np.ndarray, v0: np.ndarray, vn: np.ndarray
 
 
 def solve(problem: Problem) -> Solution:
-    require_coordinated(problem, "parabolic_blend")
     q = np.asarray(problem.positions, dtype=float)
-    times, derived = knot_times(problem)
-    still = trivial(problem, times)
-    if still is not None:
-        return Solution(still, times_diagnostic(times, derived), waypoint_times=times)
+    times, derived, held = start_through(problem, "parabolic_blend")
+    if held is not None:
+        return held
     v0, vn = problem.start_velocity, problem.end_velocity
     blend_time = problem.option("blend_time", 0.0)
     max_error = problem.option("max_blend_error", 0.0)
@@ -216,7 +212,6 @@ METHOD = Method(
                "within the acceleration limits"),
         Option("max_blend_error", "rad", 0.0, "bound on the deviation |e| of eq. 15 at every "
                "via point (tau shortened where needed); 0 = no bound"),
-        Option(FIT_OPTIONS_DOC[0][0], "", 1.0, FIT_OPTIONS_DOC[0][1]),
-        Option(FIT_OPTIONS_DOC[1][0], "", 0.0, FIT_OPTIONS_DOC[1][1]),
+        *FIT_OPTIONS,
     ),
 )
