@@ -31,6 +31,7 @@ import logging
 import math
 import os
 import re
+import select
 import signal
 import socket
 import sys
@@ -263,12 +264,14 @@ def _fill_points(chunk: pb.SampleResponse, t, t0: float, traj) -> None:
 
 
 # --------------------------------------------------------------------------- server
-def create_server(address: str = "[::]:0",
-                  config: ServerConfig | None = None) -> tuple[grpc.Server, int]:
+def create_server(address: str = "[::]:0", config: ServerConfig | None = None, *,
+                  reuse_port: bool = False) -> tuple[grpc.Server, int]:
     """Build AND START a server on ``address``; returns it and the bound port.
 
     Stop it with :func:`graceful_stop` (health NOT_SERVING first) or ``server.stop(grace)``.
-    No metrics endpoint is started here (see :func:`serve`).
+    No metrics endpoint is started here (see :func:`serve`). ``reuse_port``: share the port
+    with sibling processes (SO_REUSEPORT, the supervisor's children); off by default, so a
+    port already in use is an error (RuntimeError) rather than silently shared.
     """
     config = config or ServerConfig()
     server = grpc.server(
@@ -278,7 +281,7 @@ def create_server(address: str = "[::]:0",
         options=[
             ("grpc.max_receive_message_length", config.max_message_bytes),
             ("grpc.max_send_message_length", -1),
-            ("grpc.so_reuseport", 1),
+            ("grpc.so_reuseport", 1 if reuse_port else 0),
         ],
     )
     pb_grpc.add_TrajectoryServiceServicer_to_server(TrajectoryService(config), server)
@@ -309,8 +312,12 @@ def graceful_stop(server: grpc.Server, grace: float,
 
 
 def serve(config: ServerConfig | None = None, *, announce: bool = True,
-          metrics_port: int | None = None) -> int:
-    """Run one server until SIGTERM / SIGINT, then drain. Returns an exit status."""
+          metrics_port: int | None = None, ready_fd: int | None = None) -> int:
+    """Run one server until SIGTERM / SIGINT, then drain. Returns an exit status.
+
+    ``ready_fd``: a pipe to write one byte to once the port is bound (the supervisor's
+    children, which also share the port through SO_REUSEPORT).
+    """
     config = config or ServerConfig()
     logs.configure(config.log_level)
     logger = logging.getLogger("isochron.server")
@@ -329,12 +336,18 @@ def serve(config: ServerConfig | None = None, *, announce: bool = True,
     except OSError as err:
         logger.error("metrics port %s unavailable: %s", mport, err)
         return 1
-    server, port = create_server(config.address, config)
+    try:
+        server, port = create_server(config.address, config, reuse_port=ready_fd is not None)
+    except RuntimeError as err:
+        logger.error("cannot serve on %s: %s", config.address, err)
+        return 1
     logger.info("listening", extra={"fields": {
         "port": port, "metrics_port": mport, "workers": config.workers,
         "max_concurrent_rpcs": config.max_concurrent_rpcs, "methods": list(METHODS)}})
     if announce:
         print(f"isochron listening on port {port}", flush=True)
+    if ready_fd is not None:
+        os.write(ready_fd, b"1")
     while not stop.wait(0.5):
         pass
     graceful_stop(server, config.grace_s, config.drain_delay_s).wait()
@@ -367,14 +380,17 @@ def supervise(config: ServerConfig) -> int:
     stopping = threading.Event()
     children: dict[int, int] = {}  # pid -> index
 
+    ready_r, ready_w = os.pipe()
+
     def spawn(index: int, port: int) -> None:
         pid = os.fork()
         if pid == 0:  # child
             status = 1
             try:
+                os.close(ready_r)
                 child = config.with_(port=port, processes=1)
                 mport = config.metrics_port + index if config.metrics_port else 0
-                status = serve(child, announce=False, metrics_port=mport)
+                status = serve(child, announce=False, metrics_port=mport, ready_fd=ready_w)
             finally:
                 os._exit(status)
         children[pid] = index
@@ -390,8 +406,24 @@ def supervise(config: ServerConfig) -> int:
     with _reserve_port(config.host, config.port) as port:
         for i in range(config.processes):
             spawn(i, port)
+        # announce only once every child has bound the port
+        ready = 0
+        deadline = time.monotonic() + 120.0
+        while ready < config.processes and children and time.monotonic() < deadline:
+            readable, _, _ = select.select([ready_r], [], [], 0.5)
+            if readable:
+                ready += len(os.read(ready_r, config.processes - ready))
+            pid, _status = os.waitpid(-1, os.WNOHANG)
+            if pid:  # a server process died while starting: give up
+                children.pop(pid, None)
+                break
+        if ready < config.processes:
+            logger.error("only %s of %s server processes started", ready, config.processes)
+            forward(signal.SIGTERM, None)
         logger.info("supervising", extra={"fields": {"port": port, "pids": list(children)}})
-        print(f"isochron listening on port {port} ({config.processes} processes)", flush=True)
+        if ready == config.processes:
+            print(f"isochron listening on port {port} ({config.processes} processes)",
+                  flush=True)
         while children:
             try:
                 pid, status = os.wait()

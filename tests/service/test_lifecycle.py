@@ -450,3 +450,11 @@ def test_an_uncaught_exception_is_internal_with_the_request_id_never_unknown():
         channel.close()
     finally:
         server.stop(0)
+
+
+def test_a_second_server_on_a_port_in_use_fails_instead_of_sharing_it(isochron_address):
+    from service.server import create_server
+
+    port = int(isochron_address.rsplit(":", 1)[1])
+    with pytest.raises(RuntimeError):
+        create_server(f"127.0.0.1:{port}")
