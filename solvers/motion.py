@@ -26,10 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from solvers.interpolants._segments import check_times, matrix, stack_pieces
+from solvers.interpolants._segments import check_times, matrix
 from solvers.problem import Diagnostic, MotionType, Problem, SolverError
 from solvers.timing import PROFILE_TIMES
-from solvers.trajectory import Trajectory, hold
+from solvers.trajectory import Trajectory, hold, stack_pieces
 
 #: (distance (m,), slot duration (m,), V, a) -> (lengths (m, P), poly (m, P, k), harmonic
 #: (m, P, 3) or None); the polynomials are relative to the start position of the move

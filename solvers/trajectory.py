@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from math import factorial
+from math import comb, factorial
 
 import numpy as np
 
@@ -211,25 +211,34 @@ class Trajectory:
     def stack_joints(parts: Sequence[Trajectory]) -> Trajectory:
         """Combine single-joint (or few-joint) trajectories side by side into one.
 
-        Breakpoints are merged; a part that ends earlier holds its end position afterwards.
+        Breakpoints are merged; a part that ends earlier holds its end position afterwards
+        (one that starts later holds its start position before). Vectorised through
+        :func:`stack_pieces`.
         """
         if not parts:
             raise ValueError("nothing to stack")
-        end = max(p.breaks[-1] for p in parts)
-        breaks = np.unique(np.concatenate([p.breaks for p in parts] + [[0.0, end]]))
-        breaks = _merge_close(breaks)
-        order = max(p.poly.shape[1] for p in parts)
-        any_harmonic = any(p.harmonic is not None for p in parts)
-        polys, harmonics = [], []
+        end = max(float(p.breaks[-1]) for p in parts)
+        breaks, polys, harmonics = [], [], []
         for p in parts:
-            poly, harm = p.reexpand(breaks, order)
-            polys.append(poly)
-            harmonics.append(harm)
-        return Trajectory(
-            breaks,
-            np.concatenate(polys, axis=2),
-            np.concatenate(harmonics, axis=2) if any_harmonic else None,
-        )
+            b, poly = p.breaks, p.poly
+            harm = p.harmonic if p.harmonic is not None else np.zeros((p.pieces, 3, p.dof))
+            if b[0] > 0.0:  # hold the start position from 0
+                first = np.zeros((1,) + poly.shape[1:])
+                first[0, 0] = p.evaluate(b[:1])[0]
+                b = np.concatenate([[0.0], b])
+                poly = np.concatenate([first, poly])
+                harm = np.concatenate([np.zeros((1, 3, p.dof)), harm])
+            if b[-1] < end:  # hold the end position until the end
+                last = np.zeros((1,) + poly.shape[1:])
+                last[0, 0] = p.evaluate(b[-1:])[0]
+                b = np.concatenate([b, [end]])
+                poly = np.concatenate([poly, last])
+                harm = np.concatenate([harm, np.zeros((1, 3, p.dof))])
+            for j in range(p.dof):
+                breaks.append(b)
+                polys.append(poly[:, :, j])
+                harmonics.append(harm[:, :, j] if p.harmonic is not None else None)
+        return stack_pieces(breaks, polys, harmonics)
 
     def reexpand(self, breaks: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
         """Coefficients of this trajectory on a finer set of breaks (a superset of its own).
@@ -274,15 +283,69 @@ def _shift_poly(coeffs: np.ndarray, shift: float) -> np.ndarray:
     return out
 
 
-def _merge_close(breaks: np.ndarray, tol: float = 1e-12) -> np.ndarray:
-    keep = [breaks[0]]
-    for b in breaks[1:]:
-        if b - keep[-1] > tol * max(1.0, abs(b)):
-            keep.append(b)
-    if len(keep) == 1:
-        keep.append(keep[0])
-    keep[-1] = breaks[-1]
-    return np.array(keep)
+def merge_breaks(all_breaks: Sequence[np.ndarray], end: float) -> np.ndarray:
+    """Sorted union of breaks, values closer than 1e-12 (relative) merged, last == ``end``."""
+    b = np.sort(np.concatenate(list(all_breaks) + [np.array([0.0, end])]))
+    tol = 1e-12 * max(1.0, abs(end))
+    keep = np.concatenate([[True], np.diff(b) > tol])
+    b = b[keep]
+    if len(b) < 2:
+        return np.array([b[0], b[0]])
+    b[-1] = end
+    if b[-1] - b[-2] <= tol:  # the end merged into the previous break
+        b = np.delete(b, -2)
+    return b
+
+
+def shift_coefficients(coeffs: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """Coefficients of p(tau + shift) from p(tau), row-wise. coeffs (M, k), shift (M,)."""
+    k = coeffs.shape[1]
+    out = np.zeros_like(coeffs)
+    for m in range(k):
+        for n in range(m, k):
+            out[:, m] += comb(n, m) * shift ** (n - m) * coeffs[:, n]
+    return out
+
+
+def stack_pieces(breaks: Sequence[np.ndarray], polys: Sequence[np.ndarray],
+                 harmonics: Sequence[np.ndarray | None] | None = None) -> Trajectory:
+    """One trajectory from per-joint pieces with their own breaks, without a Python loop
+    over pieces (a 512-waypoint, 6-joint trajectory is assembled in milliseconds).
+
+    Parameters
+    ----------
+    breaks : per joint, ndarray (m_j + 1,), non-decreasing, same first (0) and last value
+    polys : per joint, ndarray (m_j, k_j), lowest order first, local time of each piece
+    harmonics : per joint, ndarray (m_j, 3) or None
+
+    Returns
+    -------
+    Trajectory with dof = len(breaks), on the merged breaks, each joint's coefficients
+    re-expanded about the start of every merged piece.
+    """
+    dof = len(breaks)
+    harmonics = list(harmonics) if harmonics is not None else [None] * dof
+    end = max(float(b[-1]) for b in breaks)
+    merged = merge_breaks(breaks, end)
+    starts = merged[:-1]
+    mids = 0.5 * (merged[:-1] + merged[1:])
+    order = max(p.shape[1] for p in polys)
+    poly = np.zeros((len(starts), order, dof))
+    any_h = any(h is not None for h in harmonics)
+    harm = np.zeros((len(starts), 3, dof)) if any_h else None
+    for j in range(dof):
+        bj, pj = np.asarray(breaks[j], dtype=float), np.asarray(polys[j], dtype=float)
+        idx = np.clip(np.searchsorted(bj, mids, side="right") - 1, 0, len(pj) - 1)
+        shift = starts - bj[idx]
+        poly[:, : pj.shape[1], j] = shift_coefficients(pj[idx], shift)
+        hj = harmonics[j]
+        if hj is not None and harm is not None:
+            s, c, w = hj[idx, 0], hj[idx, 1], hj[idx, 2]
+            cd, sd = np.cos(w * shift), np.sin(w * shift)
+            harm[:, 0, j] = s * cd - c * sd
+            harm[:, 1, j] = s * sd + c * cd
+            harm[:, 2, j] = w
+    return Trajectory(merged, poly, harm)
 
 
 def hold(position: np.ndarray, duration: float = 0.0) -> Trajectory:

@@ -1,84 +1,21 @@
-"""Shared helpers of the interpolants: vectorised joint stacking, knot clean-up, diagnostics.
+"""Shared helpers of the interpolants: knot times, time fitting, knot clean-up, diagnostics.
 
-Not a method (no ``METHOD``). :func:`stack_pieces` builds one :class:`Trajectory` from
-per-joint piecewise descriptions with different breaks (merged, each joint's coefficients
-re-expanded on the merged breaks), in NumPy without a Python loop over pieces, so a
-512-waypoint, 6-joint trajectory is assembled in milliseconds.
+Not a method (no ``METHOD``). :func:`hermite_through` is the common body of the eq.-10
+cubics (heuristic, spline, given velocities), :func:`start_through` the common start of every
+method through shared waypoint times, :func:`fitted` the optional stretching of eq.-13
+derived times (:func:`solvers.timing.fit_times`). Joint stacking lives with the trajectory
+type (:func:`solvers.trajectory.stack_pieces`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from math import comb
+from collections.abc import Callable
 
 import numpy as np
 
 from solvers.method import Option
 from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
 from solvers.trajectory import Trajectory, from_hermite, hold
-
-
-def merge_breaks(all_breaks: Sequence[np.ndarray], end: float) -> np.ndarray:
-    """Sorted union of breaks, values closer than 1e-12 (relative) merged, last == ``end``."""
-    b = np.sort(np.concatenate(list(all_breaks) + [np.array([0.0, end])]))
-    tol = 1e-12 * max(1.0, abs(end))
-    keep = np.concatenate([[True], np.diff(b) > tol])
-    b = b[keep]
-    if len(b) < 2:
-        return np.array([b[0], b[0]])
-    b[-1] = end
-    if b[-1] - b[-2] <= tol:  # the end merged into the previous break
-        b = np.delete(b, -2)
-    return b
-
-
-def shift_coefficients(coeffs: np.ndarray, shift: np.ndarray) -> np.ndarray:
-    """Coefficients of p(tau + shift) from p(tau), row-wise. coeffs (M, k), shift (M,)."""
-    k = coeffs.shape[1]
-    out = np.zeros_like(coeffs)
-    for m in range(k):
-        for n in range(m, k):
-            out[:, m] += comb(n, m) * shift ** (n - m) * coeffs[:, n]
-    return out
-
-
-def stack_pieces(breaks: Sequence[np.ndarray], polys: Sequence[np.ndarray],
-                 harmonics: Sequence[np.ndarray | None] | None = None) -> Trajectory:
-    """One trajectory from per-joint pieces with their own breaks.
-
-    Parameters
-    ----------
-    breaks : per joint, ndarray (m_j + 1,), non-decreasing, same first (0) and last value
-    polys : per joint, ndarray (m_j, k_j), lowest order first, local time of each piece
-    harmonics : per joint, ndarray (m_j, 3) or None
-
-    Returns
-    -------
-    Trajectory with dof = len(breaks), on the merged breaks.
-    """
-    dof = len(breaks)
-    harmonics = list(harmonics) if harmonics is not None else [None] * dof
-    end = max(float(b[-1]) for b in breaks)
-    merged = merge_breaks(breaks, end)
-    starts = merged[:-1]
-    mids = 0.5 * (merged[:-1] + merged[1:])
-    order = max(p.shape[1] for p in polys)
-    poly = np.zeros((len(starts), order, dof))
-    any_h = any(h is not None for h in harmonics)
-    harm = np.zeros((len(starts), 3, dof)) if any_h else None
-    for j in range(dof):
-        bj, pj = np.asarray(breaks[j], dtype=float), np.asarray(polys[j], dtype=float)
-        idx = np.clip(np.searchsorted(bj, mids, side="right") - 1, 0, len(pj) - 1)
-        shift = starts - bj[idx]
-        poly[:, : pj.shape[1], j] = shift_coefficients(pj[idx], shift)
-        hj = harmonics[j]
-        if hj is not None and harm is not None:
-            s, c, w = hj[idx, 0], hj[idx, 1], hj[idx, 2]
-            cd, sd = np.cos(w * shift), np.sin(w * shift)
-            harm[:, 0, j] = s * cd - c * sd
-            harm[:, 1, j] = s * sd + c * cd
-            harm[:, 2, j] = w
-    return Trajectory(merged, poly, harm)
 
 
 def distinct_knots(times: np.ndarray, positions: np.ndarray,
