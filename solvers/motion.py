@@ -27,7 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from solvers.interpolants._segments import check_times, matrix
-from solvers.problem import Diagnostic, MotionType, Problem, SolverError
+from solvers.method import Option
+from solvers.problem import Diagnostic, Limits, MotionType, Problem, SolverError
 from solvers.timing import PROFILE_TIMES
 from solvers.trajectory import Trajectory, hold, stack_pieces
 
@@ -151,6 +152,27 @@ def rest_to_rest(problem: Problem, profile: Profile, refuse_velocities: bool = T
             f"given times too short for the limits in {len(rows)} (move, joint) slot(s) "
             f"[columns: move, joint, needed s, given s]: {detail}"))
     return traj, move_start, diags, slots
+
+
+def scaled_limits(problem: Problem) -> Limits:
+    """The joint limits lowered by the options ``velocity_fraction`` and
+    ``acceleration_fraction`` (see :func:`fraction_options`), each in (0, 1]."""
+    fv = problem.option("velocity_fraction", 1.0)
+    fa = problem.option("acceleration_fraction", 1.0)
+    for name, f in (("velocity_fraction", fv), ("acceleration_fraction", fa)):
+        if not (0.0 < f <= 1.0):
+            raise SolverError("INVALID_OPTION", f"{name} must be in (0, 1], got {f}")
+    lim = problem.limits
+    return Limits(lim.max_velocity * fv, lim.max_acceleration * fa, lim.max_jerk)
+
+
+def fraction_options(speed: str, acceleration: str) -> tuple[Option, Option]:
+    """The two options read by :func:`scaled_limits`; ``speed`` / ``acceleration`` name what
+    the fraction applies to in the method's profile."""
+    return (Option("velocity_fraction", "", 1.0, f"{speed} as a fraction of the velocity "
+                   "limit, in (0, 1]"),
+            Option("acceleration_fraction", "", 1.0, f"{acceleration} as a fraction of the "
+                   "acceleration limit, in (0, 1]"))
 
 
 def _joint_pieces(qj: np.ndarray, move_start: np.ndarray, slot_start: np.ndarray,

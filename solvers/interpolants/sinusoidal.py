@@ -18,9 +18,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from solvers.interpolants.trapezoid import scaled_limits
-from solvers.method import Method, Option
-from solvers.motion import CYCLOID, rest_to_rest
+from solvers.method import Method
+from solvers.motion import CYCLOID, fraction_options, rest_to_rest, scaled_limits
 from solvers.problem import Problem, Solution
 
 
@@ -36,10 +35,5 @@ METHOD = Method(
                 "acceleration.",
     source="lecture eq. 16",
     solve=solve,
-    options=(
-        Option("velocity_fraction", "", 1.0, "peak speed as a fraction of the velocity limit, "
-               "in (0, 1]"),
-        Option("acceleration_fraction", "", 1.0, "peak acceleration as a fraction of the "
-               "acceleration limit, in (0, 1]"),
-    ),
+    options=fraction_options("peak speed", "peak acceleration"),
 )

@@ -17,6 +17,14 @@ them one after the other. With given times every segment lasts its given time (a
 cannot make it within its limits is reported in ``limits_not_met``). The acceleration
 steps at the phase changes, so a finite jerk limit is reported as unbounded (use
 ``sinusoidal`` or the jerk-limited ``ruckig`` method for that).
+
+Size: each joint changes phase at its own times (tau_j and T - tau_j), so on the shared
+breaks of the one Trajectory a coordinated segment is 1 + 2 dof pieces (13 for 6 joints;
+6 643 pieces for 512 waypoints x 6 joints; simultaneous and axis by axis add the holds).
+Building them is vectorised (a few ms, ``bench/bench_interpolants.py``); the cost shows in
+the central dense check, which samples at least 8 points per piece (about 25x the spline's
+check time at 512 waypoints, still well under a second). Accepted: the exact eq.-13 pieces
+are what the caller receives.
 """
 
 from __future__ import annotations
@@ -26,20 +34,15 @@ from dataclasses import replace
 import numpy as np
 
 from solvers.interpolants._segments import matrix
-from solvers.method import Method, Option
-from solvers.motion import TRAPEZOID, rest_to_rest, trapezoid_shape
-from solvers.problem import Limits, Problem, Solution, SolverError
-
-
-def scaled_limits(problem: Problem) -> Limits:
-    """The joint limits lowered by the velocity / acceleration fraction options."""
-    fv = problem.option("velocity_fraction", 1.0)
-    fa = problem.option("acceleration_fraction", 1.0)
-    for name, f in (("velocity_fraction", fv), ("acceleration_fraction", fa)):
-        if not (0.0 < f <= 1.0):
-            raise SolverError("INVALID_OPTION", f"{name} must be in (0, 1], got {f}")
-    lim = problem.limits
-    return Limits(lim.max_velocity * fv, lim.max_acceleration * fa, lim.max_jerk)
+from solvers.method import Method
+from solvers.motion import (
+    TRAPEZOID,
+    fraction_options,
+    rest_to_rest,
+    scaled_limits,
+    trapezoid_shape,
+)
+from solvers.problem import Problem, Solution
 
 
 def solve(problem: Problem) -> Solution:
@@ -65,10 +68,5 @@ METHOD = Method(
                 "waypoint; triangular when V is not reached.",
     source="lecture eq. 13",
     solve=solve,
-    options=(
-        Option("velocity_fraction", "", 1.0, "cruise speed V as a fraction of the velocity "
-               "limit, in (0, 1]"),
-        Option("acceleration_fraction", "", 1.0, "acceleration a as a fraction of the "
-               "acceleration limit, in (0, 1]"),
-    ),
+    options=fraction_options("cruise speed V", "acceleration a"),
 )
