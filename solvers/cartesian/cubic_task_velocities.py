@@ -37,20 +37,14 @@ def solve(problem: Problem) -> Solution:
     v = np.empty_like(q)
     smin = np.empty(len(q))
     for i in range(len(q)):
-        jac = robot.task_jacobian(q[i], ctx.frame)
-        sig = np.linalg.svd(jac, compute_uv=False)
-        smin[i] = sig[-1]
-        if smin[i] < sigma0:
-            if refuse:
-                raise SolverError(
-                    "SINGULAR_PATH", f"knot {i} (path parameter {knots.s[i]:.6g}) is near a "
-                    f"singularity: smallest singular value {smin[i]:.3g} < {sigma0:g}, "
-                    "J^-1 x_dot is unbounded there")
-            v[i] = dls_inverse(jac, sigma0, 0.05)[0] @ xd[i]
-        elif jac.shape[0] == jac.shape[1]:
-            v[i] = np.linalg.solve(jac, xd[i])
-        else:
-            v[i] = np.linalg.pinv(jac) @ xd[i]
+        # the inverse (square), the pseudo-inverse (redundant), damped below sigma0
+        inv, smin[i], _ = dls_inverse(robot.task_jacobian(q[i], ctx.frame), sigma0, 0.05)
+        if smin[i] < sigma0 and refuse:
+            raise SolverError(
+                "SINGULAR_PATH", f"knot {i} (path parameter {knots.s[i]:.6g}) is near a "
+                f"singularity: smallest singular value {smin[i]:.3g} < {sigma0:g}, "
+                "J^-1 x_dot is unbounded there")
+        v[i] = inv @ xd[i]
     flagged = np.flatnonzero(smin < sigma0)
     diags = [
         Diagnostic("pass_through_velocities", v, "rad/s",
