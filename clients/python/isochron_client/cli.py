@@ -8,8 +8,9 @@
 The server address comes from ``--address`` or ``$ISOCHRON_ADDRESS`` (default
 localhost:50051). ``plan`` prints the methods side by side: status, duration, the peak use of
 each limit in % (max over the joints of peak / limit; ∞ where the quantity is unbounded, —
-where it is not limited), whether every limit holds, the continuity class, whether the
-waypoints are passed through, the Cartesian deviation, and the solve time.
+where it is not limited; red where a limit breaks, dim where no joint has that limit),
+whether every limit holds, the continuity class, whether the waypoints are passed through,
+the Cartesian deviation with the knot count, and the solve time.
 
 Exit codes: 0 done, 1 the service refused the call (the error and its field violations are
 printed), 2 the request file is malformed, 3 with ``--strict`` when a method failed or broke
@@ -84,9 +85,13 @@ def format_use(value: float) -> str:
     return f"{100.0 * value:.1f}"
 
 
-def _styled_use(value: float) -> str:
+def _styled_use(r: MethodResult, quantity: str) -> str:
+    """Peak use of one limit: red when a limit is broken, dim when nothing is limited."""
+    value = r.peak_use(quantity)
     text = format_use(value)
-    if math.isinf(value) or (not math.isnan(value) and value > 1.0 + 1e-6):
+    if not any(c.limited for c in r.checks(quantity)):
+        return f"[dim]{text}[/dim]"  # e.g. ∞ jerk where no jerk limit was asked for
+    if quantity in r.broken_limits:
         return f"[red]{text}[/red]"
     return text
 
@@ -132,9 +137,9 @@ def _row(r: MethodResult) -> list[str]:
         r.method,
         "[green]OK[/green]",
         f"{r.duration:.3f}",
-        _styled_use(r.peak_use("velocity")),
-        _styled_use(r.peak_use("acceleration")),
-        _styled_use(r.peak_use("jerk")),
+        _styled_use(r, "velocity"),
+        _styled_use(r, "acceleration"),
+        _styled_use(r, "jerk"),
         _mark(r.limits_ok),
         r.continuity or "—",
         _mark(r.passes_through_waypoints),
