@@ -82,3 +82,16 @@ def test_inconsistent_wire_data_is_refused():
         Trajectory.from_proto(msg)
     with pytest.raises(ValueError, match="no pieces"):
         Trajectory.from_proto(pb.PiecewiseTrajectory(breakpoints=[0.0]))
+
+
+def test_the_client_package_imports_neither_solvers_nor_service():
+    import subprocess
+    import sys
+
+    code = ("import sys, isochron_client, isochron_client.cli, isochron_client.plot, "
+            "isochron_client.healthcheck; "
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('solvers', 'service')); "
+            "assert not bad, bad")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
