@@ -387,3 +387,46 @@ def test_path_ik_errors_are_readdressed_to_the_point_from_their_attributes(monke
     assert err.value.reason == "SINGULAR_PATH" and err.value.index == 3
     assert err.value.message.startswith("point 3: the segment to this point cannot be "
                                         "followed on one IK branch")
+
+
+def _planar_elbow_down_ik(x, y, l1=1.0, l2=0.8):
+    """Closed-form IK of the planar arm, elbow-down branch (q2 < 0)."""
+    q2 = -np.arccos(np.clip((x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2), -1.0, 1.0))
+    return np.array([np.arctan2(y, x) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2)), q2])
+
+
+def test_reported_branch_is_the_seeds_and_the_knots_are_its_closed_form_ik():
+    """Seeded on the elbow-down branch (home is elbow-up): the plan reports that branch and
+    every knot is the closed-form elbow-down IK of its point on the line (eq. 3)."""
+    robot = get_robot("planar_2dof")
+    a, b = np.array([1.2, 0.3, 0.0]), np.array([0.6, 1.1, 0.0])
+    seed = _planar_elbow_down_ik(*a[:2])
+    pts = [CartesianPoint(a, np.array([0.0, 0.0, 0.0, 1.0])),
+           CartesianPoint(b, np.array([0.0, 0.0, 0.0, 1.0]))]
+    problem, shared, results = _plan(robot, pts, ["cubic_spline"], seed=seed)
+    assert {d.name: d for d in shared}["ik_branch"].text == "elbow-"
+    res = results["cubic_spline"]
+    s_knots = np.array(next(d for d in res.diagnostics if d.name == "cartesian_knots").values)
+    assert len(s_knots) > 2
+    knots = res.trajectory.evaluate(problem.cartesian.timelaw.time_of(s_knots))
+    for s, q in zip(s_knots, knots, strict=True):
+        xy = (a + s * (b - a))[:2]
+        np.testing.assert_allclose(q, _planar_elbow_down_ik(*xy), atol=1e-8)
+
+
+def test_parabolic_blend_leaves_the_path_and_reports_the_deviation_it_measured():
+    """The blend misses its via knots (eq. 15): its Cartesian deviation is its own, and it
+    is the one an independent dense FK measures against the line at the same parameter."""
+    robot, points, (a, b) = _scara_line()
+    problem, _, results = _plan(robot, points, ["parabolic_blend"], "uniform", tol=1e-3)
+    res = results["parabolic_blend"]
+    assert res.ok, res.message
+    assert not res.passes_through_waypoints
+    dev = res.cartesian_deviation
+    traj = res.trajectory
+    t = np.linspace(0.0, traj.duration, DENSE)
+    p, _ = RawFk("scara")(traj.evaluate(t))
+    err = np.linalg.norm(p - (a + problem.cartesian.timelaw.s(t)[:, None] * (b - a)), axis=1)
+    assert np.max(err) > 1e-6  # it does leave the path
+    assert dev.max_position_error == pytest.approx(np.max(err), rel=0.1)
+    assert dev.within_tolerance and np.max(err) <= 1e-3  # the knot search met the tolerance
