@@ -226,7 +226,11 @@ def plan(
     if plot:
         from isochron_client.plot import plot_plan
 
-        plot_plan(result, plot, width_px=size[0], height_px=size[1], title=str(request_file))
+        try:
+            plot_plan(result, plot, width_px=size[0], height_px=size[1],
+                      title=str(request_file))
+        except OSError as exc:
+            _fail(OSError(f"cannot write the plot {plot}: {exc}"))
         _console(stderr=True).print(f"plot written to {plot}", highlight=False)
     if strict and not all(r.ok and r.limits_ok for r in result.results):
         raise typer.Exit(3)
@@ -278,7 +282,10 @@ def sample(
         samples.to_csv(sys.stdout)
         return
     if out is not None:
-        samples.to_csv(out)
+        try:
+            samples.to_csv(out)
+        except OSError as exc:
+            _fail(OSError(f"cannot write {out}: {exc}"))
     console = _console()
     duration = float(samples.times[-1]) if len(samples) else 0.0
     console.print(f"{method}: {len(samples)} samples every {1e3 * period:g} ms, "
