@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from solvers.interpolants._segments import check_times, matrix
+from solvers.interpolants._knots import check_times, matrix
 from solvers.method import Option
 from solvers.problem import Diagnostic, Limits, MotionType, Problem, SolverError
 from solvers.timing import PROFILE_TIMES

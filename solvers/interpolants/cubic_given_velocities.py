@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from solvers.interpolants._segments import (
+from solvers.interpolants._knots import (
     FIT_OPTIONS,
     distinct_knots,
     hermite_through,

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_banded
 
-from solvers.interpolants._segments import FIT_OPTIONS, hermite_through
+from solvers.interpolants._knots import FIT_OPTIONS, hermite_through
 from solvers.method import Method
 from solvers.problem import Problem, Solution
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from solvers.interpolants._segments import (
+from solvers.interpolants._knots import (
     FIT_OPTIONS,
     distinct_knots,
     fitted,

@@ -20,7 +20,7 @@ steps at the phase changes, so a finite jerk limit is reported as unbounded (use
 
 Size: each joint changes phase at its own times (tau_j and T - tau_j), so on the shared
 breaks of the one Trajectory a coordinated segment is 1 + 2 dof pieces (13 for 6 joints;
-6 643 pieces for 512 waypoints x 6 joints; simultaneous and axis by axis add the holds).
+at most 6 643 pieces for 512 waypoints x 6 joints; simultaneous and axis by axis add holds).
 Building them is vectorised (a few ms, ``bench/bench_interpolants.py``); the cost shows in
 the central dense check, which samples at least 8 points per piece (about 25x the spline's
 check time at 512 waypoints, still well under a second). Accepted: the exact eq.-13 pieces
@@ -33,7 +33,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from solvers.interpolants._segments import matrix
+from solvers.interpolants._knots import matrix
 from solvers.method import Method
 from solvers.motion import (
     TRAPEZOID,

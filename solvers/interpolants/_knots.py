@@ -1,4 +1,7 @@
-"""Shared helpers of the interpolants: knot times, time fitting, knot clean-up, diagnostics.
+"""Knot times of the interpolants: given or derived (eq. 13), validated, fitted, cleaned up.
+
+Shared by the methods that move through the waypoints at shared times; also the diagnostics
+that report those times.
 
 Not a method (no ``METHOD``). :func:`hermite_through` is the common body of the eq.-10
 cubics (heuristic, spline, given velocities), :func:`start_through` the common start of every
