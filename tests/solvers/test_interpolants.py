@@ -475,3 +475,23 @@ def test_given_times_that_decrease_or_are_not_finite_are_refused(name, times):
     vel = np.zeros((3, 1))
     [res] = plan(problem([0.0, 1.0, 2.0], times, velocities=vel), [name])
     assert res.status == "FAILED" and res.reason == "INVALID_TIMES", (res.status, res.message)
+
+
+@pytest.mark.parametrize("mod", [cubic_heuristic, cubic_spline, parabolic_blend],
+                         ids=lambda m: m.METHOD.name)
+def test_derived_times_are_the_slowest_joints_eq13_time_per_segment(mod):
+    """Without fitting, segment i lasts max_j T_ij with T of eq. 13 (triangular when
+    a |dq| < V^2), written out here."""
+    q = np.array([[0.0, 0.0], [2.0, 0.1], [1.5, -1.0], [1.5, -1.0], [4.0, 0.0]])
+    V, A = np.array([1.0, 0.5]), np.array([2.0, 1.0])
+
+    def eq13_time(d, v, a):
+        d = abs(d)
+        return d / v + v / a if a * d >= v * v else 2 * np.sqrt(d / a)
+
+    h = [max(eq13_time(q[i + 1, j] - q[i, j], V[j], A[j]) for j in range(2))
+         for i in range(len(q) - 1)]
+    sol = mod.solve(problem(q, v=V, a=A, options={"fit_derived_times": 0}))
+    times = next(d for d in sol.diagnostics if d.name == "waypoint_times").array()
+    np.testing.assert_allclose(times, np.concatenate([[0.0], np.cumsum(h)]), rtol=1e-12)
+    assert sol.trajectory.duration == pytest.approx(sum(h), rel=1e-12)
