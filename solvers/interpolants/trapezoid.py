@@ -22,9 +22,9 @@ Size: each joint changes phase at its own times (tau_j and T - tau_j), so on the
 breaks of the one Trajectory a coordinated segment is 1 + 2 dof pieces (13 for 6 joints;
 at most 6 643 pieces for 512 waypoints x 6 joints; simultaneous and axis by axis add holds).
 Building them is vectorised (a few ms, ``bench/bench_interpolants.py``); the cost shows in
-the central dense check, which samples at least 8 points per piece (about 25x the spline's
-check time at 512 waypoints, still well under a second). Accepted: the exact eq.-13 pieces
-are what the caller receives.
+the central dense check, which samples at least 8 points per piece: at 512 waypoints about
+0.16 s against 7 ms for the spline (one bench run), still well under a second. Accepted: the
+exact eq.-13 pieces are what the caller receives.
 """
 
 from __future__ import annotations
