@@ -245,42 +245,24 @@ class Trajectory:
 
         Returns ``(poly, harmonic)`` with shapes ``(len(breaks)-1, order, dof)`` and
         ``(len(breaks)-1, 3, dof)``. Where the new breaks lie past this trajectory's end, the
-        end position holds.
+        end position holds (before its start, the start position).
         """
-        n = len(breaks) - 1
-        poly = np.zeros((n, order, self.dof))
-        harm = np.zeros((n, 3, self.dof))
-        k = self.poly.shape[1]
-        for i in range(n):
-            a = breaks[i]
-            if a >= self.breaks[-1] - 1e-12 or a < self.breaks[0] - 1e-12:
-                q_end = self.evaluate(np.array([min(max(a, self.breaks[0]), self.breaks[-1])]))
-                poly[i, 0, :] = q_end[0]
-                continue
-            j = int(np.clip(np.searchsorted(self.breaks, a + 1e-12, side="right") - 1,
-                            0, self.pieces - 1))
-            shift = a - self.breaks[j]
-            poly[i, :k, :] = _shift_poly(self.poly[j], shift)
-            if self.harmonic is not None:
-                s, c, w = self.harmonic[j]
-                # sin(w(tau+d)) = sin(w tau)cos(w d) + cos(w tau) sin(w d), etc.
-                cd, sd = np.cos(w * shift), np.sin(w * shift)
-                harm[i, 0] = s * cd - c * sd
-                harm[i, 1] = s * sd + c * cd
-                harm[i, 2] = w
+        breaks = np.asarray(breaks, dtype=float)
+        a = breaks[:-1]
+        j = np.clip(np.searchsorted(self.breaks, a + 1e-12, side="right") - 1,
+                    0, self.pieces - 1)
+        shift = a - self.breaks[j]
+        poly = np.zeros((len(a), order, self.dof))
+        poly[:, : self.poly.shape[1], :] = shift_coefficients(self.poly[j], shift)
+        harm = np.zeros((len(a), 3, self.dof))
+        if self.harmonic is not None:
+            harm[:] = _shift_harmonic(self.harmonic[j], shift)
+        held = (a >= self.breaks[-1] - 1e-12) | (a < self.breaks[0] - 1e-12)
+        if np.any(held):
+            poly[held] = 0.0
+            harm[held] = 0.0
+            poly[held, 0, :] = self.evaluate(np.clip(a[held], self.breaks[0], self.breaks[-1]))
         return poly, harm
-
-
-def _shift_poly(coeffs: np.ndarray, shift: float) -> np.ndarray:
-    """Coefficients of p(tau + shift) from those of p(tau). coeffs: shape (k, dof)."""
-    k = coeffs.shape[0]
-    out = np.zeros_like(coeffs)
-    for m in range(k):
-        for n in range(m, k):
-            out[m] += coeffs[n] * (factorial(n) / (factorial(m) * factorial(n - m))) * shift ** (
-                n - m
-            )
-    return out
 
 
 def merge_breaks(all_breaks: Sequence[np.ndarray], end: float) -> np.ndarray:
@@ -298,13 +280,26 @@ def merge_breaks(all_breaks: Sequence[np.ndarray], end: float) -> np.ndarray:
 
 
 def shift_coefficients(coeffs: np.ndarray, shift: np.ndarray) -> np.ndarray:
-    """Coefficients of p(tau + shift) from p(tau), row-wise. coeffs (M, k), shift (M,)."""
+    """Coefficients of p(tau + shift) from p(tau), row-wise (binomial re-expansion).
+
+    coeffs (M, k) or (M, k, dof), lowest order first; shift (M,), s.
+    """
     k = coeffs.shape[1]
+    d = np.reshape(shift, np.shape(shift) + (1,) * (coeffs.ndim - 2))
     out = np.zeros_like(coeffs)
     for m in range(k):
         for n in range(m, k):
-            out[:, m] += comb(n, m) * shift ** (n - m) * coeffs[:, n]
+            out[:, m] += comb(n, m) * d ** (n - m) * coeffs[:, n]
     return out
+
+
+def _shift_harmonic(h: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """Harmonic terms ``[s, c, w]`` of h (M, 3, ...) re-expressed in tau + shift (M,):
+    sin(w(tau+d)) = sin(w tau) cos(w d) + cos(w tau) sin(w d), and likewise for cos."""
+    d = np.reshape(shift, np.shape(shift) + (1,) * (h.ndim - 2))
+    s, c, w = h[:, 0], h[:, 1], h[:, 2]
+    cd, sd = np.cos(w * d), np.sin(w * d)
+    return np.stack([s * cd - c * sd, s * sd + c * cd, w], axis=1)
 
 
 def stack_pieces(breaks: Sequence[np.ndarray], polys: Sequence[np.ndarray],
@@ -340,11 +335,7 @@ def stack_pieces(breaks: Sequence[np.ndarray], polys: Sequence[np.ndarray],
         poly[:, : pj.shape[1], j] = shift_coefficients(pj[idx], shift)
         hj = harmonics[j]
         if hj is not None and harm is not None:
-            s, c, w = hj[idx, 0], hj[idx, 1], hj[idx, 2]
-            cd, sd = np.cos(w * shift), np.sin(w * shift)
-            harm[:, 0, j] = s * cd - c * sd
-            harm[:, 1, j] = s * sd + c * cd
-            harm[:, 2, j] = w
+            harm[:, :, j] = _shift_harmonic(np.asarray(hj, dtype=float)[idx], shift)
     return Trajectory(merged, poly, harm)
 
 

@@ -42,3 +42,19 @@ def test_stacked_breaks_are_the_union_of_the_parts_breaks():
     s = Trajectory.stack_joints(ps)
     union = np.unique(np.concatenate([p.breaks for p in ps]))
     np.testing.assert_allclose(s.breaks, union, atol=1e-15)
+
+
+def test_reexpanded_on_finer_breaks_the_trajectory_is_unchanged_and_holds_after_its_end():
+    for part in parts()[:2]:  # polynomial (2 joints) and harmonic
+        end = float(part.breaks[-1])
+        fine = np.unique(np.concatenate([part.breaks, np.linspace(0.0, end + 1.0, 23)]))
+        poly, harm = part.reexpand(fine, 6)
+        again = Trajectory(fine, poly, harm)
+        t = np.linspace(0.0, end + 1.0, 777)
+        for d in range(4):
+            inside = t < end
+            np.testing.assert_allclose(again.evaluate(t[inside], d), part.evaluate(t[inside], d),
+                                       rtol=0, atol=1e-9)
+        np.testing.assert_allclose(again.evaluate(t[t > end]), np.broadcast_to(
+            part.evaluate(end), (int(np.sum(t > end)), part.dof)), atol=1e-12)
+        np.testing.assert_allclose(again.evaluate(t[t > end], 1), 0.0, atol=1e-12)
