@@ -52,6 +52,20 @@ def eq13(t, q0, q1, V, a):
                  q1 + s * (-a * T**2 / 2 + a * T * t - a / 2 * t**2)))
 
 
+# ------------------------------------------------------------------ linear (eq. 8-9)
+def test_linear_equals_numpy_interp_with_the_segment_slopes_as_velocity():
+    times = np.array([0.0, 0.7, 2.0, 2.5, 4.0])
+    q = np.array([[0.0, 1.0], [1.0, 0.5], [0.2, 2.0], [1.4, 1.0], [0.0, 0.0]])
+    tr = linear.solve(problem(q, times, v=50, a=500)).trajectory
+    t = np.linspace(0.0, 4.0, 1601)
+    for j in range(2):
+        np.testing.assert_allclose(tr.evaluate(t)[:, j], np.interp(t, times, q[:, j]),
+                                   rtol=0, atol=1e-12)
+    mids = 0.5 * (times[:-1] + times[1:])
+    np.testing.assert_allclose(tr.evaluate(mids, 1), np.diff(q, axis=0) / np.diff(times)[:, None],
+                               rtol=0, atol=1e-12)
+
+
 # ------------------------------------------------------------------ cubic spline (eq. 11-12)
 def test_clamped_spline_equals_scipy_clamped_cubic_spline():
     rng = np.random.default_rng(1)
