@@ -2,10 +2,13 @@
 alternative).
 
 The cubic of eq. 10 on each segment from the positions and the given velocities at both
-ends (``Problem.velocities``, shape (n, dof), rad/s). The Cartesian work feeds it task-space
-velocities mapped through the Jacobian (qdot^i = J^-1(q^i) xdot^i) via :func:`cubic_through`.
-NOT_APPLICABLE when no velocities are given. Velocity is continuous (C1), the acceleration
-jumps at the knots. Coordinated by construction (shared waypoint times).
+ends (``Problem.velocities``, shape (n, dof), rad/s). Its Cartesian counterpart, with the
+task-space velocities mapped through the Jacobian (qdot^i = J^-1(q^i) xdot^i), is the method
+``cubic_task_velocities`` (:mod:`solvers.cartesian.cubic_task_velocities`); both build the
+same eq.-10 Hermite cubic (:func:`solvers.trajectory.from_hermite`; :func:`cubic_through` is
+the standalone form). NOT_APPLICABLE when no velocities are given. Velocity is continuous
+(C1), the acceleration jumps at the knots. Coordinated by construction (shared waypoint
+times).
 """
 
 from __future__ import annotations
