@@ -3,7 +3,10 @@
 - the dense limit check: peak |velocity|, |acceleration|, |jerk| per joint on a dense sample
   (uniform grid plus both sides of every piece boundary), the worst excess, and impulses at
   discontinuities reported as unbounded rather than hidden;
-- the continuity class (C0 / C1 / C2) measured at the piece boundaries;
+  refined between samples (golden-section search on each local maximum near the top), so a
+  peak that falls between samples is not under-reported;
+- the continuity class (C0 / C1 / C2) measured at the piece boundaries, and at the two ends
+  against the requested start / end velocity;
 - whether the trajectory passes through the waypoints at the times it claims.
 """
 
@@ -111,12 +114,83 @@ def _jump_tol(traj: Trajectory, derivative: int) -> np.ndarray:
     return 1e-6 * np.maximum(scale, 1.0) + 1e-9
 
 
-def continuity(traj: Trajectory) -> str:
-    """'DISCONTINUOUS', 'C0', 'C1' or 'C2', the class of every joint together."""
+def continuity(traj: Trajectory, start_velocity: np.ndarray | None = None,
+               end_velocity: np.ndarray | None = None) -> str:
+    """'DISCONTINUOUS', 'C0', 'C1' or 'C2', the class of every joint together.
+
+    Measured at the interior piece boundaries; with ``start_velocity`` / ``end_velocity``
+    given, a trajectory whose velocity at an end differs from them (the robot being in that
+    state before the start and after the end) is C0 too. End accelerations are not part of
+    the request, so they do not count here (the jerk check reports them).
+    """
     for d, name in ((0, "DISCONTINUOUS"), (1, "C0"), (2, "C1")):
         if traj.pieces > 1 and np.any(jumps(traj, d) > _jump_tol(traj, d)):
             return name
+        if d == 1 and traj.duration > 0:
+            tol = _jump_tol(traj, 1)
+            for when, side, v_rest in ((traj.breaks[0], "right", start_velocity),
+                                       (traj.breaks[-1], "left", end_velocity)):
+                if v_rest is not None and np.any(
+                        np.abs(traj.one_sided(when, 1, side) - v_rest) > tol):
+                    return name
     return "C2"
+
+
+_GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+#: local maxima within this fraction of the sampled peak (or of the limit) are refined
+_REFINE_BAND = 0.02
+_REFINE_MAX_CANDIDATES = 256
+
+
+def _refine_peaks(traj: Trajectory, t: np.ndarray, vals: np.ndarray, derivative: int,
+                  caps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint, the peak of |derivative| refined between the dense samples.
+
+    Every sampled local maximum within ``_REFINE_BAND`` of the sampled peak (or of the
+    limit, whichever is lower) is bracketed by its two neighbours and refined by a
+    golden-section search, all candidates of all joints at once. Returns (peaks, times).
+    """
+    peaks = vals.max(axis=0)
+    at = t[vals.argmax(axis=0)]
+    if len(t) < 3:
+        return peaks, at
+    lo_t, hi_t, joints = [], [], []
+    for joint in range(traj.dof):
+        col = vals[:, joint]
+        band = (1.0 - _REFINE_BAND) * min(peaks[joint], caps[joint])
+        inner = np.flatnonzero((col[1:-1] >= col[:-2]) & (col[1:-1] >= col[2:])
+                               & (col[1:-1] >= band)) + 1
+        if len(inner) > _REFINE_MAX_CANDIDATES:
+            inner = inner[np.argsort(col[inner])[-_REFINE_MAX_CANDIDATES:]]
+        lo_t.append(t[inner - 1])
+        hi_t.append(t[inner + 1])
+        joints.append(np.full(len(inner), joint))
+    a, b, j = np.concatenate(lo_t), np.concatenate(hi_t), np.concatenate(joints)
+    if len(j) == 0:
+        return peaks, at
+
+    def f(x: np.ndarray) -> np.ndarray:
+        return np.abs(traj.evaluate(x, derivative)[np.arange(len(x)), j])
+
+    c, d = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(40):  # brackets shrink by 0.618^40 ~ 4e-9
+        left = fc > fd  # the maximum lies in [a, d], else in [c, b]
+        a, b = np.where(left, a, c), np.where(left, d, b)
+        c_new = np.where(left, b - _GOLDEN * (b - a), d)
+        d_new = np.where(left, c, a + _GOLDEN * (b - a))
+        f_c, f_d = f(c_new), f(d_new)
+        fc, fd = np.where(left, f_c, fd), np.where(left, fc, f_d)
+        c, d = c_new, d_new
+    x = (a + b) / 2.0
+    fx = f(x)
+    for joint in range(traj.dof):
+        mine = j == joint
+        if mine.any():
+            k = int(np.argmax(np.where(mine, fx, -np.inf)))
+            if fx[k] > peaks[joint]:
+                peaks[joint], at[joint] = fx[k], x[k]
+    return peaks, at
 
 
 def check_limits(traj: Trajectory, limits: Limits, start_velocity: np.ndarray | None = None,
@@ -148,13 +222,13 @@ def check_limits(traj: Trajectory, limits: Limits, start_velocity: np.ndarray | 
     ja = np.concatenate(jump_a) > tol_a
     impulses = {2: jv, 3: jv | ja}
     caps = (limits.max_velocity, limits.max_acceleration, limits.max_jerk)
+    refined = [_refine_peaks(traj, t, vals, d, cap)
+               for d, (vals, cap) in enumerate(zip(values, caps, strict=True), start=1)]
     checks = []
     for joint in range(traj.dof):
         per = []
-        for d, (vals, cap) in enumerate(zip(values, caps, strict=True), start=1):
-            col = vals[:, joint]
-            k = int(np.argmax(col)) if len(col) else 0
-            peak, at = (float(col[k]), float(t[k])) if len(col) else (0.0, 0.0)
+        for d, cap in enumerate(caps, start=1):
+            peak, at = float(refined[d - 1][0][joint]), float(refined[d - 1][1][joint])
             unbounded = False
             hits = impulses.get(d)
             if hits is not None and hits.shape[0] and hits[:, joint].any():

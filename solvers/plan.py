@@ -109,7 +109,7 @@ def run_method(method: Method, problem: Problem) -> MethodResult:
         solution=solution,
         joint_checks=checks.check_limits(traj, problem.limits, problem.start_velocity,
                                           problem.end_velocity),
-        continuity=checks.continuity(traj),
+        continuity=checks.continuity(traj, problem.start_velocity, problem.end_velocity),
         passes_through_waypoints=(
             solution.waypoint_times is not None
             and checks.passes_through(traj, solution.waypoint_times, _waypoints(problem))
