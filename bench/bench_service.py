@@ -161,14 +161,16 @@ def bench_throughput(processes: int, requests: int, concurrency: int) -> dict:
     request = request_6dof(seed=1)
     server = Server(processes=processes, workers=2)
     try:
-        channels = [server.channel() for _ in range(concurrency)]
+        # 4 connections per concurrent caller, so SO_REUSEPORT's per-connection hashing
+        # spreads them evenly over the processes
+        channels = [server.channel() for _ in range(4 * concurrency)]
         stubs = [pb_grpc.TrajectoryServiceStub(c) for c in channels]
         for s in stubs:
             s.Plan(request, timeout=120)  # warm up every connection / process
 
         def one(i: int) -> float:
             t = time.perf_counter()
-            stubs[i % concurrency].Plan(request, timeout=300)
+            stubs[i % len(stubs)].Plan(request, timeout=300)
             return time.perf_counter() - t
 
         start = time.perf_counter()
@@ -187,7 +189,7 @@ def bench_throughput(processes: int, requests: int, concurrency: int) -> dict:
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=200, help="Plan calls (>= 200 for p99)")
-    parser.add_argument("--requests", type=int, default=24, help="requests per throughput run")
+    parser.add_argument("--requests", type=int, default=32, help="requests per throughput run")
     parser.add_argument("--concurrency", type=int, default=4)
     parser.add_argument("--quick", action="store_true", help="fewer calls, for a smoke run")
     parser.add_argument("--out", type=Path, default=RESULTS)

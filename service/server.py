@@ -282,6 +282,12 @@ def create_server(address: str = "[::]:0", config: ServerConfig | None = None, *
             ("grpc.max_receive_message_length", config.max_message_bytes),
             ("grpc.max_send_message_length", -1),
             ("grpc.so_reuseport", 1 if reuse_port else 0),
+            # cell controllers keep idle connections alive with pings: allow one per 10 s
+            ("grpc.keepalive_permit_without_calls", 1),
+            ("grpc.http2.min_recv_ping_interval_without_data_ms", 10_000),
+            # and find dead peers: ping an idle client every 2 min, drop it after 20 s
+            ("grpc.keepalive_time_ms", 120_000),
+            ("grpc.keepalive_timeout_ms", 20_000),
         ],
     )
     pb_grpc.add_TrajectoryServiceServicer_to_server(TrajectoryService(config), server)
