@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from solvers.kinematics.ik import (
+    PathTrackingError,
     UnreachablePoseError,
     ik,
     ik_branches,
@@ -301,10 +302,12 @@ def test_path_through_the_wrist_singularity_is_refused_not_jumped():
     base = np.array([0.2, -1.3, 1.5, -0.7, 0.0, 0.4])
     qs = np.array([base + np.array([0, 0, 0, 0, s, 0]) for s in np.linspace(-0.3, 0.3, 13)])
     poses = [robot.fk(q) for q in qs]  # the tool moves through q5 = 0 (wrist singular)
-    with pytest.raises(SolverError) as err:
+    with pytest.raises(PathTrackingError) as err:
         ik_path(robot, poses, branch=robot.branch_label(qs[0]))
     assert err.value.reason == "SINGULAR_PATH"
     assert "singular" in err.value.message
+    # lost on the step into the first pose past q5 = 0 (sample 6), where sin(q5) flips sign
+    assert err.value.index == int(np.flatnonzero(qs[:, 4] > 0)[0]) == 7
 
 
 def test_unreachable_waypoint_names_its_index_and_the_analytic_distance():
