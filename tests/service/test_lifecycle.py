@@ -376,7 +376,7 @@ def _refused(address: str) -> bool:
         channel.close()
 
 
-def test_two_processes_share_one_port_and_both_serve(tmp_path):
+def test_two_processes_share_one_port_both_serve_and_are_restarted(tmp_path):
     mport = free_port(2)
     server = ServerProcess("--processes", "2", "--metrics-port", str(mport), "--workers", "2")
     try:
@@ -400,6 +400,13 @@ def test_two_processes_share_one_port_and_both_serve(tmp_path):
         served = [metric_value(scrape(p), "isochron_rpc_total", rpc="Plan", code="OK")
                   for p in (mport, mport + 1)]
         assert sum(served) == calls and min(served) > 0, served
+        # the supervisor restarts a server process that dies
+        (line,) = [r for r in server.logs() if r.get("msg") == "supervising"]
+        victim = line["pids"][1]
+        os.kill(victim, signal.SIGKILL)
+        assert wait_until(lambda: not _scrapes(mport + 1), timeout=10)
+        assert wait_until(lambda: _scrapes(mport + 1), timeout=30)
+        assert one(0) == pb.METHOD_STATUS_OK
         server.proc.send_signal(signal.SIGTERM)
         assert server.proc.wait(30) == 0
         assert not _scrapes(mport) and not _scrapes(mport + 1)
