@@ -83,7 +83,11 @@ MAX_SEARCH_SECONDS = 10.0
 #: dense samples per knot interval during the search and for the reported figure
 SEARCH_SAMPLES = 16
 REPORT_SAMPLES = 48
-#: methods that integrate along the path themselves (no knots to choose)
+#: methods that integrate along the path themselves (no knots to choose). Rough edge: this
+#: table and RETIMES name methods here, so a new method of either kind needs a line in this
+#: module besides its registry line; a field of solvers.method.Method (e.g.
+#: ``cartesian_knots = "search" | "own" | "reuse:<method>"``) would remove both (asked of the
+#: lead, who owns that type)
 PATH_INTEGRATORS = frozenset({"resolved_rate"})
 #: methods that re-time a spline through the knots: first try the knots already chosen for
 #: that spline (TOPPRA changes the timing, not the geometry, so the bound carries over; it is
