@@ -29,7 +29,7 @@ import numpy as np
 from solvers.interpolants._knots import check_times, matrix
 from solvers.method import Option
 from solvers.problem import Diagnostic, Limits, MotionType, Problem, SolverError
-from solvers.timing import PROFILE_TIMES
+from solvers.timing import joint_segment_times
 from solvers.trajectory import Trajectory, hold, stack_pieces
 
 #: (distance (m,), slot duration (m,), V, a) -> (lengths (m, P), poly (m, P, k), harmonic
@@ -100,10 +100,8 @@ def rest_to_rest(problem: Problem, profile: Profile, refuse_velocities: bool = T
         raise SolverError("NOT_APPLICABLE", f"{profile.name} moves rest to rest through every "
                           "waypoint; it cannot honour the given non-zero velocities",
                           not_applicable=True)
-    dq = np.diff(q, axis=0)
     lim = problem.limits
-    solo = PROFILE_TIMES[profile.name](dq, lim.max_velocity[None, :],
-                                       lim.max_acceleration[None, :], lim.max_jerk[None, :])
+    solo = joint_segment_times(q, lim, profile.name)
     given = None
     if problem.times is not None:
         times = np.asarray(problem.times, dtype=float)

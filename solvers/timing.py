@@ -71,21 +71,20 @@ PROFILE_TIMES: dict[str, Callable[..., np.ndarray]] = {
 
 def joint_segment_times(positions: np.ndarray, limits: Limits,
                         profile: str = "trapezoid") -> np.ndarray:
-    """Each joint's own minimum time per segment. Shape (n - 1, dof)."""
+    """Each joint's own minimum time per segment under its velocity, acceleration (and, for
+    the cycloid, jerk) limits. positions (n, dof); returns (n - 1, dof), s."""
     dq = np.diff(np.asarray(positions, dtype=float), axis=0)
     return PROFILE_TIMES[profile](dq, limits.max_velocity[None, :],
-                                  limits.max_acceleration[None, :])
+                                  limits.max_acceleration[None, :], limits.max_jerk[None, :])
 
 
 def segment_durations(positions: np.ndarray, max_velocity: np.ndarray,
                       max_acceleration: np.ndarray, profile: str = "trapezoid") -> np.ndarray:
     """Per segment, the slowest joint's minimum time (eq. 13 by default). Shape (n - 1,)."""
-    dq = np.diff(np.asarray(positions, dtype=float), axis=0)
-    if dq.shape[0] == 0:
-        return np.zeros(0)
-    times = PROFILE_TIMES[profile](dq, np.asarray(max_velocity)[None, :],
-                                   np.asarray(max_acceleration)[None, :])
-    return np.max(times, axis=1)
+    v = np.asarray(max_velocity, dtype=float)
+    lim = Limits(v, np.asarray(max_acceleration, dtype=float), np.full(v.shape, np.inf))
+    times = joint_segment_times(positions, lim, profile)
+    return np.max(times, axis=1) if times.shape[0] else np.zeros(0)
 
 
 def waypoint_times(problem: Problem, profile: str = "trapezoid") -> np.ndarray:
