@@ -1,0 +1,64 @@
+"""Times from the limits (solvers.timing) against closed forms and dense sampling.
+
+Oracles: eq. 13 and the cycloid peaks of eq. 16 worked by hand; numpy.polynomial derivatives
+sampled densely for the exact per-piece peaks; a dense re-check of the fitted trajectory.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.polynomial import polynomial as P
+
+from solvers import timing
+from solvers.problem import Limits
+from solvers.trajectory import Trajectory, from_hermite
+
+
+def test_eq13_and_cycloid_minimum_times_by_hand():
+    d = np.array([2.0, 0.2, 0.0, -2.0])
+    # V = 1, a = 2: full profile 2/1 + 1/2 = 2.5 s; triangular (a d = 0.4 < 1) 2 sqrt(0.1)
+    np.testing.assert_allclose(timing.trapezoid_time(d, 1.0, 2.0),
+                               [2.5, 2 * np.sqrt(0.1), 0.0, 2.5], rtol=1e-15)
+    # cycloid: peak speed 2|d|/T, peak acceleration 2 pi |d|/T^2, peak jerk 4 pi^2 |d|/T^3
+    T = timing.cycloid_time(np.array([0.5, 10.0, 1.0]), 1.0, 1.0, np.array([np.inf, np.inf, 2.0]))
+    np.testing.assert_allclose(T, [np.sqrt(np.pi), 20.0, np.cbrt(2 * np.pi**2)], rtol=1e-15)
+    np.testing.assert_allclose(timing.linear_time(d, 0.5, 1.0), [4.0, 0.4, 0.0, 4.0])
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_exact_piece_peaks_equal_a_dense_sample_of_the_derivatives(seed):
+    rng = np.random.default_rng(seed)
+    n, dof = int(rng.integers(1, 6)), int(rng.integers(1, 4))
+    breaks = np.concatenate([[0.0], np.cumsum(rng.uniform(0.1, 2.0, n))])
+    poly = rng.normal(size=(n, 4, dof))
+    traj = Trajectory(breaks, poly)
+    v_peak, a_peak = timing.piece_peaks(traj)
+    for i in range(n):
+        tau = np.linspace(0.0, breaks[i + 1] - breaks[i], 20001)
+        for j in range(dof):
+            c = poly[i, :, j]
+            v = np.abs(P.polyval(tau, P.polyder(c)))
+            a = np.abs(P.polyval(tau, P.polyder(c, 2)))
+            assert v_peak[i, j] == pytest.approx(v.max(), rel=1e-6, abs=1e-9)
+            assert a_peak[i, j] == pytest.approx(a.max(), rel=1e-12, abs=1e-12)
+
+
+def test_fitted_times_meet_the_limits_tightly_on_a_dense_recheck():
+    q = np.array([[0.0, 0.0], [2.0, 1.0], [4.0, -1.0], [4.5, 0.0]])
+    lim = Limits(np.array([1.0, 0.8]), np.array([1.0, 2.0]), np.full(2, np.inf))
+    times = np.array([0.0, 0.5, 1.0, 1.5])  # far too fast
+
+    def build(t):
+        return from_hermite(t, q, np.zeros_like(q))
+
+    traj, used, ratio = timing.fit_times(build, times, lim)
+    t = np.linspace(0.0, traj.duration, 200001)
+    v = np.max(np.abs(traj.evaluate(t, 1)), axis=0)
+    a = np.max(np.abs(traj.evaluate(t, 2)), axis=0)
+    assert np.all(v <= lim.max_velocity * (1 + 1e-6))
+    assert np.all(a <= lim.max_acceleration * (1 + 1e-6))
+    # tight: some joint is at a limit (velocity, or acceleration)
+    assert max(np.max(v / lim.max_velocity), np.max(a / lim.max_acceleration)) > 0.999
+    assert ratio <= 1.0 + 1e-9 and np.all(np.diff(used) > np.diff(times))
