@@ -146,8 +146,13 @@ class KnotSolver:
                                     self.robot.task_mask)
                 self.solves += 1
                 if res > UNREACHABLE_TOL:
-                    raise SolverError("UNREACHABLE_POSE", f"IK did not converge at path "
-                                      f"parameter {sm[j]:.6g} (residual {res:.3g})")
+                    k = int(np.clip(np.searchsorted(self.path.boundaries, sm[j]), 0,
+                                    len(self.path.boundaries) - 1))
+                    err = SolverError("UNREACHABLE_POSE", f"point {k}: IK on the segment to "
+                                      f"this point did not converge at path parameter "
+                                      f"{sm[j]:.6g} (residual {res:.3g} m|rad)")
+                    err.index = k
+                    raise err
                 self.max_residual = max(self.max_residual, res)
                 self._cache[float(sm[j])] = q
                 out[i] = q

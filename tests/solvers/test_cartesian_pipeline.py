@@ -430,3 +430,23 @@ def test_parabolic_blend_leaves_the_path_and_reports_the_deviation_it_measured()
     assert np.max(err) > 1e-6  # it does leave the path
     assert dev.max_position_error == pytest.approx(np.max(err), rel=0.1)
     assert dev.within_tolerance and np.max(err) <= 1e-3  # the knot search met the tolerance
+
+
+@pytest.mark.parametrize("s, point", [(0.5, 1), (0.9, 2)])
+def test_a_knot_the_ik_cannot_reach_names_the_point_of_its_segment(monkeypatch, s, point):
+    """Points at path parameters 0, 0.75, 1 (normalised arc length 0.3 m + 0.1 m)."""
+    from solvers.cartesian import path_ik
+    from solvers.cartesian.paths import Path, Waypoint
+
+    ident = np.array([0.0, 0.0, 0.0, 1.0])
+    path = Path([Waypoint(np.array([1.2, 0.3, 0.0]), ident),
+                 Waypoint(np.array([1.5, 0.3, 0.0]), ident),
+                 Waypoint(np.array([1.5, 0.4, 0.0]), ident)])
+    np.testing.assert_allclose(path.boundaries, [0.0, 0.75, 1.0])
+    robot = get_robot("planar_2dof")
+    solver = path_ik.KnotSolver(robot, None, path, np.array([0.0, 1.0]), np.zeros((2, 2)))
+    monkeypatch.setattr(path_ik, "dls_refine", lambda robot, frame, q, *a, **k: (q, 1.0))
+    with pytest.raises(SolverError) as err:
+        solver(np.array([s]))
+    assert err.value.reason == "UNREACHABLE_POSE" and err.value.index == point
+    assert err.value.message.startswith(f"point {point}: ")
