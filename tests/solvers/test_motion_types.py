@@ -178,21 +178,38 @@ def paths(draw):
     return q, v, a, draw(st.sampled_from(["trapezoid", "sinusoidal", "linear"]))
 
 
-def solo_problem(q, v, a, j, motion):
-    return Problem((f"j{j}",), q[:, j:j + 1], Limits(v[j:j + 1], a[j:j + 1], np.full(1, np.inf)),
-                   motion=motion)
+def lin_profile(t, q0, q1, T):
+    """Eq. 8 at constant speed over [0, T], held at q1 after."""
+    return q0 + (q1 - q0) * (np.clip(t / T, 0.0, 1.0) if T > 0 else np.ones_like(t))
+
+
+def solo_time(name, d, v, a):
+    if name == "linear":
+        return abs(d) / v
+    return SOLO[name](d, v, a)
+
+
+def solo_profile(name, t, q0, q1, v, a):
+    T = solo_time(name, q1 - q0, v, a)
+    if name == "trapezoid":
+        return trap_profile(t, q0, q1, v, a) if q1 != q0 else np.full_like(t, q0)
+    if name == "sinusoidal":
+        return cyc_profile(t, q0, q1, T) if T > 0 else np.full_like(t, q0)
+    return lin_profile(t, q0, q1, T)
 
 
 @settings(max_examples=25, deadline=None)
 @given(paths())
-def test_each_joint_alone_explains_every_motion_type(case):
+def test_closed_form_solo_times_explain_every_motion_type(case):
+    """Durations from the closed-form solo times (eq. 8, 13, 16 written out here):
+    coordinated and simultaneous take the slowest joint per segment, axis by axis the sum;
+    simultaneous runs every joint's closed-form solo profile from the segment's start."""
     q, v, a, name = case
     dof = q.shape[1]
     mod = {"trapezoid": trapezoid, "sinusoidal": sinusoidal, "linear": linear}[name]
     lim = Limits(v, a, np.full(dof, np.inf))
-    alone = [[mod.solve(solo_problem(q[i:i + 2], v, a, j, MotionType.COORDINATED)).trajectory
-              for j in range(dof)] for i in range(len(q) - 1)]
-    solo = np.array([[tr.duration for tr in row] for row in alone])  # (segments, dof)
+    solo = np.array([[solo_time(name, q[i + 1, j] - q[i, j], v[j], a[j]) for j in range(dof)]
+                     for i in range(len(q) - 1)])  # (segments, dof)
     for motion, total in ((MotionType.COORDINATED, solo.max(axis=1).sum()),
                           (MotionType.SIMULTANEOUS, solo.max(axis=1).sum()),
                           (MotionType.AXIS_BY_AXIS, solo.sum())):
@@ -200,13 +217,13 @@ def test_each_joint_alone_explains_every_motion_type(case):
         sol = mod.solve(p)
         assert sol.trajectory.duration == pytest.approx(total, rel=1e-9, abs=1e-12)
         assert checks.passes_through(sol.trajectory, sol.waypoint_times, q)
-        if motion == MotionType.SIMULTANEOUS:  # every joint runs exactly its solo profile
-            for i, row in enumerate(alone):
-                for j, tr in enumerate(row):
-                    t = np.linspace(0, solo[i].max(), 101)
+        if motion == MotionType.SIMULTANEOUS:
+            for i in range(len(q) - 1):
+                t = np.linspace(0, solo[i].max(), 101)
+                for j in range(dof):
                     np.testing.assert_allclose(
                         sol.trajectory.evaluate(t + sol.waypoint_times[i])[:, j],
-                        tr.evaluate(t)[:, 0], atol=1e-9)
+                        solo_profile(name, t, q[i, j], q[i + 1, j], v[j], a[j]), atol=1e-9)
         checked = checks.check_limits(sol.trajectory, lim)
         assert all(c.velocity.ok for c in checked)
         if name != "linear":
