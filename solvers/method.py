@@ -31,6 +31,11 @@ class Method:
     produce a trajectory, and polls ``problem.deadline.check()`` in long loops.
     ``cartesian``: whether the method can be run on Cartesian requests (through the IK
     knots, see solvers.cartesian); ``needs_robot``: whether it needs a kinematic model.
+    ``cartesian_knots``: on Cartesian requests, ``"search"`` (the knot count and placement
+    are chosen for this method until its deviation meets the tolerance) or ``"integrate"``
+    (the method follows the path itself, e.g. resolved-rate; only its step count is
+    searched). ``reuses_knots_of``: a method whose geometric path this one re-times (TOPPRA
+    re-times the spline): its knots are tried first, since the bound carries over.
     """
 
     name: str
@@ -40,6 +45,8 @@ class Method:
     options: tuple[Option, ...] = field(default_factory=tuple)
     cartesian: bool = True
     needs_robot: bool = False
+    cartesian_knots: str = "search"
+    reuses_knots_of: str | None = None
 
     def option_defaults(self) -> dict[str, float]:
         return {o.name: o.default for o in self.options}

@@ -83,16 +83,6 @@ MAX_SEARCH_SECONDS = 10.0
 #: dense samples per knot interval during the search and for the reported figure
 SEARCH_SAMPLES = 16
 REPORT_SAMPLES = 48
-#: methods that integrate along the path themselves (no knots to choose). Rough edge: this
-#: table and RETIMES name methods here, so a new method of either kind needs a line in this
-#: module besides its registry line; a field of solvers.method.Method (e.g.
-#: ``cartesian_knots = "search" | "own" | "reuse:<method>"``) would remove both (asked of the
-#: lead, who owns that type)
-PATH_INTEGRATORS = frozenset({"resolved_rate"})
-#: methods that re-time a spline through the knots: first try the knots already chosen for
-#: that spline (TOPPRA changes the timing, not the geometry, so the bound carries over; it is
-#: measured anyway)
-RETIMES = {"toppra": "cubic_spline"}
 #: IK sample of the path: one per this many m of extent, 32..400 per segment
 GRID_SPACING = 0.005
 
@@ -297,10 +287,10 @@ class CartesianContext:
                               "is a diagnostic only (its matrices are not rotations): no "
                               "motion is planned; see matrix_interpolation_orthonormality_error",
                               not_applicable=True)
-        if method.name in PATH_INTEGRATORS:
+        if method.cartesian_knots == "integrate":
             return self._solve_integrator(method, problem)
         search = _KnotSearch(self, method, problem)
-        out = search.run(self.request.knot_placement, self.chosen.get(RETIMES.get(method.name)))
+        out = search.run(self.request.knot_placement, self.chosen.get(method.reuses_knots_of))
         self.chosen[method.name] = np.array(
             next(d.values for d in out[0].diagnostics if d.name == "cartesian_knots"))
         return out

@@ -115,4 +115,5 @@ METHOD = Method(
     ),
     cartesian=True,
     needs_robot=True,
+    cartesian_knots="integrate",
 )

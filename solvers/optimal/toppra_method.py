@@ -402,4 +402,5 @@ METHOD = Method(
         Option("certificate", "", 1, "0 = off, 1 = when the grid has <= 300 points (not in "
                "Cartesian knot searches), 2 = always"),
     ),
+    reuses_knots_of="cubic_spline",
 )
