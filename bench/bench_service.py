@@ -117,6 +117,8 @@ def bench_latency(calls: int) -> dict:
         "median_ratio": statistics.median(remote) / statistics.median(direct),
         "p99_ratio": percentile(remote, 99) / percentile(direct, 99),
         "median_overhead_s": statistics.median(remote) - statistics.median(direct),
+        "median_paired_overhead_s": statistics.median(
+            [r - d for r, d in zip(remote, direct, strict=True)]),
         "target_median_ratio": 1.25,
     }
 
