@@ -8,8 +8,12 @@ radius l1 + l2 for the unreachable pose.
 
 from __future__ import annotations
 
+import math
+
 import grpc
 import numpy as np
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
 from isochron.v1 import isochron_pb2 as pb
 from svc_helpers import call_error, dur, evaluate_pieces
 
@@ -71,3 +75,56 @@ def test_unreachable_cartesian_pose_is_failed_precondition_naming_the_point(isoc
     assert err.code == grpc.StatusCode.FAILED_PRECONDITION
     assert err.reason == "UNREACHABLE_POSE"
     assert err.violations and err.violations[0][0].startswith("cartesian_waypoints.points")
+
+
+def _xy(draw):
+    """Mostly reachable points of the planar arm (radius 0.3 .. 1.7 m), sometimes not."""
+    r = draw(st.one_of(*[st.floats(0.3, 1.7)] * 6, st.sampled_from([0.0, 2.5, math.nan])))
+    a = draw(st.floats(-math.pi, math.pi))
+    return r * math.cos(a), r * math.sin(a)
+
+
+@st.composite
+def cartesian_requests(draw):
+    n = draw(st.integers(1, 4))
+    timed = draw(st.booleans())
+    points = []
+    for i in range(n):
+        x, y = _xy(draw)
+        p = pb.CartesianPoint(
+            pose=pb.Pose(position=pb.Vector3(x=x, y=y),
+                         orientation=pb.Quaternion(w=draw(st.sampled_from([1.0, 0.5])),
+                                                   z=draw(st.sampled_from([0.0, 0.5])))),
+            shape=draw(st.sampled_from([pb.SEGMENT_SHAPE_LINE] * 4 + [
+                pb.SEGMENT_SHAPE_ARC_CENTER, pb.SEGMENT_SHAPE_ARC_THROUGH])))
+        if p.shape == pb.SEGMENT_SHAPE_ARC_CENTER:
+            p.arc_center.CopyFrom(pb.Vector3(x=0.0, y=0.0))
+        if p.shape == pb.SEGMENT_SHAPE_ARC_THROUGH:
+            vx, vy = _xy(draw)
+            p.arc_via.CopyFrom(pb.Vector3(x=vx, y=vy))
+        if timed:
+            p.time_from_start.CopyFrom(dur(float(i) * draw(st.sampled_from([1.0, 2.0]))))
+        points.append(p)
+    return pb.PlanRequest(robot=pb.RobotSpec(name="planar_2dof"), methods=["linear"],
+                          cartesian_waypoints=pb.CartesianWaypoints(points=points))
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(req=cartesian_requests())
+def test_arbitrary_cartesian_requests_answer_a_result_or_a_clear_error(isochron_stub, req):
+    try:
+        response = isochron_stub.Plan(req, timeout=60)
+    except grpc.RpcError as e:
+        assert e.code() in (grpc.StatusCode.INVALID_ARGUMENT,
+                            grpc.StatusCode.FAILED_PRECONDITION), (e.code(), e.details())
+        event(f"error {e.code().name}")
+        return
+    event("planned")
+    for r in response.results:
+        if r.status == pb.METHOD_STATUS_OK:
+            coeffs = [c for piece in r.trajectory.pieces for j in piece.joints
+                      for c in j.coefficients]
+            assert np.all(np.isfinite(coeffs))
+        else:
+            assert r.reason
