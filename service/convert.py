@@ -237,16 +237,41 @@ def _varint(n: int) -> bytes:
             return bytes(out)
 
 
-def encode_sample_points(times_ns: list[int], q: np.ndarray, v: np.ndarray,
-                         a: np.ndarray) -> bytes:
+def _varints(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Protobuf varints of non-negative ints: bytes (m, 10) uint8 and their lengths (m,)."""
+    v = np.asarray(values, dtype=np.uint64)
+    lengths = np.ones(v.shape[0], dtype=np.int64)
+    rest = v >> np.uint64(7)
+    while np.any(rest):
+        lengths += rest > 0
+        rest = rest >> np.uint64(7)
+    out = np.zeros((v.shape[0], 10), dtype=np.uint8)
+    rest = v.copy()
+    for k in range(int(lengths.max(initial=1))):
+        low = (rest & np.uint64(0x7F)).astype(np.uint8)
+        rest = rest >> np.uint64(7)
+        out[:, k] = low | np.where(k < lengths - 1, 0x80, 0).astype(np.uint8)
+    return out, lengths
+
+
+def _put(out: np.ndarray, at: np.ndarray, data: np.ndarray, lengths: np.ndarray) -> None:
+    """Write ``data[i, :lengths[i]]`` at ``out[at[i]:]`` for every row i."""
+    for k in range(int(lengths.max(initial=0))):
+        sel = lengths > k
+        out[at[sel] + k] = data[sel, k]
+
+
+def encode_sample_points(times_ns, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> bytes:
     """Wire bytes of ``SampleResponse.points`` (field 2) for m samples, built with numpy.
 
     The same bytes the protobuf library writes for ``TrajectoryPoint(positions=q[i],
-    velocities=v[i], accelerations=a[i], time_from_start=times_ns[i])`` (tested), about ten
-    times faster; merge them into a chunk with ``MergeFromString``. Shapes: q, v, a (m, dof);
-    times_ns: m non-negative ints (ns from the start).
+    velocities=v[i], accelerations=a[i], time_from_start=times_ns[i])`` (tested), without a
+    Python loop over the samples; merge them into a chunk with ``MergeFromString``.
+    Shapes: q, v, a (m, dof); times_ns: m non-negative ints (ns from the start).
     """
     m, dof = q.shape
+    if m == 0:
+        return b""
     length = _varint(8 * dof)
     h = 1 + len(length)
     width = h + 8 * dof
@@ -257,13 +282,28 @@ def encode_sample_points(times_ns: list[int], q: np.ndarray, v: np.ndarray,
         fixed[:, base + 1:base + h] = np.frombuffer(length, dtype=np.uint8)
         fixed[:, base + h:base + width] = np.ascontiguousarray(
             values, dtype="<f8").view(np.uint8).reshape(m, 8 * dof)
-    raw = fixed.tobytes()
-    row = 3 * width
-    out = []
-    for i, ns in enumerate(times_ns):
-        seconds, nanos = divmod(ns, 1_000_000_000)
-        d = (b"\x08" + _varint(seconds) if seconds else b"") + (
-            b"\x10" + _varint(nanos) if nanos else b"")
-        point = raw[i * row:(i + 1) * row] + b"\x22" + _varint(len(d)) + d
-        out.append(b"\x12" + _varint(len(point)) + point)
-    return b"".join(out)
+    ns = np.asarray(times_ns, dtype=np.int64)
+    seconds, nanos = np.divmod(ns, 1_000_000_000)
+    sec_b, sec_l = _varints(seconds)
+    ns_b, ns_l = _varints(nanos)
+    has_s, has_n = seconds > 0, nanos > 0
+    dlen = has_s * (1 + sec_l) + has_n * (1 + ns_l)  # <= 17: a one-byte varint
+    plen = 3 * width + 2 + dlen
+    pl_b, pl_l = _varints(plen)
+    total = 1 + pl_l + plen
+    start = np.concatenate([[0], np.cumsum(total)[:-1]])
+    out = np.empty(int(total.sum()), dtype=np.uint8)
+    out[start] = 0x12  # SampleResponse.points
+    _put(out, start + 1, pl_b, pl_l)
+    body = start + 1 + pl_l
+    out[body[:, None] + np.arange(3 * width)] = fixed
+    at = body + 3 * width
+    out[at] = 0x22  # TrajectoryPoint.time_from_start
+    out[at + 1] = dlen
+    at = at + 2
+    out[at[has_s]] = 0x08  # Duration.seconds
+    _put(out, at[has_s] + 1, sec_b[has_s], sec_l[has_s])
+    at = at + has_s * (1 + sec_l)
+    out[at[has_n]] = 0x10  # Duration.nanos
+    _put(out, at[has_n] + 1, ns_b[has_n], ns_l[has_n])
+    return out.tobytes()

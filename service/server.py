@@ -40,6 +40,7 @@ import time
 from concurrent import futures
 
 import grpc
+import numpy as np
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 from isochron.v1 import isochron_pb2 as pb
@@ -258,7 +259,7 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
 
 def _fill_points(chunk: pb.SampleResponse, t, t0: float, traj) -> None:
     """Append the samples at times ``t`` (s) to ``chunk``: positions, velocities, accels."""
-    ns = [round((x - t0) * 1e9) for x in t.tolist()]
+    ns = np.rint((np.asarray(t, dtype=float) - t0) * 1e9).astype(np.int64)
     chunk.MergeFromString(convert.encode_sample_points(
         ns, traj.evaluate(t, 0), traj.evaluate(t, 1), traj.evaluate(t, 2)))
 
