@@ -9,7 +9,7 @@ Run: ``python -m bench.bench_service`` (``--calls N``, ``--quick``). Results go 
    same Problem (target: median ratio <= 1.25). Direct and gRPC calls alternate, so both see
    the same machine load.
 2. Sample stream throughput: a 60 s, 6-joint trajectory at 500 Hz (30 001 samples), in
-   samples per second received and decoded by the client.
+   samples per second received (and, separately, also decoded into numpy by the client).
 3. Throughput (Plans per second) with 1 and 2 server processes under concurrent load: a
    bounded number of requests from several client connections at once (runs alternate
    between 1 and 2 processes; the best of each is reported).
@@ -24,6 +24,7 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from concurrent import futures
 from pathlib import Path
@@ -56,11 +57,14 @@ def request_6dof(n: int = 8, seed: int = 0) -> pb.PlanRequest:
 
 class Server:
     def __init__(self, processes: int = 1, workers: int = 4) -> None:
+        self.keep_log = False  # set when a call failed: the log is reported, not deleted
+        self.log = tempfile.NamedTemporaryFile(
+            "w+", prefix="isochron-bench-server-", suffix=".log", delete=False)
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "service.server", "--host", "127.0.0.1", "--port", "0",
              "--metrics-port", "0", "--processes", str(processes), "--workers", str(workers),
              "--log-level", "WARNING"],
-            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
+            stdout=subprocess.PIPE, stderr=self.log, text=True, cwd=ROOT)
         line = self.proc.stdout.readline()
         if "listening on port" not in line:
             raise RuntimeError(f"server did not start: {line!r}")
@@ -77,6 +81,9 @@ class Server:
             self.proc.wait(30)
         except subprocess.TimeoutExpired:
             self.proc.kill()
+        self.log.close()
+        if not self.keep_log:
+            os.unlink(self.log.name)
 
 
 def percentile(values, q):
@@ -137,31 +144,39 @@ def bench_sample(repeats: int) -> dict:
         methods=["linear"])
     request = pb.SampleRequest(plan=plan_request, method="linear", sample_period=duration(0.002))
     server = Server()
-    rates, counts = [], []
+    rates = {"received": [], "decoded": []}
+    counts = []
     try:
         channel = server.channel()
         stub = pb_grpc.TrajectoryServiceStub(channel)
         for _ in range(repeats + 1):
-            t = time.perf_counter()
-            n = 0
-            for chunk in stub.Sample(request, timeout=120):
-                n += len(chunk.points)
-                np.array([p.positions for p in chunk.points])  # the client decodes them
-            rates.append(n / (time.perf_counter() - t))
-            counts.append(n)
+            for kind, rate in rates.items():
+                t = time.perf_counter()
+                n = 0
+                for chunk in stub.Sample(request, timeout=120):
+                    n += len(chunk.points)
+                    if kind == "decoded":  # the client turns them into numpy arrays
+                        for attr in ("positions", "velocities", "accelerations"):
+                            np.array([getattr(p, attr) for p in chunk.points])
+                rate.append(n / (time.perf_counter() - t))
+                counts.append(n)
         channel.close()
     finally:
         server.close()
-    rates = rates[1:]  # the first is warm-up
     return {"stream": "60 s, 6 joints, 500 Hz, linear, 1000 points per chunk",
             "samples": counts[-1], "repeats": repeats,
-            "samples_per_s_median": statistics.median(rates),
-            "samples_per_s_best": max(rates)}
+            # the first run of each is warm-up
+            "samples_per_s_median": statistics.median(rates["received"][1:]),
+            "samples_per_s_best": max(rates["received"][1:]),
+            "decoded_samples_per_s_median": statistics.median(rates["decoded"][1:]),
+            "note": "received: chunks arrive and are parsed; decoded: the client also "
+                    "builds numpy arrays of positions, velocities, accelerations"}
 
 
 def bench_throughput(processes: int, requests: int, concurrency: int) -> dict:
     request = request_6dof(seed=1)
     server = Server(processes=processes, workers=2)
+    errors: list[str] = []
     try:
         # 4 connections per concurrent caller, so SO_REUSEPORT's per-connection hashing
         # spreads them evenly over the processes
@@ -170,22 +185,29 @@ def bench_throughput(processes: int, requests: int, concurrency: int) -> dict:
         for s in stubs:
             s.Plan(request, timeout=120)  # warm up every connection / process
 
-        def one(i: int) -> float:
+        def one(i: int) -> float | None:
             t = time.perf_counter()
-            stubs[i % len(stubs)].Plan(request, timeout=300)
+            try:
+                stubs[i % len(stubs)].Plan(request, timeout=300)
+            except grpc.RpcError as err:  # counted and reported, never hidden
+                errors.append(f"{err.code().name}: {err.details()}")
+                return None
             return time.perf_counter() - t
 
         start = time.perf_counter()
         with futures.ThreadPoolExecutor(concurrency) as pool:
-            latencies = list(pool.map(one, range(requests)))
+            latencies = [x for x in pool.map(one, range(requests)) if x is not None]
         wall = time.perf_counter() - start
         for c in channels:
             c.close()
     finally:
+        server.keep_log = bool(errors)
         server.close()
     return {"processes": processes, "requests": requests, "concurrency": concurrency,
-            "wall_s": wall, "plans_per_s": requests / wall,
-            "latency_median_s": statistics.median(latencies)}
+            "connections": 4 * concurrency, "wall_s": wall,
+            "plans_per_s": len(latencies) / wall,
+            "latency_median_s": statistics.median(latencies) if latencies else None,
+            "errors": errors, **({"server_log": server.log.name} if errors else {})}
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -229,7 +251,9 @@ def main(argv: list[str] | None = None) -> dict:
           f"p99 {lat['grpc_p99_s'] * 1e3:.1f} ms; direct median "
           f"{lat['direct_median_s'] * 1e3:.1f} ms; median ratio {lat['median_ratio']:.3f} "
           f"(target <= 1.25)")
-    print(f"Sample stream: {result['sample_stream']['samples_per_s_median']:.0f} samples/s")
+    sample = result["sample_stream"]
+    print(f"Sample stream: {sample['samples_per_s_median']:.0f} samples/s received, "
+          f"{sample['decoded_samples_per_s_median']:.0f} samples/s decoded to numpy")
     print(f"Throughput: 1 process {one['plans_per_s']:.2f} Plans/s, 2 processes "
           f"{two['plans_per_s']:.2f} Plans/s (x{result['throughput']['speedup_2_over_1']:.2f})")
     print(f"wrote {args.out}")
