@@ -56,7 +56,8 @@ def build_problem(inp: PlanInput, deadline: Deadline) -> tuple[Problem, list[Dia
     if inp.cartesian is None:
         problem = Problem(
             joint_names=inp.joint_names, positions=inp.positions, limits=inp.limits,
-            times=inp.times, velocities=inp.velocities, motion=inp.motion, robot=inp.robot,
+            times=inp.times, velocities=inp.velocities,
+            pass_through_given=inp.pass_through_given, motion=inp.motion, robot=inp.robot,
             deadline=deadline)
         return problem, []
     try:

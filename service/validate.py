@@ -67,9 +67,11 @@ class PlanInput:
     joint_names : tuple of str, length dof (the robot model's order when there is a robot)
     positions : ndarray (n, dof) of joint waypoints in rad, or None for Cartesian requests
     times : ndarray (n,) in s, or None
-    velocities : ndarray (n, dof) in rad/s, or None when none (or only zeros) are given.
-        Unset start/end velocities are 0; interior ones are given on every interior point
-        or on none (then 0)
+    velocities : ndarray (n, dof) in rad/s, or None when none are given (or only zero
+        start/end velocities). Unset start/end velocities are 0; interior ones are given on
+        every interior point or on none (then 0)
+    pass_through_given : whether the interior velocities were given (on every interior
+        point; with two points, whether any velocity was given)
     limits : Limits, arrays (dof,)
     motion : MotionType
     robot : RobotModel or None
@@ -85,6 +87,7 @@ class PlanInput:
     positions: np.ndarray | None = None
     times: np.ndarray | None = None
     velocities: np.ndarray | None = None
+    pass_through_given: bool = False
     motion: MotionType = MotionType.COORDINATED
     robot: object = None
     tool_frame: str | None = None
@@ -320,18 +323,20 @@ def _joint_motion(bad: _Collector, wp: pb.JointWaypoints, robot, config: ServerC
                         f"{_fmt(col[i])} is outside joint {name!r}'s range "
                         f"[{_fmt(lo)}, {_fmt(hi)}]")
     vel = None
+    pass_through = False
     if any_velocity:
         given = [len(p.velocities) > 0 for p in wp.points]
         interior = given[1:-1]
+        pass_through = all(interior) if interior else any(given)
         if any(interior) and not all(interior):
             i = 1 + interior.index(False)
             bad.add(errors.INVALID_VALUE, f"{path}.points[{i}].velocities",
                     "pass-through velocities: give them on every interior point or on none "
                     "(the first and last may be given alone)")
         vel = np.where(np.isnan(velocities), 0.0, velocities)
-        if not np.any(vel):
-            vel = None  # all zero: the same as none given
-    return names, positions, times, vel
+        if not np.any(vel) and not pass_through:
+            vel = None  # zero start/end velocities only: the same as none given
+    return names, positions, times, vel, pass_through
 
 
 # --------------------------------------------------------------------------- Cartesian
@@ -491,8 +496,9 @@ def validate_plan(req: pb.PlanRequest, config: ServerConfig, prefix: str = "") -
                 bad.add(errors.INVALID_SAMPLE_PERIOD, f"{prefix}sample_period",
                         f"must be positive, got {_fmt(sample_period)} s")
     positions = times = velocities = cartesian = None
+    pass_through = False
     if motion_kind == "joint_waypoints":
-        names, positions, times, velocities = _joint_motion(
+        names, positions, times, velocities, pass_through = _joint_motion(
             bad, req.joint_waypoints, robot, config, prefix)
     else:
         names = list(robot.joint_names) if robot is not None else []
@@ -512,8 +518,9 @@ def validate_plan(req: pb.PlanRequest, config: ServerConfig, prefix: str = "") -
             names = list(robot.joint_names)
     return PlanInput(
         joint_names=tuple(names), limits=limits, positions=positions, times=times,
-        velocities=velocities, motion=motion, robot=robot, tool_frame=tool_frame,
-        methods=methods, options=options, cartesian=cartesian, sample_period=sample_period)
+        velocities=velocities, pass_through_given=pass_through, motion=motion, robot=robot,
+        tool_frame=tool_frame, methods=methods, options=options, cartesian=cartesian,
+        sample_period=sample_period)
 
 
 @dataclass

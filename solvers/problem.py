@@ -99,7 +99,12 @@ class Problem:
     times : ndarray, shape (n,), or None
         Waypoint times in s (strictly increasing, first 0), or None to derive from limits.
     velocities : ndarray, shape (n, dof), or None
-        Caller-given pass-through velocities in rad/s (first/last: start/end velocities).
+        Caller-given velocities in rad/s (first/last: start/end velocities; interior ones
+        are 0 unless ``pass_through_given``).
+    pass_through_given : bool
+        True (default) when ``velocities`` holds the caller's velocity at every interior
+        waypoint; False when only the start/end ones were given (methods that take
+        caller-given pass-through velocities need them).
     limits : Limits
     motion : MotionType
     options : mapping of option name -> value, for the method being run
@@ -113,6 +118,7 @@ class Problem:
     limits: Limits
     times: np.ndarray | None = None
     velocities: np.ndarray | None = None
+    pass_through_given: bool = True
     motion: MotionType = MotionType.COORDINATED
     options: Mapping[str, float] = field(default_factory=dict)
     robot: Any = None

@@ -56,9 +56,9 @@ def cubic_through(times: np.ndarray, positions: np.ndarray,
 
 def solve(problem: Problem) -> Solution:
     require_coordinated(problem, "cubic_given_velocities")
-    if problem.velocities is None:
+    if problem.velocities is None or not problem.pass_through_given:
         raise SolverError("NOT_APPLICABLE", "cubic_given_velocities needs pass-through "
-                          "velocities at every waypoint", not_applicable=True)
+                          "velocities at every interior waypoint", not_applicable=True)
     q = np.asarray(problem.positions, dtype=float)
     v = np.asarray(problem.velocities, dtype=float)
     if v.shape != q.shape or not np.all(np.isfinite(v)):
