@@ -197,7 +197,8 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
         response = pb.PlanResponse(joint_names=inp.joint_names, request_id=call.request_id)
         for r in results:
             response.results.append(convert.encode_result(
-                r, inp.joint_names, sample_period=inp.sample_period))
+                r, inp.joint_names, include_trajectory=not request.omit_trajectories,
+                sample_period=inp.sample_period))
         response.diagnostics.extend(convert.encode_diagnostic(d) for d in shared)
         deadline.check()
         size = response.ByteSize()
@@ -206,8 +207,9 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
             raise ServiceError(
                 grpc.StatusCode.RESOURCE_EXHAUSTED, errors.RESPONSE_TOO_LARGE,
                 f"the response would be {size} bytes, over the cap of "
-                f"{self.config.max_response_bytes}: ask for fewer methods or waypoints, or "
-                "stream one method with Sample", metadata={"response_bytes": str(size)})
+                f"{self.config.max_response_bytes}: set omit_trajectories, ask for fewer "
+                "methods or waypoints, or stream one method with Sample",
+                metadata={"response_bytes": str(size)})
         return response
 
     @_stream("Sample")
