@@ -136,3 +136,9 @@ def test_keyword_fields_replace_those_of_a_plan_request():
     assert changed.joint_waypoints == base.joint_waypoints
     assert changed.motion_type == pb.MOTION_TYPE_SIMULTANEOUS
     assert list(base.methods) == ["linear"]  # the original is untouched
+
+
+def test_omit_trajectories_maps_onto_the_request_flag():
+    spec = {"joint_names": ["a"], "positions": [[0.0], [1.0]], "omit_trajectories": True}
+    assert build_plan_request(spec).omit_trajectories is True
+    assert build_plan_request({**spec, "omit_trajectories": False}).omit_trajectories is False

@@ -25,6 +25,7 @@ A spec maps one to one onto the ``PlanRequest`` message, with SI units and plain
     motion_type: coordinated           # axis_by_axis | simultaneous | coordinated
     cartesian_tolerance: {position: 1.0e-3, orientation: 1.0e-2}   # m, rad
     sample_period: 0.004               # s
+    omit_trajectories: false           # true: checks only (large answers; use sample)
 
 ``rpy`` is roll-pitch-yaw in rad, ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (the ROS convention).
 Numpy shorthands for scripts: ``joint_names``, ``positions`` (shape (n, dof)), ``times``
@@ -52,7 +53,7 @@ from isochron_client.errors import RequestError
 
 _TOP_KEYS = {
     "robot", "joint_waypoints", "cartesian_waypoints", "limits", "methods", "method_options",
-    "motion_type", "cartesian_tolerance", "sample_period",
+    "motion_type", "cartesian_tolerance", "sample_period", "omit_trajectories",
     # numpy shorthands for the joint waypoints
     "joint_names", "positions", "times", "velocities",
     # free text, ignored
@@ -156,6 +157,8 @@ def _build(merged: dict[str, Any], base_dir: str | Path | None,
     if merged.get("sample_period") is not None:
         set_duration(request.sample_period, _float(merged["sample_period"], "sample_period"),
                      "sample_period")
+    if merged.get("omit_trajectories") is not None:
+        request.omit_trajectories = bool(merged["omit_trajectories"])
     return request
 
 
