@@ -33,8 +33,11 @@ certificate (:mod:`solvers.optimal.certificate`: the same discrete problem solve
 independently, ``certificate_duration`` and ``toppra_to_certificate_ratio``).
 
 Failures: the remedies tried in order are the proposed grid, then a grid twice and four times
-as dense (toppra #226 / #14 / #16 / #183). Only the ``seidel`` solver wrapper is installed
-(qpOASES / ecos / cvxpy are not), so "another wrapper" is not available and is reported so.
+as dense (toppra #226 / #14 / #16 / #183). Only the ``seidel`` solver wrapper is used:
+toppra 0.6.10 switches its ECOS wrapper off in its own source ("ecos solver is currently
+failing"), qpOASES has no package on the index, and the cvxpy wrapper (tried with cvxpy
+1.9.3) returned no solution on a 6-DOF problem that seidel solves, so "another wrapper" is
+not a remedy here; the failure message says so.
 Then ``SolverError("INFEASIBLE")`` says at which grid point and which joint limits bind.
 """
 
