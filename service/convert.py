@@ -14,8 +14,6 @@ except times to the nanosecond of ``google.protobuf.Duration``.
 
 from __future__ import annotations
 
-import re
-
 import grpc
 import numpy as np
 from google.protobuf import duration_pb2
@@ -73,16 +71,18 @@ def build_problem(inp: PlanInput, deadline: Deadline) -> tuple[Problem, list[Dia
 
 
 def _cartesian_field(err: SolverError) -> str:
-    """Field path of a Cartesian SolverError: its ``field`` or waypoint ``index`` if given."""
+    """Field path of a Cartesian SolverError: its ``field``, else the requested point its
+    ``index`` attribute names (``UnreachablePoseError``, ``PathTrackingError`` and the path
+    IK's re-addressed errors carry one), else the whole point list. The message text is
+    never parsed: inner messages number dense path samples, not requested points."""
     path = getattr(err, "field", None)
     if path:
         return str(path)
     index = getattr(err, "index", None)
-    if index is None:
-        match = re.search(r"(?:waypoint|point)s?\D{0,3}(\d+)", err.message)
-        index = int(match.group(1)) if match else None
     base = "cartesian_waypoints.points"
-    return base if index is None else f"{base}[{index}]"
+    if isinstance(index, int | np.integer) and index >= 0:
+        return f"{base}[{int(index)}]"
+    return base
 
 
 def select_methods(inp: PlanInput, problem: Problem) -> list[str]:

@@ -77,6 +77,35 @@ def test_unreachable_cartesian_pose_is_failed_precondition_naming_the_point(isoc
     assert err.violations and err.violations[0][0].startswith("cartesian_waypoints.points")
 
 
+def three_point_request(middle, end) -> pb.PlanRequest:
+    points = [point(J1, 0.0), point(middle, 2.0), point(end, 4.0)]
+    return pb.PlanRequest(robot=pb.RobotSpec(name="planar_2dof"), methods=["linear"],
+                          cartesian_waypoints=pb.CartesianWaypoints(points=points))
+
+
+def test_an_unreachable_middle_point_is_named_by_its_index_in_field_and_message(isochron_stub):
+    far = np.array([0.0, 2.5])  # point 1 only: beyond the reach l1 + l2 = 1.8 m
+    assert np.linalg.norm(far) > L1 + L2 and np.linalg.norm(J4) < L1 + L2
+    err = call_error(isochron_stub.Plan, three_point_request(far, J4), timeout=120)
+    assert (err.code, err.reason) == (grpc.StatusCode.FAILED_PRECONDITION, "UNREACHABLE_POSE")
+    assert [f for f, _ in err.violations] == ["cartesian_waypoints.points[1]"]
+    assert "point 1" in err.message
+
+
+def test_a_segment_through_the_inner_hole_is_named_by_the_point_it_leads_to(isochron_stub):
+    """Reachable end points, but the line to point 2 passes 0.05 m from the base, inside the
+    inner radius |l1 - l2| = 0.2 m that the arm cannot reach."""
+    a, b = np.array([1.0, 0.05]), np.array([-1.0, 0.05])
+    for p in (J1, a, b):
+        assert abs(L1 - L2) < np.linalg.norm(p) < L1 + L2
+    closest = distance_to_segment(np.zeros((1, 2)), a, b)[0]
+    assert closest < abs(L1 - L2)
+    err = call_error(isochron_stub.Plan, three_point_request(a, b), timeout=120)
+    assert err.code == grpc.StatusCode.FAILED_PRECONDITION, err.message
+    assert [f for f, _ in err.violations] == ["cartesian_waypoints.points[2]"], err.message
+    assert "point 2" in err.message
+
+
 def _xy(draw):
     """Mostly reachable points of the planar arm (radius 0.3 .. 1.7 m), sometimes not."""
     r = draw(st.one_of(*[st.floats(0.3, 1.7)] * 6, st.sampled_from([0.0, 2.5, math.nan])))

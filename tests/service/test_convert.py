@@ -65,3 +65,19 @@ def test_fast_trajectory_encoding_equals_the_protobuf_library(pieces, order, dof
     traj = Trajectory(breaks, poly, harm)
     expected = library_trajectory(traj)
     assert encode_trajectory_bytes(traj) == expected.SerializeToString()
+
+
+def test_cartesian_error_field_comes_from_the_index_attribute_not_the_message():
+    from service.convert import _cartesian_field
+    from solvers.kinematics.ik import PathTrackingError, UnreachablePoseError
+    from solvers.problem import SolverError
+
+    # the message numbers a dense path sample; the attribute names the requested point
+    err = UnreachablePoseError(2, 0.5, 0.0, "waypoint 17 is 0.5 m from the workspace")
+    assert _cartesian_field(err) == "cartesian_waypoints.points[2]"
+    lost = PathTrackingError("IK_BRANCH_LOST", 0, "pose 40: branch lost")
+    assert _cartesian_field(lost) == "cartesian_waypoints.points[0]"
+    plain = SolverError("UNREACHABLE_POSE", "point 3 is unreachable")  # no index attribute
+    assert _cartesian_field(plain) == "cartesian_waypoints.points"
+    plain.index = None  # the path IK's "whole path" case
+    assert _cartesian_field(plain) == "cartesian_waypoints.points"
