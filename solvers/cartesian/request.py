@@ -161,6 +161,8 @@ class CartesianContext:
         self.path = Path(waypoints, request.orientation)
         self.planned = request.orientation != "matrix_diagnostic"
         self.chosen: dict[str, np.ndarray] = {}  # knots chosen per method (this plan)
+        self._t_cache: dict[float, float] = {}  # time law t(s) at knots
+        self._v_cache: dict[float, np.ndarray] = {}  # J^+ x_dot at knots
         self.errors = dev.PoseErrors(robot.task_mask)
         self.shared: list[Diagnostic] = []
         self.shared.append(Diagnostic(
@@ -254,10 +256,37 @@ class CartesianContext:
     def joint_velocities(self, q: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Joint velocities (k, dof) realising the requested tool velocity: J_task^+ x_dot."""
         xd = self.task_velocity_at(s, t)[:, list(self.robot.task_mask)]
-        out = np.empty_like(q)
-        for i in range(len(q)):
-            out[i] = np.linalg.pinv(self.robot.task_jacobian(q[i], self.frame), rcond=1e-9) @ xd[i]
+        if len(q) == 0:
+            return np.empty_like(q)
+        jac = np.stack([self.robot.task_jacobian(qi, self.frame) for qi in q])
+        return np.einsum("kij,kj->ki", np.linalg.pinv(jac, rcond=1e-9), xd)
+
+    def knot_times(self, s: np.ndarray) -> np.ndarray:
+        """Absolute times (k,) of path parameters s on the time law, cached per value; the
+        requested points keep their exact (given) times."""
+        out = np.empty(len(s))
+        missing = [i for i, si in enumerate(s) if float(si) not in self._t_cache]
+        if missing:
+            sm = np.asarray(s, float)[missing]
+            tm = self.timelaw.time_of(sm)
+            j = np.clip(np.searchsorted(self.path.boundaries, sm), 0,
+                        len(self.path.boundaries) - 1)
+            hit = self.path.boundaries[j] == sm
+            tm[hit] = self.point_t[j[hit]]
+            self._t_cache.update(zip(map(float, sm), map(float, tm), strict=True))
+        for i, si in enumerate(s):
+            out[i] = self._t_cache[float(si)]
         return out
+
+    def knot_velocities(self, q: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """:meth:`joint_velocities` at knots (q = the IK knots, t = :meth:`knot_times`),
+        cached per path parameter (both are functions of s alone)."""
+        missing = [i for i, si in enumerate(s) if float(si) not in self._v_cache]
+        if missing:
+            vm = self.joint_velocities(q[missing], np.asarray(s, float)[missing],
+                                       np.asarray(t, float)[missing])
+            self._v_cache.update(zip((float(s[i]) for i in missing), vm, strict=True))
+        return np.array([self._v_cache[float(si)] for si in s])
 
     def reference(self, t: np.ndarray):
         """Requested (positions (m,3), rotations (m,3,3), velocity (m,6)) at times t (m,)."""
@@ -350,6 +379,7 @@ class _KnotSearch:
         self._nearest_map = None
         self.split_at_stops = False
         self.refusals: list[str] = []
+        self.refuses_velocities = False
         self.stop_s = ctx.path.boundaries[ctx.path.corners()]
 
     # -------------------------------------------------------------- one trial
@@ -370,14 +400,10 @@ class _KnotSearch:
         """
         ctx = self.ctx
         q = ctx.ik(s)
-        t_abs = ctx.timelaw.time_of(s)
-        for i, sp in enumerate(s):  # the requested points keep their exact times
-            j = np.searchsorted(self.point_s, sp)
-            if j < len(self.point_s) and self.point_s[j] == sp:
-                t_abs[i] = ctx.point_t[j]
+        t_abs = ctx.knot_times(s)  # the requested points keep their exact times
         t0 = t_abs[0]
         t_rel = t_abs - t0
-        vel = ctx.joint_velocities(q, s, t_abs) if exact_velocities else None
+        vel = ctx.knot_velocities(q, s, t_abs) if exact_velocities else None
         self.evaluations += 1
         if self.split_at_stops:
             return self._run_split(s, q, t_abs), t_abs
@@ -509,12 +535,17 @@ class _KnotSearch:
         window = ([prev] if prev is not None else []) + [a, b] + ([nxt] if nxt > b else [])
         s = np.array(window)
         try:
+            if self.refuses_velocities:
+                raise SolverError("NOT_APPLICABLE", "refused moving ends before")
             sol, t_abs = self._run(s, exact_velocities=True)
-        except SolverError:  # the method refuses moving ends: try it at rest
+        except SolverError as err:  # the method refuses moving ends: try it at rest
             try:
                 sol, t_abs = self._run(s)
             except SolverError:
                 return False
+            # a method that is NOT_APPLICABLE with velocities but runs at rest (the
+            # stop-at-every-knot ones) will refuse them on every window: skip the attempt
+            self.refuses_velocities = self.refuses_velocities or err.not_applicable
         mode, mapping, t_int = self._mapping(sol, s, t_abs)
         k = 1 if prev is not None else 0
         m = dev.measure(self.ctx.robot, self.ctx.frame, self.ctx.path, self.ctx.errors,

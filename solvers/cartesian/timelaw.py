@@ -52,7 +52,55 @@ class TimeLaw:
         return self.d2(np.clip(np.asarray(t, dtype=float), 0.0, self.duration))
 
     def time_of(self, s: np.ndarray, iterations: int = 64) -> np.ndarray:
-        """t with s(t) = s, by vectorised bisection. (m,) -> (m,)."""
+        """t with s(t) = s, (m,) -> (m,).
+
+        The piece holding each s is found from the values at the breaks (s is monotone);
+        inside it a safeguarded Newton iteration on the piece's own polynomial (a bisection
+        step whenever Newton leaves the bracket) runs until the bracket or the step is at
+        rounding level, at most ``iterations`` steps.
+        """
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        x, c = self.pp.x, self.pp.c  # c: (order, pieces), highest power first
+        if not hasattr(self, "_s_breaks"):
+            self._s_breaks = np.maximum.accumulate(self.pp(x))
+        j = np.clip(np.searchsorted(self._s_breaks, s, side="left") - 1, 0, len(x) - 2)
+        coef = c[:, j]  # (order, m)
+        dcoef = coef[:-1] * np.arange(c.shape[0] - 1, 0, -1)[:, None]
+        lo = np.zeros_like(s)
+        hi = x[j + 1] - x[j]
+        tau = 0.5 * (lo + hi)
+        eps = 4.0 * np.finfo(float).eps * max(1.0, self.duration)
+        done = np.zeros(s.shape, dtype=bool)
+        for _ in range(iterations):
+            val = coef[0].copy()
+            for row in coef[1:]:
+                val = val * tau + row
+            der = dcoef[0].copy() if len(dcoef) else np.zeros_like(s)
+            for row in dcoef[1:]:
+                der = der * tau + row
+            f = val - s
+            lo = np.where(f < 0.0, tau, lo)
+            hi = np.where(f > 0.0, tau, hi)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                nxt = tau - f / der
+            bad = ~np.isfinite(nxt) | (nxt < lo) | (nxt > hi)
+            nxt = np.where(bad, 0.5 * (lo + hi), nxt)
+            nxt = np.where(done | (f == 0.0), tau, nxt)
+            done |= (np.abs(nxt - tau) <= eps) | (hi - lo <= eps)
+            tau = nxt
+            if np.all(done):
+                break
+        t = np.clip(x[j] + tau, 0.0, self.duration)
+        t[s <= 0.0] = 0.0
+        t[s >= 1.0] = self.duration
+        if self.exact_s.size:
+            k = np.clip(np.searchsorted(self.exact_s, s), 0, self.exact_s.size - 1)
+            hit = self.exact_s[k] == s
+            t[hit] = self.exact_t[k[hit]]
+        return t
+
+    def time_of_bisection(self, s: np.ndarray, iterations: int = 64) -> np.ndarray:
+        """The plain vectorised bisection of the whole law (reference for ``time_of``)."""
         s = np.atleast_1d(np.asarray(s, dtype=float))
         lo = np.zeros_like(s)
         hi = np.full_like(s, self.duration)

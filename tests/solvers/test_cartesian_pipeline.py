@@ -450,3 +450,60 @@ def test_a_knot_the_ik_cannot_reach_names_the_point_of_its_segment(monkeypatch, 
         solver(np.array([s]))
     assert err.value.reason == "UNREACHABLE_POSE" and err.value.index == point
     assert err.value.message.startswith(f"point {point}: ")
+
+
+@pytest.mark.parametrize("given_times", [True, False])
+def test_time_law_inverse_returns_the_time_whose_law_value_is_the_parameter(given_times):
+    """time_of (piece lookup + safeguarded Newton) inverts s(t): oracle scipy's own PPoly
+    evaluation of the law at the returned times, and a root bracket found independently by
+    scipy.optimize.brentq on a few parameters."""
+    from scipy.optimize import brentq
+
+    robot = get_robot("scara")
+    p0, r0 = robot.fk(robot.home)
+    q = _quat(r0)
+    times = (0.0, 0.7, 2.0) if given_times else (None, None, None)
+    pts = [CartesianPoint(p0, q, time=times[0]),
+           CartesianPoint(p0 + np.array([-0.1, 0.05, 0.0]), q, time=times[1]),
+           CartesianPoint(p0 + np.array([-0.1, 0.05, -0.04]), q, time=times[2])]
+    req = CartesianRequest(tuple(pts), position_tolerance=1e-3, orientation_tolerance=1e-2)
+    problem, _ = prepare(robot, req, robot.default_limits(), MotionType.COORDINATED,
+                         Deadline.none())
+    law = problem.cartesian.timelaw
+    s = np.concatenate([np.random.default_rng(3).uniform(0, 1, 500), [0.0, 1.0, 1e-9]])
+    t = law.time_of(s)
+    assert np.all((t >= 0.0) & (t <= law.duration))
+    assert np.max(np.abs(law.pp(t) - s)) <= 1e-12
+    for si in (0.013, 0.4, 0.77, 0.999):
+        ti = brentq(lambda x, si=si: float(law.pp(x)) - si, 0.0, law.duration, xtol=1e-14)
+        assert law.time_of(np.array([si]))[0] == pytest.approx(ti, abs=1e-9)
+
+
+def test_knot_velocities_are_the_pseudo_inverse_of_the_task_velocity_per_knot():
+    """The batched, cached J^+ x_dot at knots equals a per-knot numpy pinv of the Jacobian
+    built by Pinocchio from the URDF (the independent model)."""
+    robot = get_robot("ur5")
+    p0, r0 = robot.fk(robot.home)
+    pts = [CartesianPoint(p0, _quat(r0)),
+           CartesianPoint(p0 + np.array([0.1, 0.1, -0.05]),
+                          _quat(Rotation.from_rotvec([0, 0, 0.3]).as_matrix() @ r0))]
+    req = CartesianRequest(tuple(pts), position_tolerance=1e-3, orientation_tolerance=1e-2,
+                           seed=robot.home)
+    problem, _ = prepare(robot, req, robot.default_limits(), MotionType.COORDINATED,
+                         Deadline.none())
+    ctx = problem.cartesian
+    s = np.array([0.0, 0.21, 0.5, 0.83, 1.0])
+    qk = ctx.ik(s)
+    tk = ctx.knot_times(s)
+    v1 = ctx.knot_velocities(qk, s, tk)
+    v2 = ctx.knot_velocities(qk[::-1], s[::-1], tk[::-1])  # from the cache, reordered
+    raw = RawFk("ur5")
+    xd = ctx.task_velocity_at(s, tk)
+    for i in range(len(s)):
+        pin.computeJointJacobians(raw.model, raw.data, qk[i])
+        pin.updateFramePlacements(raw.model, raw.data)
+        jac = pin.getFrameJacobian(raw.model, raw.data, raw.fid,
+                                   pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        expect = np.linalg.pinv(jac, rcond=1e-9) @ xd[i]
+        np.testing.assert_allclose(v1[i], expect, atol=1e-9)
+        np.testing.assert_allclose(v2[len(s) - 1 - i], expect, atol=1e-9)
