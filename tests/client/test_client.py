@@ -133,47 +133,47 @@ def test_request_id_travels_to_the_server_and_back(client):
     assert info.value.request_id == "cell-7.job-43"
 
 
-def _two_concurrent_plans(client: IsochronClient) -> tuple[list[str], float]:
-    """Outcomes ("OK" or the status code name) of two Plans sent at the same time, and the
-    shortest call's wall time in s."""
-    import time
-    from concurrent.futures import ThreadPoolExecutor
+def _held_stream(client: IsochronClient):
+    """A Sample stream of 300 001 points x 6 joints (300 s at 1 ms, ~50 MB) whose first chunk
+    is read: far beyond what HTTP/2 flow control lets a server send unread, so the call stays
+    in flight on its replica until the test reads or closes it. Returns (chunks, first)."""
+    names = [f"j{i}" for i in range(6)]
+    chunks = client.sample_chunks(joint_names=names, positions=[[0.0] * 6, [0.3] * 6],
+                                  limits={"max_velocity": 1e-3, "max_acceleration": 1.0},
+                                  methods=["linear"], method="linear", period=1e-3,
+                                  chunk_size=1000, timeout=120.0)
+    return chunks, next(chunks)
 
-    request = load_request(EXAMPLES / "planar_2dof_line.yaml")
 
-    def call(_):
-        start = time.perf_counter()
-        try:
-            client.plan(request, methods=["toppra", "resolved_rate"])
-            outcome = "OK"
-        except IsochronError as exc:
-            outcome = exc.code.name
-        return outcome, time.perf_counter() - start
-
-    with ThreadPoolExecutor(2) as pool:
-        results = list(pool.map(call, range(2)))
-    return sorted(r[0] for r in results), min(r[1] for r in results if r[0] == "OK")
+SMALL = {"joint_names": ["a"], "positions": [[0.0], [1.0]], "methods": ["linear"],
+         "limits": {"max_velocity": 1.0, "max_acceleration": 1.0}}
 
 
 def test_round_robin_spreads_concurrent_calls_over_replicas(server_factory):
-    # Two replicas that each take ONE call at a time (RESOURCE_EXHAUSTED beyond). Two calls at
-    # once both succeed only if they went to different replicas.
-    a = server_factory(workers=1, max_concurrent_rpcs=1)
-    b = server_factory(workers=1, max_concurrent_rpcs=1)
-    target = f"ipv4:{a},{b}"
-    with IsochronClient(target, timeout=60.0, load_balancing="round_robin") as spread:
+    # Two replicas that each take ONE call at a time (RESOURCE_EXHAUSTED beyond). While one
+    # replica is busy with a stream this test holds open, a second call succeeds only if it
+    # goes to the other replica.
+    a = server_factory(workers=2, max_concurrent_rpcs=1)
+    b = server_factory(workers=2, max_concurrent_rpcs=1)
+    with IsochronClient(f"ipv4:{a},{b}", timeout=60.0, load_balancing="round_robin") as spread:
         spread.wait_ready(10.0)
         for _ in range(4):  # connect every subchannel
             spread.methods()
-        outcomes, call_s = _two_concurrent_plans(spread)
-        assert outcomes == ["OK", "OK"]
-    # Control: the default pick_first policy sends both to one replica, which refuses one
-    # (when a call lasts long enough for the two to overlap surely).
-    with IsochronClient(target, timeout=60.0) as pinned:
+        held, _first = _held_stream(spread)
+        assert spread.plan(**SMALL)["linear"].ok
+        held.close()
+    # Control: the default pick_first policy sends the second call to the busy replica too,
+    # which refuses it (fresh replicas, so no earlier call is still being released).
+    c = server_factory(workers=2, max_concurrent_rpcs=1)
+    d = server_factory(workers=2, max_concurrent_rpcs=1)
+    with IsochronClient(f"ipv4:{c},{d}", timeout=60.0) as pinned:
         pinned.wait_ready(10.0)
-        outcomes, _ = _two_concurrent_plans(pinned)
-        if call_s > 0.2:
-            assert outcomes == ["OK", "RESOURCE_EXHAUSTED"]
+        held, first = _held_stream(pinned)
+        with pytest.raises(IsochronError) as info:
+            pinned.plan(**SMALL)
+        assert info.value.code == grpc.StatusCode.RESOURCE_EXHAUSTED
+        received = len(first.times) + sum(len(ch.times) for ch in held)
+        assert received == 300_001  # the held call itself completes
 
 
 def test_a_yaml_path_is_a_request(client):

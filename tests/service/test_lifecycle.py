@@ -3,8 +3,13 @@ deadlines, cancellation, the concurrency bound, metrics, JSON logs, SIGTERM drai
 several server processes.
 
 Oracles: the gRPC standard services' own clients, wall-clock times measured against the
-solve time of the same request measured beforehand, the Prometheus exposition, and the
-operating system (process exit codes, signals).
+solve time of the same request on the same machine, the Prometheus exposition, the server's
+own log order, and the operating system (process liveness, exit codes, signals).
+
+Timing is robust by construction: a call that must still be in flight while something else
+is checked is a Sample stream the test itself holds open (HTTP/2 flow control blocks the
+server until the test reads it), not a solve that merely tends to last long enough; wall-clock
+bounds are fractions of a solve time measured in the same test.
 """
 
 from __future__ import annotations
@@ -62,7 +67,7 @@ def stub_for(address: str):
 # --------------------------------------------------------------------------- slow request
 @pytest.fixture(scope="session")
 def slow_request(isochron_address):
-    """A real all-methods 6-joint request whose plan takes >= 1.5 s here, and that time.
+    """A real all-methods 6-joint request whose plan takes >= 2 s here, and that time.
 
     Waypoints double from 64 until the measured service time is long enough.
     """
@@ -73,11 +78,34 @@ def slow_request(isochron_address):
         start = time.perf_counter()
         stub.Plan(req, timeout=300)
         elapsed = time.perf_counter() - start
-        if elapsed >= 1.5 or n >= 4096:
+        if elapsed >= 2.0 or n >= 4096:
             channel.close()
             return req, elapsed
-        n = int(n * max(2.0, min(8.0, 1.6 / max(elapsed, 1e-3))))
+        n = int(n * max(2.0, min(8.0, 2.2 / max(elapsed, 1e-3))))
         n = min(n, 4096)
+
+
+def solve_time(stub, request) -> float:
+    """Wall-clock time of one complete Plan of ``request`` now (s)."""
+    start = time.perf_counter()
+    assert stub.Plan(request, timeout=300).results
+    return time.perf_counter() - start
+
+
+def held_sample_request() -> pb.SampleRequest:
+    """A Sample of 300 001 points (300 s at 1 ms, 6 joints, ~50 MB): far more than HTTP/2
+    flow control lets the server send before the client reads, so the call stays in flight
+    (server handler blocked on its write) for as long as the test holds the stream."""
+    plan = joint_request([[0.0] * 6, [0.3] * 6], velocity=1 / 1000, acceleration=1.0,
+                         methods=["linear"])
+    req = pb.SampleRequest(plan=plan, method="linear", chunk_size=1000)
+    req.sample_period.FromNanoseconds(1_000_000)
+    return req
+
+
+def read_rest(first: pb.SampleResponse, stream) -> int:
+    """Points received on a Sample stream whose first chunk was already read."""
+    return len(first.points) + sum(len(chunk.points) for chunk in stream)
 
 
 # --------------------------------------------------------------------------- health
@@ -156,16 +184,16 @@ def test_deadline_shorter_than_the_solve_is_exceeded_promptly_and_frees_the_work
         stub.Plan(request, timeout=deadline)
     answered = time.perf_counter() - start
     assert info.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
-    assert answered < 3 * deadline
+    assert answered < deadline + 0.25 * full, (answered, full)
     # the one worker is free again well before the solve would have ended
-    stub.ListMethods(pb.ListMethodsRequest(), timeout=full + 10)
+    stub.ListMethods(pb.ListMethodsRequest(), timeout=full * 10 + 10)
     freed = time.perf_counter() - start
-    assert freed < 0.75 * full, (freed, full)
     assert wait_until(lambda: counter("isochron_rpc_total", rpc="Plan",
                                       code="DEADLINE_EXCEEDED") == before + 1)
-    # and it plans again
-    small = joint_request(random_walk(3, 2), methods=["linear"])
-    assert stub.Plan(small, timeout=10).results[0].status == pb.METHOD_STATUS_OK
+    # and it plans again; that complete solve, timed now on this server, is the reference
+    # (with the fixture's earlier one: the slower of two real solve times of this request)
+    now = solve_time(stub, request)
+    assert freed < 0.75 * max(full, now), (freed, full, now)
     channel.close()
 
 
@@ -180,11 +208,12 @@ def test_cancel_after_begin_frees_the_worker(server_factory, slow_request):
     assert wait_until(lambda: metrics.IN_FLIGHT.labels("Plan")._value.get() > in_flight)
     time.sleep(0.1)
     assert future.cancel()
-    stub.ListMethods(pb.ListMethodsRequest(), timeout=full + 10)
+    stub.ListMethods(pb.ListMethodsRequest(), timeout=full * 10 + 10)
     freed = time.perf_counter() - start
-    assert freed < 0.75 * full, (freed, full)
     assert wait_until(lambda: counter("isochron_rpc_total", rpc="Plan",
                                       code="CANCELLED") == before + 1)
+    now = solve_time(stub, request)  # the reference, as in the deadline test
+    assert freed < 0.75 * max(full, now), (freed, full, now)
     channel.close()
 
 
@@ -209,19 +238,31 @@ def test_sample_stream_stops_at_the_deadline(server_factory):
 
 
 # --------------------------------------------------------------------------- load
-def test_over_the_concurrency_limit_is_resource_exhausted(server_factory, slow_request):
-    request, full = slow_request
+def test_over_the_concurrency_limit_is_resource_exhausted(server_factory):
     address = server_factory(workers=4, max_concurrent_rpcs=1)
     channel, stub = stub_for(address)
-    in_flight = metrics.IN_FLIGHT.labels("Plan")._value.get()
-    future = stub.Plan.future(request, timeout=full * 10)
-    assert wait_until(lambda: metrics.IN_FLIGHT.labels("Plan")._value.get() > in_flight)
-    with pytest.raises(grpc.RpcError) as info:
-        stub.ListMethods(pb.ListMethodsRequest(), timeout=5)
-    assert info.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
-    assert len(future.result().results) > 0  # the admitted call completes
-    stub.ListMethods(pb.ListMethodsRequest(), timeout=5)  # and capacity returns
+    # the one admitted call: a stream this test holds open, so it is in flight for sure
+    held = stub.Sample(held_sample_request(), timeout=120)
+    first = next(held)
+    small = joint_request(random_walk(3, 2), methods=["linear"])
+    for call in (lambda: stub.Plan(small, timeout=10),
+                 lambda: stub.ListMethods(pb.ListMethodsRequest(), timeout=10)):
+        with pytest.raises(grpc.RpcError) as info:
+            call()
+        assert info.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
+    assert read_rest(first, held) == first.total_points == 300_001  # it completes
+    # and capacity returns (the server counts the stream done just after its last message)
+    assert wait_until(lambda: _ok(lambda: stub.Plan(small, timeout=10)), timeout=10)
     channel.close()
+
+
+def _ok(call) -> bool:
+    try:
+        call()
+        return True
+    except grpc.RpcError as err:
+        assert err.code() == grpc.StatusCode.RESOURCE_EXHAUSTED, err
+        return False
 
 
 # --------------------------------------------------------------------------- metrics
@@ -329,10 +370,14 @@ def metric_value(text: str, name: str, **labels) -> float:
 def test_sigterm_drains_an_in_flight_plan_and_refuses_new_calls(slow_request):
     request, full = slow_request
     mport = free_port()
-    server = ServerProcess("--metrics-port", str(mport), "--workers", "2", "--grace", "60",
+    server = ServerProcess("--metrics-port", str(mport), "--workers", "4", "--grace", "60",
                            "--drain-delay", "0.5")
     try:
         channel, stub = stub_for(server.address)
+        # a stream the test holds open keeps the server draining (not exited) for as long as
+        # the checks below take, however fast or slow the machine is
+        held = stub.Sample(held_sample_request(), timeout=300)
+        first = next(held)
         future = stub.Plan.future(request, timeout=full * 20 + 30)
         assert wait_until(lambda: metric_value(scrape(mport), "isochron_rpc_in_flight",
                                                rpc="Plan") >= 1, timeout=30)
@@ -341,17 +386,24 @@ def test_sigterm_drains_an_in_flight_plan_and_refuses_new_calls(slow_request):
         health = health_pb2_grpc.HealthStub(health_channel)
         # during the drain delay health says NOT_SERVING
         assert wait_until(lambda: _health(health) == health_pb2.HealthCheckResponse.NOT_SERVING,
-                          timeout=5)
-        # then new calls are refused while the in-flight one still runs
-        assert wait_until(lambda: _refused(server.address), timeout=10)
-        assert not future.done()
+                          timeout=10)
+        # then new calls are refused -- by a live, draining process, not an exited one
+        assert wait_until(lambda: _refused(server.address), timeout=20)
+        assert server.proc.poll() is None
+        # the in-flight calls still finish completely
+        assert read_rest(first, held) == first.total_points
         response = future.result()
         assert len(response.results) > 0 and response.request_id
         assert server.proc.wait(30) == 0
         logs = server.logs()
-        mine = [r for r in logs if r.get("request_id") == response.request_id]
-        assert mine and mine[-1]["rpc"] == "Plan" and mine[-1]["code"] == "OK"
-        assert any("draining" in r.get("msg", "") for r in logs)
+        drained = [i for i, r in enumerate(logs) if "draining" in r.get("msg", "")]
+        mine = [i for i, r in enumerate(logs) if r.get("request_id") == response.request_id]
+        assert drained and mine
+        assert logs[mine[-1]]["rpc"] == "Plan" and logs[mine[-1]]["code"] == "OK"
+        # the Plan was in flight when SIGTERM was handled: its log line comes after
+        assert mine[-1] > drained[0], (mine, drained)
+        sampled = [i for i, r in enumerate(logs) if r.get("rpc") == "Sample"]
+        assert sampled and logs[sampled[-1]]["code"] == "OK" and sampled[-1] > drained[0]
         channel.close()
         health_channel.close()
     finally:
