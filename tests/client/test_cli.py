@@ -165,3 +165,42 @@ def test_diagnostics_flag_prints_every_method_diagnostic(isochron_address, clien
     assert names
     for name in names:
         assert name in result.stdout
+
+
+def test_plot_of_a_request_without_trajectories_is_a_clear_request_error(tmp_path):
+    """``--plot`` with ``omit_trajectories: true`` would draw nothing: exit 2 naming the key,
+    before any call (the address is a closed port: a call would fail with exit 1)."""
+    spec = tmp_path / "omit.yaml"
+    spec.write_text((EXAMPLES / "point_to_point.yaml").read_text()
+                    + "\nomit_trajectories: true\n")
+    out = tmp_path / "plan.png"
+    result = _run("plan", str(spec), "--plot", str(out), address="127.0.0.1:1")
+    assert result.exit_code == 2, result.output
+    assert "omit_trajectories" in result.stderr and "--plot" in result.stderr
+    assert not out.exists()
+
+
+def test_plot_of_a_response_without_trajectories_says_so(isochron_address, tmp_path,
+                                                        monkeypatch):
+    """The library's plot_plan on an omit_trajectories answer writes a PNG that says why it
+    has no curves, instead of failing (or claiming no method succeeded)."""
+    import matplotlib.pyplot as plt
+    from isochron_client.plot import plot_plan
+
+    request = load_request(EXAMPLES / "point_to_point.yaml")
+    request.omit_trajectories = True
+    with IsochronClient(isochron_address, timeout=60.0) as c:
+        plan = c.plan(request)
+    assert any(r.ok for r in plan.results)
+    assert all(r.trajectory is None for r in plan.results)
+    texts = []
+    real_savefig = plt.Figure.savefig
+
+    def spy(fig, *args, **kwargs):
+        texts.extend(t.get_text() for t in fig.texts)
+        return real_savefig(fig, *args, **kwargs)
+
+    monkeypatch.setattr(plt.Figure, "savefig", spy)
+    path = plot_plan(plan, tmp_path / "omit.png", width_px=400, height_px=300)
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert any("omit_trajectories" in t for t in texts), texts

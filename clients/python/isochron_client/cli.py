@@ -205,6 +205,10 @@ def plan(
     """Plan a request with every method and print them side by side."""
     size = _parse_size(plot_size) if plot else None
     request = _load(request_file, methods)
+    if plot and request.omit_trajectories:
+        # checked before the call: the answer would hold nothing to draw
+        _fail(RequestError("omit_trajectories", "--plot draws the returned trajectories, but "
+                           "the request sets omit_trajectories: true; drop one of the two"))
     try:
         with IsochronClient(address, timeout=timeout) as client:
             result = client.plan(request)

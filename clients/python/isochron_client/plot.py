@@ -92,7 +92,9 @@ def plot_plan(plan: PlanResult, path: str | Path, *, width_px: int = 1600, heigh
     if results:
         fig.legend(loc="upper right", fontsize="small", ncol=min(4, len(results)))
     else:
-        fig.text(0.5, 0.5, "no method produced a trajectory", ha="center")
+        omitted = any(r.ok and r.trajectory is None for r in plan.results)
+        fig.text(0.5, 0.5, "the response carries no trajectories (omit_trajectories was set)"
+                 if omitted else "no method produced a trajectory", ha="center")
     if title:
         fig.suptitle(title, x=0.02, ha="left")
     fig.tight_layout(rect=(0, 0, 1, 0.95))
