@@ -10,8 +10,11 @@ Pipeline of :func:`prepare` and :class:`CartesianContext`:
 4. per joint method (:meth:`CartesianContext.solve`): knots chosen **for that interpolant**
    (uniform: the smallest number of equidistant knots that meets the tolerance, by doubling
    then bisection on the count; adaptive: from each knot the longest step that still meets
-   it, a search on the step length in the spirit of Taylor's bounded-deviation method, then
-   a global dense re-check that bisects any interval still out of tolerance), IK at the
+   it, a search on the step length in the spirit of Taylor's bounded-deviation method,
+   driven by the error model score ~ C h^p (p re-estimated from each good/bad bracket) and
+   checked with :data:`REPORT_SAMPLES` per interval, then one pass dropping knots whose
+   merged intervals still check, then a global dense re-check that bisects any interval
+   still out of tolerance), IK at the
    knots (cached), the method on the knots with times t(s_k), and the dense FK check of
    :mod:`solvers.cartesian.deviation` (the requested pose at the same path parameter).
 
@@ -85,6 +88,11 @@ SEARCH_SAMPLES = 16
 REPORT_SAMPLES = 48
 #: IK sample of the path: one per this many m of extent, 32..400 per segment
 GRID_SPACING = 0.005
+#: adaptive step search: score aimed at by the error model, relative resolution of the step
+#: length (stop when good and bad steps are this close), most trials after the first success
+STEP_TARGET = 0.97
+STEP_RESOLUTION = 0.04
+STEP_TRIALS = 6
 
 
 def _dense_grid(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -529,8 +537,9 @@ class _KnotSearch:
         return hi_trial
 
     # -------------------------------------------------------------- adaptive
-    def _local_ok(self, prev: float | None, a: float, b: float) -> bool:
-        """Does the interval [a, b] meet the tolerance, the method run on a local window?"""
+    def _local_score(self, prev: float | None, a: float, b: float) -> float:
+        """Score (<= 1: within tolerance) of the interval [a, b], the method run on a local
+        window (its neighbours prev and b + (b - a)); inf when the method cannot run there."""
         nxt = min(1.0, b + (b - a))
         window = ([prev] if prev is not None else []) + [a, b] + ([nxt] if nxt > b else [])
         s = np.array(window)
@@ -542,64 +551,129 @@ class _KnotSearch:
             try:
                 sol, t_abs = self._run(s)
             except SolverError:
-                return False
+                return np.inf
             # a method that is NOT_APPLICABLE with velocities but runs at rest (the
             # stop-at-every-knot ones) will refuse them on every window: skip the attempt
             self.refuses_velocities = self.refuses_velocities or err.not_applicable
         mode, mapping, t_int = self._mapping(sol, s, t_abs)
         k = 1 if prev is not None else 0
         m = dev.measure(self.ctx.robot, self.ctx.frame, self.ctx.path, self.ctx.errors,
-                        sol.trajectory, t_int[k:k + 2], mapping, SEARCH_SAMPLES)
-        return m.score(self.ctx.tol_p, self.ctx.tol_o) <= 1.0
+                        sol.trajectory, t_int[k:k + 2], mapping, REPORT_SAMPLES)
+        return m.score(self.ctx.tol_p, self.ctx.tol_o)
+
+    def _local_ok(self, prev: float | None, a: float, b: float) -> bool:
+        """Does the interval [a, b] meet the tolerance, the method run on a local window?"""
+        return self._local_score(prev, a, b) <= 1.0
+
+    def _longest_step(self, prev: float | None, cur: float, h: float, rest: float,
+                      order: float, min_step: float) -> tuple[float, float | None, float]:
+        """Longest step from ``cur`` meeting the tolerance: (good, bad or None, order).
+
+        Every accepted step was checked (score <= 1). The trial lengths come from the error
+        model score(h) ~ C h^p (p = ``order``, re-estimated from each bracket): extrapolated
+        from one checked step, interpolated in log-log between a good and a bad one; the
+        search stops when good and bad are within :data:`STEP_RESOLUTION` of each other, or
+        when the model says the good step cannot grow by more than that.
+        """
+        def predict(h0, e0):  # step where the model reaches the target score
+            if not np.isfinite(e0):
+                return 0.5 * h0
+            if e0 <= 0.0:
+                return 4.0 * h0
+            return h0 * (STEP_TARGET / e0) ** (1.0 / order)
+
+        h = min(h, rest)
+        e = self._local_score(prev, cur, cur + h)
+        good = bad = None
+        e_good = e_bad = None
+        if e <= 1.0:
+            good, e_good = h, e
+        else:
+            bad, e_bad = h, e
+            while good is None:  # shrink until a step meets the tolerance
+                if bad <= min_step:
+                    return bad, None, order
+                trial = float(np.clip(predict(bad, e_bad), bad / 8.0, bad / 1.25))
+                trial = max(trial, min(min_step, bad))
+                e = self._local_score(prev, cur, cur + trial)
+                if e <= 1.0:
+                    good, e_good = trial, e
+                else:
+                    bad, e_bad = trial, e
+        for _ in range(STEP_TRIALS):
+            if good >= rest:
+                break
+            if bad is not None and bad <= good * (1.0 + STEP_RESOLUTION):
+                break
+            if bad is None:  # far below the tolerance: at least double (the model may be
+                # wrong there, e.g. first order near a rest point), at most quadruple
+                floor = 2.0 * good if e_good < 0.5 else good
+                trial = float(np.clip(predict(good, e_good), floor, 4.0 * good))
+                if trial <= good * (1.0 + STEP_RESOLUTION):
+                    break  # the model says the step is (nearly) as long as it can be
+            else:
+                if np.isfinite(e_bad) and e_good > 0.0 and e_bad > e_good:
+                    p = np.log(e_bad / e_good) / np.log(bad / good)
+                    order = float(np.clip(p, 1.0, 4.0))
+                    trial = good * (STEP_TARGET / e_good) ** (1.0 / order)
+                else:
+                    trial = 0.5 * (good + bad)
+                gap = bad - good  # stay inside the bracket, not at its ends
+                trial = float(np.clip(trial, good + 0.1 * gap, bad - 0.1 * gap))
+            trial = min(trial, rest)
+            e = self._local_score(prev, cur, cur + trial)
+            if e <= 1.0:
+                good, e_good = trial, e
+            else:
+                bad, e_bad = trial, e
+        return good, bad, order
 
     def greedy(self) -> np.ndarray:
-        """From each knot, the longest step meeting the tolerance (doubling, then bisection)."""
+        """From each knot, the longest step meeting the tolerance (error-model search of the
+        step length, :meth:`_longest_step`)."""
         b = self.point_s
         knots = [0.0]
         prev = None
         h = float(np.min(np.diff(b)))
         min_step = 1.0 / MAX_KNOTS
+        order = 2.0
         for a_seg, b_seg in zip(b[:-1], b[1:], strict=True):
             cur = a_seg
             while b_seg - cur > 1e-12:
                 if not self._budget_left() or len(knots) >= MAX_KNOTS:
                     return np.unique(np.concatenate([knots, self.point_s[self.point_s > cur]]))
                 rest = b_seg - cur
-                h = min(h, rest)
-                if self._local_ok(prev, cur, cur + h):
-                    good, bad = h, None
-                    while good < rest:
-                        trial_h = min(2 * good, rest)
-                        if self._local_ok(prev, cur, cur + trial_h):
-                            good = trial_h
-                        else:
-                            bad = trial_h
-                            break
-                else:
-                    good, bad = None, h
-                    while bad > min_step:
-                        trial_h = bad / 2
-                        if self._local_ok(prev, cur, cur + trial_h):
-                            good = trial_h
-                            break
-                        bad = trial_h
-                    if good is None:
-                        good = bad
-                        bad = None
-                for _ in range(3 if bad is not None else 0):  # refine the step length
-                    mid = 0.5 * (good + bad)
-                    if self._local_ok(prev, cur, cur + mid):
-                        good = mid
-                    else:
-                        bad = mid
-                if rest - good < 0.05 * good:  # do not leave a sliver before the point
-                    good = rest
+                good, bad, order = self._longest_step(prev, cur, h, rest, order, min_step)
+                if good < rest and rest - good < 0.05 * good:  # a sliver would be left
+                    # before the point: reach the point in one step if that checks, else
+                    # keep the sliver (near a rest point, where the error of a step ending
+                    # there grows like h, a short last interval is what works)
+                    # (a step no longer than the rest already failed: do not try it)
+                    if (bad is None or bad > rest) and self._local_ok(prev, cur, b_seg):
+                        good = rest
                 prev = cur
                 cur = b_seg if good >= rest else cur + good
                 knots.append(cur)
                 h = good
             knots[-1] = b_seg
-        return np.unique(np.array(knots))
+        return self._merge(np.unique(np.array(knots)))
+
+    def _merge(self, knots: np.ndarray) -> np.ndarray:
+        """One pass dropping every search knot whose two intervals, merged, still check
+        (the error is not monotone in the step length: a longer step can pass)."""
+        keep = [knots[0]]
+        fixed = set(map(float, self.point_s))
+        i = 1
+        while i < len(knots) - 1:
+            if (float(knots[i]) not in fixed and self._budget_left()
+                    and self._local_ok(keep[-2] if len(keep) > 1 else None, keep[-1],
+                                       knots[i + 1])):
+                i += 1  # knots[i] dropped; the merged interval ends at knots[i + 1]
+                continue
+            keep.append(knots[i])
+            i += 1
+        keep.append(knots[-1])
+        return np.array(keep)
 
     def refine(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES) -> _Trial:
         """Dense global re-check; bisect every interval still out of tolerance (Taylor)."""
