@@ -93,6 +93,10 @@ GRID_SPACING = 0.005
 STEP_TARGET = 0.97
 STEP_RESOLUTION = 0.04
 STEP_TRIALS = 6
+#: a knot-count search (bisection of bad intervals, uniform doubling) stops early when its
+#: score has not fallen below STALL_FACTOR x its best for STALL_ROUNDS rounds in a row
+STALL_FACTOR = 0.9
+STALL_ROUNDS = 3
 
 
 def _dense_grid(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -388,6 +392,7 @@ class _KnotSearch:
         self.split_at_stops = False
         self.refusals: list[str] = []
         self.refuses_velocities = False
+        self.stalled: str | None = None  # why a search stopped early (error not improving)
         self.stop_s = ctx.path.boundaries[ctx.path.corners()]
 
     # -------------------------------------------------------------- one trial
@@ -504,6 +509,7 @@ class _KnotSearch:
         """Smallest uniform count meeting the tolerance (doubling, then bisection), searched
         up to ``limit`` knots; None when ``limit < MAX_KNOTS`` and nothing up to it does."""
         m, lo, hi, hi_trial = 1, 0, None, None
+        best, stale = np.inf, 0
         while self._budget_left():
             s = self.uniform_knots(m)
             if len(s) > limit and limit < MAX_KNOTS:  # try the largest count under the limit
@@ -523,6 +529,11 @@ class _KnotSearch:
                 break
             lo = m
             if len(s) >= MAX_KNOTS or tr.mode == "refused":  # more knots will not help
+                break
+            stale = 0 if tr.score < STALL_FACTOR * best else stale + 1
+            best = min(best, tr.score)
+            if stale >= STALL_ROUNDS:
+                self.stalled = f"doubling stopped at {len(s)} uniform knots"
                 break
             m = min(2 * m, MAX_KNOTS)
         if hi is None:
@@ -678,6 +689,7 @@ class _KnotSearch:
     def refine(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES) -> _Trial:
         """Dense global re-check; bisect every interval still out of tolerance (Taylor)."""
         tr = self.trial(s, per_interval)
+        best, stale = tr.score, 0
         while (tr.score > 1.0 and tr.mode != "refused" and len(tr.s) < MAX_KNOTS
                and self._budget_left()):
             bad = tr.measure.interval_scores(self.ctx.tol_p, self.ctx.tol_o) > 1.0
@@ -685,6 +697,11 @@ class _KnotSearch:
                 break
             mids = 0.5 * (tr.s[:-1] + tr.s[1:])[bad]
             tr = self.trial(np.unique(np.concatenate([tr.s, mids])), per_interval)
+            stale = 0 if tr.score < STALL_FACTOR * best else stale + 1
+            best = min(best, tr.score)
+            if stale >= STALL_ROUNDS and tr.score > 1.0:
+                self.stalled = f"bisection stopped at {len(tr.s)} knots"
+                break
         return tr
 
     # -------------------------------------------------------------- entry
@@ -712,6 +729,12 @@ class _KnotSearch:
                 even = self.uniform(limit=len(chosen.s) - 1)
                 if even is not None and _better(even, chosen):
                     chosen = even
+            elif chosen.score > 1.0 and self._budget_left():
+                # not met on the step-searched knots (e.g. a method that re-times many
+                # knots): uniform counts may still do better (cheap now it stops on a stall)
+                even = self.uniform()
+                if even is not None and _better(even, chosen):
+                    chosen = even
         else:  # the method re-times or leaves the path: local windows mean nothing;
             # bisection only halves, so it can need more knots than uniform: take the fewer
             bisected = self.refine(self.point_s)
@@ -737,6 +760,9 @@ class _KnotSearch:
         if not within:
             notes.append("the tolerance was NOT met: best knots found are returned"
                          + (" (search budget exhausted)" if self.out_of_budget else "")
+                         + (f" (the search stopped early: the error did not fall by "
+                            f"{1 - STALL_FACTOR:.0%} in {STALL_ROUNDS} rounds of more knots; "
+                            f"{self.stalled})" if self.stalled else "")
                          + (f" (knot cap {MAX_KNOTS})" if len(tr.s) >= MAX_KNOTS else ""))
         definition = {
             "time_law": "realised vs requested pose at the same path parameter s(t)",

@@ -507,3 +507,30 @@ def test_knot_velocities_are_the_pseudo_inverse_of_the_task_velocity_per_knot():
         expect = np.linalg.pinv(jac, rcond=1e-9) @ xd[i]
         np.testing.assert_allclose(v1[i], expect, atol=1e-9)
         np.testing.assert_allclose(v2[len(s) - 1 - i], expect, atol=1e-9)
+
+
+def test_a_search_whose_error_stops_falling_stops_early_and_reports_the_miss_it_measured():
+    """Ruckig on the UR5 line at 1 mm: more knots do not help (with many knots it re-times
+    them and leaves the path), so the knot search stops on the stall, says so, and the
+    reported miss is the same-parameter error of an independent dense check (raw Pinocchio
+    FK, eq. 3 line at s(t) of the time law)."""
+    robot, points, (a, b) = _ur5_line()
+    problem, _, results = _plan(robot, points, ["ruckig"], "adaptive", tol=1e-3, tol_o=1e-2,
+                                seed=robot.home)
+    res = results["ruckig"]
+    assert res.ok, res.message
+    dev = res.cartesian_deviation
+    text = next(d.text for d in res.diagnostics if d.name == "cartesian_deviation")
+    assert not dev.within_tolerance and "NOT met" in text and "stopped early" in text
+    knots = next(d.values for d in res.diagnostics if d.name == "cartesian_knots")
+    assert len(knots) < 200  # the cap of 2000 was not searched up to
+    traj = res.trajectory
+    t = np.linspace(0.0, traj.duration, DENSE)
+    p, _ = RawFk("ur5")(traj.evaluate(t))
+    if "same path parameter" in text:
+        err = np.linalg.norm(p - (a + problem.cartesian.timelaw.s(t)[:, None] * (b - a)),
+                             axis=1)
+    else:  # re-timed: the distance to the path
+        err = _line_distance(p, a, b)
+    assert np.max(err) > 1e-3
+    assert 0.9 * np.max(err) <= dev.max_position_error <= 1.001 * np.max(err)
