@@ -14,6 +14,8 @@ except times to the nanosecond of ``google.protobuf.Duration``.
 
 from __future__ import annotations
 
+import dataclasses
+
 import grpc
 import numpy as np
 from google.protobuf import duration_pb2
@@ -164,6 +166,33 @@ def encode_diagnostic(d: Diagnostic) -> pb.Diagnostic:
         out.shape.extend(int(s) for s in arr.shape)
     out.values.extend(arr.ravel().tolist())
     return out
+
+
+#: the largest google.protobuf.Duration (10 000 years), s
+MAX_DURATION_S = 315_576_000_000.0
+
+
+def representable(result: solver_plan.MethodResult) -> solver_plan.MethodResult:
+    """``result``, or -- when its trajectory cannot travel (non-finite breakpoints or
+    coefficients, or a duration beyond :data:`MAX_DURATION_S`) -- that method's FAILED result
+    ``TRAJECTORY_OUT_OF_RANGE`` saying why. The other methods' results are unaffected."""
+    traj = result.trajectory
+    if not result.ok or traj is None:
+        return result
+    parts = [traj.breaks, traj.poly] + ([traj.harmonic] if traj.harmonic is not None else [])
+    problem = ""
+    if not all(np.all(np.isfinite(np.asarray(p, dtype=float))) for p in parts):
+        problem = "its trajectory has non-finite breakpoints or coefficients"
+    elif not traj.duration <= MAX_DURATION_S:
+        problem = (f"its duration {traj.duration:.6g} s exceeds the {MAX_DURATION_S:.6g} s a "
+                   "Duration can hold")
+    if not problem:
+        return result
+    return dataclasses.replace(
+        result, status="FAILED", reason=errors.TRAJECTORY_OUT_OF_RANGE, solution=None,
+        joint_checks=[], cartesian_deviation=None,
+        message=f"{result.method}: {problem} (check the limits and positions for "
+                "absurd magnitudes)")
 
 
 def encode_result(result: solver_plan.MethodResult, joint_names, *,

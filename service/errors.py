@@ -52,6 +52,9 @@ REQUEST_TOO_LARGE = "REQUEST_TOO_LARGE"  # over a cap: waypoints, joints, grid p
 TOO_MANY_SAMPLES = "TOO_MANY_SAMPLES"
 RESPONSE_TOO_LARGE = "RESPONSE_TOO_LARGE"
 METHOD_FAILED = "METHOD_FAILED"  # Sample of a method that produced no trajectory
+# a method's result (not the RPC): its trajectory has non-finite values or a duration that a
+# google.protobuf.Duration cannot hold (e.g. absurdly small limits or huge positions)
+TRAJECTORY_OUT_OF_RANGE = "TRAJECTORY_OUT_OF_RANGE"
 DEADLINE_EXCEEDED = "DEADLINE_EXCEEDED"
 CANCELLED = "CANCELLED"
 UNAVAILABLE_FEATURE = "UNAVAILABLE_FEATURE"

@@ -183,7 +183,8 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
     def _plan(self, inp: validate.PlanInput, deadline: Deadline, methods=None):
         problem, shared = convert.build_problem(inp, deadline)
         names = methods if methods is not None else convert.select_methods(inp, problem)
-        results = solver_plan.plan(problem, names, inp.options)
+        results = [convert.representable(r) for r in solver_plan.plan(problem, names,
+                                                                       inp.options)]
         for r in results:
             metrics.observe_method(r.method, r.status, r.reason, r.solve_time)
         return results, shared

@@ -319,3 +319,36 @@ def test_an_error_carries_the_same_request_id_in_metadata_and_error_info(isochro
                            metadata=(("x-request-id", "plc-3.cycle-9"),))
     assert dict(info.value.initial_metadata())["x-request-id"] == "plc-3.cycle-9"
     assert rich_error(info.value).metadata["request_id"] == "plc-3.cycle-9"
+
+
+#: the largest google.protobuf.Duration, s (10 000 years; from the protobuf spec)
+DURATION_MAX_S = 315_576_000_000
+
+
+@pytest.mark.parametrize("positions, velocity, acceleration", [
+    ([[0.0], [1e300]], 1.0, 2.0),        # a move of 1e300 rad
+    ([[0.0], [1.0]], 1e-300, 1e-300),    # limits of 1e-300 rad/s, rad/s^2
+], ids=["huge_move", "tiny_limits"])
+def test_absurd_magnitudes_fail_per_method_never_internal(isochron_stub, positions, velocity,
+                                                          acceleration):
+    """Oracle: eq. 13's lower bound on the duration, distance / max velocity = 1e300 s, is far
+    beyond what a Duration can hold: no limit-respecting trajectory can be answered, yet the
+    RPC answers (never INTERNAL), each method OK with finite numbers or a clear reason."""
+    distance = abs(positions[1][0] - positions[0][0])
+    assert distance / velocity > DURATION_MAX_S
+    request = joint_request(positions, velocity=velocity, acceleration=acceleration)
+    response = isochron_stub.Plan(request, timeout=120)
+    assert response.results
+    reasons = set()
+    for r in response.results:
+        if r.status == pb.METHOD_STATUS_OK:
+            seconds = r.duration.seconds + r.duration.nanos * 1e-9
+            assert 0 < seconds <= DURATION_MAX_S, r.method
+            assert not r.limits_ok, r.method  # shorter than the lower bound: limits broken
+            for check in r.joint_checks:
+                for q in (check.velocity, check.acceleration, check.jerk):
+                    assert not math.isnan(q.peak) and not math.isnan(q.worst_excess)
+        else:
+            assert r.reason and r.message, r.method
+            reasons.add(r.reason)
+    assert "TRAJECTORY_OUT_OF_RANGE" in reasons
