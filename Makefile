@@ -47,8 +47,13 @@ lint: setup $(TOOLS)/.installed
 pytest: setup $(TOOLS)/.installed
 	$(PY) -m pytest -q $(PYTEST_ARGS)
 
+# On this project's registry-less CI, with-docker provides the daemon and a local base image;
+# elsewhere a working `docker` is used directly (base image: python:3.12-slim).
+WITH_DOCKER ?= ../shared/tools/with-docker
 docker-smoke: setup
-	../shared/tools/with-docker scripts/docker-smoke
+	@if [ -x "$(WITH_DOCKER)" ]; then $(WITH_DOCKER) scripts/docker-smoke; \
+	elif docker info >/dev/null 2>&1; then scripts/docker-smoke; \
+	else echo "docker-smoke: needs Docker (or $(WITH_DOCKER))" >&2; exit 1; fi
 
 test: lint pytest docker-smoke
 
