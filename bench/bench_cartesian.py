@@ -8,13 +8,24 @@ whether it meets the tolerance, and the wall-clock time of the whole Cartesian p
 (``prepare`` + the knot searches of every method, one run); and one default Plan with every
 registered method on the SCARA example.
 
-Run: ``python -m bench.bench_cartesian`` -> ``bench/results/cartesian.json``.
+``plan_time_examples``: the whole server-side Cartesian Plan (validate, build the problem,
+every method) of ``examples/planar_2dof_line.yaml`` and ``examples/scara_arc.yaml``, each in
+a fresh subprocess, for this tree and for a baseline commit (``git archive`` of it into a
+temporary directory, run the same way), alternating, so the ratios come from one run on one
+machine; knot counts and deviations per method are recorded for both.
+
+Run: ``python -m bench.bench_cartesian [--baseline COMMIT]`` -> ``bench/results/cartesian.json``
+(baseline default :data:`BASELINE`, the last commit before the knot-search speed-up).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -130,6 +141,75 @@ def all_methods() -> dict:
     return out
 
 
+#: the commit before the knot-search speed-up (the "before" of plan_time_examples)
+BASELINE = "f76f392"
+EXAMPLES = ("examples/planar_2dof_line.yaml", "examples/scara_arc.yaml")
+REPO = Path(__file__).resolve().parents[1]
+
+_TIME_ONE = """
+import json, sys, time
+import isochron_client
+from service.config import ServerConfig
+from service.convert import build_problem, select_methods
+from service.validate import validate_plan
+from solvers.plan import plan
+from solvers.problem import Deadline
+
+inp = validate_plan(isochron_client.load_request(sys.argv[1]), ServerConfig())
+start = time.perf_counter()
+problem, _ = build_problem(inp, Deadline.none())
+results = plan(problem, select_methods(inp, problem), inp.options)
+total = time.perf_counter() - start
+out = {"plan_time_s": total, "methods": {}}
+for r in results:
+    d = r.cartesian_deviation
+    out["methods"][r.method] = {
+        "status": r.status, "time_s": r.solve_time,
+        "knot_count": None if d is None else d.knot_count,
+        "max_position_error_m": None if d is None else d.max_position_error,
+        "max_orientation_error_rad": None if d is None else d.max_orientation_error,
+        "within_tolerance": None if d is None else d.within_tolerance}
+print(json.dumps(out))
+"""
+
+
+def _time_example(root: Path, example: str) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(root), str(root / "clients" / "python"),
+                                         env.get("PYTHONPATH", "")])
+    out = subprocess.run([sys.executable, "-c", _TIME_ONE, str(REPO / example)], env=env,
+                         cwd=str(root), capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def plan_time_examples(baseline: str | None = BASELINE) -> dict:
+    """Whole-Plan time of the two example files, this tree vs ``baseline`` (one run)."""
+    out = {"baseline_commit": baseline, "examples": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        base_root = None
+        if baseline:
+            archive = subprocess.run(["git", "-C", str(REPO), "archive", baseline],
+                                     capture_output=True, check=True).stdout
+            subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+            base_root = Path(tmp)
+        for example in EXAMPLES:
+            row = {}
+            if base_root is not None:
+                row["before"] = _time_example(base_root, example)
+            row["after"] = _time_example(REPO, example)
+            if "before" in row:
+                row["after_over_before_time"] = (row["after"]["plan_time_s"]
+                                                 / row["before"]["plan_time_s"])
+                row["knot_counts_before_after"] = {
+                    m: [v["knot_count"], row["after"]["methods"].get(m, {}).get("knot_count")]
+                    for m, v in row["before"]["methods"].items()}
+            out["examples"][example] = row
+            print(f"{example}: " + (f"before {row['before']['plan_time_s']:.2f} s, "
+                                    if "before" in row else "")
+                  + f"after {row['after']['plan_time_s']:.2f} s", flush=True)
+    return out
+
+
 def summarise(rows) -> list[dict]:
     """Per case, tolerance and method: adaptive / uniform knot ratio (one run)."""
     out = []
@@ -149,9 +229,14 @@ def summarise(rows) -> list[dict]:
     return out
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    baseline = BASELINE
+    if "--baseline" in argv:
+        baseline = argv[argv.index("--baseline") + 1] or None
     start = time.perf_counter()
-    result = run()
+    result = {"plan_time_examples": plan_time_examples(baseline)}
+    result.update(run())
     result["meta"] = {"python": platform.python_version(), "machine": platform.machine(),
                       "total_s": time.perf_counter() - start,
                       "note": "one run; times are wall clock on a shared machine"}

@@ -58,11 +58,31 @@ class PoseErrors:
         if len(self.rot_axes) == 3:
             ori = rotation_angle(rot_req, rot)
         elif self.rot_axes:
-            vec = Rotation.from_matrix(rot_req @ np.transpose(rot, (0, 2, 1))).as_rotvec()
+            vec = rotation_vector(rot_req @ np.transpose(rot, (0, 2, 1)))
             ori = np.linalg.norm(vec[:, self.rot_axes], axis=1)
         else:
             ori = np.zeros(p.shape[0])
         return pos, ori
+
+
+def rotation_vector(rel: np.ndarray) -> np.ndarray:
+    """Rotation vectors (m, 3) of rotation matrices (m, 3, 3): angle times unit axis.
+
+    From the axial vector ``a = (R32 - R23, R13 - R31, R21 - R12) = 2 sin(theta) u`` and
+    ``theta = atan2(|a| / 2, (tr R - 1) / 2)``; within 1e-3 rad of a half turn (where ``a``
+    vanishes) SciPy's quaternion route is used for those rows.
+    """
+    ax = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0],
+                   rel[:, 1, 0] - rel[:, 0, 1]], axis=-1)
+    n = np.linalg.norm(ax, axis=1)
+    theta = np.arctan2(0.5 * n, 0.5 * (np.trace(rel, axis1=1, axis2=2) - 1.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(n > 1e-12, theta / n, 0.5)
+    out = f[:, None] * ax
+    far = theta > np.pi - 1e-3
+    if np.any(far):
+        out[far] = Rotation.from_matrix(rel[far]).as_rotvec()
+    return out
 
 
 def interval_times(knot_t: np.ndarray, per_interval: int) -> np.ndarray:

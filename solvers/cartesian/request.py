@@ -93,6 +93,8 @@ GRID_SPACING = 0.005
 STEP_TARGET = 0.97
 STEP_RESOLUTION = 0.04
 STEP_TRIALS = 6
+#: dense samples of the local window checks of the adaptive step search
+LOCAL_SAMPLES = REPORT_SAMPLES
 #: a knot-count search (bisection of bad intervals, uniform doubling) stops early when its
 #: score has not fallen below STALL_FACTOR x its best for STALL_ROUNDS rounds in a row
 STALL_FACTOR = 0.9
@@ -569,7 +571,7 @@ class _KnotSearch:
         mode, mapping, t_int = self._mapping(sol, s, t_abs)
         k = 1 if prev is not None else 0
         m = dev.measure(self.ctx.robot, self.ctx.frame, self.ctx.path, self.ctx.errors,
-                        sol.trajectory, t_int[k:k + 2], mapping, REPORT_SAMPLES)
+                        sol.trajectory, t_int[k:k + 2], mapping, LOCAL_SAMPLES)
         return m.score(self.ctx.tol_p, self.ctx.tol_o)
 
     def _local_ok(self, prev: float | None, a: float, b: float) -> bool:

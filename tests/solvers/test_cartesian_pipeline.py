@@ -534,3 +534,15 @@ def test_a_search_whose_error_stops_falling_stops_early_and_reports_the_miss_it_
         err = _line_distance(p, a, b)
     assert np.max(err) > 1e-3
     assert 0.9 * np.max(err) <= dev.max_position_error <= 1.001 * np.max(err)
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-4, 0.3, 2.0, np.pi - 1e-2, np.pi - 1e-5])
+def test_rotation_vector_of_the_yaw_error_matches_the_rotation_it_was_built_from(angle):
+    """The closed-form rotation vector used for partial orientation errors (SCARA yaw)
+    returns the rotation vector the matrices were built from by scipy's from_rotvec."""
+    from solvers.cartesian.deviation import rotation_vector
+
+    axes = np.random.default_rng(7).normal(size=(64, 3))
+    vec = axes / np.linalg.norm(axes, axis=1)[:, None] * angle
+    got = rotation_vector(Rotation.from_rotvec(vec).as_matrix())
+    np.testing.assert_allclose(got, vec, atol=1e-9)
