@@ -182,17 +182,37 @@ def _time_example(root: Path, example: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _ur5_ruckig_line(path: Path) -> str:
+    """Write the request of Ruckig alone on the UR5 line at 1 mm / 0.01 rad (adaptive) - the
+    case whose knot search used to run into its budget - to ``path``; returns its name."""
+    import yaml
+
+    robot = get_robot("ur5")
+    p0, r0 = robot.fk(robot.home)
+    r1 = Rotation.from_rotvec([0, 0, 0.4]).as_matrix() @ r0
+    spec = {"robot": "ur5", "methods": ["ruckig"],
+            "cartesian_waypoints": {
+                "knot_placement": "adaptive", "seed_positions": robot.home.tolist(),
+                "points": [{"position": p0.tolist(), "orientation": _q(r0).tolist()},
+                           {"position": (p0 + np.array([0.15, 0.2, -0.05])).tolist(),
+                            "orientation": _q(r1).tolist(), "shape": "line"}]},
+            "cartesian_tolerance": {"position": 1e-3, "orientation": 1e-2}}
+    path.write_text(yaml.safe_dump(spec))
+    return str(path)
+
+
 def plan_time_examples(baseline: str | None = BASELINE) -> dict:
-    """Whole-Plan time of the two example files, this tree vs ``baseline`` (one run)."""
+    """Whole-Plan time of the two example files (and of Ruckig alone on the UR5 line), this
+    tree vs ``baseline`` (one run)."""
     out = {"baseline_commit": baseline, "examples": {}}
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, tempfile.TemporaryDirectory() as req_dir:
         base_root = None
         if baseline:
             archive = subprocess.run(["git", "-C", str(REPO), "archive", baseline],
                                      capture_output=True, check=True).stdout
             subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
             base_root = Path(tmp)
-        for example in EXAMPLES:
+        for example in EXAMPLES + (_ur5_ruckig_line(Path(req_dir) / "ur5_ruckig_line.yaml"),):
             row = {}
             if base_root is not None:
                 row["before"] = _time_example(base_root, example)
@@ -203,7 +223,7 @@ def plan_time_examples(baseline: str | None = BASELINE) -> dict:
                 row["knot_counts_before_after"] = {
                     m: [v["knot_count"], row["after"]["methods"].get(m, {}).get("knot_count")]
                     for m, v in row["before"]["methods"].items()}
-            out["examples"][example] = row
+            out["examples"][Path(example).name if example.startswith(req_dir) else example] = row
             print(f"{example}: " + (f"before {row['before']['plan_time_s']:.2f} s, "
                                     if "before" in row else "")
                   + f"after {row['after']['plan_time_s']:.2f} s", flush=True)

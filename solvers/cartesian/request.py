@@ -603,9 +603,15 @@ class _KnotSearch:
             good, e_good = h, e
         else:
             bad, e_bad = h, e
+            first_h, first_e, shrinks = h, e, 0
             while good is None:  # shrink until a step meets the tolerance
                 if bad <= min_step:
                     return bad, None, order
+                if shrinks >= STALL_ROUNDS and not e_bad < STALL_FACTOR * first_e:
+                    # shorter steps do not help (the method leaves the path whatever the
+                    # step): keep the first step, the global re-check bisects if it can
+                    return first_h, None, order
+                shrinks += 1
                 trial = float(np.clip(predict(bad, e_bad), bad / 8.0, bad / 1.25))
                 trial = max(trial, min(min_step, bad))
                 e = self._local_score(prev, cur, cur + trial)

@@ -510,12 +510,12 @@ def test_knot_velocities_are_the_pseudo_inverse_of_the_task_velocity_per_knot():
 
 
 def test_a_search_whose_error_stops_falling_stops_early_and_reports_the_miss_it_measured():
-    """Ruckig on the UR5 line at 1 mm: more knots do not help (with many knots it re-times
-    them and leaves the path), so the knot search stops on the stall, says so, and the
+    """Ruckig on the UR5 line at 1 mm, uniform knots: more knots do not help (with many it
+    re-times them and leaves the path), so the knot search stops on the stall, says so, and the
     reported miss is the same-parameter error of an independent dense check (raw Pinocchio
     FK, eq. 3 line at s(t) of the time law)."""
     robot, points, (a, b) = _ur5_line()
-    problem, _, results = _plan(robot, points, ["ruckig"], "adaptive", tol=1e-3, tol_o=1e-2,
+    problem, _, results = _plan(robot, points, ["ruckig"], "uniform", tol=1e-3, tol_o=1e-2,
                                 seed=robot.home)
     res = results["ruckig"]
     assert res.ok, res.message
