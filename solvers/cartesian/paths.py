@@ -219,16 +219,21 @@ class Path:
 
     def locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Segment index and local u of path parameters s (clipped to [0, 1]). (m,) each."""
-        s = np.clip(np.atleast_1d(np.asarray(s, dtype=float)), 0.0, 1.0)
-        idx = np.clip(np.searchsorted(self.boundaries, s, side="right") - 1, 0,
-                      self.n_segments - 1)
-        width = np.diff(self.boundaries)[idx]
-        u = np.clip((s - self.boundaries[idx]) / width, 0.0, 1.0)
+        # np.minimum / np.maximum: the same as np.clip, cheaper on the short arrays of the
+        # knot search
+        s = np.minimum(np.maximum(np.atleast_1d(np.asarray(s, dtype=float)), 0.0), 1.0)
+        idx = np.minimum(np.maximum(np.searchsorted(self.boundaries, s, side="right") - 1, 0),
+                         self.n_segments - 1)
+        if not hasattr(self, "_widths"):
+            self._widths = np.diff(self.boundaries)
+        u = np.minimum(np.maximum((s - self.boundaries[idx]) / self._widths[idx], 0.0), 1.0)
         return idx, u
 
     # ------------------------------------------------------------------ evaluation
     def _by_segment(self, s, fn) -> np.ndarray:
         idx, u = self.locate(s)
+        if idx.size and idx.min() == idx.max():  # one segment: no masks
+            return np.asarray(fn(int(idx[0]), u))
         out = None
         for k in np.unique(idx):
             sel = idx == k
