@@ -28,6 +28,7 @@ class ServerConfig:
     max_waypoints, max_joints : request caps (INVALID_ARGUMENT, reason REQUEST_TOO_LARGE)
     max_samples : cap on the samples of one Sample stream (reason TOO_MANY_SAMPLES)
     max_grid_points : cap on any method option whose name contains ``grid``
+    max_abs_position : cap on |joint position|, rad or m (POSITION_OUT_OF_RANGE beyond)
     max_chunk_size : cap on SampleRequest.chunk_size
     max_message_bytes : largest request accepted (gRPC receive limit), in bytes
     max_response_bytes : largest Plan response sent (RESOURCE_EXHAUSTED beyond, reason
@@ -50,6 +51,7 @@ class ServerConfig:
     max_joints: int = 64
     max_samples: int = 2_000_000
     max_grid_points: int = 100_000
+    max_abs_position: float = 1e4
     max_chunk_size: int = 10_000
     max_message_bytes: int = 16 * 1024 * 1024
     max_response_bytes: int = 64 * 1024 * 1024
@@ -76,6 +78,8 @@ _HELP = {
     "max_joints": "cap on joints per request",
     "max_samples": "cap on samples per Sample stream",
     "max_grid_points": "cap on grid-point options",
+    "max_abs_position": "cap on |joint position| in rad or m (larger moves make some "
+                        "solvers' automatic grids unboundedly large)",
     "max_chunk_size": "cap on points per streamed chunk",
     "max_message_bytes": "largest request in bytes",
     "max_response_bytes": "largest Plan response in bytes",

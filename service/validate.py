@@ -310,6 +310,11 @@ def _joint_motion(bad: _Collector, wp: pb.JointWaypoints, robot, config: ServerC
             else:
                 velocities[i] = _finite(bad, p.velocities, f"{ppath}.velocities")
     times = _times(bad, wp.points, f"{path}.points")
+    huge = np.argwhere(np.abs(positions) > config.max_abs_position)
+    for i, k in huge[:5]:
+        bad.add(errors.POSITION_OUT_OF_RANGE, f"{path}.points[{i}].positions[{k}]",
+                f"|{_fmt(positions[i, k])}| is over the cap of {_fmt(config.max_abs_position)} "
+                "(rad or m)")
     if robot is not None and not bad:
         model = {j.name: j for j in robot.joints}
         for k, name in enumerate(names):

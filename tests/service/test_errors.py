@@ -173,6 +173,9 @@ CASES = [
             pb.CartesianPoint(pose=pb.Pose(orientation=pb.Quaternion(w=1))),
             pb.CartesianPoint(pose=pb.Pose(position=pb.Vector3(x=1)))])),
      INVALID, "INVALID_QUATERNION", "cartesian_waypoints.points[1].pose.orientation", "zero"),
+    # over the --max-abs-position cap (default 1e4): an automatic solver grid would be huge
+    ("huge_position", set_pos(2, 1, 2.2e8), INVALID, "POSITION_OUT_OF_RANGE",
+     "joint_waypoints.points[2].positions[1]", "220000000"),
 ]
 
 
@@ -326,9 +329,9 @@ DURATION_MAX_S = 315_576_000_000
 
 
 @pytest.mark.parametrize("positions, velocity, acceleration", [
-    ([[0.0], [1e300]], 1.0, 2.0),        # a move of 1e300 rad
+    ([[0.0], [1.0]], 1e-300, 2.0),       # a velocity limit of 1e-300 rad/s
     ([[0.0], [1.0]], 1e-300, 1e-300),    # limits of 1e-300 rad/s, rad/s^2
-], ids=["huge_move", "tiny_limits"])
+], ids=["tiny_velocity", "tiny_limits"])
 def test_absurd_magnitudes_fail_per_method_never_internal(isochron_stub, positions, velocity,
                                                           acceleration):
     """Oracle: eq. 13's lower bound on the duration, distance / max velocity = 1e300 s, is far
