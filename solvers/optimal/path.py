@@ -131,6 +131,11 @@ def max_curvature(path: SplinePath) -> np.ndarray:
                       np.max(np.abs(path(k[1:], 2)), axis=1))
 
 
+#: the automatic grid stops here (memory and time stay bounded on huge paths; the error
+#: bound is then not met and the toppra result says so)
+MAX_AUTO_GRID_POINTS = 5000
+
+
 def make_grid(path: SplinePath, max_error: float = 1e-3, max_step: float = 0.1,
               min_points: int = 50, points: int = 0) -> np.ndarray:
     """Grid points in s, shape (N + 1,), containing every knot; see the module doc.
@@ -145,6 +150,8 @@ def make_grid(path: SplinePath, max_error: float = 1e-3, max_step: float = 0.1,
         At least this many grid points (intervals are split uniformly to get there).
     points : int
         If > 0, exactly this many grid points (at least one interval per knot interval).
+        Otherwise the count bounding the error, at most ``MAX_AUTO_GRID_POINTS`` (plus the
+        end refinement).
     """
     k = path.knots
     lengths = np.diff(k)
@@ -161,6 +168,7 @@ def make_grid(path: SplinePath, max_error: float = 1e-3, max_step: float = 0.1,
             )
     else:
         total = max(int(np.sum(np.ceil(need))), int(min_points) - 1, m)
+        total = min(total, max(MAX_AUTO_GRID_POINTS - 1, m))
     zero_ends = [bool(np.all(path.bc_type[e][1] == 0.0)) for e in (0, 1)] if path.bc_type \
         else [False, False]
     per_end = END_INTERVALS * (END_SPLIT - 1)

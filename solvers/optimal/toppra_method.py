@@ -52,7 +52,13 @@ import toppra.constraint as tconstraint
 
 from solvers.method import Method, Option
 from solvers.optimal.certificate import constant_accel_duration, solve_certificate
-from solvers.optimal.path import SplinePath, build_path, make_grid, validate_limits
+from solvers.optimal.path import (
+    MAX_AUTO_GRID_POINTS,
+    SplinePath,
+    build_path,
+    make_grid,
+    validate_limits,
+)
 from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
 from solvers.trajectory import Trajectory, hold
 
@@ -217,6 +223,10 @@ def solve(problem: Problem) -> Solution:
                      max_step=problem.option("max_step", 0.2),
                      min_points=int(problem.option("min_grid_points", 100)),
                      points=int(problem.option("grid_points", 0)))
+    if int(problem.option("grid_points", 0)) == 0 and len(grid) >= MAX_AUTO_GRID_POINTS:
+        notes.append(Diagnostic("note", text=f"the automatic grid stopped at its grid cap of "
+                                f"{MAX_AUTO_GRID_POINTS} points: the discretisation error "
+                                "bound (max_error) is not met on this long path"))
     tpath = toppra_path(path)
     start = time.perf_counter()
     attempts = []

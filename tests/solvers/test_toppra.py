@@ -281,3 +281,35 @@ def test_single_joint_cruise_stays_within_its_velocity_limit():
     q = np.array([[0.19856613], [-1.79808027], [-1.79808027]])
     [result] = plan(_problem(q, 1.35544224, 0.95010623), ["toppra"])
     assert result.ok and all(c.velocity.ok and c.acceleration.ok for c in result.joint_checks)
+
+
+def test_a_long_path_gets_a_bounded_grid_and_says_the_error_bound_is_not_met():
+    # 40 waypoints swinging 300 rad back and forth: the error-bounding grid would need
+    # ~100k points; the automatic grid stops at its cap and the result says so.
+    from solvers.optimal.path import MAX_AUTO_GRID_POINTS
+
+    q = np.array([[0.0], [300.0]] * 20)
+    [res] = plan(_problem(q, vmax=10.0, amax=20.0), ["toppra"])
+    assert res.status == "OK", res.message
+    grid = next(d for d in res.diagnostics if d.name == "grid")
+    assert MAX_AUTO_GRID_POINTS <= len(grid.values) <= MAX_AUTO_GRID_POINTS * 1.05
+    notes = " ".join(d.text for d in res.diagnostics if d.name == "note")
+    assert "grid cap" in notes
+
+
+def test_a_huge_path_answers_cleanly_with_bounded_grids():
+    # 5000 rad swings: whether toppra copes with the capped grid or not, the answer is an OK
+    # trajectory or a clean INFEASIBLE naming the grids tried, each bounded (no memory blow-up).
+    import re
+
+    from solvers.optimal.path import MAX_AUTO_GRID_POINTS
+
+    q = np.array([[0.0], [5000.0]] * 20)
+    [res] = plan(_problem(q, vmax=10.0, amax=20.0), ["toppra"])
+    if res.status == "OK":
+        grid = next(d for d in res.diagnostics if d.name == "grid")
+        assert len(grid.values) <= 4 * MAX_AUTO_GRID_POINTS * 1.05
+    else:
+        assert res.reason == "INFEASIBLE"
+        tried = [int(n) for n in re.findall(r"(\d+) grid points, seidel", res.message)]
+        assert tried and max(tried) <= 4 * MAX_AUTO_GRID_POINTS * 1.05
