@@ -33,8 +33,8 @@ def _comparable(result):
 
 
 def test_a_large_plan_fits_a_default_client_once_trajectories_are_omitted(isochron_address):
-    # 512 waypoints x 6 joints, every method: the pieces alone pass 4 MiB
-    request = joint_request(random_walk(512, 6, seed=4))
+    # 512 waypoints x 6 joints, every method (jerk limited: Ruckig too): the pieces pass 4 MiB
+    request = joint_request(random_walk(512, 6, seed=4), jerk=10.0)
     with grpc.insecure_channel(isochron_address) as channel:  # default 4 MiB limit
         stub = isochron_pb2_grpc.TrajectoryServiceStub(channel)
         try:
