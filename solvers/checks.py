@@ -81,29 +81,10 @@ def jumps(traj: Trajectory, derivative: int) -> np.ndarray:
         return out
     h = np.diff(b)
     real = (h[:-1] > 0) & (h[1:] > 0)
-    left = _piece_values(traj, np.arange(traj.pieces - 1), h[:-1], derivative)
-    right = _piece_values(traj, np.arange(1, traj.pieces), np.zeros(traj.pieces - 1),
-                          derivative)
+    left = traj.piece_values(np.arange(traj.pieces - 1), h[:-1], derivative)
+    right = traj.piece_values(np.arange(1, traj.pieces), np.zeros(traj.pieces - 1),
+                              derivative)
     out[real] = np.abs(right - left)[real]
-    return out
-
-
-def _piece_values(traj: Trajectory, idx: np.ndarray, tau: np.ndarray,
-                  derivative: int) -> np.ndarray:
-    """A derivative of piece ``idx[m]`` at local time ``tau[m]`` (vectorised one-sided value,
-    same arithmetic as :meth:`Trajectory.evaluate`). Shape (m, dof)."""
-    from math import factorial
-
-    coeffs = traj.poly[idx]
-    t = tau[:, None]
-    out = np.zeros((len(idx), traj.dof))
-    for k in range(coeffs.shape[1] - 1, derivative - 1, -1):
-        out = out * t + coeffs[:, k, :] * (factorial(k) / factorial(k - derivative))
-    if traj.harmonic is not None:
-        hm = traj.harmonic[idx]
-        w = hm[:, 2, :]
-        phase = w * t + derivative * np.pi / 2.0
-        out = out + w**derivative * (hm[:, 0, :] * np.sin(phase) + hm[:, 1, :] * np.cos(phase))
     return out
 
 

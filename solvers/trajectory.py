@@ -101,24 +101,29 @@ class Trajectory:
         inside = (t >= t0) & (t <= t1)
         tc = np.clip(t, t0, t1)
         idx = np.clip(np.searchsorted(self.breaks, tc, side="right") - 1, 0, self.pieces - 1)
-        tau = (tc - self.breaks[idx])[:, None]  # (m, 1)
-        coeffs = self.poly[idx]  # (m, k, dof)
-        order = coeffs.shape[1]
-        out = np.zeros((t.shape[0], self.dof))
-        # Horner on the differentiated coefficients.
-        for k in range(order - 1, derivative - 1, -1):
-            out = out * tau + coeffs[:, k, :] * (factorial(k) / factorial(k - derivative))
-        if self.harmonic is not None:
-            h = self.harmonic[idx]  # (m, 3, dof)
-            amp_s, amp_c, w = h[:, 0, :], h[:, 1, :], h[:, 2, :]
-            phase = w * tau
-            # d^n/dtau^n sin(w tau) = w^n sin(w tau + n pi/2); same for cos.
-            shift = derivative * np.pi / 2.0
-            wn = w**derivative
-            out = out + wn * (amp_s * np.sin(phase + shift) + amp_c * np.cos(phase + shift))
+        out = self.piece_values(idx, tc - self.breaks[idx], derivative)
         if derivative > 0:
             out[~inside] = 0.0
         return out[0] if scalar else out
+
+    def piece_values(self, idx: np.ndarray, tau: np.ndarray, derivative: int = 0) -> np.ndarray:
+        """A derivative of piece ``idx[m]`` at its local time ``tau[m]``, shape (m, dof).
+
+        No clamping: the one-sided value at a piece's end is ``tau`` = its length. The
+        arithmetic of :meth:`evaluate` (Horner on the differentiated coefficients, then the
+        harmonic term: d^n/dtau^n sin(w tau) = w^n sin(w tau + n pi/2), likewise cos).
+        """
+        coeffs = self.poly[idx]  # (m, k, dof)
+        t = np.asarray(tau, dtype=float)[:, None]
+        out = np.zeros((len(idx), self.dof))
+        for k in range(coeffs.shape[1] - 1, derivative - 1, -1):
+            out = out * t + coeffs[:, k, :] * (factorial(k) / factorial(k - derivative))
+        if self.harmonic is not None:
+            h = self.harmonic[idx]  # (m, 3, dof)
+            w = h[:, 2, :]
+            phase = w * t + derivative * np.pi / 2.0
+            out = out + w**derivative * (h[:, 0, :] * np.sin(phase) + h[:, 1, :] * np.cos(phase))
+        return out
 
     def positions(self, t):
         return self.evaluate(t, 0)
@@ -139,13 +144,8 @@ class Trajectory:
         """
         i = int(np.searchsorted(self.breaks, t, side="right") - 1)
         i = min(max(i - 1 if side == "left" else i, 0), self.pieces - 1)
-        single = Trajectory(
-            self.breaks[i : i + 2],
-            self.poly[i : i + 1],
-            None if self.harmonic is None else self.harmonic[i : i + 1],
-        )
-        return single.evaluate(np.array([min(max(t, single.breaks[0]), single.breaks[1])]),
-                               derivative)[0]
+        tau = min(max(t, self.breaks[i]), self.breaks[i + 1]) - self.breaks[i]
+        return self.piece_values(np.array([i]), np.array([tau]), derivative)[0]
 
     # ------------------------------------------------------------------ sampling
     def sample_times(self, period: float) -> np.ndarray:
