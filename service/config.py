@@ -20,11 +20,17 @@ class ServerConfig:
     ----------
     host : bind address (``[::]`` = every interface, IPv4 and IPv6)
     port : gRPC port; 0 picks a free one (printed on stdout at start)
-    workers : threads serving RPCs in one process
-    processes : server processes sharing the port (SO_REUSEPORT); Python's GIL makes one
-        process one core for the solvers
-    max_concurrent_rpcs : RPCs in flight (running or queued) per process; more are answered
-        RESOURCE_EXHAUSTED. 0 = unbounded
+    workers : solver worker processes behind the front end (0 = one per core available)
+    processes : front-end processes sharing the port (SO_REUSEPORT), each with its own
+        workers
+    max_concurrent_rpcs : solver calls (Plan, Sample) in flight per process, running in a
+        worker or queued for one; more are answered RESOURCE_EXHAUSTED (reason OVERLOADED,
+        with a retry hint). Health, reflection, ListRobots, ListMethods and bad input never
+        count. 0 = unbounded
+    max_request_s : the server's own cap on one solver call's time, s, applied when the
+        client sets no deadline or a longer one (RESOURCE_EXHAUSTED, TIME_CAP_EXCEEDED)
+    worker_memory_mb : resident memory a solver worker may reach during a call, MiB; past it
+        the worker is killed and replaced (RESOURCE_EXHAUSTED, MEMORY_CAP_EXCEEDED). 0 = none
     max_waypoints, max_joints : request caps (INVALID_ARGUMENT, reason REQUEST_TOO_LARGE)
     max_samples : cap on the samples of one Sample stream (reason TOO_MANY_SAMPLES)
     max_grid_points : cap on any method option whose name contains ``grid``
@@ -40,13 +46,19 @@ class ServerConfig:
     grace_s : on SIGTERM, how long in-flight RPCs may still run, in s
     drain_delay_s : on SIGTERM, how long health reports NOT_SERVING while RPCs are still
         accepted (time for a load balancer to take the replica out), in s, before the grace
+    tls_cert, tls_key : PEM files of the server certificate (chain) and its key; both set =
+        TLS for every service (health and reflection too); empty = plaintext
+    tls_client_ca : PEM file of the CA that signs client certificates; set = mutual TLS
+        (a client without a valid certificate is refused)
     """
 
     host: str = "[::]"
     port: int = 50051
-    workers: int = 8
+    workers: int = 0
     processes: int = 1
     max_concurrent_rpcs: int = 32
+    max_request_s: float = 60.0
+    worker_memory_mb: int = 2048
     max_waypoints: int = 10_000
     max_joints: int = 64
     max_samples: int = 2_000_000
@@ -59,10 +71,27 @@ class ServerConfig:
     log_level: str = "INFO"
     grace_s: float = 10.0
     drain_delay_s: float = 0.0
+    tls_cert: str = ""
+    tls_key: str = ""
+    tls_client_ca: str = ""
 
     @property
     def address(self) -> str:
         return f"{self.host}:{self.port}"
+
+    @property
+    def solver_workers(self) -> int:
+        """Worker processes to start: ``workers``, or one per core available."""
+        if self.workers > 0:
+            return self.workers
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # pragma: no cover - not Linux
+            return max(1, os.cpu_count() or 1)
+
+    @property
+    def tls(self) -> bool:
+        return bool(self.tls_cert or self.tls_key)
 
     def with_(self, **changes) -> ServerConfig:
         return replace(self, **changes)
@@ -71,9 +100,13 @@ class ServerConfig:
 _HELP = {
     "host": "bind address",
     "port": "gRPC port (0: pick a free one)",
-    "workers": "threads per process",
-    "processes": "server processes sharing the port (SO_REUSEPORT)",
-    "max_concurrent_rpcs": "RPCs in flight per process before RESOURCE_EXHAUSTED (0: no cap)",
+    "workers": "solver worker processes (0: one per core)",
+    "processes": "front-end processes sharing the port (SO_REUSEPORT), each with workers",
+    "max_concurrent_rpcs": "solver calls in flight (running or queued) per process before "
+                           "RESOURCE_EXHAUSTED (0: no cap)",
+    "max_request_s": "cap on one solver call's time in s, whatever the client's deadline",
+    "worker_memory_mb": "resident MiB a solver worker may reach before it is replaced "
+                        "(0: no cap)",
     "max_waypoints": "cap on waypoints per request",
     "max_joints": "cap on joints per request",
     "max_samples": "cap on samples per Sample stream",
@@ -87,6 +120,9 @@ _HELP = {
     "log_level": "DEBUG, INFO, WARNING or ERROR",
     "grace_s": "shutdown grace in s",
     "drain_delay_s": "NOT_SERVING time before the grace starts, in s",
+    "tls_cert": "PEM server certificate chain (with --tls-key: TLS)",
+    "tls_key": "PEM private key of the server certificate",
+    "tls_client_ca": "PEM CA of client certificates (set: mutual TLS, certificates required)",
 }
 
 
@@ -120,6 +156,12 @@ def from_args(argv: Sequence[str] | None = None,
                             help=f"{_HELP[f.name]} (env {env_name(f.name)}, default {default})")
     ns = parser.parse_args(argv)
     config = replace(env_config, **vars(ns))
-    if config.processes < 1 or config.workers < 1:
-        parser.error("--processes and --workers must be at least 1")
+    if config.processes < 1 or config.workers < 0:
+        parser.error("--processes must be at least 1 and --workers at least 0")
+    if bool(config.tls_cert) != bool(config.tls_key):
+        parser.error("--tls-cert and --tls-key go together")
+    if config.tls_client_ca and not config.tls:
+        parser.error("--tls-client-ca needs --tls-cert and --tls-key")
+    if config.max_request_s <= 0:
+        parser.error("--max-request must be positive")
     return config

@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import grpc
-from google.protobuf import any_pb2
+from google.protobuf import any_pb2, duration_pb2
 from google.rpc import code_pb2, error_details_pb2, status_pb2
 from grpc_status import rpc_status
 
@@ -57,6 +57,13 @@ METHOD_FAILED = "METHOD_FAILED"  # Sample of a method that produced no trajector
 TRAJECTORY_OUT_OF_RANGE = "TRAJECTORY_OUT_OF_RANGE"
 DEADLINE_EXCEEDED = "DEADLINE_EXCEEDED"
 CANCELLED = "CANCELLED"
+UNDECODABLE_REQUEST = "UNDECODABLE_REQUEST"  # not a valid message of the RPC's request type
+OVERLOADED = "OVERLOADED"  # admission control: every slot for solver calls is taken
+TIME_CAP_EXCEEDED = "TIME_CAP_EXCEEDED"  # the server's own cap on one request's time
+MEMORY_CAP_EXCEEDED = "MEMORY_CAP_EXCEEDED"  # the solver worker grew past its memory cap
+WORKER_CRASHED = "WORKER_CRASHED"  # the solver worker died (native crash): retryable
+SHUTTING_DOWN = "SHUTTING_DOWN"
+UNIMPLEMENTED = "UNIMPLEMENTED"  # no such RPC
 UNAVAILABLE_FEATURE = "UNAVAILABLE_FEATURE"
 INTERNAL = "INTERNAL"
 
@@ -79,12 +86,50 @@ class ServiceError(Exception):
     message: str
     violations: list[Violation] = field(default_factory=list)
     metadata: dict[str, str] = field(default_factory=dict)
+    retry_after: float | None = None  # s; sent as google.rpc.RetryInfo
 
     def __post_init__(self) -> None:
         super().__init__(self.message)
 
     def __str__(self) -> str:
         return f"{self.code.name} {self.reason}: {self.message}"
+
+
+#: bounds of what one error echoes back (the trailers of a C-core client stop at 8 KiB)
+MAX_SHOWN = 64  # characters of one echoed client value
+MAX_MESSAGE = 512  # characters of the status message
+MAX_DESCRIPTION = 256  # characters of one field violation's description
+MAX_FIELD = 256  # characters of one field path (paths are built from bounded parts)
+MAX_VIOLATIONS = 10
+MAX_METADATA_VALUE = 128
+MAX_STATUS_BYTES = 2048  # serialized google.rpc.Status (base64 in grpc-status-details-bin)
+
+
+def clip(text: str, limit: int) -> str:
+    """``text`` cut to at most ``limit`` characters, saying how much was left out."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    tail = f"...[{len(text) - limit + 24} more chars]"
+    return text[:max(0, limit - len(tail))] + tail
+
+
+def shown(value, limit: int = MAX_SHOWN) -> str:
+    """``repr(value)`` for an error message, cut to ``limit`` characters."""
+    return clip(repr(value), limit)
+
+
+def to_tuple(err: ServiceError) -> tuple:
+    """Plain data of ``err`` (to carry it across processes); :func:`from_tuple` inverts."""
+    return (err.code.name, err.reason, err.message,
+            [(v.field, v.description, v.reason) for v in err.violations], dict(err.metadata),
+            err.retry_after)
+
+
+def from_tuple(data: tuple) -> ServiceError:
+    code, reason, message, violations, metadata, retry_after = data
+    return ServiceError(grpc.StatusCode[code], reason, message,
+                        [Violation(*v) for v in violations], metadata, retry_after)
 
 
 def invalid(reason: str, field_path: str, description: str) -> ServiceError:
@@ -108,19 +153,39 @@ def _pack(message) -> any_pb2.Any:
 
 
 def to_status_proto(err: ServiceError, request_id: str = "") -> status_pb2.Status:
-    """The ``google.rpc.Status`` of ``err``: ErrorInfo first, then BadRequest if any."""
-    metadata = dict(err.metadata)
+    """The ``google.rpc.Status`` of ``err``: ErrorInfo first, then BadRequest if any, then
+    RetryInfo when the error says when to retry.
+
+    Bounded whatever the error echoes: the message, every description and metadata value are
+    clipped (:func:`clip`), at most :data:`MAX_VIOLATIONS` violations are listed, and the
+    serialized status stays under :data:`MAX_STATUS_BYTES` (violations are dropped from the
+    end until it does; the message counts them).
+    """
+    metadata = {clip(k, 64): clip(v, MAX_METADATA_VALUE) for k, v in err.metadata.items()}
     if request_id:
         metadata["request_id"] = request_id
-    info = error_details_pb2.ErrorInfo(reason=err.reason, domain=DOMAIN, metadata=metadata)
-    details = [_pack(info)]
-    if err.violations:
-        bad = error_details_pb2.BadRequest(field_violations=[
-            error_details_pb2.BadRequest.FieldViolation(field=v.field, description=v.description)
-            for v in err.violations
-        ])
-        details.append(_pack(bad))
-    return status_pb2.Status(code=_code_number(err.code), message=err.message, details=details)
+    violations = [error_details_pb2.BadRequest.FieldViolation(
+        field=clip(v.field, MAX_FIELD), description=clip(v.description, MAX_DESCRIPTION))
+        for v in err.violations]
+    if len(violations) > MAX_VIOLATIONS:
+        metadata["violations"] = str(len(violations))
+    keep = min(len(violations), MAX_VIOLATIONS)
+    while True:
+        info = error_details_pb2.ErrorInfo(reason=err.reason, domain=DOMAIN, metadata=metadata)
+        details = [_pack(info)]
+        if keep:
+            details.append(_pack(error_details_pb2.BadRequest(
+                field_violations=violations[:keep])))
+        if err.retry_after is not None:
+            delay = duration_pb2.Duration()
+            delay.FromNanoseconds(round(err.retry_after * 1e9))
+            details.append(_pack(error_details_pb2.RetryInfo(retry_delay=delay)))
+        status = status_pb2.Status(code=_code_number(err.code),
+                                   message=clip(err.message, MAX_MESSAGE), details=details)
+        if keep == 0 or status.ByteSize() <= MAX_STATUS_BYTES:
+            return status
+        keep -= 1
+        metadata["violations"] = str(len(violations))
 
 
 def to_grpc_status(err: ServiceError, request_id: str = "") -> grpc.Status:

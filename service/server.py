@@ -1,23 +1,22 @@
-"""The Isochron gRPC server: TrajectoryService, health, reflection, metrics, shutdown, scaling.
+"""The Isochron gRPC server: TrajectoryService, health, reflection, metrics, shutdown.
 
 The service only translates and validates (:mod:`service.validate`, :mod:`service.convert`);
-planning is :func:`solvers.plan.plan`. Each RPC:
+planning is :func:`solvers.plan.plan`, run in a pool of solver worker processes
+(:mod:`service.workers`, the job itself in :mod:`service.jobs`). This process, the front
+end, answers health, reflection, ListRobots, ListMethods and bad input itself, within
+milliseconds however busy the solvers are; solver calls (Plan, Sample) pass admission
+control (:mod:`service.admission`) and then wait for a worker. Per-call plumbing (request
+id, headers only with the answer, rich errors, metrics, log line) is :mod:`service.calls`.
 
-- gets a request id (the client's ``x-request-id`` metadata if it sent a sane one, else a
-  fresh one), returned as initial metadata ``x-request-id``, in ``PlanResponse.request_id``,
-  in the ``ErrorInfo`` metadata of errors, and in every log line;
-- builds a :class:`solvers.problem.Deadline` from the client's deadline and
-  ``context.is_active()``, which the solvers poll; an expired or cancelled call stops at the
-  next poll and frees its worker (DEADLINE_EXCEEDED / CANCELLED);
-- answers errors as ``google.rpc.Status`` (:mod:`service.errors`); an uncaught exception is
-  INTERNAL with the request id, never UNKNOWN;
-- is counted and timed in Prometheus (:mod:`service.metrics`) and logged as one JSON line.
+A solver call's time is bounded by the client's deadline and by the server's own cap
+(``--max-request``), whichever comes first: past it the worker is stopped (killed if it
+does not stop by itself) and the call answered DEADLINE_EXCEEDED, or RESOURCE_EXHAUSTED
+(TIME_CAP_EXCEEDED) when the cap was the bound. A cancelled call stops its worker too.
 
 The server carries the standard health service (``""`` and ``isochron.v1.TrajectoryService``)
-and server reflection. ``maximum_concurrent_rpcs`` bounds the load (RESOURCE_EXHAUSTED
-beyond). On SIGTERM / SIGINT health goes NOT_SERVING, ``server.stop(grace)`` lets in-flight
-RPCs finish and refuses new ones. ``--processes N`` forks N servers sharing the port through
-SO_REUSEPORT; the parent supervises them and forwards SIGTERM.
+and server reflection. On SIGTERM / SIGINT health goes NOT_SERVING, health Watch streams
+end, ``server.stop(grace)`` lets in-flight RPCs finish and refuses new ones, then the workers
+stop. TLS / mutual TLS by ``--tls-cert``, ``--tls-key``, ``--tls-client-ca``.
 
 Entry points: ``python -m service.server`` / ``isochron-server`` (:func:`main`),
 :func:`serve`, and :func:`create_server` for tests and embedding.
@@ -25,15 +24,9 @@ Entry points: ``python -m service.server`` / ``isochron-server`` (:func:`main`),
 
 from __future__ import annotations
 
-import contextlib
-import functools
 import logging
 import math
-import os
-import re
-import select
 import signal
-import socket
 import sys
 import threading
 import time
@@ -42,34 +35,32 @@ from concurrent import futures
 import grpc
 import numpy as np
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
-from grpc_reflection.v1alpha import reflection
 from isochron.v1 import isochron_pb2 as pb
 from isochron.v1 import isochron_pb2_grpc as pb_grpc
 
 from service import config as config_mod
-from service import convert, errors, logs, metrics, robots, validate
+from service import convert, errors, logs, metrics, reflection, robots, validate, workers
+from service.admission import Admission
+from service.calls import Call, UnknownMethods, service_handler
+from service.calls import stream as _stream
+from service.calls import unary as _unary
 from service.config import ServerConfig
 from service.errors import ServiceError
-from solvers import plan as solver_plan
 from solvers.methods import METHODS
-from solvers.problem import Cancelled, Deadline
+from solvers.problem import Deadline
+from solvers.trajectory import Trajectory
 
 log = logging.getLogger("isochron.rpc")
 
 #: full name of the service, as health and reflection know it
 SERVICE_NAME = pb.DESCRIPTOR.services_by_name["TrajectoryService"].full_name
-REQUEST_ID_HEADER = "x-request-id"
-_SANE_ID = re.compile(r"^[A-Za-z0-9._:-]{1,64}$")
+#: front-end threads beyond the solver-call cap, for the calls that never wait for a worker
+FAST_THREADS = 16
+__all__ = ["Call", "SERVICE_NAME", "TrajectoryService", "create_server", "graceful_stop",
+           "main", "serve"]
 
 
 # --------------------------------------------------------------------------- per-call
-def _request_id(context: grpc.ServicerContext) -> str:
-    for key, value in context.invocation_metadata() or ():
-        if key == REQUEST_ID_HEADER and isinstance(value, str) and _SANE_ID.match(value):
-            return value
-    return logs.new_request_id()
-
-
 def deadline_of(context: grpc.ServicerContext) -> Deadline:
     """The client's deadline and cancellation, as the solvers poll them."""
     remaining = context.time_remaining()
@@ -79,175 +70,117 @@ def deadline_of(context: grpc.ServicerContext) -> Deadline:
     return Deadline(expires_at=expires, is_cancelled=lambda: not context.is_active())
 
 
-def _cancelled_error(context: grpc.ServicerContext) -> ServiceError:
-    remaining = context.time_remaining()
-    if remaining is not None and remaining <= 0:
+class _Budget:
+    """A solver call's time: the client's deadline and the server's cap, and which binds."""
+
+    def __init__(self, context: grpc.ServicerContext, cap_s: float) -> None:
+        now = time.monotonic()
+        remaining = context.time_remaining()
+        self.client_until = (now + remaining if remaining is not None
+                             and math.isfinite(remaining) and remaining < 1e7 else None)
+        self.cap_s = cap_s
+        cap_until = now + cap_s
+        self.capped = self.client_until is None or cap_until < self.client_until
+        self.until = cap_until if self.capped else self.client_until
+        self.context = context
+
+    def pool_budget(self) -> workers.Budget:
+        return workers.Budget(self.until, self.context.is_active)
+
+    def client_expired(self) -> bool:
+        return self.client_until is not None and time.monotonic() >= self.client_until - 1e-3
+
+    def stopped(self) -> ServiceError:
+        """The answer for a call whose time ran out or that the client cancelled."""
+        if self.client_expired():
+            return ServiceError(grpc.StatusCode.DEADLINE_EXCEEDED, errors.DEADLINE_EXCEEDED,
+                                "the deadline passed before the plan was complete")
+        if not self.context.is_active():
+            return ServiceError(grpc.StatusCode.CANCELLED, errors.CANCELLED,
+                                "the call was cancelled")
+        if self.capped and time.monotonic() >= self.until - 1e-3:
+            return ServiceError(
+                grpc.StatusCode.RESOURCE_EXHAUSTED, errors.TIME_CAP_EXCEEDED,
+                f"the request took longer than the server's cap of {self.cap_s:g} s per "
+                "call; ask for less (fewer waypoints or methods, coarser options)",
+                metadata={"max_request_s": f"{self.cap_s:g}"})
         return ServiceError(grpc.StatusCode.DEADLINE_EXCEEDED, errors.DEADLINE_EXCEEDED,
                             "the deadline passed before the plan was complete")
-    return ServiceError(grpc.StatusCode.CANCELLED, errors.CANCELLED, "the call was cancelled")
-
-
-class _Call:
-    """Bookkeeping of one RPC: request id, timing, metrics, the log line, the error answer."""
-
-    def __init__(self, rpc: str, context: grpc.ServicerContext) -> None:
-        self.rpc = rpc
-        self.context = context
-        self.start = time.perf_counter()
-        self.request_id = _request_id(context)
-        self.fields: dict = {}
-        self.done = False
-        metrics.IN_FLIGHT.labels(rpc).inc()
-        context.send_initial_metadata(((REQUEST_ID_HEADER, self.request_id),))
-
-    def finish(self, code: str, message: str = "", level: int = logging.INFO,
-               exc_info=None) -> None:
-        if self.done:
-            return
-        self.done = True
-        elapsed = time.perf_counter() - self.start
-        metrics.IN_FLIGHT.labels(self.rpc).dec()
-        metrics.observe_rpc(self.rpc, code, elapsed)
-        if log.isEnabledFor(level):
-            fields = {"request_id": self.request_id, "rpc": self.rpc, "code": code,
-                      "duration_ms": round(elapsed * 1e3, 3), "peer": self.context.peer(),
-                      **self.fields}
-            log.log(level, message or f"{self.rpc} {code}", extra={"fields": fields},
-                    exc_info=exc_info)
-
-    def error(self, err: BaseException) -> ServiceError:
-        """The ServiceError to answer for ``err`` (logged and counted here)."""
-        if isinstance(err, ServiceError):
-            self.fields["reason"] = err.reason
-            self.finish(err.code.name, f"{self.rpc} {err.code.name}: {err.message}")
-            return err
-        if isinstance(err, Cancelled):
-            mapped = _cancelled_error(self.context)
-            self.fields["reason"] = mapped.reason
-            self.finish(mapped.code.name, f"{self.rpc} {mapped.code.name}")
-            return mapped
-        self.fields["reason"] = errors.INTERNAL
-        self.finish("INTERNAL", f"{self.rpc} internal error: {type(err).__name__}: {err}",
-                    logging.ERROR, exc_info=(type(err), err, err.__traceback__))
-        return ServiceError(grpc.StatusCode.INTERNAL, errors.INTERNAL,
-                            f"internal error (request id {self.request_id}); see the server "
-                            "log")
-
-    def abort(self, err: ServiceError) -> None:
-        self.context.abort_with_status(errors.to_grpc_status(err, self.request_id))
-
-
-def _unary(rpc: str):
-    def wrap(fn):
-        @functools.wraps(fn)
-        def handler(self, request, context):
-            call = _Call(rpc, context)
-            try:
-                response = fn(self, request, context, call)
-            except Exception as err:  # every failure becomes a rich status, never UNKNOWN
-                call.abort(call.error(err))
-            call.finish("OK")
-            return response
-
-        return handler
-
-    return wrap
-
-
-def _stream(rpc: str):
-    def wrap(fn):
-        @functools.wraps(fn)
-        def handler(self, request, context):
-            call = _Call(rpc, context)
-            try:
-                yield from fn(self, request, context, call)
-            except GeneratorExit:  # the client went away mid-stream
-                call.finish("CANCELLED")
-                raise
-            except Exception as err:
-                call.abort(call.error(err))
-            call.finish("OK")
-
-        return handler
-
-    return wrap
 
 
 # --------------------------------------------------------------------------- service
 class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
-    """The v1 TrajectoryService: validate, convert, plan, encode."""
+    """The v1 TrajectoryService: validate, hand solver work to the pool, encode, stream."""
 
-    def __init__(self, config: ServerConfig) -> None:
+    def __init__(self, config: ServerConfig, pool: workers.WorkerPool | None = None) -> None:
         self.config = config
+        self.pool = pool
+        self.admission = Admission(config.max_concurrent_rpcs,
+                                   pool.size if pool else 1)
 
-    def _plan(self, inp: validate.PlanInput, deadline: Deadline, methods=None):
-        problem, shared = convert.build_problem(inp, deadline)
-        names = methods if methods is not None else convert.select_methods(inp, problem)
-        results = [convert.representable(r) for r in solver_plan.plan(problem, names,
-                                                                       inp.options)]
-        for r in results:
-            metrics.observe_method(r.method, r.status, r.reason, r.solve_time)
-        return results, shared
+    def _solve(self, job: str, args: tuple, context, call: Call):
+        """Run ``service.jobs.<job>`` in a worker within the call's time budget."""
+        if self.pool is None:
+            raise ServiceError(grpc.StatusCode.UNAVAILABLE, errors.SHUTTING_DOWN,
+                               "no solver workers in this server")
+        budget = _Budget(context, self.config.max_request_s)
+        start = time.perf_counter()
+        try:
+            out = self.pool.run(job, args, budget.pool_budget())
+        except (workers.Expired, workers.Cancelled) as err:
+            raise budget.stopped() from err
+        except workers.MemoryCapExceeded as err:
+            raise ServiceError(
+                grpc.StatusCode.RESOURCE_EXHAUSTED, errors.MEMORY_CAP_EXCEEDED,
+                f"the solve needed more memory than the server's cap of "
+                f"{self.config.worker_memory_mb} MiB per worker ({err}); ask for less",
+                metadata={"worker_memory_mb": str(self.config.worker_memory_mb)}) from err
+        except workers.WorkerCrashed as err:
+            raise ServiceError(
+                grpc.StatusCode.UNAVAILABLE, errors.WORKER_CRASHED,
+                f"{err}; the call may be retried", retry_after=0.1) from err
+        except workers.Closed as err:
+            raise ServiceError(grpc.StatusCode.UNAVAILABLE, errors.SHUTTING_DOWN,
+                               "the server is shutting down; retry on another replica") \
+                from err
+        except workers.JobFailed as err:
+            if err.kind == "error":
+                raise errors.from_tuple(err.payload) from None
+            if err.kind == "cancelled":
+                raise budget.stopped() from None
+            call.fields["worker_trace"] = err.payload
+            raise RuntimeError(f"solver worker: {err.payload.splitlines()[0]}") from None
+        self.admission.observe_solve(time.perf_counter() - start)
+        return out
+
+    @staticmethod
+    def _count_methods(stats) -> None:
+        for method, status, reason, seconds in stats:
+            metrics.observe_method(method, status, reason, seconds)
 
     @_unary("Plan")
     def Plan(self, request, context, call):  # noqa: N802 - gRPC method name
-        inp = validate.validate_plan(request, self.config)
-        deadline = deadline_of(context)
-        results, shared = self._plan(inp, deadline)
-        call.fields["methods"] = [r.method for r in results]
-        response = pb.PlanResponse(joint_names=inp.joint_names, request_id=call.request_id)
-        for r in results:
-            response.results.append(convert.encode_result(
-                r, inp.joint_names, include_trajectory=not request.omit_trajectories,
-                sample_period=inp.sample_period))
-        response.diagnostics.extend(convert.encode_diagnostic(d) for d in shared)
-        deadline.check()
-        size = response.ByteSize()
-        call.fields["response_bytes"] = size
-        if size > self.config.max_response_bytes:
-            raise ServiceError(
-                grpc.StatusCode.RESOURCE_EXHAUSTED, errors.RESPONSE_TOO_LARGE,
-                f"the response would be {size} bytes, over the cap of "
-                f"{self.config.max_response_bytes}: set omit_trajectories, ask for fewer "
-                "methods or waypoints, or stream one method with Sample",
-                metadata={"response_bytes": str(size)})
-        return response
+        inp = validate.validate_plan(request, self.config)  # bad input: no slot, no worker
+        call.fields["waypoints"] = len(inp.positions) if inp.positions is not None else 0
+        with self.admission.slot():
+            body, stats = self._solve("plan", (request.SerializeToString(), self.config,
+                                               call.request_id), context, call)
+        self._count_methods(stats)
+        call.fields["methods"] = [s[0] for s in stats]
+        call.fields["response_bytes"] = len(body)
+        return body
 
     @_stream("Sample")
     def Sample(self, request, context, call):  # noqa: N802 - gRPC method name
         s = validate.validate_sample(request, self.config)
-        deadline = deadline_of(context)
-        (result,), _shared = self._plan(s.plan, deadline, [s.method])
         call.fields["method"] = s.method
-        if not result.ok:
-            raise ServiceError(
-                grpc.StatusCode.FAILED_PRECONDITION, result.reason or errors.METHOD_FAILED,
-                f"method {s.method!r} produced no trajectory: {result.message}",
-                metadata={"method": s.method})
-        traj = result.trajectory
-        estimate = traj.duration / s.period
-        count = validate.sample_count(traj.duration, s.period) if estimate < 1e15 else None
-        if count is None or count > self.config.max_samples:
-            raise errors.invalid(
-                errors.TOO_MANY_SAMPLES, "sample_period",
-                f"{traj.duration!r} s at a period of {s.period!r} s gives "
-                f"{count or f'about {estimate:.3g}'} samples, over the cap of "
-                f"{self.config.max_samples}: use a longer period")
-        times = traj.sample_times(s.period)
-        total = len(times)
-        call.fields["samples"] = total
-        names = list(s.plan.joint_names)
-        t0 = float(traj.breaks[0])
-        for index, begin in enumerate(range(0, total, s.chunk_size)):
-            deadline.check()
-            t = times[begin:begin + s.chunk_size]
-            chunk = pb.SampleResponse(joint_names=names, chunk_index=index, total_points=total)
-            if index == 0:
-                chunk.result.CopyFrom(convert.encode_result(result, names,
-                                                            include_trajectory=False))
-            _fill_points(chunk, t, t0, traj)
-            metrics.SAMPLES.inc(len(t))
-            yield chunk
+        with self.admission.slot():
+            encoded, arrays, stats = self._solve(
+                "sample_solve", (request.SerializeToString(), self.config), context, call)
+            self._count_methods(stats)
+            result = pb.MethodResult.FromString(encoded)
+            yield from _stream_samples(Trajectory(*arrays), result, list(s.plan.joint_names),
+                                       s.period, s.chunk_size, self.config, context, call)
 
     @_unary("ListRobots")
     def ListRobots(self, request, context, call):  # noqa: N802 - gRPC method name
@@ -260,6 +193,34 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
             methods=[convert.encode_method(m) for m in METHODS.values()])
 
 
+def _stream_samples(traj: Trajectory, result: pb.MethodResult, names: list[str],
+                    period: float, chunk_size: int, config: ServerConfig, context,
+                    call: Call):
+    """The SampleResponse chunks of ``traj`` at ``period`` (the first carries ``result``)."""
+    estimate = traj.duration / period
+    count = validate.sample_count(traj.duration, period) if estimate < 1e15 else None
+    if count is None or count > config.max_samples:
+        raise errors.invalid(
+            errors.TOO_MANY_SAMPLES, "sample_period",
+            f"{traj.duration!r} s at a period of {period!r} s gives "
+            f"{count or f'about {estimate:.3g}'} samples, over the cap of "
+            f"{config.max_samples}: use a longer period")
+    deadline = deadline_of(context)
+    times = traj.sample_times(period)
+    total = len(times)
+    call.fields["samples"] = total
+    t0 = float(traj.breaks[0])
+    for index, begin in enumerate(range(0, total, chunk_size)):
+        deadline.check()
+        t = times[begin:begin + chunk_size]
+        chunk = pb.SampleResponse(joint_names=names, chunk_index=index, total_points=total)
+        if index == 0:
+            chunk.result.CopyFrom(result)
+        _fill_points(chunk, t, t0, traj)
+        metrics.SAMPLES.inc(len(t))
+        yield chunk
+
+
 def _fill_points(chunk: pb.SampleResponse, t, t0: float, traj) -> None:
     """Append the samples at times ``t`` (s) to ``chunk``: positions, velocities, accels."""
     ns = np.rint((np.asarray(t, dtype=float) - t0) * 1e9).astype(np.int64)
@@ -268,20 +229,83 @@ def _fill_points(chunk: pb.SampleResponse, t, t0: float, traj) -> None:
 
 
 # --------------------------------------------------------------------------- server
+class _Health(health.HealthServicer):
+    """The standard health service, plus ending every open Watch stream at shutdown."""
+
+    def end_watches(self) -> None:
+        with self._lock:  # the parent's registry of open Watch streams
+            callbacks = [cb for cbs in self._send_response_callbacks.values() for cb in cbs]
+        for callback in callbacks:
+            callback(None)  # None ends the stream (non-blocking Watch)
+
+
+class IsochronServer:
+    """A started gRPC server and its solver workers; ``stop`` stops both.
+
+    Everything else is the ``grpc.Server``'s (attribute access is passed on).
+    """
+
+    def __init__(self, server: grpc.Server, pool: workers.WorkerPool, health_: _Health,
+                 config: ServerConfig) -> None:
+        self.grpc_server = server
+        self.pool = pool
+        self.health = health_
+        self.config = config
+
+    def __getattr__(self, name):
+        return getattr(self.grpc_server, name)
+
+    def stop(self, grace: float | None) -> threading.Event:
+        """Stop accepting; in-flight calls get ``grace`` s; then the workers end."""
+        self.health.end_watches()
+        stopped = self.grpc_server.stop(grace)
+        done = threading.Event()
+
+        def finish() -> None:
+            stopped.wait()
+            self.pool.kill_all()
+            done.set()
+
+        threading.Thread(target=finish, daemon=True, name="isochron-stop").start()
+        return done
+
+
+def _server_credentials(config: ServerConfig) -> grpc.ServerCredentials | None:
+    """TLS (and mutual TLS) credentials from the configured PEM files, or None."""
+    if not config.tls:
+        return None
+
+    def read(path: str) -> bytes:
+        try:
+            with open(path, "rb") as f:
+                return f.read()
+        except OSError as err:
+            raise RuntimeError(f"cannot read {path}: {err}") from err
+
+    client_ca = read(config.tls_client_ca) if config.tls_client_ca else None
+    return grpc.ssl_server_credentials(
+        [(read(config.tls_key), read(config.tls_cert))], root_certificates=client_ca,
+        require_client_auth=client_ca is not None)
+
+
 def create_server(address: str = "[::]:0", config: ServerConfig | None = None, *,
-                  reuse_port: bool = False) -> tuple[grpc.Server, int]:
-    """Build AND START a server on ``address``; returns it and the bound port.
+                  reuse_port: bool = False) -> tuple[IsochronServer, int]:
+    """Start the solver workers and a server on ``address``; returns it and the bound port.
 
     Stop it with :func:`graceful_stop` (health NOT_SERVING first) or ``server.stop(grace)``.
     No metrics endpoint is started here (see :func:`serve`). ``reuse_port``: share the port
     with sibling processes (SO_REUSEPORT, the supervisor's children); off by default, so a
-    port already in use is an error (RuntimeError) rather than silently shared.
+    port already in use is an error (RuntimeError) rather than silently shared. A worker
+    that fails to start is a RuntimeError too.
     """
     config = config or ServerConfig()
+    credentials = _server_credentials(config)
+    pool = workers.WorkerPool(config.solver_workers, config.worker_memory_mb * 1024 * 1024)
+    # every solver call in flight holds a thread; the fast calls keep FAST_THREADS of their
+    # own, so health and listing never wait behind solves
+    threads = (config.max_concurrent_rpcs or 64) + FAST_THREADS
     server = grpc.server(
-        futures.ThreadPoolExecutor(max_workers=config.workers,
-                                   thread_name_prefix="isochron-rpc"),
-        maximum_concurrent_rpcs=config.max_concurrent_rpcs or None,
+        futures.ThreadPoolExecutor(max_workers=threads, thread_name_prefix="isochron-rpc"),
         options=[
             ("grpc.max_receive_message_length", config.max_message_bytes),
             ("grpc.max_send_message_length", -1),
@@ -294,28 +318,33 @@ def create_server(address: str = "[::]:0", config: ServerConfig | None = None, *
             ("grpc.keepalive_timeout_ms", 20_000),
         ],
     )
-    pb_grpc.add_TrajectoryServiceServicer_to_server(TrajectoryService(config), server)
-    health_servicer = health.HealthServicer(experimental_non_blocking=True)
+    servicer = TrajectoryService(config, pool)
+    server.add_generic_rpc_handlers((service_handler(
+        pb.DESCRIPTOR.services_by_name["TrajectoryService"], servicer),))
+    health_servicer = _Health(experimental_non_blocking=True)
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
-    reflection.enable_server_reflection(
-        (SERVICE_NAME, health.SERVICE_NAME, reflection.SERVICE_NAME), server)
-    port = server.add_insecure_port(address)
+    reflection.enable(server, (SERVICE_NAME, health.SERVICE_NAME))
+    server.add_generic_rpc_handlers((UnknownMethods(),))
+    try:
+        port = (server.add_secure_port(address, credentials) if credentials
+                else server.add_insecure_port(address))
+    except RuntimeError:
+        port = 0
     if port == 0:
+        pool.kill_all()
         raise RuntimeError(f"could not bind {address}")
     server.start()
     for name in ("", SERVICE_NAME):
         health_servicer.set(name, health_pb2.HealthCheckResponse.SERVING)
-    server.isochron_health = health_servicer  # for graceful_stop
-    return server, port
+    return IsochronServer(server, pool, health_servicer, config), port
 
 
-def graceful_stop(server: grpc.Server, grace: float,
+def graceful_stop(server: IsochronServer, grace: float,
                   drain_delay: float = 0.0) -> threading.Event:
-    """Health NOT_SERVING, ``drain_delay`` s later stop accepting; in-flight RPCs then get
-    ``grace`` s to finish. Returns the event set when the server has stopped."""
-    health_servicer = getattr(server, "isochron_health", None)
-    if health_servicer is not None:
-        health_servicer.enter_graceful_shutdown()
+    """Health NOT_SERVING, ``drain_delay`` s later stop accepting (health Watch streams
+    end); in-flight RPCs then get ``grace`` s to finish. Returns the event set when the
+    server and its workers have stopped."""
+    server.health.enter_graceful_shutdown()
     if drain_delay > 0:
         time.sleep(drain_delay)
     return server.stop(grace)
@@ -328,6 +357,8 @@ def serve(config: ServerConfig | None = None, *, announce: bool = True,
     ``ready_fd``: a pipe to write one byte to once the port is bound (the supervisor's
     children, which also share the port through SO_REUSEPORT).
     """
+    import os
+
     config = config or ServerConfig()
     logs.configure(config.log_level)
     logger = logging.getLogger("isochron.server")
@@ -342,7 +373,7 @@ def serve(config: ServerConfig | None = None, *, announce: bool = True,
     signal.signal(signal.SIGINT, on_signal)
     mport = config.metrics_port if metrics_port is None else metrics_port
     try:
-        metrics.start(mport)
+        metrics.start(mport, config.host)
     except OSError as err:
         logger.error("metrics port %s unavailable: %s", mport, err)
         return 1
@@ -352,8 +383,10 @@ def serve(config: ServerConfig | None = None, *, announce: bool = True,
         logger.error("cannot serve on %s: %s", config.address, err)
         return 1
     logger.info("listening", extra={"fields": {
-        "port": port, "metrics_port": mport, "workers": config.workers,
-        "max_concurrent_rpcs": config.max_concurrent_rpcs, "methods": list(METHODS)}})
+        "port": port, "metrics_port": mport, "workers": server.pool.size,
+        "worker_pids": server.pool.pids, "max_concurrent_rpcs": config.max_concurrent_rpcs,
+        "tls": config.tls, "mutual_tls": bool(config.tls_client_ca),
+        "methods": list(METHODS)}})
     if announce:
         print(f"isochron listening on port {port}", flush=True)
     if ready_fd is not None:
@@ -365,97 +398,13 @@ def serve(config: ServerConfig | None = None, *, announce: bool = True,
     return 0
 
 
-@contextlib.contextmanager
-def _reserve_port(host: str, port: int):
-    """Bind (not listen) a SO_REUSEPORT socket so every child binds the same port."""
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    sock = socket.socket(family, socket.SOCK_STREAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    sock.bind((host.strip("[]"), port))
-    try:
-        yield sock.getsockname()[1]
-    finally:
-        sock.close()
-
-
-def supervise(config: ServerConfig) -> int:
-    """Fork ``config.processes`` servers on one port; restart crashed ones; forward SIGTERM.
-
-    Forks before any gRPC object exists (gRPC's own multiprocessing pattern). Child ``i``
-    serves metrics on ``metrics_port + i``.
-    """
-    logs.configure(config.log_level)
-    logger = logging.getLogger("isochron.supervisor")
-    stopping = threading.Event()
-    children: dict[int, int] = {}  # pid -> index
-
-    ready_r, ready_w = os.pipe()
-
-    def spawn(index: int, port: int) -> None:
-        pid = os.fork()
-        if pid == 0:  # child
-            status = 1
-            try:
-                os.close(ready_r)
-                child = config.with_(port=port, processes=1)
-                mport = config.metrics_port + index if config.metrics_port else 0
-                status = serve(child, announce=False, metrics_port=mport, ready_fd=ready_w)
-            finally:
-                os._exit(status)
-        children[pid] = index
-
-    def forward(signum, _frame):
-        stopping.set()
-        for pid in list(children):
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGTERM)
-
-    signal.signal(signal.SIGTERM, forward)
-    signal.signal(signal.SIGINT, forward)
-    with _reserve_port(config.host, config.port) as port:
-        for i in range(config.processes):
-            spawn(i, port)
-        # announce only once every child has bound the port
-        ready = 0
-        deadline = time.monotonic() + 120.0
-        while ready < config.processes and children and time.monotonic() < deadline:
-            readable, _, _ = select.select([ready_r], [], [], 0.5)
-            if readable:
-                ready += len(os.read(ready_r, config.processes - ready))
-            pid, _status = os.waitpid(-1, os.WNOHANG)
-            if pid:  # a server process died while starting: give up
-                children.pop(pid, None)
-                break
-        if ready < config.processes:
-            logger.error("only %s of %s server processes started", ready, config.processes)
-            forward(signal.SIGTERM, None)
-        logger.info("supervising", extra={"fields": {"port": port, "pids": list(children)}})
-        if ready == config.processes:
-            print(f"isochron listening on port {port} ({config.processes} processes)",
-                  flush=True)
-        while children:
-            try:
-                pid, status = os.wait()
-            except ChildProcessError:
-                break
-            index = children.pop(pid, None)
-            if index is None:
-                continue
-            code = os.waitstatus_to_exitcode(status)
-            if not stopping.is_set():
-                logger.error("server process %s exited with %s; restarting", pid, code)
-                time.sleep(1.0)
-                if not stopping.is_set():
-                    spawn(index, port)
-    return 0
-
-
 def main(argv: list[str] | None = None) -> int:
     """``isochron-server`` / ``python -m service.server``: flags and ISOCHRON_* env vars."""
     config = config_mod.from_args(argv)
     if config.processes > 1:
-        return supervise(config)
+        from service import supervisor
+
+        return supervisor.supervise(config)
     return serve(config)
 
 

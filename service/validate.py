@@ -28,6 +28,8 @@ from solvers.kinematics.model import UrdfError
 from solvers.methods import METHODS
 from solvers.problem import Limits, MotionType
 
+_q = errors.shown  # an echoed client value, cut short
+
 #: default controller period (PlanRequest.sample_period unset), in s
 DEFAULT_SAMPLE_PERIOD_S = 0.004
 #: at most this many violations are listed in one error
@@ -149,7 +151,7 @@ def resolve_robot(spec: pb.RobotSpec, prefix: str = ""):
     if source is None:
         if spec.tool_frame:
             raise errors.invalid(errors.MISSING_ROBOT, f"{prefix}robot.tool_frame",
-                                 f"tool frame {spec.tool_frame!r} given without a robot")
+                                 f"tool frame {_q(spec.tool_frame)} given without a robot")
         return None, None
     if source == "name":
         available = robots.builtin()
@@ -157,7 +159,7 @@ def resolve_robot(spec: pb.RobotSpec, prefix: str = ""):
         if robot is None:
             names = ", ".join(sorted(available)) or "none"
             raise errors.invalid(errors.UNKNOWN_ROBOT, f"{prefix}robot.name",
-                                 f"unknown robot {spec.name!r} (built-in robots: {names})")
+                                 f"unknown robot {_q(spec.name)} (built-in robots: {names})")
     else:
         if not spec.urdf.strip():
             raise errors.invalid(errors.MALFORMED_URDF, f"{prefix}robot.urdf",
@@ -166,7 +168,7 @@ def resolve_robot(spec: pb.RobotSpec, prefix: str = ""):
             robot = robots.from_urdf(spec.urdf)
         except UrdfError as err:
             raise errors.invalid(errors.MALFORMED_URDF, f"{prefix}robot.urdf",
-                                 f"malformed URDF: {err}") from err
+                                 f"malformed URDF: {errors.clip(err, 200)}") from err
         except NotImplementedError as err:
             raise ServiceError(grpc.StatusCode.UNIMPLEMENTED, errors.UNAVAILABLE_FEATURE,
                                "URDF models are not available in this build") from err
@@ -174,8 +176,8 @@ def resolve_robot(spec: pb.RobotSpec, prefix: str = ""):
     frames = getattr(robot, "frames", None)
     if spec.tool_frame and frames is not None and spec.tool_frame not in frames:
         raise errors.invalid(errors.UNKNOWN_FRAME, f"{prefix}robot.tool_frame",
-                             f"unknown frame {spec.tool_frame!r} of robot "
-                             f"{getattr(robot, 'name', '')!r}")
+                             f"unknown frame {_q(spec.tool_frame)} of robot "
+                             f"{_q(getattr(robot, 'name', ''))}")
     return robot, tool_frame
 
 
@@ -188,28 +190,28 @@ def _methods(bad: _Collector, req: pb.PlanRequest, config: ServerConfig,
     for i, name in enumerate(req.methods):
         path = f"{prefix}methods[{i}]"
         if name not in METHODS:
-            bad.add(errors.UNKNOWN_METHOD, path, f"unknown method {name!r} (known: {known})")
+            bad.add(errors.UNKNOWN_METHOD, path, f"unknown method {_q(name)} (known: {known})")
         elif name in seen:
-            bad.add(errors.DUPLICATE_METHOD, path, f"method {name!r} is listed twice")
+            bad.add(errors.DUPLICATE_METHOD, path, f"method {_q(name)} is listed twice")
         else:
             seen.add(name)
             names.append(name)
     options: dict[str, dict[str, float]] = {}
     for method_name in sorted(req.method_options):
-        path = f'{prefix}method_options["{method_name}"]'
+        path = f'{prefix}method_options["{errors.clip(method_name, errors.MAX_SHOWN)}"]'
         method = METHODS.get(method_name)
         if method is None:
             bad.add(errors.UNKNOWN_METHOD, path,
-                    f"options for unknown method {method_name!r} (known: {known})")
+                    f"options for unknown method {_q(method_name)} (known: {known})")
             continue
         allowed = {o.name for o in method.options}
         values = {}
         for option_name, value in sorted(req.method_options[method_name].values.items()):
-            opath = f'{path}.values["{option_name}"]'
+            opath = f'{path}.values["{errors.clip(option_name, errors.MAX_SHOWN)}"]'
             if option_name not in allowed:
                 listed = ", ".join(sorted(allowed)) or "none"
                 bad.add(errors.UNKNOWN_OPTION, opath,
-                        f"unknown option {option_name!r} of method {method_name!r} "
+                        f"unknown option {_q(option_name)} of method {_q(method_name)} "
                         f"(its options: {listed})")
             elif not math.isfinite(value):
                 bad.add(errors.INVALID_NUMBER, opath, f"must be finite, got {_fmt(value)}")
@@ -231,7 +233,7 @@ def _joint_order(bad: _Collector, names: list[str], robot, path: str) -> None:
             bad.add(errors.UNKNOWN_JOINT, f"{path}[{i}]", "empty joint name")
         elif name in seen:
             bad.add(errors.DUPLICATE_JOINT, f"{path}[{i}]",
-                    f"joint {name!r} is listed twice (also at index {seen[name]})")
+                    f"joint {_q(name)} is listed twice (also at index {seen[name]})")
         else:
             seen[name] = i
     if robot is not None:
@@ -239,8 +241,9 @@ def _joint_order(bad: _Collector, names: list[str], robot, path: str) -> None:
         for i, name in enumerate(names):
             if name and name not in model:
                 bad.add(errors.UNKNOWN_JOINT, f"{path}[{i}]",
-                        f"robot {getattr(robot, 'name', '')!r} has no joint {name!r} "
-                        f"(its joints: {', '.join(model)})")
+                        f"robot {_q(getattr(robot, 'name', ''))} has no joint "
+                        f"{_q(name)} "
+                        f"(its joints: {errors.clip(', '.join(model), 200)})")
         missing = [n for n in model if n not in seen]
         if missing:
             bad.add(errors.MISSING_JOINT, path,
@@ -325,7 +328,7 @@ def _joint_motion(bad: _Collector, wp: pb.JointWaypoints, robot, config: ServerC
             for i in outside[:5]:
                 bad.add(errors.POSITION_OUT_OF_RANGE,
                         f"{path}.points[{i}].positions[{k}]",
-                        f"{_fmt(col[i])} is outside joint {name!r}'s range "
+                        f"{_fmt(col[i])} is outside joint {_q(name)}'s range "
                         f"[{_fmt(lo)}, {_fmt(hi)}]")
     vel = None
     pass_through = False
@@ -443,11 +446,12 @@ def _limits(bad: _Collector, req: pb.PlanRequest, names: list[str], robot,
         k = index.get(lim.joint_name)
         if k is None:
             bad.add(errors.UNKNOWN_JOINT, f"{path}.joint_name",
-                    f"no joint {lim.joint_name!r} in this request (joints: {', '.join(names)})")
+                    f"no joint {_q(lim.joint_name)} in this request "
+                    f"(joints: {errors.clip(', '.join(names), 200)})")
             continue
         if lim.joint_name in listed_at:
             bad.add(errors.DUPLICATE_JOINT, f"{path}.joint_name",
-                    f"limits for joint {lim.joint_name!r} given twice (also at "
+                    f"limits for joint {_q(lim.joint_name)} given twice (also at "
                     f"limits[{listed_at[lim.joint_name]}])")
             continue
         listed_at[lim.joint_name] = i
@@ -470,9 +474,9 @@ def _limits(bad: _Collector, req: pb.PlanRequest, names: list[str], robot,
                     i = listed_at.get(name)
                     path = f"{prefix}limits" if i is None else f"{prefix}limits[{i}].{attr}"
                     where = ("no robot model gives it" if robot is None
-                             else f"robot {getattr(robot, 'name', '')!r} has none")
+                             else f"robot {_q(getattr(robot, 'name', ''))} has none")
                     bad.add(errors.MISSING_LIMIT, path,
-                            f"joint {name!r} needs {attr}: none given and {where}")
+                            f"joint {_q(name)} needs {attr}: none given and {where}")
     values[2][np.isnan(values[2])] = np.inf
     return Limits(values[0].copy(), values[1].copy(), values[2].copy())
 
@@ -558,7 +562,7 @@ def validate_sample(req: pb.SampleRequest, config: ServerConfig) -> SampleInput:
                              f"name the method to sample (one of: {', '.join(METHODS)})")
     if req.method not in METHODS:
         raise errors.invalid(errors.UNKNOWN_METHOD, "method",
-                             f"unknown method {req.method!r} (known: {', '.join(METHODS)})")
+                             f"unknown method {_q(req.method)} (known: {', '.join(METHODS)})")
     bad = _Collector()
     if req.HasField("sample_period"):
         period = duration_s(req.sample_period) if _check_duration(

@@ -1,0 +1,75 @@
+"""The solver work of one call, as a worker process runs it (:mod:`service.workers`).
+
+Each job takes the request's wire bytes (the front end has validated the request already;
+validating again here is cheap and keeps the worker's input plain bytes), the server
+configuration and a :class:`solvers.problem.Deadline` built from the time the call has left,
+and gives back plain data: wire bytes of the answer and the per-method figures the front
+end counts in its metrics. Nothing here knows about processes or gRPC contexts.
+"""
+
+from __future__ import annotations
+
+import grpc
+from isochron.v1 import isochron_pb2 as pb
+
+from service import convert, errors, validate
+from service.config import ServerConfig
+from service.errors import ServiceError
+from solvers import plan as solver_plan
+from solvers.problem import Deadline
+
+#: (method, status, reason, solve time in s) of each method run
+MethodStat = tuple[str, str, str, float]
+
+
+def _solve(inp: validate.PlanInput, deadline: Deadline, methods=None):
+    problem, shared = convert.build_problem(inp, deadline)
+    names = methods if methods is not None else convert.select_methods(inp, problem)
+    results = [convert.representable(r)
+               for r in solver_plan.plan(problem, names, inp.options)]
+    stats = [(r.method, r.status, r.reason or "", r.solve_time) for r in results]
+    return results, shared, stats
+
+
+def plan(deadline: Deadline, request: bytes, config: ServerConfig,
+         request_id: str) -> tuple[bytes, list[MethodStat]]:
+    """A Plan: the PlanResponse wire bytes (RESOURCE_EXHAUSTED over the response cap)."""
+    req = pb.PlanRequest.FromString(request)
+    inp = validate.validate_plan(req, config)
+    results, shared, stats = _solve(inp, deadline)
+    response = pb.PlanResponse(joint_names=inp.joint_names, request_id=request_id)
+    for r in results:
+        response.results.append(convert.encode_result(
+            r, inp.joint_names, include_trajectory=not req.omit_trajectories,
+            sample_period=inp.sample_period))
+    response.diagnostics.extend(convert.encode_diagnostic(d) for d in shared)
+    deadline.check()
+    size = response.ByteSize()
+    if size > config.max_response_bytes:
+        raise ServiceError(
+            grpc.StatusCode.RESOURCE_EXHAUSTED, errors.RESPONSE_TOO_LARGE,
+            f"the response would be {size} bytes, over the cap of "
+            f"{config.max_response_bytes}: set omit_trajectories, ask for fewer "
+            "methods or waypoints, or stream one method with Sample",
+            metadata={"response_bytes": str(size)})
+    return response.SerializeToString(), stats
+
+
+def sample_solve(deadline: Deadline, request: bytes, config: ServerConfig):
+    """The one method of a Sample request (re-solving form), solved.
+
+    Returns the MethodResult wire bytes without its trajectory, the trajectory's arrays
+    ``(breaks, poly, harmonic)`` for the front end to sample, and the method figures.
+    """
+    req = pb.SampleRequest.FromString(request)
+    s = validate.validate_sample(req, config)
+    (result,), _shared, stats = _solve(s.plan, deadline, [s.method])
+    if not result.ok:
+        raise ServiceError(
+            grpc.StatusCode.FAILED_PRECONDITION, result.reason or errors.METHOD_FAILED,
+            f"method {s.method!r} produced no trajectory: {errors.clip(result.message, 300)}",
+            metadata={"method": s.method}, retry_after=None)
+    traj = result.trajectory
+    encoded = convert.encode_result(result, list(s.plan.joint_names),
+                                    include_trajectory=False).SerializeToString()
+    return encoded, (traj.breaks, traj.poly, traj.harmonic), stats
