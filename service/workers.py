@@ -104,8 +104,6 @@ def _worker_main(conn, cancel, parent: int) -> None:  # pragma: no cover - in th
     from solvers.problem import Cancelled as SolverCancelled
     from solvers.problem import Deadline
 
-    if os.environ.get("ISOCHRON_TEST_WORKER_START_FAILS"):  # lifecycle tests only
-        os._exit(5)
     conn.send(("ready", os.getpid()))
     while True:
         try:
@@ -222,6 +220,10 @@ class WorkerPool:
         with self._cond:
             return [w.proc.pid for w in (*self._idle, *self._busy)]
 
+    def busy_pids(self) -> list[int]:
+        with self._cond:
+            return [w.proc.pid for w in self._busy]
+
     def _replace(self, dead: _Worker, why: str) -> None:
         """Kill ``dead`` (if alive) and start its replacement in the background."""
         dead.kill()
@@ -305,7 +307,7 @@ class WorkerPool:
             self._drop(worker, "crashed")
             raise WorkerCrashed(worker.proc.exitcode) from None
         kill_at = None if budget.until is None else budget.until + KILL_GRACE_S
-        cancelled = False
+        cancelled = signalled = False
         polls = 0
         while True:
             try:
@@ -318,8 +320,10 @@ class WorkerPool:
                 self._drop(worker, "crashed")
                 raise WorkerCrashed(code) from None
             now = time.monotonic()
-            if not cancelled and not budget.is_active():
-                cancelled = True
+            if not signalled and not budget.is_active():
+                # an expired deadline makes the call inactive too: that is no cancel
+                signalled = True
+                cancelled = budget.until is None or now < budget.until - 0.01
                 worker.cancel.value = job_id
                 kill_at = min(kill_at or now + KILL_GRACE_S, now + KILL_GRACE_S)
             if kill_at is not None and now >= kill_at:

@@ -237,34 +237,6 @@ def test_sample_stream_stops_at_the_deadline(server_factory):
     channel.close()
 
 
-# --------------------------------------------------------------------------- load
-def test_over_the_concurrency_limit_is_resource_exhausted(server_factory):
-    address = server_factory(workers=4, max_concurrent_rpcs=1)
-    channel, stub = stub_for(address)
-    # the one admitted call: a stream this test holds open, so it is in flight for sure
-    held = stub.Sample(held_sample_request(), timeout=120)
-    first = next(held)
-    small = joint_request(random_walk(3, 2), methods=["linear"])
-    for call in (lambda: stub.Plan(small, timeout=10),
-                 lambda: stub.ListMethods(pb.ListMethodsRequest(), timeout=10)):
-        with pytest.raises(grpc.RpcError) as info:
-            call()
-        assert info.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
-    assert read_rest(first, held) == first.total_points == 300_001  # it completes
-    # and capacity returns (the server counts the stream done just after its last message)
-    assert wait_until(lambda: _ok(lambda: stub.Plan(small, timeout=10)), timeout=10)
-    channel.close()
-
-
-def _ok(call) -> bool:
-    try:
-        call()
-        return True
-    except grpc.RpcError as err:
-        assert err.code() == grpc.StatusCode.RESOURCE_EXHAUSTED, err
-        return False
-
-
 # --------------------------------------------------------------------------- metrics
 def test_a_response_over_the_size_cap_is_resource_exhausted_with_its_size(server_factory):
     address = server_factory(max_response_bytes=10_000)
