@@ -32,6 +32,7 @@ from google.protobuf import message_factory
 
 from service import errors, logs, metrics
 from service.errors import ServiceError
+from solvers.problem import Cancelled
 
 log = logging.getLogger("isochron.rpc")
 
@@ -44,6 +45,15 @@ def request_id_of(context: grpc.ServicerContext) -> str:
         if key == REQUEST_ID_HEADER and isinstance(value, str) and _SANE_ID.match(value):
             return value
     return logs.new_request_id()
+
+
+def stopped_error(context: grpc.ServicerContext) -> ServiceError:
+    """DEADLINE_EXCEEDED or CANCELLED for a call that stopped at a deadline poll."""
+    remaining = context.time_remaining()
+    if remaining is not None and remaining <= 1e-3:
+        return ServiceError(grpc.StatusCode.DEADLINE_EXCEEDED, errors.DEADLINE_EXCEEDED,
+                            "the deadline passed before the answer was complete")
+    return ServiceError(grpc.StatusCode.CANCELLED, errors.CANCELLED, "the call was cancelled")
 
 
 class Undecodable:
@@ -99,6 +109,8 @@ class Call:
             self.finish(err.code.name, f"{self.rpc} {err.code.name}: "
                         f"{errors.clip(err.message, 300)}")
             return err
+        if isinstance(err, Cancelled):  # a streaming call's own deadline poll
+            return self.error(stopped_error(self.context))
         self.fields["reason"] = errors.INTERNAL
         self.finish("INTERNAL", f"{self.rpc} internal error: {type(err).__name__}: {err}",
                     logging.ERROR, exc_info=(type(err), err, err.__traceback__))

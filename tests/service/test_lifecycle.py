@@ -254,7 +254,8 @@ def test_metrics_count_rpcs_by_code_and_solver_methods_by_outcome(isochron_stub)
     ok = counter("isochron_rpc_total", rpc="Plan", code="OK")
     bad = counter("isochron_rpc_total", rpc="Plan", code="INVALID_ARGUMENT")
     linear = counter("isochron_method_results_total", method="linear", status="OK", reason="")
-    latency = counter("isochron_rpc_latency_seconds_count", rpc="Plan")
+    latency = {code: counter("isochron_rpc_latency_seconds_count", rpc="Plan", code=code)
+               for code in ("OK", "INVALID_ARGUMENT")}
     isochron_stub.Plan(joint_request(random_walk(3, 2), methods=["linear"]), timeout=10)
     with pytest.raises(grpc.RpcError):
         isochron_stub.Plan(pb.PlanRequest(), timeout=10)
@@ -262,7 +263,8 @@ def test_metrics_count_rpcs_by_code_and_solver_methods_by_outcome(isochron_stub)
     assert counter("isochron_rpc_total", rpc="Plan", code="INVALID_ARGUMENT") == bad + 1
     assert counter("isochron_method_results_total", method="linear", status="OK",
                    reason="") == linear + 1
-    assert counter("isochron_rpc_latency_seconds_count", rpc="Plan") == latency + 2
+    for code, before in latency.items():  # the latency histogram is by RPC and code
+        assert counter("isochron_rpc_latency_seconds_count", rpc="Plan", code=code) == before + 1
 
 
 # --------------------------------------------------------------------------- processes
