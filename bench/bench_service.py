@@ -1,18 +1,22 @@
-"""Service benchmark: what the gRPC layer costs over calling the solvers directly.
+"""Service benchmark: the serving layer against a baseline commit and the direct library call.
 
-Run: ``python -m bench.bench_service`` (``--calls N``, ``--quick``). Results go to
-``bench/results/service.json``. Loopback only; the server runs as a real subprocess
-(``python -m service.server``), the client here.
+Run: ``python -m bench.bench_service`` (``--quick`` for a smoke run, ``--baseline COMMIT``,
+default 85cebad: the last commit whose solvers ran in the gRPC threads). Results go to
+``bench/results/service.json``. Loopback only; every server runs as a real subprocess
+(``python -m service.server``), the baseline from a ``git archive`` of its commit with its
+own generated stubs; all runs alternate in one session so they see the same machine load.
 
-1. Plan latency, 6 joints, 8 waypoints, every method: median and p99 over ``--calls`` calls
-   (default 200), and the ratio to :func:`solvers.plan.plan` called in this process on the
-   same Problem (target: median ratio <= 1.25). Direct and gRPC calls alternate, so both see
-   the same machine load.
-2. Sample stream throughput: a 60 s, 6-joint trajectory at 500 Hz (30 001 samples), in
-   samples per second received (and, separately, also decoded into numpy by the client).
-3. Throughput (Plans per second) with 1 and 2 server processes under concurrent load: a
-   bounded number of requests from several client connections at once (runs alternate
-   between 1 and 2 processes; the best of each is reported).
+1. Plan latency, 6 joints, 8 waypoints, every method, one caller: median and p99 of this
+   tree, of the baseline, and of :func:`solvers.plan.plan` called in this process.
+2. Throughput (Plans/s) with 4 concurrent callers: baseline (1 process), this tree with
+   one front end and a worker per core, and this tree with ``--processes 2`` (one worker
+   each): does ``--processes`` still earn its place?
+3. Health under load: ``--max-concurrent-rpcs 4`` and twice that (8) slow Plans kept in
+   flight; health Check latency (p50, p99, max) and failures; the codes the load got and,
+   for this tree, whether the metrics counted every call.
+4. RSS over three rounds of 2000 small Plans (front end + workers).
+5. SIGTERM with 20 Plans in flight: how many complete OK.
+6. Sample stream throughput: 60 s, 6 joints at 500 Hz (30 001 samples).
 """
 
 from __future__ import annotations
@@ -21,16 +25,20 @@ import argparse
 import json
 import os
 import platform
+import signal
 import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+import urllib.request
 from concurrent import futures
 from pathlib import Path
 
 import grpc
 import numpy as np
+from grpc_health.v1 import health_pb2, health_pb2_grpc
 from isochron.v1 import isochron_pb2 as pb
 from isochron.v1 import isochron_pb2_grpc as pb_grpc
 
@@ -42,9 +50,10 @@ from solvers.problem import Deadline
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "service.json"
+BASELINE = "85cebad"
 
 
-def request_6dof(n: int = 8, seed: int = 0) -> pb.PlanRequest:
+def request_6dof(n: int = 8, seed: int = 0, methods=()) -> pb.PlanRequest:
     rng = np.random.default_rng(seed)
     q = np.cumsum(rng.uniform(-0.5, 0.5, (n, 6)), axis=0)
     names = [f"j{i}" for i in range(6)]
@@ -52,84 +61,286 @@ def request_6dof(n: int = 8, seed: int = 0) -> pb.PlanRequest:
         joint_waypoints=pb.JointWaypoints(
             joint_names=names, points=[pb.JointPoint(positions=row.tolist()) for row in q]),
         limits=[pb.JointLimits(joint_name=n, max_velocity=1.0, max_acceleration=2.0,
-                               max_jerk=10.0) for n in names])
+                               max_jerk=10.0) for n in names], methods=list(methods))
+
+
+def baseline_tree(commit: str) -> Path:
+    """The baseline commit's files in a temporary directory, with its stubs generated."""
+    out = Path(tempfile.mkdtemp(prefix=f"isochron-{commit}-"))
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(out)], input=archive, check=True)
+    (out / "gen" / "python").mkdir(parents=True)
+    subprocess.run([sys.executable, "-m", "grpc_tools.protoc", "-I", "proto",
+                    "--python_out=gen/python", "--grpc_python_out=gen/python",
+                    "proto/isochron/v1/isochron.proto"], cwd=out, check=True)
+    return out
 
 
 class Server:
-    def __init__(self, processes: int = 1, workers: int = 4) -> None:
-        self.keep_log = False  # set when a call failed: the log is reported, not deleted
+    """``python -m service.server`` of ``root`` (this tree or the baseline's)."""
+
+    def __init__(self, *args: str, root: Path = ROOT, metrics_port: int = 0) -> None:
         self.log = tempfile.NamedTemporaryFile(
             "w+", prefix="isochron-bench-server-", suffix=".log", delete=False)
+        env = dict(os.environ)
+        if root != ROOT:  # the baseline's packages first
+            env["PYTHONPATH"] = os.pathsep.join([str(root), str(root / "gen" / "python")])
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "service.server", "--host", "127.0.0.1", "--port", "0",
-             "--metrics-port", "0", "--processes", str(processes), "--workers", str(workers),
-             "--log-level", "WARNING"],
-            stdout=subprocess.PIPE, stderr=self.log, text=True, cwd=ROOT)
+             "--metrics-port", str(metrics_port), "--log-level", "WARNING", *args],
+            stdout=subprocess.PIPE, stderr=self.log, text=True, cwd=root, env=env)
         line = self.proc.stdout.readline()
         if "listening on port" not in line:
-            raise RuntimeError(f"server did not start: {line!r}")
+            raise RuntimeError(f"server did not start: {line!r}, see {self.log.name}")
         self.address = f"127.0.0.1:{int(line.split('port')[1].split()[0])}"
 
     def channel(self) -> grpc.Channel:
-        ch = grpc.insecure_channel(self.address, options=[("grpc.use_local_subchannel_pool", 1)])
-        grpc.channel_ready_future(ch).result(timeout=30)
+        ch = grpc.insecure_channel(self.address, options=[
+            ("grpc.use_local_subchannel_pool", 1),
+            ("grpc.max_receive_message_length", 64 * 1024 * 1024)])
+        grpc.channel_ready_future(ch).result(timeout=60)
         return ch
+
+    def rss(self) -> int:
+        """Resident bytes of the server and every process below it."""
+        total, todo = 0, [self.proc.pid]
+        while todo:
+            pid = todo.pop()
+            try:
+                with open(f"/proc/{pid}/statm") as f:
+                    total += int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+                with open(f"/proc/{pid}/task/{pid}/children") as f:
+                    todo += [int(c) for c in f.read().split()]
+            except OSError:
+                pass
+        return total
 
     def close(self) -> None:
         self.proc.terminate()
         try:
-            self.proc.wait(30)
+            self.proc.wait(60)
         except subprocess.TimeoutExpired:
             self.proc.kill()
         self.log.close()
-        if not self.keep_log:
-            os.unlink(self.log.name)
+        os.unlink(self.log.name)
 
 
 def percentile(values, q):
-    return float(np.percentile(np.asarray(values), q))
+    return float(np.percentile(np.asarray(values), q)) if values else None
 
 
-def bench_latency(calls: int) -> dict:
+def _timed(fn) -> float:
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
+# --------------------------------------------------------------------------- 1. latency
+def bench_latency(calls: int, base: Path) -> dict:
     request = request_6dof()
-    inp = validate_plan(request, ServerConfig())
-    problem, _ = build_problem(inp, Deadline.none())
+    problem, _ = build_problem(validate_plan(request, ServerConfig()), Deadline.none())
+    servers = {"this": Server(), "baseline": Server(root=base)}
+    samples: dict[str, list[float]] = {"this": [], "baseline": [], "direct": []}
+    try:
+        stubs = {k: pb_grpc.TrajectoryServiceStub(s.channel()) for k, s in servers.items()}
+        for _ in range(3):  # warm up every path
+            plan(problem)
+            for stub in stubs.values():
+                stub.Plan(request, timeout=120)
+        for _ in range(calls):  # interleaved, so all see the same load
+            samples["direct"].append(_timed(lambda: plan(problem)))
+            for k, stub in stubs.items():
+                samples[k].append(_timed(lambda stub=stub: stub.Plan(request, timeout=120)))
+    finally:
+        for s in servers.values():
+            s.close()
+    out = {k: {"median_s": statistics.median(v), "p99_s": percentile(v, 99)}
+           for k, v in samples.items()}
+    return {"request": "6 joints, 8 waypoints, every method (V=1, A=2, J=10)", "calls": calls,
+            **out,
+            "median_ratio_this_over_baseline": out["this"]["median_s"]
+            / out["baseline"]["median_s"],
+            "median_ratio_this_over_direct": out["this"]["median_s"] / out["direct"]["median_s"],
+            "median_ratio_baseline_over_direct": out["baseline"]["median_s"]
+            / out["direct"]["median_s"]}
+
+
+# --------------------------------------------------------------------------- 2. throughput
+def _throughput(server: Server, request, requests: int, concurrency: int) -> dict:
+    channels = [server.channel() for _ in range(2 * concurrency)]
+    stubs = [pb_grpc.TrajectoryServiceStub(c) for c in channels]
+    for s in stubs:
+        s.Plan(request, timeout=300)
+    codes: dict[str, int] = {}
+
+    def one(i: int) -> float | None:
+        t = time.perf_counter()
+        try:
+            stubs[i % len(stubs)].Plan(request, timeout=300)
+            codes["OK"] = codes.get("OK", 0) + 1
+        except grpc.RpcError as err:
+            codes[err.code().name] = codes.get(err.code().name, 0) + 1
+            return None
+        return time.perf_counter() - t
+
+    start = time.perf_counter()
+    with futures.ThreadPoolExecutor(concurrency) as pool:
+        latencies = [x for x in pool.map(one, range(requests)) if x is not None]
+    wall = time.perf_counter() - start
+    for c in channels:
+        c.close()
+    return {"plans_per_s": len(latencies) / wall, "wall_s": wall, "codes": codes,
+            "latency_median_s": statistics.median(latencies) if latencies else None}
+
+
+def bench_throughput(base: Path, requests: int, concurrency: int, rounds: int) -> dict:
+    request = request_6dof(seed=1)
+    cores = len(os.sched_getaffinity(0))
+    variants = {
+        "baseline": ((), base),
+        f"this_1_process_{cores}_workers": ((), ROOT),
+        "this_2_processes_1_worker_each": (("--processes", "2", "--workers", "1"), ROOT),
+    }
+    runs: dict[str, list[dict]] = {k: [] for k in variants}
+    for _ in range(rounds):
+        for name, (args, root) in variants.items():
+            server = Server(*args, root=root)
+            try:
+                runs[name].append(_throughput(server, request, requests, concurrency))
+            finally:
+                server.close()
+    best = {k: max(v, key=lambda r: r["plans_per_s"]) for k, v in runs.items()}
+    rate = {k: v["plans_per_s"] for k, v in best.items()}
+    this1 = rate[f"this_1_process_{cores}_workers"]
+    return {"request": "6 joints, 8 waypoints, every method", "requests": requests,
+            "concurrency": concurrency, "rounds": rounds, "best": best,
+            "runs_plans_per_s": {k: [r["plans_per_s"] for r in v] for k, v in runs.items()},
+            "ratio_this_over_baseline": this1 / rate["baseline"],
+            "ratio_2_processes_over_1": rate["this_2_processes_1_worker_each"] / this1}
+
+
+# --------------------------------------------------------------------------- 3. health
+def _scrape_total(port: int, rpc: str) -> float:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/metrics", timeout=10) as r:
+        text = r.read().decode()
+    total = 0.0
+    for line in text.splitlines():
+        if line.startswith("isochron_rpc_total{") and f'rpc="{rpc}"' in line:
+            total += float(line.rsplit(" ", 1)[1])
+    return total
+
+
+def bench_health_under_load(base: Path, probes: int, cap: int = 4) -> dict:
+    slow = request_6dof(n=48, seed=5)
+    out = {}
+    for name, root in (("this", ROOT), ("baseline", base)):
+        mport = _free_port()
+        args = ["--max-concurrent-rpcs", str(cap)]
+        server = Server(*args, root=root, metrics_port=mport)
+        try:
+            channel = server.channel()
+            stub = pb_grpc.TrajectoryServiceStub(channel)
+            t = _timed(lambda stub=stub: stub.Plan(slow, timeout=300))
+            health = health_pb2_grpc.HealthStub(server.channel())
+            stop = threading.Event()
+            codes: dict[str, int] = {}
+            lock = threading.Lock()
+            sent = [0]
+
+            def load(stub=stub, stop=stop, codes=codes, lock=lock, sent=sent):
+                while not stop.is_set():
+                    try:
+                        stub.Plan(slow, timeout=300)
+                        code = "OK"
+                    except grpc.RpcError as err:
+                        code = err.code().name
+                        time.sleep(0.05)  # a refused caller retries after a pause
+                    with lock:
+                        codes[code] = codes.get(code, 0) + 1
+                        sent[0] += 1
+
+            threads = [threading.Thread(target=load, daemon=True) for _ in range(2 * cap)]
+            for th in threads:
+                th.start()
+            time.sleep(max(1.0, 2 * t))
+            latencies, failed = [], {}
+            for _ in range(probes):
+                t0 = time.perf_counter()
+                try:
+                    health.Check(health_pb2.HealthCheckRequest(), timeout=5)
+                    latencies.append(time.perf_counter() - t0)
+                except grpc.RpcError as err:
+                    failed[err.code().name] = failed.get(err.code().name, 0) + 1
+                time.sleep(0.05)
+            stop.set()
+            for th in threads:
+                th.join(600)
+            counted = _scrape_total(mport, "Plan") - 1  # minus the timing call
+            out[name] = {"solve_s": t, "probes": probes, "health_p50_s": percentile(latencies, 50),
+                         "health_p99_s": percentile(latencies, 99),
+                         "health_max_s": max(latencies) if latencies else None,
+                         "health_failed": failed, "load_codes": codes, "load_calls": sent[0],
+                         "load_calls_counted_in_metrics": counted}
+            channel.close()
+        finally:
+            server.close()
+    return {"cap": cap, "in_flight": 2 * cap,
+            "request": "6 joints, 48 waypoints, every method", **out,
+            "goal": "health p99 <= 0.1 s; load gets only OK or RESOURCE_EXHAUSTED, all counted"}
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# --------------------------------------------------------------------------- 4. RSS
+def bench_rss(rounds: int, calls: int) -> dict:
+    request = request_6dof(seed=2, methods=["linear", "cubic_spline", "trapezoid"])
     server = Server()
     try:
-        channel = server.channel()
-        stub = pb_grpc.TrajectoryServiceStub(channel)
-        for _ in range(3):  # warm up both paths
-            stub.Plan(request, timeout=60)
-            plan(problem)
-        direct, remote = [], []
-        for _ in range(calls):
-            t = time.perf_counter()
-            plan(problem)
-            direct.append(time.perf_counter() - t)
-            t = time.perf_counter()
-            response = stub.Plan(request, timeout=60)
-            remote.append(time.perf_counter() - t)
-        channel.close()
+        stub = pb_grpc.TrajectoryServiceStub(server.channel())
+        stub.Plan(request, timeout=60)
+        rss = [server.rss()]
+        for _ in range(rounds):
+            with futures.ThreadPoolExecutor(4) as pool:
+                list(pool.map(lambda _: stub.Plan(request, timeout=60), range(calls)))
+            rss.append(server.rss())
     finally:
         server.close()
-    methods = [(r.method, pb.MethodStatus.Name(r.status)) for r in response.results]
-    return {
-        "request": "6 joints, 8 waypoints, every method (limits V=1, A=2, J=10)",
-        "methods": methods,
-        "calls": calls,
-        "grpc_median_s": statistics.median(remote),
-        "grpc_p99_s": percentile(remote, 99),
-        "direct_median_s": statistics.median(direct),
-        "direct_p99_s": percentile(direct, 99),
-        "median_ratio": statistics.median(remote) / statistics.median(direct),
-        "p99_ratio": percentile(remote, 99) / percentile(direct, 99),
-        "median_overhead_s": statistics.median(remote) - statistics.median(direct),
-        "median_paired_overhead_s": statistics.median(
-            [r - d for r, d in zip(remote, direct, strict=True)]),
-        "target_median_ratio": 1.25,
-    }
+    return {"request": "6 joints, 8 waypoints, linear + cubic_spline + trapezoid",
+            "calls_per_round": calls, "rss_bytes_after_warmup_and_each_round": rss,
+            "ratio_last_over_first_round": rss[-1] / rss[1]}
 
 
+# --------------------------------------------------------------------------- 5. SIGTERM
+def bench_sigterm(in_flight: int = 20) -> dict:
+    request = request_6dof(n=24, seed=4)
+    server = Server("--grace", "300")
+    try:
+        stub = pb_grpc.TrajectoryServiceStub(server.channel())
+        calls = [stub.Plan.future(request, timeout=600) for _ in range(in_flight)]
+        time.sleep(0.5)
+        server.proc.send_signal(signal.SIGTERM)
+        ok = 0
+        codes: dict[str, int] = {}
+        for c in calls:
+            try:
+                c.result()
+                ok += 1
+            except grpc.RpcError as err:
+                codes[err.code().name] = codes.get(err.code().name, 0) + 1
+        exit_code = server.proc.wait(600)
+    finally:
+        server.close()
+    return {"in_flight": in_flight, "ok": ok, "failed": codes, "exit_code": exit_code}
+
+
+# --------------------------------------------------------------------------- 6. Sample
 def bench_sample(repeats: int) -> dict:
     times = np.linspace(0.0, 60.0, 13)
     rng = np.random.default_rng(3)
@@ -144,118 +355,49 @@ def bench_sample(repeats: int) -> dict:
         methods=["linear"])
     request = pb.SampleRequest(plan=plan_request, method="linear", sample_period=duration(0.002))
     server = Server()
-    rates = {"received": [], "decoded": []}
-    counts = []
+    rates = []
     try:
-        channel = server.channel()
-        stub = pb_grpc.TrajectoryServiceStub(channel)
+        stub = pb_grpc.TrajectoryServiceStub(server.channel())
         for _ in range(repeats + 1):
-            for kind, rate in rates.items():
-                t = time.perf_counter()
-                n = 0
-                for chunk in stub.Sample(request, timeout=120):
-                    n += len(chunk.points)
-                    if kind == "decoded":  # the client turns them into numpy arrays
-                        for attr in ("positions", "velocities", "accelerations"):
-                            np.array([getattr(p, attr) for p in chunk.points])
-                rate.append(n / (time.perf_counter() - t))
-                counts.append(n)
-        channel.close()
-    finally:
-        server.close()
-    return {"stream": "60 s, 6 joints, 500 Hz, linear, 1000 points per chunk",
-            "samples": counts[-1], "repeats": repeats,
-            # the first run of each is warm-up
-            "samples_per_s_median": statistics.median(rates["received"][1:]),
-            "samples_per_s_best": max(rates["received"][1:]),
-            "decoded_samples_per_s_median": statistics.median(rates["decoded"][1:]),
-            "note": "received: chunks arrive and are parsed; decoded: the client also "
-                    "builds numpy arrays of positions, velocities, accelerations"}
-
-
-def bench_throughput(processes: int, requests: int, concurrency: int) -> dict:
-    request = request_6dof(seed=1)
-    server = Server(processes=processes, workers=2)
-    errors: list[str] = []
-    try:
-        # 4 connections per concurrent caller, so SO_REUSEPORT's per-connection hashing
-        # spreads them evenly over the processes
-        channels = [server.channel() for _ in range(4 * concurrency)]
-        stubs = [pb_grpc.TrajectoryServiceStub(c) for c in channels]
-        for s in stubs:
-            s.Plan(request, timeout=120)  # warm up every connection / process
-
-        def one(i: int) -> float | None:
             t = time.perf_counter()
-            try:
-                stubs[i % len(stubs)].Plan(request, timeout=300)
-            except grpc.RpcError as err:  # counted and reported, never hidden
-                errors.append(f"{err.code().name}: {err.details()}")
-                return None
-            return time.perf_counter() - t
-
-        start = time.perf_counter()
-        with futures.ThreadPoolExecutor(concurrency) as pool:
-            latencies = [x for x in pool.map(one, range(requests)) if x is not None]
-        wall = time.perf_counter() - start
-        for c in channels:
-            c.close()
+            n = sum(len(chunk.points) for chunk in stub.Sample(request, timeout=120))
+            rates.append(n / (time.perf_counter() - t))
     finally:
-        server.keep_log = bool(errors)
         server.close()
-    return {"processes": processes, "requests": requests, "concurrency": concurrency,
-            "connections": 4 * concurrency, "wall_s": wall,
-            "plans_per_s": len(latencies) / wall,
-            "latency_median_s": statistics.median(latencies) if latencies else None,
-            "errors": errors, **({"server_log": server.log.name} if errors else {})}
+    return {"stream": "60 s, 6 joints, 500 Hz, linear, 1000 points per chunk", "samples": n,
+            "samples_per_s_median": statistics.median(rates[1:])}
 
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--calls", type=int, default=200, help="Plan calls (>= 200 for p99)")
-    parser.add_argument("--requests", type=int, default=32, help="requests per throughput run")
+    parser.add_argument("--calls", type=int, default=100, help="sequential Plan calls")
+    parser.add_argument("--requests", type=int, default=48, help="requests per throughput run")
     parser.add_argument("--concurrency", type=int, default=4)
+    parser.add_argument("--baseline", default=BASELINE)
     parser.add_argument("--quick", action="store_true", help="fewer calls, for a smoke run")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
-    calls = 20 if args.quick else args.calls
-    requests = 8 if args.quick else args.requests
+    quick = args.quick
+    base = baseline_tree(args.baseline)
     started = time.time()
     result = {
-        "benchmark": "service",
+        "benchmark": "service", "baseline_commit": args.baseline,
         "when_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "load_average_at_start": os.getloadavg()},
-        "plan_latency": bench_latency(calls),
-        "sample_stream": bench_sample(3 if not args.quick else 1),
     }
-    # alternate 1 and 2 processes so both see the same (shared-machine) load
-    runs = {1: [], 2: []}
-    for _ in range(1 if args.quick else 2):
-        for p in (1, 2):
-            runs[p].append(bench_throughput(p, requests, args.concurrency))
-    one = max(runs[1], key=lambda r: r["plans_per_s"])
-    two = max(runs[2], key=lambda r: r["plans_per_s"])
-    result["throughput"] = {
-        "one_process": one, "two_processes": two,
-        "runs_plans_per_s": {str(p): [r["plans_per_s"] for r in rs] for p, rs in runs.items()},
-        "speedup_2_over_1": two["plans_per_s"] / one["plans_per_s"],
-        "note": "best of the alternating runs; the machine's cores are shared with other work "
-                "(see load_average), so the speedup is a lower bound of what 2 free cores give"}
+    result["plan_latency"] = bench_latency(10 if quick else args.calls, base)
+    result["throughput"] = bench_throughput(base, 8 if quick else args.requests,
+                                            args.concurrency, 1 if quick else 2)
+    result["health_under_load"] = bench_health_under_load(base, 20 if quick else 100)
+    result["rss"] = bench_rss(3, 100 if quick else 2000)
+    result["sigterm"] = bench_sigterm()
+    result["sample_stream"] = bench_sample(1 if quick else 3)
     result["machine"]["load_average_at_end"] = os.getloadavg()
     result["total_s"] = time.time() - started
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    lat = result["plan_latency"]
-    print(f"Plan 6x8 all methods: gRPC median {lat['grpc_median_s'] * 1e3:.1f} ms, "
-          f"p99 {lat['grpc_p99_s'] * 1e3:.1f} ms; direct median "
-          f"{lat['direct_median_s'] * 1e3:.1f} ms; median ratio {lat['median_ratio']:.3f} "
-          f"(target <= 1.25)")
-    sample = result["sample_stream"]
-    print(f"Sample stream: {sample['samples_per_s_median']:.0f} samples/s received, "
-          f"{sample['decoded_samples_per_s_median']:.0f} samples/s decoded to numpy")
-    print(f"Throughput: 1 process {one['plans_per_s']:.2f} Plans/s, 2 processes "
-          f"{two['plans_per_s']:.2f} Plans/s (x{result['throughput']['speedup_2_over_1']:.2f})")
+    print(json.dumps({k: result[k] for k in ("plan_latency", "throughput")}, indent=1)[:3000])
     print(f"wrote {args.out}")
     return result
 
