@@ -2,7 +2,9 @@
 #   docker build -t isochron .
 #   docker run --rm -p 50051:50051 -p 9090:9090 isochron [--processes 2 ...]
 # Every server flag is also an ISOCHRON_* environment variable (python -m service.server -h).
-ARG BASE_IMAGE=python:3.12-slim
+# The default base is what `make test` builds and runs: Python 3.11 on Debian 12 (bookworm);
+# scripts/docker-smoke checks the image it tests has that Python and Debian release.
+ARG BASE_IMAGE=python:3.11-slim-bookworm
 
 # ---- build: dependencies, generated gRPC stubs, the project, in one venv
 FROM ${BASE_IMAGE} AS build

@@ -49,7 +49,7 @@ pytest: setup $(TOOLS)/.installed
 	$(PY) -m pytest -q $(PYTEST_ARGS)
 
 # On this project's registry-less CI, with-docker provides the daemon and a local base image;
-# elsewhere a working `docker` is used directly (base image: python:3.12-slim).
+# elsewhere a working `docker` is used directly (base image: python:3.11-slim-bookworm).
 WITH_DOCKER ?= ../shared/tools/with-docker
 docker-smoke: setup
 	@if [ -x "$(WITH_DOCKER)" ]; then $(WITH_DOCKER) scripts/docker-smoke; \

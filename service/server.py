@@ -33,13 +33,23 @@ import time
 from concurrent import futures
 
 import grpc
-import numpy as np
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from isochron.v1 import isochron_pb2 as pb
 from isochron.v1 import isochron_pb2_grpc as pb_grpc
 
 from service import config as config_mod
-from service import convert, errors, logs, metrics, reflection, robots, validate, workers
+from service import (
+    convert,
+    errors,
+    given,
+    logs,
+    metrics,
+    reflection,
+    robots,
+    sampling,
+    validate,
+    workers,
+)
 from service.admission import Admission
 from service.calls import Call, UnknownMethods, service_handler
 from service.calls import stream as _stream
@@ -47,7 +57,6 @@ from service.calls import unary as _unary
 from service.config import ServerConfig
 from service.errors import ServiceError
 from solvers.methods import METHODS
-from solvers.problem import Deadline
 from solvers.trajectory import Trajectory
 
 log = logging.getLogger("isochron.rpc")
@@ -61,15 +70,6 @@ __all__ = ["Call", "SERVICE_NAME", "TrajectoryService", "create_server", "gracef
 
 
 # --------------------------------------------------------------------------- per-call
-def deadline_of(context: grpc.ServicerContext) -> Deadline:
-    """The client's deadline and cancellation, as the solvers poll them."""
-    remaining = context.time_remaining()
-    expires = None
-    if remaining is not None and math.isfinite(remaining) and remaining < 1e7:
-        expires = time.monotonic() + remaining
-    return Deadline(expires_at=expires, is_cancelled=lambda: not context.is_active())
-
-
 class _Budget:
     """A solver call's time: the client's deadline and the server's cap, and which binds."""
 
@@ -172,6 +172,10 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
 
     @_stream("Sample")
     def Sample(self, request, context, call):  # noqa: N802 - gRPC method name
+        if request.HasField("trajectory") and not request.HasField("plan") \
+                and not request.method:
+            yield from self._sample_given(request, context, call)
+            return
         s = validate.validate_sample(request, self.config)
         call.fields["method"] = s.method
         with self.admission.slot():
@@ -179,8 +183,18 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
                 "sample_solve", (request.SerializeToString(), self.config), context, call)
             self._count_methods(stats)
             result = pb.MethodResult.FromString(encoded)
-            yield from _stream_samples(Trajectory(*arrays), result, list(s.plan.joint_names),
+            yield from sampling.stream(Trajectory(*arrays), result, list(s.plan.joint_names),
                                        s.period, s.chunk_size, self.config, context, call)
+
+    def _sample_given(self, request, context, call):
+        """Sample the trajectory the request carries: no solve, no worker."""
+        names, traj = given.validate_given(request.trajectory, self.config)
+        period, chunk = validate.sample_period_and_chunk(
+            request, validate.DEFAULT_SAMPLE_PERIOD_S, len(names), self.config)
+        call.fields["method"] = "(given)"
+        with self.admission.slot():
+            yield from sampling.stream(traj, None, names, period, chunk, self.config,
+                                       context, call)
 
     @_unary("ListRobots")
     def ListRobots(self, request, context, call):  # noqa: N802 - gRPC method name
@@ -191,41 +205,6 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
     def ListMethods(self, request, context, call):  # noqa: N802 - gRPC method name
         return pb.ListMethodsResponse(
             methods=[convert.encode_method(m) for m in METHODS.values()])
-
-
-def _stream_samples(traj: Trajectory, result: pb.MethodResult, names: list[str],
-                    period: float, chunk_size: int, config: ServerConfig, context,
-                    call: Call):
-    """The SampleResponse chunks of ``traj`` at ``period`` (the first carries ``result``)."""
-    estimate = traj.duration / period
-    count = validate.sample_count(traj.duration, period) if estimate < 1e15 else None
-    if count is None or count > config.max_samples:
-        raise errors.invalid(
-            errors.TOO_MANY_SAMPLES, "sample_period",
-            f"{traj.duration!r} s at a period of {period!r} s gives "
-            f"{count or f'about {estimate:.3g}'} samples, over the cap of "
-            f"{config.max_samples}: use a longer period")
-    deadline = deadline_of(context)
-    times = traj.sample_times(period)
-    total = len(times)
-    call.fields["samples"] = total
-    t0 = float(traj.breaks[0])
-    for index, begin in enumerate(range(0, total, chunk_size)):
-        deadline.check()
-        t = times[begin:begin + chunk_size]
-        chunk = pb.SampleResponse(joint_names=names, chunk_index=index, total_points=total)
-        if index == 0:
-            chunk.result.CopyFrom(result)
-        _fill_points(chunk, t, t0, traj)
-        metrics.SAMPLES.inc(len(t))
-        yield chunk
-
-
-def _fill_points(chunk: pb.SampleResponse, t, t0: float, traj) -> None:
-    """Append the samples at times ``t`` (s) to ``chunk``: positions, velocities, accels."""
-    ns = np.rint((np.asarray(t, dtype=float) - t0) * 1e9).astype(np.int64)
-    chunk.MergeFromString(convert.encode_sample_points(
-        ns, traj.evaluate(t, 0), traj.evaluate(t, 1), traj.evaluate(t, 2)))
 
 
 # --------------------------------------------------------------------------- server

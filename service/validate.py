@@ -215,6 +215,8 @@ def _methods(bad: _Collector, req: pb.PlanRequest, config: ServerConfig,
                         f"(its options: {listed})")
             elif not math.isfinite(value):
                 bad.add(errors.INVALID_NUMBER, opath, f"must be finite, got {_fmt(value)}")
+            elif (problem := _option_domain(method.options, option_name, value)):
+                bad.add(errors.INVALID_OPTION, opath, problem)
             elif "grid" in option_name and value > config.max_grid_points:
                 bad.add(errors.REQUEST_TOO_LARGE, opath,
                         f"{_fmt(value)} grid points is over the cap of "
@@ -223,6 +225,19 @@ def _methods(bad: _Collector, req: pb.PlanRequest, config: ServerConfig,
                 values[option_name] = float(value)
         options[method_name] = values
     return names, options
+
+
+def _option_domain(options, name: str, value: float) -> str:
+    """What is wrong with ``value`` for option ``name``, read from the option's metadata
+    (empty when nothing): a count (``*_points``, ``steps``) is a whole number >= 0; an
+    option with a unit and a positive default (a tolerance, a step) is positive."""
+    option = next(o for o in options if o.name == name)
+    if name.endswith("points") or name.endswith("steps"):
+        if value < 0 or value != math.floor(value):
+            return f"a count: must be a whole number >= 0, got {_fmt(value)}"
+    elif option.unit and option.default > 0 and value <= 0:
+        return f"must be positive ({option.unit}), got {_fmt(value)}"
+    return ""
 
 
 # --------------------------------------------------------------------------- joints
@@ -313,7 +328,8 @@ def _joint_motion(bad: _Collector, wp: pb.JointWaypoints, robot, config: ServerC
             else:
                 velocities[i] = _finite(bad, p.velocities, f"{ppath}.velocities")
     times = _times(bad, wp.points, f"{path}.points")
-    huge = np.argwhere(np.abs(positions) > config.max_abs_position)
+    # non-finite values are INVALID_NUMBER already: reported once
+    huge = np.argwhere(np.isfinite(positions) & (np.abs(positions) > config.max_abs_position))
     for i, k in huge[:5]:
         bad.add(errors.POSITION_OUT_OF_RANGE, f"{path}.points[{i}].positions[{k}]",
                 f"|{_fmt(positions[i, k])}| is over the cap of {_fmt(config.max_abs_position)} "
@@ -553,9 +569,13 @@ def max_chunk_points(dof: int, config: ServerConfig) -> int:
 
 
 def validate_sample(req: pb.SampleRequest, config: ServerConfig) -> SampleInput:
-    """Check a SampleRequest; the plan's fields are reported under ``plan.``."""
+    """Check a SampleRequest of the re-solving form; the plan's fields under ``plan.``."""
+    if req.HasField("trajectory"):
+        raise errors.invalid(errors.INVALID_VALUE, "trajectory",
+                             "give either plan and method or trajectory, not both")
     if not req.HasField("plan"):
-        raise errors.invalid(errors.MISSING_MOTION, "plan", "the request has no plan")
+        raise errors.invalid(errors.MISSING_MOTION, "plan",
+                             "the request has no plan (nor trajectory)")
     plan_input = validate_plan(req.plan, config, prefix="plan.")
     if not req.method:
         raise errors.invalid(errors.MISSING_METHOD, "method",
@@ -563,6 +583,14 @@ def validate_sample(req: pb.SampleRequest, config: ServerConfig) -> SampleInput:
     if req.method not in METHODS:
         raise errors.invalid(errors.UNKNOWN_METHOD, "method",
                              f"unknown method {_q(req.method)} (known: {', '.join(METHODS)})")
+    period, chunk = sample_period_and_chunk(req, plan_input.sample_period,
+                                            len(plan_input.joint_names), config)
+    return SampleInput(plan_input, req.method, period, chunk)
+
+
+def sample_period_and_chunk(req: pb.SampleRequest, default_period: float, dof: int,
+                            config: ServerConfig) -> tuple[float, int]:
+    """The sample period (s) and points per chunk of a SampleRequest, checked."""
     bad = _Collector()
     if req.HasField("sample_period"):
         period = duration_s(req.sample_period) if _check_duration(
@@ -571,15 +599,14 @@ def validate_sample(req: pb.SampleRequest, config: ServerConfig) -> SampleInput:
             bad.add(errors.INVALID_SAMPLE_PERIOD, "sample_period",
                     f"must be positive, got {_fmt(period)} s")
     else:
-        period = plan_input.sample_period
+        period = default_period
     chunk = int(req.chunk_size) or DEFAULT_CHUNK_SIZE
-    cap = max_chunk_points(len(plan_input.joint_names), config)
+    cap = max_chunk_points(dof, config)
     if chunk > cap:
         bad.add(errors.REQUEST_TOO_LARGE, "chunk_size",
-                f"{chunk} points per chunk is over the cap of {cap} for "
-                f"{len(plan_input.joint_names)} joints")
+                f"{chunk} points per chunk is over the cap of {cap} for {dof} joints")
     bad.raise_if_any()
-    return SampleInput(plan_input, req.method, period, chunk)
+    return period, chunk
 
 
 def sample_count(duration: float, period: float) -> int:

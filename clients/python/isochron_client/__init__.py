@@ -17,6 +17,7 @@ from isochron_client.client import (
     Robot,
     SampleChunk,
     SampledTrajectory,
+    tls_credentials,
 )
 from isochron_client.errors import FieldViolation, IsochronError, RequestError
 from isochron_client.request import build_plan_request, load_request
@@ -41,4 +42,5 @@ __all__ = [
     "Trajectory",
     "build_plan_request",
     "load_request",
+    "tls_credentials",
 ]

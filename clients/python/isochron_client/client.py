@@ -49,6 +49,24 @@ _STATUS = {pb.METHOD_STATUS_OK: "OK", pb.METHOD_STATUS_FAILED: "FAILED",
            pb.METHOD_STATUS_NOT_APPLICABLE: "NOT_APPLICABLE"}
 
 
+def tls_credentials(ca: str | os.PathLike | None = None, cert: str | os.PathLike | None = None,
+                    key: str | os.PathLike | None = None) -> grpc.ChannelCredentials:
+    """Channel credentials from PEM files: ``ca`` the CA that signed the server's certificate
+    (None: the system's roots), ``cert`` and ``key`` this client's certificate for a server
+    that requires one (mutual TLS)."""
+    if (cert is None) != (key is None):
+        raise ValueError("a client certificate needs its key (and a key its certificate)")
+
+    def read(path):
+        if path is None:
+            return None
+        with open(path, "rb") as f:
+            return f.read()
+
+    return grpc.ssl_channel_credentials(root_certificates=read(ca), private_key=read(key),
+                                        certificate_chain=read(cert))
+
+
 # ---------------------------------------------------------------------- results
 @dataclass(frozen=True)
 class LimitCheck:
@@ -337,12 +355,16 @@ class IsochronClient:
         Extra gRPC channel options.
     channel : grpc.Channel, optional
         Use this channel instead of opening one (it is not closed by :meth:`close`).
+    credentials : grpc.ChannelCredentials, optional
+        TLS (or mutual TLS) for a server started with ``--tls-cert`` (``--tls-client-ca``):
+        see :func:`tls_credentials`. Default: plaintext.
     """
 
     def __init__(self, address: str = DEFAULT_ADDRESS, timeout: float = 60.0, *,
                  load_balancing: str | None = None,
                  options: Sequence[tuple[str, Any]] = (),
-                 channel: grpc.Channel | None = None) -> None:
+                 channel: grpc.Channel | None = None,
+                 credentials: grpc.ChannelCredentials | None = None) -> None:
         self.address = address
         self.timeout = timeout
         self._own_channel = channel is None
@@ -353,7 +375,8 @@ class IsochronClient:
                 opts.append(("grpc.service_config", json.dumps(
                     {"loadBalancingConfig": [{load_balancing: {}}]})))
             opts.extend(options)
-            channel = grpc.insecure_channel(address, options=opts)
+            channel = (grpc.secure_channel(address, credentials, options=opts) if credentials
+                       else grpc.insecure_channel(address, options=opts))
         self.channel = channel
         self._stub = pb_grpc.TrajectoryServiceStub(channel)
 
