@@ -374,6 +374,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--requests", type=int, default=48, help="requests per throughput run")
     parser.add_argument("--concurrency", type=int, default=4)
     parser.add_argument("--baseline", default=BASELINE)
+    parser.add_argument("--rounds", type=int, default=2, help="throughput rounds")
+    parser.add_argument("--only", nargs="*", help="sections to (re-)run, e.g. health_under_load")
     parser.add_argument("--quick", action="store_true", help="fewer calls, for a smoke run")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
@@ -386,18 +388,30 @@ def main(argv: list[str] | None = None) -> dict:
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "load_average_at_start": os.getloadavg()},
     }
-    result["plan_latency"] = bench_latency(10 if quick else args.calls, base)
-    result["throughput"] = bench_throughput(base, 8 if quick else args.requests,
-                                            args.concurrency, 1 if quick else 2)
-    result["health_under_load"] = bench_health_under_load(base, 20 if quick else 100)
-    result["rss"] = bench_rss(3, 100 if quick else 2000)
-    result["sigterm"] = bench_sigterm()
-    result["sample_stream"] = bench_sample(1 if quick else 3)
-    result["machine"]["load_average_at_end"] = os.getloadavg()
-    result["total_s"] = time.time() - started
+    sections = {
+        "plan_latency": lambda: bench_latency(10 if quick else args.calls, base),
+        "throughput": lambda: bench_throughput(base, 8 if quick else args.requests,
+                                               args.concurrency, 1 if quick else args.rounds),
+        "health_under_load": lambda: bench_health_under_load(base, 20 if quick else 100),
+        "rss": lambda: bench_rss(3, 100 if quick else 2000),
+        "sigterm": bench_sigterm,
+        "sample_stream": lambda: bench_sample(1 if quick else 3),
+    }
+    wanted = args.only or list(sections)
+    if args.only and args.out.exists():  # re-run some sections, keep the others' figures
+        previous = json.loads(args.out.read_text())
+        result = {**previous, **{k: v for k, v in result.items() if k != "machine"},
+                  "machine": {**previous.get("machine", {}),
+                              f"load_average_at_start_of_{'_'.join(wanted)}":
+                              result["machine"]["load_average_at_start"]}}
+    for name in wanted:
+        result[name] = sections[name]()
+    suffix = f"_of_{'_'.join(wanted)}" if args.only else ""
+    result["machine"][f"load_average_at_end{suffix}"] = os.getloadavg()
+    result[f"total_s{suffix}"] = time.time() - started
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({k: result[k] for k in ("plan_latency", "throughput")}, indent=1)[:3000])
+    print(json.dumps({k: result[k] for k in wanted}, indent=1)[:3000])
     print(f"wrote {args.out}")
     return result
 

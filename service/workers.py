@@ -11,8 +11,9 @@ milliseconds however busy the solvers are, and one request cannot take the serve
 - a worker still busy :data:`KILL_GRACE_S` after that time, or after a cancel, is killed
   (SIGKILL) and replaced; so is one whose resident memory passes the cap;
 - a worker that dies (a native crash) fails only its call, as :class:`WorkerCrashed`;
-- workers are started with ``spawn`` (no fork of a threaded gRPC process), ignore SIGINT and
-  SIGTERM (the front end drains, then closes them), and exit when the front end dies.
+- workers are started with ``spawn`` (no fork of a threaded gRPC process), run at a lower
+  scheduling priority than the front end (nice 10), ignore SIGINT and SIGTERM (the front
+  end drains, then closes them), and exit when the front end dies.
 
 :class:`WorkerPool` is thread safe; :meth:`WorkerPool.run` blocks the calling thread.
 """
@@ -40,6 +41,8 @@ _CTX = mp.get_context("spawn")
 KILL_GRACE_S = 0.25
 #: how often a waiting front-end thread looks at its worker (cancel, memory, time)
 POLL_S = 0.02
+#: scheduling priority of the workers below the front end (a busy machine still answers health)
+WORKER_NICE = 10
 #: the longest a worker may take to import the solvers and report ready
 START_TIMEOUT_S = 120.0
 _PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
@@ -99,6 +102,8 @@ def _worker_main(conn, cancel, parent: int) -> None:  # pragma: no cover - in th
     """Loop of a worker process: receive a job, run it, send back the outcome."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    with contextlib.suppress(OSError):  # the front end (health, listing) wins the CPU
+        os.nice(WORKER_NICE)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     from service import errors, jobs
     from solvers.problem import Cancelled as SolverCancelled
