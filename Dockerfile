@@ -1,6 +1,6 @@
 # Isochron gRPC trajectory service.
 #   docker build -t isochron .
-#   docker run --rm -p 50051:50051 -p 9090:9090 isochron [--processes 2 ...]
+#   docker run --rm -p 50051:50051 -p 9090:9090 isochron [--workers 4 ...]
 # Every server flag is also an ISOCHRON_* environment variable (python -m service.server -h).
 # The default base is what `make test` builds and runs: Python 3.11 on Debian 12 (bookworm);
 # scripts/docker-smoke checks the image it tests has that Python and Debian release.

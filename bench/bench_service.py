@@ -9,8 +9,8 @@ own generated stubs; all runs alternate in one session so they see the same mach
 1. Plan latency, 6 joints, 8 waypoints, every method, one caller: median and p99 of this
    tree, of the baseline, and of :func:`solvers.plan.plan` called in this process.
 2. Throughput (Plans/s) with 4 concurrent callers: baseline (1 process), this tree with
-   one front end and a worker per core, and this tree with ``--processes 2`` (one worker
-   each): does ``--processes`` still earn its place?
+   a worker per core, and with one worker (what the pool's parallelism earns). The figures
+   that retired ``--processes`` are kept under ``throughput_with_processes_flag``.
 3. Health under load: ``--max-concurrent-rpcs 4`` and twice that (8) slow Plans kept in
    flight; health Check latency (p50, p99, max) and failures; the codes the load got and,
    for this tree, whether the metrics counted every call.
@@ -200,7 +200,7 @@ def bench_throughput(base: Path, requests: int, concurrency: int, rounds: int) -
     variants = {
         "baseline": ((), base),
         f"this_1_process_{cores}_workers": ((), ROOT),
-        "this_2_processes_1_worker_each": (("--processes", "2", "--workers", "1"), ROOT),
+        "this_1_worker": (("--workers", "1"), ROOT),
     }
     runs: dict[str, list[dict]] = {k: [] for k in variants}
     for _ in range(rounds):
@@ -217,7 +217,7 @@ def bench_throughput(base: Path, requests: int, concurrency: int, rounds: int) -
             "concurrency": concurrency, "rounds": rounds, "best": best,
             "runs_plans_per_s": {k: [r["plans_per_s"] for r in v] for k, v in runs.items()},
             "ratio_this_over_baseline": this1 / rate["baseline"],
-            "ratio_2_processes_over_1": rate["this_2_processes_1_worker_each"] / this1}
+            "ratio_workers_per_core_over_1_worker": this1 / rate["this_1_worker"]}
 
 
 # --------------------------------------------------------------------------- 3. health

@@ -21,8 +21,6 @@ class ServerConfig:
     host : bind address (``[::]`` = every interface, IPv4 and IPv6)
     port : gRPC port; 0 picks a free one (printed on stdout at start)
     workers : solver worker processes behind the front end (0 = one per core available)
-    processes : front-end processes sharing the port (SO_REUSEPORT), each with its own
-        workers
     max_concurrent_rpcs : solver calls (Plan, Sample) in flight per process, running in a
         worker or queued for one; more are answered RESOURCE_EXHAUSTED (reason OVERLOADED,
         with a retry hint). Health, reflection, ListRobots, ListMethods and bad input never
@@ -55,7 +53,6 @@ class ServerConfig:
     host: str = "[::]"
     port: int = 50051
     workers: int = 0
-    processes: int = 1
     max_concurrent_rpcs: int = 32
     max_request_s: float = 60.0
     worker_memory_mb: int = 2048
@@ -101,7 +98,6 @@ _HELP = {
     "host": "bind address",
     "port": "gRPC port (0: pick a free one)",
     "workers": "solver worker processes (0: one per core)",
-    "processes": "front-end processes sharing the port (SO_REUSEPORT), each with workers",
     "max_concurrent_rpcs": "solver calls in flight (running or queued) per process before "
                            "RESOURCE_EXHAUSTED (0: no cap)",
     "max_request_s": "cap on one solver call's time in s, whatever the client's deadline",
@@ -156,8 +152,8 @@ def from_args(argv: Sequence[str] | None = None,
                             help=f"{_HELP[f.name]} (env {env_name(f.name)}, default {default})")
     ns = parser.parse_args(argv)
     config = replace(env_config, **vars(ns))
-    if config.processes < 1 or config.workers < 0:
-        parser.error("--processes must be at least 1 and --workers at least 0")
+    if config.workers < 0:
+        parser.error("--workers must be at least 0")
     if bool(config.tls_cert) != bool(config.tls_key):
         parser.error("--tls-cert and --tls-key go together")
     if config.tls_client_ca and not config.tls:

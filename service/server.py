@@ -267,15 +267,15 @@ def _server_credentials(config: ServerConfig) -> grpc.ServerCredentials | None:
         require_client_auth=client_ca is not None)
 
 
-def create_server(address: str = "[::]:0", config: ServerConfig | None = None, *,
-                  reuse_port: bool = False) -> tuple[IsochronServer, int]:
+def create_server(address: str = "[::]:0",
+                  config: ServerConfig | None = None) -> tuple[IsochronServer, int]:
     """Start the solver workers and a server on ``address``; returns it and the bound port.
 
     Stop it with :func:`graceful_stop` (health NOT_SERVING first) or ``server.stop(grace)``.
-    No metrics endpoint is started here (see :func:`serve`). ``reuse_port``: share the port
-    with sibling processes (SO_REUSEPORT, the supervisor's children); off by default, so a
-    port already in use is an error (RuntimeError) rather than silently shared. A worker
-    that fails to start is a RuntimeError too.
+    No metrics endpoint is started here (see :func:`serve`). A port already in use is an
+    error (RuntimeError) rather than silently shared (no SO_REUSEPORT: one front end per
+    port, its workers give the parallelism). A worker that fails to start is a RuntimeError
+    too.
     """
     config = config or ServerConfig()
     credentials = _server_credentials(config)
@@ -288,7 +288,7 @@ def create_server(address: str = "[::]:0", config: ServerConfig | None = None, *
         options=[
             ("grpc.max_receive_message_length", config.max_message_bytes),
             ("grpc.max_send_message_length", -1),
-            ("grpc.so_reuseport", 1 if reuse_port else 0),
+            ("grpc.so_reuseport", 0),
             # cell controllers keep idle connections alive with pings: allow one per 10 s
             ("grpc.keepalive_permit_without_calls", 1),
             ("grpc.http2.min_recv_ping_interval_without_data_ms", 10_000),
@@ -329,15 +329,9 @@ def graceful_stop(server: IsochronServer, grace: float,
     return server.stop(grace)
 
 
-def serve(config: ServerConfig | None = None, *, announce: bool = True,
-          metrics_port: int | None = None, ready_fd: int | None = None) -> int:
-    """Run one server until SIGTERM / SIGINT, then drain. Returns an exit status.
-
-    ``ready_fd``: a pipe to write one byte to once the port is bound (the supervisor's
-    children, which also share the port through SO_REUSEPORT).
-    """
-    import os
-
+def serve(config: ServerConfig | None = None, *, announce: bool = True) -> int:
+    """Run one server until SIGTERM / SIGINT, then drain. Returns an exit status (1 when
+    the metrics port, the gRPC port or a solver worker cannot be had)."""
     config = config or ServerConfig()
     logs.configure(config.log_level)
     logger = logging.getLogger("isochron.server")
@@ -350,14 +344,14 @@ def serve(config: ServerConfig | None = None, *, announce: bool = True,
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    mport = config.metrics_port if metrics_port is None else metrics_port
+    mport = config.metrics_port
     try:
         metrics.start(mport, config.host)
     except OSError as err:
         logger.error("metrics port %s unavailable: %s", mport, err)
         return 1
     try:
-        server, port = create_server(config.address, config, reuse_port=ready_fd is not None)
+        server, port = create_server(config.address, config)
     except RuntimeError as err:
         logger.error("cannot serve on %s: %s", config.address, err)
         return 1
@@ -368,8 +362,6 @@ def serve(config: ServerConfig | None = None, *, announce: bool = True,
         "methods": list(METHODS)}})
     if announce:
         print(f"isochron listening on port {port}", flush=True)
-    if ready_fd is not None:
-        os.write(ready_fd, b"1")
     while not stop.wait(0.5):
         pass
     graceful_stop(server, config.grace_s, config.drain_delay_s).wait()
@@ -379,12 +371,7 @@ def serve(config: ServerConfig | None = None, *, announce: bool = True,
 
 def main(argv: list[str] | None = None) -> int:
     """``isochron-server`` / ``python -m service.server``: flags and ISOCHRON_* env vars."""
-    config = config_mod.from_args(argv)
-    if config.processes > 1:
-        from service import supervisor
-
-        return supervisor.supervise(config)
-    return serve(config)
+    return serve(config_mod.from_args(argv))
 
 
 if __name__ == "__main__":

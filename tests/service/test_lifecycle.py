@@ -1,6 +1,6 @@
 """Operational behaviour: health, reflection (also through grpcurl and grpc-health-probe),
 deadlines, cancellation, the concurrency bound, metrics, JSON logs, SIGTERM draining and
-several server processes.
+solver worker processes (see test_workers.py).
 
 Oracles: the gRPC standard services' own clients, wall-clock times measured against the
 solve time of the same request on the same machine, the Prometheus exposition, the server's
@@ -400,52 +400,6 @@ def _refused(address: str) -> bool:
         return err.code() == grpc.StatusCode.UNAVAILABLE
     finally:
         channel.close()
-
-
-def test_two_processes_share_one_port_both_serve_and_are_restarted(tmp_path):
-    mport = free_port(2)
-    server = ServerProcess("--processes", "2", "--metrics-port", str(mport), "--workers", "2")
-    try:
-        assert wait_until(lambda: _scrapes(mport) and _scrapes(mport + 1), timeout=30)
-        request = joint_request(random_walk(4, 3), methods=["linear"])
-        calls = 24
-
-        def one(_):
-            # one connection each (no sharing through the global subchannel pool)
-            channel = grpc.insecure_channel(server.address,
-                                            options=[("grpc.use_local_subchannel_pool", 1)])
-            stub = pb_grpc.TrajectoryServiceStub(channel)
-            try:
-                return stub.Plan(request, timeout=30).results[0].status
-            finally:
-                channel.close()
-
-        with futures.ThreadPoolExecutor(8) as pool:
-            statuses = list(pool.map(one, range(calls)))
-        assert statuses == [pb.METHOD_STATUS_OK] * calls
-        served = [metric_value(scrape(p), "isochron_rpc_total", rpc="Plan", code="OK")
-                  for p in (mport, mport + 1)]
-        assert sum(served) == calls and min(served) > 0, served
-        # the supervisor restarts a server process that dies
-        (line,) = [r for r in server.logs() if r.get("msg") == "supervising"]
-        victim = line["pids"][1]
-        os.kill(victim, signal.SIGKILL)
-        assert wait_until(lambda: not _scrapes(mport + 1), timeout=10)
-        assert wait_until(lambda: _scrapes(mport + 1), timeout=30)
-        assert one(0) == pb.METHOD_STATUS_OK
-        server.proc.send_signal(signal.SIGTERM)
-        assert server.proc.wait(30) == 0
-        assert not _scrapes(mport) and not _scrapes(mport + 1)
-    finally:
-        server.stop()
-
-
-def _scrapes(port: int) -> bool:
-    try:
-        scrape(port)
-        return True
-    except OSError:
-        return False
 
 
 def test_configuration_comes_from_flags_over_environment():

@@ -269,15 +269,14 @@ def test_workers_end_when_their_server_is_killed():
         proc.kill()
 
 
-@pytest.mark.parametrize("processes", ["1", "2"])
-def test_a_worker_that_cannot_start_makes_the_server_exit_non_zero(processes):
+def test_a_worker_that_cannot_start_makes_the_server_exit_non_zero():
     script = ("import sys, svc_faults, service.workers as w; "
               "w._worker_main = svc_faults.worker_that_cannot_start; "
               "from service import server; sys.exit(server.main(sys.argv[1:]))")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(ROOT / "tests" / "service"), os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run([sys.executable, "-c", script, *_server_cmd(
-        "--processes", processes, "--workers", "1")[3:]], cwd=ROOT, env=env,
+        "--workers", "1")[3:]], cwd=ROOT, env=env,
         capture_output=True, text=True, timeout=300)
     assert done.returncode != 0, done.stderr[-2000:]
     assert "failed to start" in done.stderr or "started" in done.stderr
