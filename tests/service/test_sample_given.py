@@ -45,10 +45,14 @@ def test_sampling_the_returned_trajectory_equals_the_re_solving_form(isochron_st
     np.testing.assert_array_equal(t1, t2)
     for x, y in ((q1, q2), (v1, v2), (a1, a2)):
         np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-12)
-    # and both are the returned pieces, by the proto's formula
+    # and both are the returned pieces, by the proto's formula (derivatives away from the
+    # breakpoints, where a trapezoid's acceleration jumps and sides may differ)
+    breaks = np.asarray(result.trajectory.breakpoints)
+    inside = np.min(np.abs(t2[:, None] - breaks[None, :]), axis=1) > 1e-9
     for d, y in enumerate((q2, v2, a2)):
-        np.testing.assert_allclose(y, evaluate_pieces(result.trajectory, t2, d), rtol=1e-9,
-                                   atol=1e-9)
+        keep = slice(None) if d == 0 else inside
+        np.testing.assert_allclose(y[keep], evaluate_pieces(result.trajectory, t2, d)[keep],
+                                   rtol=1e-9, atol=1e-9)
 
 
 def _given(breaks, coefficients, names=("a",)) -> pb.SampleRequest:
