@@ -177,6 +177,8 @@ def test_the_servers_time_cap_stops_a_call_without_deadline(local_server, slow):
     # a client deadline longer than the cap is capped the same way
     err = call_error(stub.Plan, request, timeout=full * 10)
     assert err.reason == "TIME_CAP_EXCEEDED"
+    # the cap counts the wait for a worker too: let a replaced worker start first
+    assert wait_until(lambda: len(server.pool.pids) == 1, timeout=120)
     assert stub.Plan(joint_request(random_walk(3, 2), methods=["linear"]), timeout=60).results
 
 
