@@ -23,6 +23,7 @@ METHOD_MODULES: tuple[str, ...] = (
     "solvers.interpolants.sinusoidal",
     "solvers.optimal.toppra_method",
     "solvers.optimal.ruckig_method",
+    "solvers.optimal.topp_jerk",
     "solvers.cartesian.cubic_task_velocities",
     "solvers.cartesian.resolved_rate",
 )

@@ -1,0 +1,359 @@
+"""Jerk-limited time-optimal timing of the toppra path, with CasADi / IPOPT (textbook §6).
+
+Path: the very path ``toppra`` times (:mod:`solvers.optimal.path`: the clamped chord-length
+cubic spline q(s) through the waypoints; for Cartesian requests the spline through the IK
+knots), so its Cartesian bound carries over unchanged. Only the timing s(t) differs.
+
+Problem: the minimum duration of s(t) under the joint velocity, acceleration and jerk limits
+(q_dot = q' sd, q_ddot = q'' sd^2 + q' sdd, q_dddot = q''' sd^3 + 3 q'' sd sdd + q' sddd),
+with the requested start / end velocities and zero start / end acceleration, discretised on a
+grid of the path as in :mod:`solvers.optimal.topp_jerk_nlp` (a quartic s(t) per grid interval,
+the limits imposed exactly at the grid points and at the middle of every interval) and solved
+by IPOPT. It is non-convex (TOPP3, Pham & Pham 2017); IPOPT returns a local optimum.
+
+Start point: toppra's profile (:func:`solvers.optimal.toppra_method.run_toppra`) on the same
+grid, its path acceleration averaged onto the grid points and each interval's time
+2 ds / (sd_i + sd_i+1), slowed down in time (sd / lambda, sdd / lambda^2, h * lambda) until it
+is within every limit at every constrained point (jerk-feasible).
+
+Remedies, each round re-solving from the previous solution and its multipliers:
+
+- the joints carrying the rows at each point (``joints_per_point``) are re-chosen from every
+  joint's exact values when one left out exceeds a limit;
+- between the constrained points the trajectory can exceed a limit slightly: its peaks per
+  piece are measured (dense samples refined by Newton steps) and the bounds of that interval
+  and joint are tightened by the ratio.
+
+What remains after ``MAX_ROUNDS`` is reported; the plan's dense check has the last word.
+Each IPOPT solve has a wall-time cap (option ``time_cap``) and polls the deadline every
+iteration. Failure of the first solve: ``INFEASIBLE``, naming the most violated constraint
+(kind, grid point or interval, joint).
+
+Ends: at rest the tangent q'(end) is zero, so v = a = 0 gives zero joint acceleration. With a
+non-zero end velocity the path's curvature fixes the joint acceleration's normal part
+q''_perp sd^2 there; the path acceleration is then the one making |q_ddot| smallest
+(reported as ``end_acceleration``; the dense check then reports the acceleration step).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from solvers.method import Method, Option
+from solvers.optimal import topp_jerk_nlp as nlp
+from solvers.optimal import toppra_method
+from solvers.optimal.certificate import constant_accel_duration
+from solvers.optimal.path import SplinePath, build_path, make_grid, validate_limits
+from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
+from solvers.trajectory import hold
+
+#: a peak counts as exceeding when above limit * (1 - LIMIT_MARGIN); bounds are tightened to
+#: limit / peak * (1 - 2 LIMIT_MARGIN)
+LIMIT_MARGIN = 1e-6
+#: relative excess of a left-out joint at a constrained point that re-chooses the joints
+SELECT_TOL = 1e-7
+MAX_ROUNDS = 12
+#: intervals whose peak is within NEAR (relative) of a limit have that bound lowered by their
+#: overshoot too, so that the next solve does not push them over
+NEAR = 1e-2
+#: the overshoot is applied to this power (the peak moves when the bound does)
+OVERCORRECT = 1.0
+#: a constraint is binding when within this fraction of its bound
+BINDING_RTOL = 1e-3
+_OK_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+class Bounds:
+    """Per constrained point and joint, the bound imposed (tightened locally between solves):
+    velocity and acceleration at the grid points (N + 1, dof); jerk at interval starts, ends
+    and middles, velocity and acceleration at the middles (N, dof)."""
+
+    def __init__(self, n: int, vmax, amax, jmax) -> None:
+        self.v, self.a = np.tile(vmax, (n + 1, 1)), np.tile(amax, (n + 1, 1))
+        self.j0, self.j1, self.jm = (np.tile(jmax, (n, 1)) for _ in range(3))
+        self.vm, self.am = np.tile(vmax, (n, 1)), np.tile(amax, (n, 1))
+
+    def rows(self):
+        """In the order of :data:`topp_jerk_nlp.ROW_NAMES`."""
+        return (self.a, self.j0, self.j1, self.jm, self.vm, self.am)
+
+    def nlp(self, n: int, d1: np.ndarray, ends, pt: np.ndarray, iv: np.ndarray):
+        """lbx, ubx, lbg, ubg for the joints ``pt`` (grid points) and ``iv`` (intervals)."""
+        with np.errstate(divide="ignore"):
+            vcap = np.min(self.v / np.abs(d1), axis=1)  # every joint, as bounds on sd
+        inf = np.full(n + 1, np.inf)
+        lbx = np.concatenate([np.zeros(n + 1), -inf, np.full(n, nlp.MIN_STEP_TIME)])
+        ubx = np.concatenate([vcap, inf, np.full(n, np.inf)])
+        (v0, v1), (a0, a1) = ends
+        for k, ve, ae in ((0, v0, a0), (n, v1, a1)):
+            lbx[k] = ubx[k] = ve
+            lbx[n + 1 + k] = ubx[n + 1 + k] = ae
+        caps = [np.take_along_axis(r, pt if i == 0 else iv, axis=1).ravel("F")
+                for i, r in enumerate(self.rows())]
+        hi = np.concatenate(caps + [np.zeros(n)])
+        return lbx, ubx, -hi, hi
+
+    def tighten(self, peaks, at_points, limits, margin: float) -> None:
+        """Lower the bounds of every interval and joint whose peak is within NEAR of its
+        limit, to limit / overshoot (times 1 - 2 margin), the overshoot being the peak over the
+        largest value at the interval's constrained points. ``peaks``, ``at_points``: velocity,
+        acceleration, jerk, each (N, dof), absolute; ``limits``: the three (dof,)."""
+        factor = 1.0 - 2.0 * margin
+        groups = ((self.v, (self.vm,)), (self.a, (self.am,)), (None, (self.j0, self.j1, self.jm)))
+        for peak, top, cap, (point, per_interval) in zip(peaks, at_points, limits, groups,
+                                                         strict=True):
+            near = peak > (1.0 - NEAR) * cap
+            with np.errstate(divide="ignore", invalid="ignore"):
+                target = np.where(near & (top > 0), cap * factor * (top / peak) ** OVERCORRECT,
+                                  np.inf)
+            for arr in per_interval:
+                np.minimum(arr, target, out=arr)
+            if point is not None:
+                np.minimum(point[:-1], target, out=point[:-1])
+                np.minimum(point[1:], target, out=point[1:])
+
+
+def constrained_tops(rows, v, d1):
+    """Per interval and joint, the largest |velocity|, |acceleration|, |jerk| at its
+    constrained points (grid points at both ends, middle), three (N, dof)."""
+    acc, j0, j1, jm, vm, am, _ = (np.abs(r) for r in rows)
+    vel = np.abs(d1) * v[:, None]
+    return (np.maximum.reduce([vel[:-1], vel[1:], vm]),
+            np.maximum.reduce([acc[:-1], acc[1:], am]), np.maximum.reduce([j0, j1, jm]))
+
+
+def end_accelerations(path: SplinePath) -> tuple[float, float]:
+    """Path accelerations at the ends: 0 at rest; with a non-zero end velocity, the one that
+    makes the joint acceleration q'' sd^2 + q' sdd smallest (least squares)."""
+    out = []
+    for s, sd in ((0.0, path.sd_start), (path.length, path.sd_end)):
+        if sd == 0.0:
+            out.append(0.0)
+            continue
+        d1, d2 = path(np.array([s]), 1)[0], path(np.array([s]), 2)[0]
+        out.append(float(-np.dot(d1, d2) * sd**2 / np.dot(d1, d1)))
+    return out[0], out[1]
+
+
+def warm_start(sd: np.ndarray, a_ends, full: tuple, limits):
+    """(x0, x at lambda = 1, lambda) from toppra's sd on the grid (module doc)."""
+    ds = full[0]
+    n = len(ds)
+    u = np.diff(sd**2) / (2.0 * ds)
+    a = np.concatenate([[a_ends[0]], 0.5 * (u[:-1] + u[1:]), [a_ends[1]]])
+    h = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
+    x = np.concatenate([sd, a, h])
+    vmax, amax, jmax = limits
+    lam = 1.0
+    powers = ((amax, 2), (jmax, 3), (jmax, 3), (jmax, 3), (vmax, 1), (amax, 2))
+    for vals, (cap, power) in zip(nlp.values(x, full, n)[:-1], powers, strict=True):
+        with np.errstate(invalid="ignore"):
+            ratio = float(np.nanmax(np.abs(vals) / cap))
+        if np.isfinite(ratio):
+            lam = max(lam, ratio ** (1.0 / power))
+    return np.concatenate([sd / lam, a / lam**2, h * lam]), x, lam
+
+
+def _ratios(rows, bounds: Bounds) -> list[np.ndarray]:
+    return [np.abs(r) / c for r, c in zip(rows[:-1], bounds.rows(), strict=True)]
+
+
+def choose(ratios, k: int, peaks=None) -> tuple[np.ndarray, np.ndarray]:
+    """The k joints nearest to (or furthest over) their bounds at every grid point (N + 1, k)
+    and on every interval (N, k), from every joint's row ratios (and peak ratios)."""
+    pt = ratios[0].copy()
+    iv = np.maximum.reduce(ratios[1:])
+    if peaks is not None:
+        iv = np.maximum.reduce([iv, *peaks])
+        pt[:-1] = np.maximum(pt[:-1], peaks[1])
+        pt[1:] = np.maximum(pt[1:], peaks[1])
+    pick = lambda r: np.sort(np.argsort(-r, axis=1, kind="stable")[:, :k], axis=1)  # noqa: E731
+    return pick(pt), pick(iv)
+
+
+def _row_joints(pt: np.ndarray, iv: np.ndarray) -> np.ndarray:
+    """The joint of every inequality row of the NLP, in its order (then -1 for residuals)."""
+    parts = [pt.ravel("F")] + [iv.ravel("F")] * 5 + [np.full(iv.shape[0], -1)]
+    return np.concatenate(parts)
+
+
+def _locate(rows, bounds: Bounds) -> str:
+    """The most violated constraint, named by kind, grid point or interval, and joint."""
+    best, text = -np.inf, "none"
+    for name, rel in zip(nlp.ROW_NAMES, _ratios(rows, bounds), strict=True):
+        k, j = np.unravel_index(int(np.argmax(rel)), rel.shape)
+        if rel[k, j] - 1.0 > best:
+            best = float(rel[k, j] - 1.0)
+            text = f"{name} {k}, joint {j} ({rel[k, j]:.4g} x its limit)"
+    return text
+
+
+def _check_problem(problem: Problem) -> None:
+    if problem.motion != MotionType.COORDINATED:
+        raise SolverError("NOT_APPLICABLE", "topp_jerk times one geometric path for all joints "
+                          "together: it applies to coordinated motion only", not_applicable=True)
+    validate_limits(problem.limits)
+    jmax = np.asarray(problem.limits.max_jerk, dtype=float)
+    bad = ~(jmax > 0.0)
+    if bad.any():
+        j = int(np.argmax(bad))
+        raise SolverError("INVALID_ARGUMENT", f"max_jerk of joint {j} is {float(jmax[j])}: it "
+                          "must be positive (or unlimited)")
+    toppra_method._check_endpoints(problem)
+
+
+def _binding(rows, bounds: Bounds, v, d1, ds, length) -> list[float]:
+    """Fraction of the path length whose interval has a velocity / acceleration / jerk bound
+    active (within BINDING_RTOL) at one of its constrained points."""
+    tight = 1.0 - BINDING_RTOL
+    r = _ratios(rows, bounds)
+    vel_pt = np.any(np.abs(d1) * v[:, None] >= tight * bounds.v, axis=1)
+    acc_pt = np.any(r[0] >= tight, axis=1)
+    vel = vel_pt[:-1] | vel_pt[1:] | np.any(r[4] >= tight, axis=1)
+    acc = acc_pt[:-1] | acc_pt[1:] | np.any(r[5] >= tight, axis=1)
+    jerk = np.any((r[1] >= tight) | (r[2] >= tight) | (r[3] >= tight), axis=1)
+    return [float(np.sum(ds[m]) / length) for m in (vel, acc, jerk)]
+
+
+def solve(problem: Problem) -> Solution:
+    _check_problem(problem)
+    lim = problem.limits
+    limits = tuple(np.asarray(x, dtype=float) for x in
+                   (lim.max_velocity, lim.max_acceleration, lim.max_jerk))
+    vmax, amax, jmax = limits
+    path = build_path(problem.positions, problem.start_velocity, problem.end_velocity)
+    if path.spline is None:
+        return Solution(hold(path.points[0], 0.0),
+                        [Diagnostic("path", text="zero-length path: a zero-duration hold")],
+                        waypoint_times=np.zeros(len(problem.positions)))
+    start = time.perf_counter()
+    grid = make_grid(path, max_error=problem.option("max_error", 2e-2),
+                     max_step=problem.option("max_step", 0.5),
+                     min_points=int(problem.option("min_grid_points", 40)),
+                     points=int(problem.option("grid_points", 0)))
+    n, dof = len(grid) - 1, path.dof
+    k = int(min(max(problem.option("joints_per_point", 2), 1), dof))
+    pdata = nlp.PathData.of(path, grid)
+    full = pdata.select()
+    a_ends = end_accelerations(path)
+    ends = ((path.sd_start, path.sd_end), a_ends)
+    time_cap = problem.option("time_cap", 2.0)
+    problem.deadline.check()
+    sd_t, _ = toppra_method.run_toppra(toppra_method.toppra_path(path), grid, vmax, amax,
+                                       path.sd_start, path.sd_end)
+    if sd_t is None:
+        raise SolverError("INFEASIBLE", "toppra finds no timing of the path on the "
+                          f"{n + 1}-point grid even without the jerk limit (the toppra "
+                          "method's message says where)")
+    toppra_duration = constant_accel_duration(grid, sd_t**2)
+    x, x_ref, slowdown = warm_start(sd_t, a_ends, full, limits)
+    bounds = Bounds(n, vmax, amax, jmax)
+    pt, iv = choose(_ratios(nlp.values(x_ref, full, n), bounds), k)
+    iterations, lam, remains, rounds, reselections = 0, None, "", 0, 0
+    for rounds in range(1, MAX_ROUNDS + 1):  # noqa: B007 (reported)
+        problem.deadline.check()
+        lbx, ubx, lbg, ubg = bounds.nlp(n, pdata.d1, ends, pt, iv)
+        x_new, stats, lam_new = nlp.run(n, k, pdata.select(pt, iv), x, lbx, ubx, lbg, ubg,
+                                        time_cap, problem.deadline, lam)
+        iterations += int(stats.get("iter_count", 0))
+        problem.deadline.check()
+        status = str(stats.get("return_status", ""))
+        if status not in _OK_STATUS:
+            where = _locate(nlp.values(x_new, full, n), bounds)
+            why = (f"stopped at its time cap of {time_cap:g} s" if stats["stopped"]
+                   == "time cap" else f"IPOPT status {status}")
+            if lam is None:
+                raise SolverError("INFEASIBLE", f"no jerk-limited timing of the path found on "
+                                  f"the {n + 1}-point grid ({why}); most violated: {where}")
+            remains = (f"a re-solve failed ({why}; most violated: {where}); the previous "
+                       "solution is returned")
+            break
+        x, lam = x_new, lam_new
+        rows = nlp.values(x, full, n)
+        ratios = _ratios(rows, bounds)
+        missed = max(float(r.max()) for r in ratios) - 1.0 > SELECT_TOL
+        v, a, h = nlp.split(x, n)
+        traj = nlp.compose(path, grid, v, a, h)
+        absolute = nlp.piece_peaks(traj)
+        peaks = [pk / cap for pk, cap in zip(absolute, limits, strict=True)]
+        worst = max(float(r.max()) for r in peaks)
+        if not missed and worst <= 1.0 - LIMIT_MARGIN:
+            remains = ""
+            break
+        remains = (f"after {rounds} solves a limit is still exceeded between the constrained "
+                   f"points by {worst - 1.0:.2e} (relative)")
+        new_pt, new_iv = choose(ratios, k, peaks)
+        if missed:  # a left-out joint: re-choose, no tightening this round
+            reselections += 1
+        else:
+            bounds.tighten(absolute, constrained_tops(rows, v, pdata.d1), limits, LIMIT_MARGIN)
+        changed = _row_joints(new_pt, new_iv) != _row_joints(pt, iv)
+        lam = (lam[0], np.where(changed, 0.0, lam[1]))
+        pt, iv = new_pt, new_iv
+    v, a, h = nlp.split(x, n)
+    traj = nlp.compose(path, grid, v, a, h)
+    solve_time = time.perf_counter() - start
+    duration = traj.duration
+    fractions = _binding(nlp.values(x, full, n), bounds, v, pdata.d1, pdata.ds, path.length)
+    waypoint_times = traj.breaks[np.searchsorted(grid, path.knots)][path.index]
+    scale = [np.min(bounds.v / vmax, axis=0), np.min(bounds.a / amax, axis=0),
+             np.min(np.minimum(np.minimum(bounds.j0, bounds.j1), bounds.jm) / jmax, axis=0)]
+    diags = [
+        Diagnostic("path", text="the toppra method's path: clamped cubic spline through the "
+                   "distinct waypoints in chord-length s (rad); only the timing differs, so a "
+                   "Cartesian deviation measured for it carries over"),
+        Diagnostic("grid_point_count", [n + 1], ""),
+        Diagnostic("grid", grid.tolist(), "rad", "path parameter s of every grid point; "
+                   "contains every knot"),
+        Diagnostic("path_velocity", v.tolist(), "rad/s", "sd at every grid point"),
+        Diagnostic("path_acceleration", a.tolist(), "rad/s^2", "sdd at every grid point"),
+        Diagnostic("ipopt_iterations", [iterations], "", f"over {rounds} IPOPT solves (the "
+                   "first from toppra's profile, each next from the previous solution); "
+                   f"{reselections} of them after re-choosing the {k} joints per point"),
+        Diagnostic("duration_over_toppra", [duration / toppra_duration], "",
+                   f"toppra on the same grid and limits, without jerk limit: "
+                   f"{toppra_duration:.6g} s"),
+        Diagnostic("jerk_binding_fraction", [fractions[2]], "",
+                   "fraction of the path length (grid intervals) where a jerk bound is active "
+                   f"(within {BINDING_RTOL:g} of it) at the start, middle or end of the "
+                   "interval"),
+        Diagnostic("acceleration_binding_fraction", [fractions[1]], ""),
+        Diagnostic("velocity_binding_fraction", [fractions[0]], ""),
+        Diagnostic("warm_start_slowdown", [slowdown], "", "time factor that made toppra's "
+                   "profile jerk-feasible at the constrained points (IPOPT's start point)"),
+        Diagnostic("limit_scale", [s.tolist() for s in scale], "",
+                   "rows: velocity, acceleration, jerk; per joint the smallest factor a "
+                   "constrained point's bound was multiplied by so that the trajectory stays "
+                   "within the limits between them (1 = not tightened)"),
+        Diagnostic("topp_jerk_solve_time", [solve_time], "s"),
+    ]
+    if a_ends != (0.0, 0.0):
+        diags.append(Diagnostic("end_acceleration", list(a_ends), "rad/s^2", "with a non-zero "
+                                "start / end velocity the path's curvature fixes the joint "
+                                "acceleration's normal part q''_perp sd^2 there; the path "
+                                "acceleration shown makes |q_ddot| smallest, it is not zero"))
+    if remains:
+        diags.append(Diagnostic("note", text=remains))
+    return Solution(traj, diags, waypoint_times=waypoint_times)
+
+
+METHOD = Method(
+    name="topp_jerk",
+    description="Jerk-limited time-optimal timing of the toppra path (the clamped cubic spline "
+    "through the waypoints) under joint velocity, acceleration and jerk limits, by CasADi/IPOPT "
+    "from toppra's profile; exact degree-12 pieces.",
+    source="textbook §6; TOPP3 (Pham & Pham 2017); casadi 3.8.2 / IPOPT",
+    solve=solve,
+    options=(
+        Option("grid_points", "", 0, "number of grid points; 0 = chosen from max_error"),
+        Option("max_error", "rad", 2e-2, "bound on 0.5 max|q''| ds^2 per grid interval"),
+        Option("max_step", "rad", 0.5, "largest grid step in s"),
+        Option("min_grid_points", "", 40, "at least this many grid points"),
+        Option("joints_per_point", "", 2, "joints whose limits are rows of the problem at each "
+               "grid point and interval (the nearest to their limits, re-chosen from all)"),
+        Option("time_cap", "s", 2.0, "wall-time cap of each IPOPT solve"),
+    ),
+    reuses_knots_of="cubic_spline",
+)

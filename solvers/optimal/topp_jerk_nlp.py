@@ -1,0 +1,279 @@
+"""The third-order discretisation behind ``topp_jerk`` and its CasADi / IPOPT problem.
+
+On the grid s_0 < ... < s_N of the path q(s) (every spline knot a grid point, so q is one
+cubic q(knot + sigma) = k0 + k1 sigma + k2 sigma^2 + k3 sigma^3 on each grid interval), the
+unknowns are the path velocity v_k = sd and acceleration a_k = sdd at the grid points and the
+duration h_i of every interval. On interval i, s(t) is the quartic
+
+    s(t) = s_i + v_i t + a_i t^2 / 2 + c3 t^3 + c4 t^4       (path jerk linear in t)
+
+that reaches v_i+1, a_i+1 at t = h_i (:func:`quartic`); it reaches s_i+1 when
+
+    s_i+1 - s_i = h_i (v_i + v_i+1) / 2 - (a_i+1 - a_i) h_i^2 / 12,
+
+the one equality constraint per interval. s, sd, sdd are then continuous (C2 in time, the jerk
+bounded), and q(s(t)) is a cubic composed with a quartic: a degree-12 polynomial per interval,
+stored exactly (:func:`compose`).
+
+The joint limits (q_dot = q' sd, q_ddot = q'' sd^2 + q' sdd,
+q_dddot = q''' sd^3 + 3 q'' sd sdd + q' sddd) are imposed, exactly for this trajectory,
+on the velocity and acceleration at every grid point, on the jerk at the start and the end of
+every interval (sddd and q''' are the interval's), and on the velocity, acceleration and jerk
+at the middle in time of every interval (:func:`constraints`). Between these points the
+trajectory can still exceed a limit a little; the method measures it (:func:`piece_peaks`) and
+tightens.
+
+Size: most of the 6 N dof inequality rows are far from their bound, and IPOPT's cost per
+iteration grows with the rows. So each grid point and each interval carries the rows of only
+``K`` joints (the ones nearest to their limits there, re-chosen after every solve from all
+joints' exact values): the problem is built once per (N, K) per thread as matrix-valued
+CasADi MX expressions, the chosen joints' path data being parameters. The velocity limits of
+all joints are variable bounds on sd (cheap), always all imposed.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import casadi
+import numpy as np
+
+from solvers.trajectory import Trajectory
+
+#: samples per piece of the between-constrained-points peak measure (then Newton-refined)
+PEAK_SAMPLES = 24
+#: smallest interval duration the NLP may choose, s
+MIN_STEP_TIME = 1e-7
+#: IPOPT options of the first solve and of the re-solves (from the previous solution and its
+#: multipliers)
+_COMMON = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-6,
+           "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": 500,
+           "ipopt.mu_strategy": "monotone"}
+_COLD = {"ipopt.mu_init": 1e-2}
+_WARM = {"ipopt.mu_init": 1e-5, "ipopt.warm_start_init_point": "yes",
+         "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+         "ipopt.warm_start_slack_bound_push": 1e-6}
+#: names of the inequality row groups, in the order of :func:`constraints`
+ROW_NAMES = ("acceleration at grid point", "jerk at the start of grid interval",
+             "jerk at the end of grid interval", "jerk in the middle of grid interval",
+             "velocity in the middle of grid interval",
+             "acceleration in the middle of grid interval")
+
+
+@dataclass
+class PathData:
+    """The path on the grid: ds (N,), q'(s_k), q''(s_k) (N + 1, dof), and per interval the
+    offset s_i - knot (N,) and the cubic's k1, k2, k3 (N, dof)."""
+
+    ds: np.ndarray
+    d1: np.ndarray
+    d2: np.ndarray
+    off: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    k3: np.ndarray
+
+    @classmethod
+    def of(cls, path, grid: np.ndarray) -> PathData:
+        piece = np.clip(np.searchsorted(path.knots, grid[:-1], side="right") - 1, 0,
+                        len(path.knots) - 2)
+        c = path.spline.c[:, piece, :]  # highest power first
+        return cls(np.diff(grid), path(grid, 1), path(grid, 2), grid[:-1] - path.knots[piece],
+                   c[2], c[1], c[0])
+
+    def select(self, pt: np.ndarray | None = None, iv: np.ndarray | None = None) -> tuple:
+        """The :func:`constraints` data for the joints ``pt`` (N + 1, K) at the grid points and
+        ``iv`` (N, K) on the intervals (None: every joint)."""
+        def take(arr, idx):
+            return arr if idx is None else np.take_along_axis(arr, idx, axis=1)
+        d1s, d2s = self.d1[:-1], self.d2[:-1]
+        d1e, d2e = self.d1[1:], self.d2[1:]
+        return (self.ds, take(self.d1, pt), take(self.d2, pt), take(d1s, iv), take(d2s, iv),
+                take(d1e, iv), take(d2e, iv), self.off, take(self.k1, iv), take(self.k2, iv),
+                take(self.k3, iv))
+
+
+def quartic(ds, v, a, h):
+    """Coefficients c3, c4 of each interval's quartic (module doc) and the residual
+    ds - h (v_i + v_i+1) / 2 + (a_i+1 - a_i) h^2 / 12 of reaching s_i+1 (zero in a solution)."""
+    e = v[1:] - v[:-1] - a[:-1] * h
+    f = a[1:] - a[:-1]
+    c4 = (0.5 * h * f - e) / (2.0 * h**3)
+    c3 = f / (6.0 * h) - 2.0 * c4 * h
+    return c3, c4, ds - 0.5 * h * (v[:-1] + v[1:]) + f * h**2 / 12.0
+
+
+def constraints(data, v, a, h, rep):
+    """The constraint rows, in numpy or CasADi (``rep`` turns an (N,) column into (N, K)).
+
+    ``data``: :meth:`PathData.select`. Returns, in the order of :data:`ROW_NAMES`, the joint
+    acceleration at the grid points (N + 1, K), the jerk at the start, end and middle (in time)
+    of every interval, the velocity and acceleration at the middle (N, K each), and last the
+    position residual of :func:`quartic` (N,). All exact values of the :func:`compose` result.
+    """
+    ds, d1p, d2p, d1s, d2s, d1e, d2e, off, k1, k2, k3 = data
+    c3, c4, gap = quartic(ds, v, a, h)
+    V, A = rep(v), rep(a)
+    acc = d2p * V**2 + d1p * A
+    d3 = 6.0 * k3
+    v0, v1, a0, a1 = V[:-1, :], V[1:, :], A[:-1, :], A[1:, :]
+    jerk0 = d3 * v0**3 + 3.0 * d2s * v0 * a0 + d1s * rep(6.0 * c3)
+    jerk1 = d3 * v1**3 + 3.0 * d2e * v1 * a1 + d1e * rep(6.0 * c3 + 24.0 * c4 * h)
+    t = 0.5 * h
+    s_m = v[:-1] * t + 0.5 * a[:-1] * t**2 + c3 * t**3 + c4 * t**4
+    vm = rep(v[:-1] + a[:-1] * t + 3.0 * c3 * t**2 + 4.0 * c4 * t**3)
+    am = rep(a[:-1] + 6.0 * c3 * t + 12.0 * c4 * t**2)
+    jm = rep(6.0 * c3 + 24.0 * c4 * t)
+    sig = rep(off + s_m)
+    q1 = k1 + 2.0 * k2 * sig + 3.0 * k3 * sig**2
+    q2 = 2.0 * k2 + 6.0 * k3 * sig
+    return (acc, jerk0, jerk1, d3 * vm**3 + 3.0 * q2 * vm * am + q1 * jm, q1 * vm,
+            q2 * vm**2 + q1 * am, gap)
+
+
+def split(x: np.ndarray, n: int):
+    """(v, a, h) from the NLP's x."""
+    return x[: n + 1], x[n + 1: 2 * n + 2], x[2 * n + 2:]
+
+
+def values(x: np.ndarray, data, n: int):
+    """:func:`constraints` at x, in numpy."""
+    v, a, h = split(x, n)
+    return constraints(data, v, a, h, lambda col: np.asarray(col)[:, None])
+
+
+class _Stop(casadi.Callback):
+    """IPOPT's iteration callback: stops the solve at the time cap or the deadline."""
+
+    def __init__(self, nx: int, ng: int, npar: int) -> None:
+        casadi.Callback.__init__(self)
+        self.sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "lam_p": npar, "f": 1}
+        self.stop_at = float("inf")
+        self.deadline = None
+        self.stopped = ""
+        self.construct("topp_jerk_stop", {})
+
+    def get_n_in(self):
+        return casadi.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return casadi.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        size = self.sizes.get(casadi.nlpsol_out(i), 0)
+        return casadi.Sparsity.dense(size) if size else casadi.Sparsity(0, 0)
+
+    def eval(self, arg):
+        if time.monotonic() > self.stop_at:
+            self.stopped = "time cap"
+        elif self.deadline is not None and self.deadline.expired():
+            self.stopped = "deadline"
+        return [1 if self.stopped else 0]
+
+
+_LOCAL = threading.local()
+_CACHE_SIZE = 8
+
+
+def solver(n: int, k: int, warm: bool = False):
+    """(nlpsol, stop callback) for N = n intervals and k joints per point, cached per thread.
+
+    x = [v (n + 1), a (n + 1), h (n)]; p = the :meth:`PathData.select` arrays, column-major;
+    g = the :func:`constraints` rows, column-major, residuals last.
+    """
+    cache = getattr(_LOCAL, "cache", None)
+    if cache is None:
+        cache = _LOCAL.cache = OrderedDict()
+    key = (n, k, warm)
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key]
+    sym = casadi.MX.sym
+    v, a, h = sym("v", n + 1), sym("a", n + 1), sym("h", n)
+    shapes = [(n, 1), (n + 1, k), (n + 1, k)] + [(n, k)] * 4 + [(n, 1)] + [(n, k)] * 3
+    data = [sym(f"p{i}", *shape) for i, shape in enumerate(shapes)]
+    rows = constraints(data, v, a, h, lambda col: casadi.repmat(col, 1, k))
+    g = casadi.vertcat(*[casadi.vec(r) for r in rows])
+    p = casadi.vertcat(*[casadi.vec(d) for d in data])
+    x = casadi.vertcat(v, a, h)
+    stop = _Stop(x.shape[0], g.shape[0], p.shape[0])
+    opts = {**_COMMON, **(_WARM if warm else _COLD), "iteration_callback": stop}
+    nlp = casadi.nlpsol("topp_jerk", "ipopt", {"x": x, "p": p, "f": casadi.sum1(h), "g": g},
+                        opts)
+    cache[key] = (nlp, stop)
+    if len(cache) > _CACHE_SIZE:
+        cache.popitem(last=False)
+    return cache[key]
+
+
+def run(n, k, data, x0, lbx, ubx, lbg, ubg, time_cap, deadline, lam=None):
+    """One IPOPT solve. Returns (x, stats, (lam_x, lam_g))."""
+    nlp, stop = solver(n, k, lam is not None)
+    p = np.concatenate([np.ravel(d, "F") for d in data])
+    args = {"x0": np.clip(x0, lbx, ubx), "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+    if lam is not None:
+        args.update(lam_x0=lam[0], lam_g0=lam[1])
+    stop.stop_at, stop.deadline, stop.stopped = time.monotonic() + time_cap, deadline, ""
+    sol = nlp(**args)
+    stats = dict(nlp.stats())
+    stats["stopped"] = stop.stopped
+    return (np.asarray(sol["x"]).ravel(), stats,
+            (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()))
+
+
+def compose(path, grid: np.ndarray, v: np.ndarray, a: np.ndarray, h: np.ndarray) -> Trajectory:
+    """The exact q(s(t)): each interval's quartic composed with the spline's cubic there, a
+    degree-12 polynomial in the local time."""
+    n = len(h)
+    c3, c4, _ = quartic(np.diff(grid), v, a, h)
+    knots = path.knots
+    piece = np.clip(np.searchsorted(knots, grid[:-1], side="right") - 1, 0, len(knots) - 2)
+    sig = np.stack([grid[:-1] - knots[piece], v[:-1], 0.5 * a[:-1], c3, c4], axis=1)
+    powers = np.zeros((n, 4, 13))
+    powers[:, 0, 0] = 1.0
+    for p in range(1, 4):
+        prev = powers[:, p - 1, :]
+        for c in range(5):
+            powers[:, p, c:] += sig[:, c:c + 1] * prev[:, : 13 - c]
+    coef = np.transpose(path.spline.c[::-1][:, piece, :], (1, 0, 2))  # (n, 4, dof)
+    poly = np.einsum("npk,npd->nkd", powers, coef)
+    return Trajectory(np.concatenate([[0.0], np.cumsum(h)]), poly)
+
+
+def piece_peaks(traj: Trajectory, samples: int = PEAK_SAMPLES) -> list[np.ndarray]:
+    """Peak |q_dot|, |q_ddot|, |q_dddot| per piece and joint, three arrays (pieces, dof).
+
+    ``samples`` points per piece (both ends, one-sided), then each piece's and joint's largest
+    sample refined by Newton steps on the next derivative, kept within its neighbours.
+    """
+    n, dof = traj.pieces, traj.dof
+    h = np.diff(traj.breaks)
+    frac = np.linspace(0.0, 1.0, samples)
+    idx = np.repeat(np.arange(n), samples)
+    tau = (h[:, None] * frac[None, :]).ravel()
+    rows = np.repeat(np.arange(n), dof)
+    cols = np.tile(np.arange(dof), n)
+    out = []
+    for d in (1, 2, 3):
+        f = np.abs(traj.piece_values(idx, tau, d)).reshape(n, samples, dof)
+        best = f.max(axis=1)
+        t = (h[:, None] * frac[f.argmax(axis=1)]).ravel()
+        step = np.repeat(h / (samples - 1), dof)
+        lo, hi = np.maximum(t - step, 0.0), np.minimum(t + step, np.repeat(h, dof))
+        for _ in range(4):
+            f1 = traj.piece_values(rows, t, d + 1)[np.arange(len(t)), cols]
+            f2 = traj.piece_values(rows, t, d + 2)[np.arange(len(t)), cols]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.clip(np.where(f2 != 0.0, t - f1 / f2, t), lo, hi)
+        val = np.abs(traj.piece_values(rows, t, d)[np.arange(len(t)), cols]).reshape(n, dof)
+        out.append(np.maximum(best, val))
+    return out
