@@ -60,6 +60,9 @@ MAX_ROUNDS = 12
 NEAR = 1e-2
 #: the overshoot is applied to this power (the peak moves when the bound does)
 OVERCORRECT = 1.0
+#: an excess below this (relative, between the constrained points) is removed by slowing the
+#: whole profile down in time instead of another solve (ends at rest only)
+SCALE_BELOW = 2e-3
 #: a constraint is binding when within this fraction of its bound
 BINDING_RTOL = 1e-3
 _OK_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -251,7 +254,9 @@ def solve(problem: Problem) -> Solution:
     x, x_ref, slowdown = warm_start(sd_t, a_ends, full, limits)
     bounds = Bounds(n, vmax, amax, jmax)
     pt, iv = choose(_ratios(nlp.values(x_ref, full, n), bounds), k)
-    iterations, lam, remains, rounds, reselections = 0, None, "", 0, 0
+    iterations, lam, remains, rounds, reselections, last_missed = 0, None, "", 0, 0, False
+    at_rest = path.sd_start == 0.0 and path.sd_end == 0.0
+    time_scale = 1.0
     for rounds in range(1, MAX_ROUNDS + 1):  # noqa: B007 (reported)
         problem.deadline.check()
         lbx, ubx, lbg, ubg = bounds.nlp(n, pdata.d1, ends, pt, iv)
@@ -264,7 +269,7 @@ def solve(problem: Problem) -> Solution:
             where = _locate(nlp.values(x_new, full, n), bounds)
             why = (f"stopped at its time cap of {time_cap:g} s" if stats["stopped"]
                    == "time cap" else f"IPOPT status {status}")
-            if lam is None:
+            if rounds == 1:
                 raise SolverError("INFEASIBLE", f"no jerk-limited timing of the path found on "
                                   f"the {n + 1}-point grid ({why}); most violated: {where}")
             remains = (f"a re-solve failed ({why}; most violated: {where}); the previous "
@@ -282,15 +287,31 @@ def solve(problem: Problem) -> Solution:
         if not missed and worst <= 1.0 - LIMIT_MARGIN:
             remains = ""
             break
+        if not missed and worst <= 1.0 + SCALE_BELOW and at_rest:
+            # the last excess: slow the whole profile down in time (exact: velocity / lam,
+            # acceleration / lam^2, jerk / lam^3, the path and the quartics unchanged)
+            grow = 1.0 + 2.0 * LIMIT_MARGIN
+            time_scale = max(float(r.max()) * grow for r in peaks[:1])
+            time_scale = max(time_scale, *(float(r.max() * grow) ** (1.0 / p)
+                                           for r, p in zip(peaks[1:], (2, 3), strict=True)))
+            x = np.concatenate([v / time_scale, a / time_scale**2, h * time_scale])
+            remains = ""
+            break
         remains = (f"after {rounds} solves a limit is still exceeded between the constrained "
-                   f"points by {worst - 1.0:.2e} (relative)")
-        new_pt, new_iv = choose(ratios, k, peaks)
-        if missed:  # a left-out joint: re-choose, no tightening this round
+                   f"points by {worst - 1.0:.2e} (relative)") if worst > 1.0 or missed else ""
+        if missed:  # a left-out joint exceeds a limit: re-choose, no tightening this round
             reselections += 1
+            if last_missed and k < dof:  # the joints compete for the rows: one more per point
+                k += 1
         else:
             bounds.tighten(absolute, constrained_tops(rows, v, pdata.d1), limits, LIMIT_MARGIN)
-        changed = _row_joints(new_pt, new_iv) != _row_joints(pt, iv)
-        lam = (lam[0], np.where(changed, 0.0, lam[1]))
+        last_missed = missed
+        new_pt, new_iv = choose(ratios, k, peaks)
+        if new_pt.shape[1] != pt.shape[1]:
+            lam = None  # a new problem size: cold start from the current solution
+        else:
+            changed = _row_joints(new_pt, new_iv) != _row_joints(pt, iv)
+            lam = (lam[0], np.where(changed, 0.0, lam[1]))
         pt, iv = new_pt, new_iv
     v, a, h = nlp.split(x, n)
     traj = nlp.compose(path, grid, v, a, h)
@@ -311,7 +332,8 @@ def solve(problem: Problem) -> Solution:
         Diagnostic("path_acceleration", a.tolist(), "rad/s^2", "sdd at every grid point"),
         Diagnostic("ipopt_iterations", [iterations], "", f"over {rounds} IPOPT solves (the "
                    "first from toppra's profile, each next from the previous solution); "
-                   f"{reselections} of them after re-choosing the {k} joints per point"),
+                   f"{reselections} of them after re-choosing the joints per point "
+                   f"({k} in the end)"),
         Diagnostic("duration_over_toppra", [duration / toppra_duration], "",
                    f"toppra on the same grid and limits, without jerk limit: "
                    f"{toppra_duration:.6g} s"),
@@ -321,6 +343,9 @@ def solve(problem: Problem) -> Solution:
                    "interval"),
         Diagnostic("acceleration_binding_fraction", [fractions[1]], ""),
         Diagnostic("velocity_binding_fraction", [fractions[0]], ""),
+        Diagnostic("final_time_scale", [time_scale], "", "the last solution slowed down in "
+                   f"time by this factor to remove an excess below {SCALE_BELOW:g} between the "
+                   "constrained points (1 = not needed)"),
         Diagnostic("warm_start_slowdown", [slowdown], "", "time factor that made toppra's "
                    "profile jerk-feasible at the constrained points (IPOPT's start point)"),
         Diagnostic("limit_scale", [s.tolist() for s in scale], "",
@@ -351,7 +376,7 @@ METHOD = Method(
         Option("max_error", "rad", 2e-2, "bound on 0.5 max|q''| ds^2 per grid interval"),
         Option("max_step", "rad", 0.5, "largest grid step in s"),
         Option("min_grid_points", "", 40, "at least this many grid points"),
-        Option("joints_per_point", "", 2, "joints whose limits are rows of the problem at each "
+        Option("joints_per_point", "", 3, "joints whose limits are rows of the problem at each "
                "grid point and interval (the nearest to their limits, re-chosen from all)"),
         Option("time_cap", "s", 2.0, "wall-time cap of each IPOPT solve"),
     ),
