@@ -26,8 +26,9 @@ Remedies, each round re-solving from the previous solution and its multipliers:
 
 What remains after ``MAX_ROUNDS`` is reported; the plan's dense check has the last word.
 Each IPOPT solve has a wall-time cap (option ``time_cap``) and polls the deadline every
-iteration. Failure of the first solve: ``INFEASIBLE``, naming the most violated constraint
-(kind, grid point or interval, joint).
+iteration. Failure of the first solve: ``INFEASIBLE`` (``TIME_CAP_REACHED`` when the cap
+stopped it), naming the most violated constraint (kind, grid point or interval, joint).
+Without any finite jerk limit the method is NOT_APPLICABLE (toppra's is the answer).
 
 Ends: at rest the tangent q'(end) is zero, so v = a = 0 gives zero joint acceleration. With a
 non-zero end velocity the path's curvature fixes the joint acceleration's normal part
@@ -140,6 +141,43 @@ def end_accelerations(path: SplinePath) -> tuple[float, float]:
     return out[0], out[1]
 
 
+def check_ends(path: SplinePath, a_ends, limits) -> None:
+    """At an end with a non-zero velocity, sd and sdd are fixed: so are the joint accelerations
+    there, and the joint jerks q3 sd^3 + 3 q2 sd sdd + q1 sddd (q1, q2, q3: the path's
+    derivatives) share one free sddd. Raise INFEASIBLE, naming the end and the joints, when the
+    accelerations exceed a limit or no sddd keeps every jerk within its limit."""
+    _, amax, jmax = limits
+    for name, s, sd, sdd, point in (("start", 0.0, path.sd_start, a_ends[0], 0),
+                                    ("end", path.length, path.sd_end, a_ends[1], -1)):
+        if sd == 0.0:
+            continue
+        at = np.array([s])
+        d1, d2 = path(at, 1)[0], path(at, 2)[0]
+        acc = d2 * sd**2 + d1 * sdd
+        if np.any(np.abs(acc) > amax * (1.0 + 1e-9)):
+            j = int(np.argmax(np.abs(acc) / amax))
+            raise SolverError("INFEASIBLE", f"at the {name} (grid point {point}) the requested "
+                              f"velocity and the path's curvature give joint {j} an "
+                              f"acceleration of {acc[j]:.4g} rad/s^2, over its limit "
+                              f"{amax[j]:.4g}: lower the {name} velocity")
+        piece = 0 if point == 0 else len(path.knots) - 2
+        fixed = 6.0 * path.spline.c[0][piece] * sd**3 + 3.0 * d2 * sd * sdd
+        moves = d1 != 0.0
+        safe = np.where(moves, d1, 1.0)
+        ends = np.stack([(-jmax - fixed) / safe, (jmax - fixed) / safe])
+        lo = np.where(moves, ends.min(axis=0), -np.inf)
+        hi = np.where(moves, ends.max(axis=0), np.inf)
+        stuck = ~moves & (np.abs(fixed) > jmax)
+        if stuck.any() or lo.max() > hi.min():
+            j1 = int(np.argmax(stuck)) if stuck.any() else int(np.argmax(lo))
+            j2 = int(np.argmin(hi))
+            raise SolverError("INFEASIBLE", f"at the {name} (grid point {point}) the requested "
+                              "velocity fixes the path velocity and acceleration; no path jerk "
+                              f"keeps the jerk of joint {j1} and of joint {j2} within their "
+                              f"limits ({jmax[j1]:.4g}, {jmax[j2]:.4g} rad/s^3) at once: lower "
+                              f"the {name} velocity or raise the jerk limits")
+
+
 def warm_start(sd: np.ndarray, a_ends, full: tuple, limits):
     """(x0, x at lambda = 1, lambda) from toppra's sd on the grid (module doc)."""
     ds = full[0]
@@ -204,6 +242,9 @@ def _check_problem(problem: Problem) -> None:
         j = int(np.argmax(bad))
         raise SolverError("INVALID_ARGUMENT", f"max_jerk of joint {j} is {float(jmax[j])}: it "
                           "must be positive (or unlimited)")
+    if not np.any(np.isfinite(jmax)):
+        raise SolverError("NOT_APPLICABLE", "no jerk limit given: the time-optimal timing of "
+                          "this path is toppra's", not_applicable=True)
     toppra_method._check_endpoints(problem)
 
 
@@ -234,13 +275,14 @@ def solve(problem: Problem) -> Solution:
     start = time.perf_counter()
     grid = make_grid(path, max_error=problem.option("max_error", 2e-2),
                      max_step=problem.option("max_step", 0.5),
-                     min_points=int(problem.option("min_grid_points", 40)),
+                     min_points=int(problem.option("min_grid_points", 100)),
                      points=int(problem.option("grid_points", 0)))
     n, dof = len(grid) - 1, path.dof
     k = int(min(max(problem.option("joints_per_point", 2), 1), dof))
     pdata = nlp.PathData.of(path, grid)
     full = pdata.select()
     a_ends = end_accelerations(path)
+    check_ends(path, a_ends, limits)
     ends = ((path.sd_start, path.sd_end), a_ends)
     time_cap = problem.option("time_cap", 2.0)
     problem.deadline.check()
@@ -270,8 +312,9 @@ def solve(problem: Problem) -> Solution:
             why = (f"stopped at its time cap of {time_cap:g} s" if stats["stopped"]
                    == "time cap" else f"IPOPT status {status}")
             if rounds == 1:
-                raise SolverError("INFEASIBLE", f"no jerk-limited timing of the path found on "
-                                  f"the {n + 1}-point grid ({why}); most violated: {where}")
+                reason = "TIME_CAP_REACHED" if stats["stopped"] == "time cap" else "INFEASIBLE"
+                raise SolverError(reason, f"no jerk-limited timing of the path found on the "
+                                  f"{n + 1}-point grid ({why}); most violated: {where}")
             remains = (f"a re-solve failed ({why}; most violated: {where}); the previous "
                        "solution is returned")
             break
@@ -375,7 +418,7 @@ METHOD = Method(
         Option("grid_points", "", 0, "number of grid points; 0 = chosen from max_error"),
         Option("max_error", "rad", 2e-2, "bound on 0.5 max|q''| ds^2 per grid interval"),
         Option("max_step", "rad", 0.5, "largest grid step in s"),
-        Option("min_grid_points", "", 40, "at least this many grid points"),
+        Option("min_grid_points", "", 100, "at least this many grid points"),
         Option("joints_per_point", "", 3, "joints whose limits are rows of the problem at each "
                "grid point and interval (the nearest to their limits, re-chosen from all)"),
         Option("time_cap", "s", 2.0, "wall-time cap of each IPOPT solve"),
