@@ -139,6 +139,97 @@ def bench_plan(problem: Problem) -> list[dict]:
     return rows
 
 
+def bench_topp_jerk(seeds: int = 50, reference_seeds: int = 10) -> dict:
+    """topp_jerk next to toppra on ``seeds`` seeded problems (same run, alternating): the dense
+    check, the distance of its samples from toppra's path (projection onto a toppra
+    SplineInterpolator built from the waypoints), the duration over toppra's, the solve times;
+    on the first ``reference_seeds`` also a reference solve on a 4x finer grid."""
+    import toppra  # noqa: PLC0415 (only this benchmark part needs it directly)
+    from scipy.spatial import cKDTree  # noqa: PLC0415
+
+    from solvers.plan import run_method  # noqa: PLC0415
+
+    jerk, tp = METHODS["topp_jerk"], METHODS["toppra"]
+    tp_opts = {**tp.option_defaults(), "certificate": 0, "doubling_check": 0}
+    rows = []
+    for seed in range(seeds):
+        problem = make_problem(seed)
+        r_tp = run_method(tp, problem.with_options(tp_opts))
+        r_j = run_method(jerk, problem.with_options(jerk.option_defaults()))
+        row = {"seed": seed, "status": r_j.status, "reason": r_j.reason,
+               "toppra_solve_s": r_tp.solve_time, "topp_jerk_solve_s": r_j.solve_time,
+               "toppra_duration_s": r_tp.trajectory.duration}
+        if r_j.ok:
+            diag = {d.name: d for d in r_j.diagnostics}
+            q = problem.positions
+            ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+            path = toppra.SplineInterpolator(ss, q, bc_type="clamped")
+            traj = r_j.trajectory
+            pts = traj.evaluate(np.linspace(0.0, traj.duration, 4000))
+            s_tab = np.linspace(0.0, ss[-1], 40001)
+            _, idx = cKDTree(path(s_tab)).query(pts)
+            s = s_tab[idx]
+            for _ in range(8):  # Newton on (q(s) - p) . q'(s) = 0
+                d = path(s) - pts
+                f = np.sum(d * path(s, 1), axis=1)
+                s = np.clip(s - f / (np.sum(path(s, 1) ** 2, axis=1)
+                                     + np.sum(d * path(s, 2), axis=1)), 0.0, ss[-1])
+            row.update({
+                "topp_jerk_duration_s": traj.duration,
+                "duration_over_toppra": traj.duration / r_tp.trajectory.duration,
+                "limits_ok": r_j.limits_ok,
+                "limits_exceeded": sorted({kind for c in r_j.joint_checks
+                                           for kind in ("velocity", "acceleration", "jerk")
+                                           if not getattr(c, kind).ok}),
+                "continuity": r_j.continuity,
+                "max_distance_from_toppra_path_rad": float(np.max(np.linalg.norm(
+                    path(s) - pts, axis=1))),
+                "grid_points": int(diag["grid_point_count"].values[0]),
+                "ipopt_iterations": int(diag["ipopt_iterations"].values[0]),
+                "jerk_binding_fraction": float(diag["jerk_binding_fraction"].values[0]),
+            })
+            if seed < reference_seeds:
+                ref = run_method(jerk, problem.with_options(
+                    {**jerk.option_defaults(), "grid_points": 4 * row["grid_points"],
+                     "time_cap": 60.0}))
+                row["reference_4x_duration_s"] = ref.trajectory.duration if ref.ok else None
+                row["duration_over_4x_reference"] = (traj.duration / ref.trajectory.duration
+                                                     if ref.ok else None)
+                row["reference_4x_solve_s"] = ref.solve_time
+        rows.append(row)
+    ok = [r for r in rows if r["status"] == "OK"]
+    refs = [r["duration_over_4x_reference"] for r in ok
+            if r.get("duration_over_4x_reference") is not None]
+    t_j = [r["topp_jerk_solve_s"] for r in rows]
+    t_tp = [r["toppra_solve_s"] for r in rows]
+    summary = {
+        "seeds": seeds, "ok": len(ok),
+        "limit_violations": sum(1 for r in ok if not r["limits_ok"]),
+        "max_distance_from_toppra_path_rad": max(r["max_distance_from_toppra_path_rad"]
+                                                 for r in ok) if ok else None,
+        "min_duration_over_toppra": min(r["duration_over_toppra"] for r in ok) if ok else None,
+        "median_duration_over_toppra": statistics.median(r["duration_over_toppra"] for r in ok)
+        if ok else None,
+        "max_duration_over_4x_reference": max(refs) if refs else None,
+        "reference_seeds": len(refs),
+        "topp_jerk_solve_median_s": statistics.median(t_j),
+        "topp_jerk_solve_max_s": max(t_j),
+        "toppra_solve_median_s": statistics.median(t_tp),
+        "solve_time_ratio_of_medians": statistics.median(t_j) / statistics.median(t_tp),
+    }
+    print(f"topp_jerk over {seeds} seeds: {len(ok)} OK, {summary['limit_violations']} with a "
+          f"limit exceeded on the dense check; max distance from toppra's path "
+          f"{summary['max_distance_from_toppra_path_rad']:.2e} rad; duration / toppra "
+          f"min {summary['min_duration_over_toppra']:.4f}, median "
+          f"{summary['median_duration_over_toppra']:.4f}; duration / 4x-finer reference max "
+          f"{summary['max_duration_over_4x_reference']:.4f} ({len(refs)} seeds); solve median "
+          f"{1e3 * summary['topp_jerk_solve_median_s']:.0f} ms (max "
+          f"{1e3 * summary['topp_jerk_solve_max_s']:.0f} ms) vs toppra "
+          f"{1e3 * summary['toppra_solve_median_s']:.1f} ms, ratio "
+          f"{summary['solve_time_ratio_of_medians']:.0f}x")
+    return {"summary": summary, "per_seed": rows}
+
+
 def main() -> dict:
     problem = make_problem()
     out = {
@@ -149,6 +240,7 @@ def main() -> dict:
         "toppra": bench_toppra(problem),
         "ruckig": bench_ruckig(problem),
         "plan": bench_plan(problem),
+        "topp_jerk": bench_topp_jerk(),
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(out, indent=2))

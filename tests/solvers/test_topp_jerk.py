@@ -111,7 +111,7 @@ def test_duration_within_one_percent_of_a_four_times_finer_grid():
     coarse = _run(problem)
     assert coarse.ok, coarse.message
     points = int(_diag(coarse, "grid_point_count").values[0])
-    fine = _run(problem, grid_points=4 * points)
+    fine = _run(problem, grid_points=4 * points, time_cap=60.0)
     assert fine.ok and fine.limits_ok and coarse.limits_ok
     assert coarse.trajectory.duration <= 1.01 * fine.trajectory.duration
 
