@@ -172,8 +172,8 @@ def bench_topp_jerk(seeds: int = 50, reference_seeds: int = 10) -> dict:
             for _ in range(8):  # Newton on (q(s) - p) . q'(s) = 0
                 d = path(s) - pts
                 f = np.sum(d * path(s, 1), axis=1)
-                s = np.clip(s - f / (np.sum(path(s, 1) ** 2, axis=1)
-                                     + np.sum(d * path(s, 2), axis=1)), 0.0, ss[-1])
+                df = np.sum(path(s, 1) ** 2, axis=1) + np.sum(d * path(s, 2), axis=1)
+                s = np.clip(s - f / np.where(df != 0.0, df, 1.0), 0.0, ss[-1])
             row.update({
                 "topp_jerk_duration_s": traj.duration,
                 "duration_over_toppra": traj.duration / r_tp.trajectory.duration,

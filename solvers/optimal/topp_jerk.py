@@ -24,9 +24,13 @@ Remedies, each round re-solving from the previous solution and its multipliers:
   piece are measured (dense samples refined by Newton steps) and the bounds of that interval
   and joint are tightened by the ratio.
 
-What remains after ``MAX_ROUNDS`` is reported; the plan's dense check has the last word.
+An excess below ``SCALE_BELOW`` (ends at rest) is removed exactly by slowing the whole profile
+down in time (velocity / lambda, acceleration / lambda^2, jerk / lambda^3; reported as
+``final_time_scale``); so is whatever remains after ``MAX_ROUNDS`` or a failed re-solve, with a
+note. With a moving end that is not possible: what remains is reported. The plan's dense check
+has the last word.
 Each IPOPT solve has a wall-time cap (option ``time_cap``) and polls the deadline every
-iteration. Failure of the first solve: ``INFEASIBLE`` (``TIME_CAP_REACHED`` when the cap
+iteration. Failure of the first solve: ``INFEASIBLE`` (the message says when the time cap
 stopped it), naming the most violated constraint (kind, grid point or interval, joint).
 Without any finite jerk limit the method is NOT_APPLICABLE (toppra's is the answer).
 
@@ -64,6 +68,9 @@ OVERCORRECT = 1.0
 #: an excess below this (relative, between the constrained points) is removed by slowing the
 #: whole profile down in time instead of another solve (ends at rest only)
 SCALE_BELOW = 2e-3
+#: the automatic grid has at most this many points (IPOPT's time grows with it); paths with
+#: more than half as many distinct waypoints are not applicable unless grid_points is set
+MAX_AUTO_GRID_POINTS = 400
 #: a constraint is binding when within this fraction of its bound
 BINDING_RTOL = 1e-3
 _OK_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -220,6 +227,18 @@ def _row_joints(pt: np.ndarray, iv: np.ndarray) -> np.ndarray:
     return np.concatenate(parts)
 
 
+def _slowed(x: np.ndarray, n: int, peaks) -> tuple[float, np.ndarray]:
+    """(lambda, x slowed down in time by lambda) so that every peak (velocity, acceleration,
+    jerk ratios to the limits, which scale by 1 / lambda, 1 / lambda^2, 1 / lambda^3) is
+    within its limit; exact: the path and the quartics are unchanged (ends at rest only, as
+    the end velocities scale too)."""
+    grow = 1.0 + 2.0 * LIMIT_MARGIN
+    lam = max(1.0, *(float(r.max() * grow) ** (1.0 / p)
+                     for r, p in zip(peaks, (1, 2, 3), strict=True)))
+    v, a, h = nlp.split(x, n)
+    return lam, np.concatenate([v / lam, a / lam**2, h * lam])
+
+
 def _locate(rows, bounds: Bounds) -> str:
     """The most violated constraint, named by kind, grid point or interval, and joint."""
     best, text = -np.inf, "none"
@@ -277,6 +296,13 @@ def solve(problem: Problem) -> Solution:
                      max_step=problem.option("max_step", 0.5),
                      min_points=int(problem.option("min_grid_points", 100)),
                      points=int(problem.option("grid_points", 0)))
+    if int(problem.option("grid_points", 0)) <= 0 and len(grid) > MAX_AUTO_GRID_POINTS:
+        if len(path.knots) > MAX_AUTO_GRID_POINTS // 2:
+            raise SolverError("NOT_APPLICABLE", f"{len(path.knots)} distinct waypoints: more "
+                              f"than topp_jerk solves on its automatic grid (at most "
+                              f"{MAX_AUTO_GRID_POINTS // 2}; option grid_points forces a "
+                              "grid)", not_applicable=True)
+        grid = make_grid(path, points=MAX_AUTO_GRID_POINTS)
     n, dof = len(grid) - 1, path.dof
     k = int(min(max(problem.option("joints_per_point", 2), 1), dof))
     pdata = nlp.PathData.of(path, grid)
@@ -298,7 +324,7 @@ def solve(problem: Problem) -> Solution:
     pt, iv = choose(_ratios(nlp.values(x_ref, full, n), bounds), k)
     iterations, lam, remains, rounds, reselections, last_missed = 0, None, "", 0, 0, False
     at_rest = path.sd_start == 0.0 and path.sd_end == 0.0
-    time_scale = 1.0
+    time_scale, peaks = 1.0, None
     for rounds in range(1, MAX_ROUNDS + 1):  # noqa: B007 (reported)
         problem.deadline.check()
         lbx, ubx, lbg, ubg = bounds.nlp(n, pdata.d1, ends, pt, iv)
@@ -312,9 +338,8 @@ def solve(problem: Problem) -> Solution:
             why = (f"stopped at its time cap of {time_cap:g} s" if stats["stopped"]
                    == "time cap" else f"IPOPT status {status}")
             if rounds == 1:
-                reason = "TIME_CAP_REACHED" if stats["stopped"] == "time cap" else "INFEASIBLE"
-                raise SolverError(reason, f"no jerk-limited timing of the path found on the "
-                                  f"{n + 1}-point grid ({why}); most violated: {where}")
+                raise SolverError("INFEASIBLE", f"no jerk-limited timing of the path found on "
+                                  f"the {n + 1}-point grid ({why}); most violated: {where}")
             remains = (f"a re-solve failed ({why}; most violated: {where}); the previous "
                        "solution is returned")
             break
@@ -331,13 +356,7 @@ def solve(problem: Problem) -> Solution:
             remains = ""
             break
         if not missed and worst <= 1.0 + SCALE_BELOW and at_rest:
-            # the last excess: slow the whole profile down in time (exact: velocity / lam,
-            # acceleration / lam^2, jerk / lam^3, the path and the quartics unchanged)
-            grow = 1.0 + 2.0 * LIMIT_MARGIN
-            time_scale = max(float(r.max()) * grow for r in peaks[:1])
-            time_scale = max(time_scale, *(float(r.max() * grow) ** (1.0 / p)
-                                           for r, p in zip(peaks[1:], (2, 3), strict=True)))
-            x = np.concatenate([v / time_scale, a / time_scale**2, h * time_scale])
+            time_scale, x = _slowed(x, n, peaks)
             remains = ""
             break
         remains = (f"after {rounds} solves a limit is still exceeded between the constrained "
@@ -356,6 +375,10 @@ def solve(problem: Problem) -> Solution:
             changed = _row_joints(new_pt, new_iv) != _row_joints(pt, iv)
             lam = (lam[0], np.where(changed, 0.0, lam[1]))
         pt, iv = new_pt, new_iv
+    if remains and at_rest and peaks is not None:
+        time_scale, x = _slowed(x, n, peaks)
+        remains += (f"; it is slowed down in time by {time_scale:.6g} so that it stays within "
+                    "every limit")
     v, a, h = nlp.split(x, n)
     traj = nlp.compose(path, grid, v, a, h)
     solve_time = time.perf_counter() - start

@@ -174,7 +174,7 @@ def test_not_applicable_without_a_jerk_limit_or_to_uncoordinated_motion():
 def test_time_cap_and_deadline_stop_the_solve():
     problem = _random(1)
     result = _run(problem, time_cap=1e-6)
-    assert result.reason == "TIME_CAP_REACHED" and "time cap" in result.message
+    assert result.reason == "INFEASIBLE" and "time cap" in result.message
     calls = iter(range(10**6))
     cancelled = Deadline(None, lambda: next(calls) > 20)  # cancelled inside the first solve
     with pytest.raises(Cancelled):
@@ -192,3 +192,19 @@ def test_listed_with_its_options_and_reusing_the_splines_knots():
     names = [o.name for o in METHOD.options]
     assert {"grid_points", "time_cap", "joints_per_point"} <= set(names)
     assert dict((o.name, o.unit) for o in METHOD.options)["time_cap"] == "s"
+
+
+def test_an_unfinished_remedy_is_slowed_down_in_time_until_within_every_limit(monkeypatch):
+    from solvers.optimal import topp_jerk
+
+    monkeypatch.setattr(topp_jerk, "MAX_ROUNDS", 1)  # stop after the first solve
+    result = _run(_random(4))
+    assert result.ok and result.limits_ok, result.message
+    assert _diag(result, "final_time_scale").values[0] > 1.0
+    assert "slowed down in time" in _diag(result, "note").text
+
+
+def test_too_many_waypoints_for_the_automatic_grid_is_not_applicable():
+    q = np.cumsum(np.random.default_rng(3).uniform(-0.2, 0.2, (260, 6)), axis=0)
+    result = _run(_problem(q))
+    assert result.status == "NOT_APPLICABLE" and "grid_points" in result.message
