@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from solvers.cartesian.request import CartesianPoint, CartesianRequest, prepare
+from solvers.cartesian.reference import prepare
+from solvers.cartesian.request import CartesianPoint, CartesianRequest
 from solvers.kinematics.model import get_robot
 from solvers.plan import plan
 from solvers.problem import Deadline, MotionType

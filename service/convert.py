@@ -25,7 +25,7 @@ from service import errors
 from service.errors import ServiceError, Violation
 from service.validate import PlanInput
 from solvers import plan as solver_plan
-from solvers.cartesian import request as cartesian_request
+from solvers.cartesian import reference as cartesian_reference
 from solvers.methods import METHODS, Method
 from solvers.problem import Deadline, Diagnostic, Problem, SolverError
 from solvers.trajectory import Trajectory
@@ -61,7 +61,7 @@ def build_problem(inp: PlanInput, deadline: Deadline) -> tuple[Problem, list[Dia
             deadline=deadline)
         return problem, []
     try:
-        problem, shared = cartesian_request.prepare(inp.robot, inp.cartesian, inp.limits,
+        problem, shared = cartesian_reference.prepare(inp.robot, inp.cartesian, inp.limits,
                                                     inp.motion, deadline)
     except SolverError as err:
         raise ServiceError(grpc.StatusCode.FAILED_PRECONDITION, err.reason, err.message,
@@ -221,7 +221,10 @@ def encode_result(result: solver_plan.MethodResult, joint_names, *,
                 max_position_error=float(dev.max_position_error),
                 max_orientation_error=float(dev.max_orientation_error),
                 within_tolerance=bool(dev.within_tolerance), knot_count=int(dev.knot_count),
-                path_parameter_of_max=float(dev.path_parameter_of_max)))
+                path_parameter_of_max=float(dev.path_parameter_of_max),
+                max_timing_position_error=float(dev.timing_position_error),
+                max_timing_orientation_error=float(dev.timing_orientation_error),
+                max_speed_deviation=float(dev.speed_deviation)))
         out.diagnostics.extend(encode_diagnostic(d) for d in result.diagnostics)
         if sample_period is not None:
             count = len(traj.sample_times(sample_period)) if traj.duration / sample_period \

@@ -401,7 +401,8 @@ def _cartesian_motion(bad: _Collector, wp: pb.CartesianWaypoints, robot, tool_fr
     tol = req.cartesian_tolerance
     tolerances = []
     for name, value, default in (("position", tol.position, 1e-3),
-                                 ("orientation", tol.orientation, 1e-2)):
+                                 ("orientation", tol.orientation, 1e-2),
+                                 ("timing_position", tol.timing_position, 0.0)):
         tpath = f"{prefix}cartesian_tolerance.{name}"
         if not math.isfinite(value):
             bad.add(errors.INVALID_NUMBER, tpath, f"must be finite, got {_fmt(value)}")
@@ -419,7 +420,8 @@ def _cartesian_motion(bad: _Collector, wp: pb.CartesianWaypoints, robot, tool_fr
     return CartesianRequest(
         points=tuple(points), orientation=orientation or "slerp",
         knot_placement=knots or "adaptive", position_tolerance=tolerances[0],
-        orientation_tolerance=tolerances[1], seed=seed, tool_frame=tool_frame)
+        orientation_tolerance=tolerances[1], timing_tolerance=tolerances[2], seed=seed,
+        tool_frame=tool_frame)
 
 
 # --------------------------------------------------------------------------- limits

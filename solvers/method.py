@@ -32,10 +32,11 @@ class Method:
     ``cartesian``: whether the method can be run on Cartesian requests (through the IK
     knots, see solvers.cartesian); ``needs_robot``: whether it needs a kinematic model.
     ``cartesian_knots``: on Cartesian requests, ``"search"`` (the knot count and placement
-    are chosen for this method until its deviation meets the tolerance) or ``"integrate"``
-    (the method follows the path itself, e.g. resolved-rate; only its step count is
-    searched). ``reuses_knots_of``: a method whose geometric path this one re-times (TOPPRA
-    re-times the spline): its knots are tried first, since the bound carries over.
+    are chosen for this method until its deviation meets the tolerance, see
+    :mod:`solvers.cartesian.knot_search`) or ``"integrate"`` (the method follows the path
+    itself, e.g. resolved-rate; only its step count is searched). ``reuses_knots_of``: a
+    method whose geometric path this one follows (the stop-at-every-knot interpolants follow
+    linear's joint path, TOPPRA re-times the spline): its knots are tried first.
     """
 
     name: str

@@ -1,5 +1,9 @@
 """The Plan pipeline: Problem -> for each method: solve -> Trajectory -> checks -> MethodResult.
 
+On a Cartesian request (``problem.cartesian``, the prepared
+:class:`~solvers.cartesian.reference.CartesianReference`) the method is run through
+:func:`solvers.cartesian.knot_search.solve`, which chooses its knots and measures its deviation.
+
 One method failing never fails the others: a :class:`SolverError` or an unexpected exception
 becomes that method's FAILED result. Only :class:`Cancelled` (deadline, cancellation) stops
 the whole plan.
@@ -10,57 +14,20 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from solvers import checks
+from solvers.cartesian import knot_search
 from solvers.methods import METHODS, Method
-from solvers.problem import Cancelled, Diagnostic, Problem, Solution, SolverError
+from solvers.problem import Cancelled, Problem, SolverError
+from solvers.result import CartesianDeviation, MethodResult
+
+__all__ = ["CartesianDeviation", "MethodResult", "applicable", "plan", "run_method"]
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class CartesianDeviation:
-    """Measured distance of the realised tool path from the requested one."""
-
-    max_position_error: float  # m
-    max_orientation_error: float  # rad
-    within_tolerance: bool
-    knot_count: int
-    path_parameter_of_max: float = 0.0
-
-
-@dataclass
-class MethodResult:
-    method: str
-    status: str  # "OK", "FAILED", "NOT_APPLICABLE"
-    reason: str = ""
-    message: str = ""
-    solution: Solution | None = None
-    joint_checks: list[checks.JointCheck] = field(default_factory=list)
-    continuity: str = ""
-    passes_through_waypoints: bool = False
-    cartesian_deviation: CartesianDeviation | None = None
-    solve_time: float = 0.0
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "OK"
-
-    @property
-    def limits_ok(self) -> bool:
-        return self.ok and all(c.ok for c in self.joint_checks)
-
-    @property
-    def trajectory(self):
-        return None if self.solution is None else self.solution.trajectory
-
-    @property
-    def diagnostics(self) -> list[Diagnostic]:
-        return [] if self.solution is None else self.solution.diagnostics
 
 
 def applicable(method: Method, problem: Problem) -> str | None:
@@ -82,7 +49,7 @@ def run_method(method: Method, problem: Problem) -> MethodResult:
     deviation = None
     try:
         if problem.cartesian is not None:
-            solution, deviation = problem.cartesian.solve(method, problem)
+            solution, deviation = knot_search.solve(method, problem)
         else:
             solution = method.solve(problem)
     except Cancelled:

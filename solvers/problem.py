@@ -11,11 +11,14 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from solvers.trajectory import Trajectory
+
+if TYPE_CHECKING:  # annotations only: the Cartesian types build on this module
+    from solvers.cartesian.reference import CartesianKnots, CartesianReference
 
 
 class MotionType(StrEnum):
@@ -109,7 +112,12 @@ class Problem:
     motion : MotionType
     options : mapping of option name -> value, for the method being run
     robot : the kinematic model (solvers.kinematics), or None
-    cartesian : the Cartesian context (solvers.cartesian), or None for joint-space requests
+    cartesian : the requested Cartesian motion
+        (:class:`solvers.cartesian.reference.CartesianReference`), or None for joint-space
+        requests
+    knots : on a Cartesian request, the knots this run of the method is given
+        (:class:`solvers.cartesian.reference.CartesianKnots`: path parameters, times, requested
+        tool velocities), or None
     deadline : Deadline, polled by long solves
     """
 
@@ -122,7 +130,8 @@ class Problem:
     motion: MotionType = MotionType.COORDINATED
     options: Mapping[str, float] = field(default_factory=dict)
     robot: Any = None
-    cartesian: Any = None
+    cartesian: CartesianReference | None = None
+    knots: CartesianKnots | None = None
     deadline: Deadline = field(default_factory=Deadline.none)
 
     @property

@@ -21,24 +21,23 @@ from solvers.trajectory import from_hermite
 
 
 def solve(problem: Problem) -> Solution:
-    knots = problem.cartesian
-    if knots is None or not hasattr(knots, "task_velocities") or problem.robot is None:
+    knots = problem.knots
+    if knots is None or problem.robot is None:
         raise SolverError("NOT_APPLICABLE", "cubic_task_velocities needs Cartesian waypoints "
                           "and a robot (task velocities mapped through the Jacobian)",
                           not_applicable=True)
-    ctx = knots.context
-    robot = ctx.robot
+    robot, frame = problem.robot, knots.reference.frame
     mask = list(robot.task_mask)
     sigma0 = problem.option("singular_threshold", 1e-3)
     refuse = problem.option("refuse_singular", 1.0) != 0.0
     q = np.asarray(problem.positions, dtype=float)
     times = np.asarray(problem.times, dtype=float)
-    xd = knots.task_velocities()[:, mask]
+    xd = knots.task_velocities[:, mask]
     v = np.empty_like(q)
     smin = np.empty(len(q))
     for i in range(len(q)):
         # the inverse (square), the pseudo-inverse (redundant), damped below sigma0
-        inv, smin[i], _ = dls_inverse(robot.task_jacobian(q[i], ctx.frame), sigma0, 0.05)
+        inv, smin[i], _ = dls_inverse(robot.task_jacobian(q[i], frame), sigma0, 0.05)
         if smin[i] < sigma0 and refuse:
             raise SolverError(
                 "SINGULAR_PATH", f"knot {i} (path parameter {knots.s[i]:.6g}) is near a "

@@ -51,7 +51,7 @@ class LineSegment:
 
     def d1(self, u: np.ndarray) -> np.ndarray:
         u = np.atleast_1d(np.asarray(u, dtype=float))
-        return np.tile(self.p1 - self.p0, (u.shape[0], 1))
+        return np.broadcast_to(self.p1 - self.p0, (u.shape[0], 3))
 
     def d2(self, u: np.ndarray) -> np.ndarray:
         u = np.atleast_1d(np.asarray(u, dtype=float))
@@ -266,6 +266,12 @@ class Path:
                                    self.rotations[k].angular_velocity(u)], axis=1) / w[k]
 
         return self._by_segment(s, fn)
+
+    def tangents(self, s: np.ndarray) -> np.ndarray:
+        """dp/ds, the position part of :meth:`velocity` alone, (m,) -> (m, 3), m."""
+        if not hasattr(self, "_widths"):
+            self._widths = np.diff(self.boundaries)
+        return self._by_segment(s, lambda k, u: self.segments[k].d1(u) / self._widths[k])
 
     def acceleration(self, s: np.ndarray) -> np.ndarray:
         """Second derivative per unit s^2, (m,) -> (m, 6): (d2p/ds2, d omega/ds)."""

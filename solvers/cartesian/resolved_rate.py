@@ -24,17 +24,16 @@ from solvers.problem import Diagnostic, Problem, Solution, SolverError
 from solvers.trajectory import from_hermite
 
 
-def _context(problem: Problem):
-    ctx = getattr(problem.cartesian, "context", None)
-    if ctx is None or problem.robot is None:
+def _reference(problem: Problem):
+    if problem.knots is None or problem.robot is None:
         raise SolverError("NOT_APPLICABLE", "resolved_rate tracks a Cartesian path: it needs "
                           "Cartesian waypoints and a robot", not_applicable=True)
-    return ctx
+    return problem.knots.reference
 
 
 def solve(problem: Problem) -> Solution:
-    ctx = _context(problem)
-    robot, frame = ctx.robot, ctx.frame
+    ref = _reference(problem)
+    robot, frame = ref.robot, ref.frame
     mask = list(robot.task_mask)
     steps = int(problem.option("steps", 0))
     if steps == 0:  # auto, outside the Cartesian context: a fixed fine step
@@ -45,7 +44,7 @@ def solve(problem: Problem) -> Solution:
     gain = problem.option("feedback_gain", 0.0)
     sigma0 = problem.option("singular_threshold", 0.02)
     lam_max = problem.option("max_damping", 0.05)
-    duration = ctx.timelaw.duration
+    duration = ref.timelaw.duration
     t = np.linspace(0.0, duration, steps + 1)
     q = np.array(problem.positions[0], dtype=float)
     smins = np.empty(steps + 1)
@@ -53,7 +52,7 @@ def solve(problem: Problem) -> Solution:
 
     def rate(tk: float, qk: np.ndarray):
         p, rot, jac = robot.fk_jacobian(qk, frame)
-        p_ref, r_ref, v_ref = ctx.reference(np.array([tk]))
+        p_ref, r_ref, v_ref = ref.pose_at(np.array([tk]))
         xd = v_ref[0][mask]
         if gain > 0.0:
             xd = xd + gain * robot.pose_error_vector(p, rot, p_ref[0], r_ref[0])[mask]
@@ -78,9 +77,9 @@ def solve(problem: Problem) -> Solution:
         if not np.all(np.isfinite(q)):
             raise SolverError("NUMERICAL_ERROR", f"integration diverged at t = {t[k]:.4g} s")
     traj = from_hermite(t, qs, qds)
-    p_ref, r_ref, _ = ctx.reference(t)
+    p_ref, r_ref, _ = ref.pose_at(t)
     p, rot = robot.fk_many(qs, frame)
-    pos_err, ori_err = ctx.errors(p, rot, p_ref, r_ref)
+    pos_err, ori_err = ref.errors(p, rot, p_ref, r_ref)
     diags = [
         Diagnostic("min_singular_value", smins.tolist(), "",
                    f"smallest singular value of the task Jacobian at each of the {steps + 1} "

@@ -36,4 +36,5 @@ METHOD = Method(
     source="lecture eq. 16",
     solve=solve,
     options=fraction_options("peak speed", "peak acceleration"),
+    reuses_knots_of="linear",  # at rest at every knot: linear's joint path
 )

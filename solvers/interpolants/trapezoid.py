@@ -69,4 +69,5 @@ METHOD = Method(
     source="lecture eq. 13",
     solve=solve,
     options=fraction_options("cruise speed V", "acceleration a"),
+    reuses_knots_of="linear",  # at rest at every knot: linear's joint path
 )

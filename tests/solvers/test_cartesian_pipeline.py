@@ -14,7 +14,8 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from solvers.cartesian.request import CartesianPoint, CartesianRequest, prepare
+from solvers.cartesian.reference import prepare
+from solvers.cartesian.request import CartesianPoint, CartesianRequest
 from solvers.kinematics.model import get_robot
 from solvers.plan import plan
 from solvers.problem import Cancelled, Deadline, MotionType, SolverError
@@ -92,15 +93,17 @@ def test_line_deviation_within_tolerance_on_independent_dense_fk(case, placement
         traj = res.trajectory
         t = np.linspace(0.0, traj.duration, DENSE)
         p, _ = raw(traj.evaluate(t))
-        # weaker than the same-parameter error, and independent of the time law:
-        assert np.max(_line_distance(p, a, b)) <= tol * 1.01
-        # the same-parameter error, geometry from eq. 3 directly
+        # path deviation: distance to the line (closed form), never above the reported
+        # figure (an upper bound), which is tight
+        path_err = np.max(_line_distance(p, a, b))
+        assert path_err <= dev.max_position_error * (1 + 1e-6), name
+        assert dev.max_position_error <= 1.05 * path_err + 1e-12, name
+        # timing deviation: the same-parameter error, geometry from eq. 3 directly
         s = law.s(t)
         requested = a + s[:, None] * (b - a)
-        err = np.linalg.norm(p - requested, axis=1)
-        assert np.max(err) <= tol * 1.02, name
-        # the reported figure is the one measured (within the sampling refinement)
-        assert dev.max_position_error >= 0.9 * np.max(err)
+        err = np.max(np.linalg.norm(p - requested, axis=1))
+        assert err <= dev.timing_position_error * (1 + 1e-6), name
+        assert dev.timing_position_error <= 1.05 * err + 1e-12, name
 
 
 @pytest.mark.parametrize("case", ["scara", "ur5"])
@@ -416,7 +419,7 @@ def test_reported_branch_is_the_seeds_and_the_knots_are_its_closed_form_ik():
 
 def test_parabolic_blend_leaves_the_path_and_reports_the_deviation_it_measured():
     """The blend misses its via knots (eq. 15): its Cartesian deviation is its own, and it
-    is the one an independent dense FK measures against the line at the same parameter."""
+    is the one an independent dense FK measures against the line (closed-form distance)."""
     robot, points, (a, b) = _scara_line()
     problem, _, results = _plan(robot, points, ["parabolic_blend"], "uniform", tol=1e-3)
     res = results["parabolic_blend"]
@@ -426,10 +429,10 @@ def test_parabolic_blend_leaves_the_path_and_reports_the_deviation_it_measured()
     traj = res.trajectory
     t = np.linspace(0.0, traj.duration, DENSE)
     p, _ = RawFk("scara")(traj.evaluate(t))
-    err = np.linalg.norm(p - (a + problem.cartesian.timelaw.s(t)[:, None] * (b - a)), axis=1)
-    assert np.max(err) > 1e-6  # it does leave the path
-    assert dev.max_position_error == pytest.approx(np.max(err), rel=0.1)
-    assert dev.within_tolerance and np.max(err) <= 1e-3  # the knot search met the tolerance
+    err = np.max(_line_distance(p, a, b))
+    assert err > 1e-6  # it does leave the path
+    assert err <= dev.max_position_error * (1 + 1e-6) <= 1.05 * err
+    assert dev.within_tolerance and err <= 1e-3  # the knot search met the tolerance
 
 
 @pytest.mark.parametrize("s, point", [(0.5, 1), (0.9, 2)])
@@ -512,8 +515,8 @@ def test_knot_velocities_are_the_pseudo_inverse_of_the_task_velocity_per_knot():
 def test_a_search_whose_error_stops_falling_stops_early_and_reports_the_miss_it_measured():
     """Ruckig on the UR5 line at 1 mm, uniform knots: more knots do not help (with many it
     re-times them and leaves the path), so the knot search stops on the stall, says so, and the
-    reported miss is the same-parameter error of an independent dense check (raw Pinocchio
-    FK, eq. 3 line at s(t) of the time law)."""
+    reported miss is the path deviation of an independent dense check (raw Pinocchio FK,
+    distance to the eq. 3 line in closed form)."""
     robot, points, (a, b) = _ur5_line()
     problem, _, results = _plan(robot, points, ["ruckig"], "uniform", tol=1e-3, tol_o=1e-2,
                                 seed=robot.home)
@@ -527,13 +530,9 @@ def test_a_search_whose_error_stops_falling_stops_early_and_reports_the_miss_it_
     traj = res.trajectory
     t = np.linspace(0.0, traj.duration, DENSE)
     p, _ = RawFk("ur5")(traj.evaluate(t))
-    if "same path parameter" in text:
-        err = np.linalg.norm(p - (a + problem.cartesian.timelaw.s(t)[:, None] * (b - a)),
-                             axis=1)
-    else:  # re-timed: the distance to the path
-        err = _line_distance(p, a, b)
-    assert np.max(err) > 1e-3
-    assert 0.9 * np.max(err) <= dev.max_position_error <= 1.001 * np.max(err)
+    path_err = np.max(_line_distance(p, a, b))  # path deviation: distance to the line
+    assert path_err > 1e-3
+    assert path_err <= dev.max_position_error * (1 + 1e-6) <= 1.05 * path_err
 
 
 @pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-4, 0.3, 2.0, np.pi - 1e-2, np.pi - 1e-5])

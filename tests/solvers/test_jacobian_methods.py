@@ -18,7 +18,8 @@ from scipy.optimize import brentq
 from scipy.spatial.transform import Rotation, Slerp
 
 from solvers.cartesian.jacobian import dls_inverse
-from solvers.cartesian.request import CartesianPoint, CartesianRequest, prepare
+from solvers.cartesian.reference import prepare
+from solvers.cartesian.request import CartesianPoint, CartesianRequest
 from solvers.kinematics.model import get_robot
 from solvers.methods import METHODS
 from solvers.plan import plan
@@ -161,7 +162,11 @@ def test_resolved_rate_near_a_singularity_damps_and_reports_its_tracking_error()
     assert min(_diag(res, "min_singular_value").values) < 0.05
     tracking = _diag(res, "tracking_error").values[0]
     assert tracking > 1e-4  # the price of damping, reported ...
-    assert res.cartesian_deviation.max_position_error >= 0.9 * tracking  # ... and measured
+    # ... and measured: tracking error is the same-parameter (timing) error at the steps;
+    # the path deviation (to the nearest path point) is never above it
+    dev = res.cartesian_deviation
+    assert dev.timing_position_error >= 0.999 * tracking
+    assert dev.max_position_error <= dev.timing_position_error * (1 + 1e-9)
     assert not res.cartesian_deviation.within_tolerance
 
 

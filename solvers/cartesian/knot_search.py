@@ -1,0 +1,548 @@
+"""Knot selection for one method on a Cartesian request (lecture §5, textbook §5).
+
+:func:`solve` chooses the Cartesian knots **for that method** (the path deviation of
+joint-linear interpolation shrinks like h^2, that of a C2 spline through the same IK knots like
+h^4), runs the method on the IK solutions there, timed by the requested time law, and measures
+the result with :mod:`solvers.cartesian.deviation`:
+
+- ``uniform``: the smallest number of equidistant knots (per segment, in proportion to its
+  share of the path) that meets the tolerance: counts predicted from the error model
+  score ~ C n^-2 until one passes, then bisection, so the count below the answer fails;
+- ``adaptive``: from each knot the longest step that still meets the tolerance (a search on the
+  step length driven by the error model score ~ C h^p, p re-estimated from each good/bad
+  bracket; each step checked with the method run on a local window of knots), then a dense
+  global re-check that bisects any interval still out of tolerance (Taylor's bounded
+  deviation); a uniform count below the adaptive one is tried, so adaptive never needs more.
+
+A method that follows another's path (``Method.reuses_knots_of``: the stop-at-every-knot
+interpolants follow linear's joint path, TOPPRA re-times the spline) is first tried on that
+method's knots. A method that re-times the knots or leaves them (Ruckig, blends) has no
+meaningful local window: its knots come from bisection and uniform counts, the fewer wins.
+
+Search limits: at most :data:`MAX_KNOTS` knots and :data:`MAX_SEARCH_SECONDS` per method (at
+most a quarter of the remaining deadline); past them, or when more knots stop lowering the
+error, the best knots found are returned with ``within_tolerance = False`` and a note.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from solvers.cartesian import deviation as dev
+from solvers.cartesian.reference import REPORT_SAMPLES, CartesianKnots, CartesianReference
+from solvers.method import Method
+from solvers.problem import Diagnostic, Problem, Solution, SolverError
+from solvers.result import CartesianDeviation
+from solvers.trajectory import Trajectory
+
+#: most knots any method gets (the search stops there and reports the best it found)
+MAX_KNOTS = 2000
+#: wall-clock budget of one method's knot search, s (the deadline is polled as well)
+MAX_SEARCH_SECONDS = 10.0
+#: dense samples per knot interval during the search (the reported figure: REPORT_SAMPLES)
+SEARCH_SAMPLES = 16
+#: adaptive step search: score aimed at by the error model, relative resolution of the step
+#: length (stop when good and bad steps are this close), most trials after the first success
+STEP_TARGET = 0.97
+STEP_RESOLUTION = 0.02
+STEP_TRIALS = 8
+#: a knot-count search stops early when its score has not fallen below STALL_FACTOR x its
+#: best for STALL_ROUNDS rounds in a row
+STALL_FACTOR = 0.9
+STALL_ROUNDS = 3
+#: integration steps of a path-following method: 16, 32, ... up to this
+MAX_STEPS = 4096
+
+
+def solve(method: Method, problem: Problem) -> tuple[Solution, CartesianDeviation]:
+    """Choose knots for ``method`` on the Cartesian request of ``problem``, run it, measure."""
+    ref: CartesianReference = problem.cartesian
+    if not ref.planned:
+        raise SolverError("NOT_APPLICABLE", "orientation interpolation matrix_diagnostic "
+                          "is a diagnostic only (its matrices are not rotations): no "
+                          "motion is planned; see matrix_interpolation_orthonormality_error",
+                          not_applicable=True)
+    if method.cartesian_knots == "integrate":
+        return _integrate(method, problem, ref)
+    search = _KnotSearch(ref, method, problem)
+    solution, deviation, knots = search.run(ref.request.knot_placement,
+                                            ref.chosen.get(method.reuses_knots_of))
+    ref.chosen[method.name] = knots
+    return solution, deviation
+
+
+def knots_for(ref: CartesianReference, s: np.ndarray, t_abs: np.ndarray) -> CartesianKnots:
+    """The knots a method is given: path parameters s, times from ``t_abs[0]``."""
+    return CartesianKnots(ref, s, t_abs - t_abs[0], float(t_abs[0]),
+                          ref.task_velocity_at(s, t_abs))
+
+
+def deviation_of(ref: CartesianReference, m: dev.Measure, knots: int) -> CartesianDeviation:
+    return CartesianDeviation(m.max_position, m.max_orientation,
+                              m.score(ref.tolerance) <= 1.0, knots, m.s_of_max,
+                              m.timing_position, m.timing_orientation, m.speed_deviation)
+
+
+def _deviation_diagnostic(m: dev.Measure, definition: str) -> Diagnostic:
+    return Diagnostic(
+        "cartesian_deviation",
+        [m.max_position, m.max_orientation, m.timing_position, m.timing_orientation,
+         m.speed_deviation], "m|rad|m|rad|",
+        "path deviation (position m, orientation rad), timing deviation (position m, "
+        "orientation rad at the same path parameter of the time law), speed deviation "
+        f"(relative to the requested peak speed); {definition}")
+
+
+def _integrate(method: Method, problem: Problem, ref: CartesianReference):
+    """Run a path-following method; with ``steps = 0`` (auto) double the step count from 16
+    until the measured deviation meets the tolerance (at most :data:`MAX_STEPS`), keeping the
+    best; damping-limited errors (near singularities) stop the doubling early."""
+    s_pts = ref.path.boundaries
+    knots = knots_for(ref, s_pts, ref.point_t)
+    auto = float(problem.options.get("steps", 0)) == 0
+    steps = 16 if auto else int(problem.options["steps"])
+    tol = ref.tolerance
+    best, stale = None, 0
+    while True:
+        problem.deadline.check()
+        opts = {**dict(problem.options), "steps": steps}
+        sol = method.solve(replace(problem, knots=knots, options=opts))
+        t = sol.trajectory.breaks
+        m = dev.measure(ref.checker, sol.trajectory, t, ref.timelaw.s(t),
+                        per_interval=SEARCH_SAMPLES // 2, timing=tol.timing > 0.0)
+        score = m.score(tol)
+        if best is None or score < best[2]:
+            stale = 0 if best is None or score < STALL_FACTOR * best[2] else stale + 1
+            best = (sol, m, score)
+        else:
+            stale += 1
+        if not auto or best[2] <= 1.0 or steps >= MAX_STEPS or stale >= STALL_ROUNDS:
+            break  # (stale: no longer improving, damping - not the step - limits it)
+        steps *= 2
+    sol = best[0]
+    t = sol.trajectory.breaks
+    m = dev.measure(ref.checker, sol.trajectory, t, ref.timelaw.s(t),
+                    per_interval=SEARCH_SAMPLES, rounds=dev.REPORT_REFINE_ROUNDS, speed=True)
+    sol.diagnostics.append(_deviation_diagnostic(
+        m, f"dense FK of the integrated trajectory, {SEARCH_SAMPLES} samples per integration "
+        "step" + (" (step count chosen for the tolerance)" if auto else "")))
+    return sol, deviation_of(ref, m, len(t))
+
+
+@dataclass
+class _Trial:
+    s: np.ndarray
+    solution: Solution
+    measure: dev.Measure
+    score: float
+    mode: str  # "time_law" | "retimed" | "nearest" | "refused"
+
+
+def _better(a: _Trial, b: _Trial) -> bool:
+    """a is better than b: within tolerance with fewer knots, else a smaller error."""
+    if a.score <= 1.0 and b.score <= 1.0:
+        return len(a.s) < len(b.s)
+    if a.score <= 1.0 or b.score <= 1.0:
+        return a.score <= 1.0
+    return a.score < b.score
+
+
+_DEFINITION = {
+    "time_law": "the method keeps the requested time law",
+    "retimed": "the method re-timed the knots (same geometry, its own times)",
+    "nearest": "the method leaves the knot timing",
+    "refused": "the method refused these knots",
+}
+
+
+class _KnotSearch:
+    """Knot selection for one method (uniform or adaptive), with dense re-checks."""
+
+    def __init__(self, ref: CartesianReference, method: Method, problem: Problem) -> None:
+        self.ref, self.method, self.problem = ref, method, problem
+        self.tol = ref.tolerance
+        self.started = time.perf_counter()
+        # leave time for the other methods of the plan: at most a quarter of what is left
+        remaining = problem.deadline.remaining()
+        self.budget = MAX_SEARCH_SECONDS if remaining is None else max(
+            0.0, min(MAX_SEARCH_SECONDS, 0.25 * remaining))
+        self.evaluations = 0
+        self.best: _Trial | None = None
+        self.out_of_budget = False
+        self.point_s = ref.path.boundaries
+        self.split_at_stops = False
+        self.refusals: list[str] = []
+        self.refuses_velocities = False
+        self.stalled: str | None = None  # why a search stopped early (error not improving)
+        self.stop_s = ref.path.boundaries[ref.path.corners()]
+
+    # -------------------------------------------------------------- one trial
+    def _budget_left(self) -> bool:
+        self.problem.deadline.check()
+        if time.perf_counter() - self.started > self.budget:
+            self.out_of_budget = True
+        return not self.out_of_budget
+
+    def _run(self, s: np.ndarray, exact_velocities: bool = False):
+        """Run the method on knots s; returns (solution, absolute knot times).
+
+        ``exact_velocities``: give the requested joint velocities J^+ x_dot at every knot as
+        ``problem.velocities`` (local windows: their ends are not at rest).
+        """
+        ref = self.ref
+        q = ref.ik(s)
+        t_abs = ref.knot_times(s)  # the requested points keep their exact (given) times
+        vel = ref.knot_velocities(q, s, t_abs) if exact_velocities else None
+        self.evaluations += 1
+        if self.split_at_stops:
+            return self._run_split(s, q, t_abs), t_abs
+        sub = replace(self.problem, positions=q, times=t_abs - t_abs[0], velocities=vel,
+                      knots=knots_for(ref, s, t_abs))
+        return self.method.solve(sub), t_abs
+
+    def _run_split(self, s: np.ndarray, q: np.ndarray, t_abs: np.ndarray) -> Solution:
+        """The method run separately on each stretch between stops, chained in time.
+
+        The requested tool is at rest at every corner, so a method that re-times its own
+        spline (which would round the corner) is run on each corner-free stretch instead.
+        """
+        cuts = [0] + [int(np.searchsorted(s, b)) for b in self.stop_s] + [len(s) - 1]
+        parts, times, diags = [], [0.0], []
+        offset = 0.0
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            if b <= a:
+                continue
+            sl = slice(a, b + 1)
+            sub = replace(self.problem, positions=q[sl], times=t_abs[sl] - t_abs[a],
+                          velocities=None, knots=knots_for(self.ref, s[sl], t_abs[sl]))
+            sol = self.method.solve(sub)
+            parts.append(sol.trajectory)
+            wt = sol.waypoint_times if sol.waypoint_times is not None else np.linspace(
+                0.0, sol.trajectory.duration, b - a + 1)
+            times.extend(offset + np.asarray(wt[1:], float))
+            offset += sol.trajectory.duration
+            diags.extend(sol.diagnostics)
+        diags.append(Diagnostic("cartesian_stretches", list(self.stop_s), "",
+                                "the method was run separately between the stops at these "
+                                "path parameters (corners, where the tool is at rest)"))
+        return Solution(Trajectory.concatenate(parts), diags, np.array(times))
+
+    def _timing(self, sol: Solution, t_rel: np.ndarray) -> tuple[str, np.ndarray]:
+        """(mode, the knots' times on the trajectory) of ``sol`` run on knots timed t_rel."""
+        traj, wt = sol.trajectory, sol.waypoint_times
+        same_times = wt is not None and len(wt) == len(t_rel) and np.allclose(
+            wt, t_rel, atol=1e-9)
+        same_span = abs(traj.duration - t_rel[-1]) <= 1e-6 * max(1.0, t_rel[-1])
+        if same_times or (wt is None and same_span):
+            return "time_law", t_rel
+        if wt is not None and len(wt) == len(t_rel) and np.all(np.diff(wt) > 0):
+            return "retimed", np.asarray(wt, float)
+        return "nearest", np.linspace(0.0, traj.duration, len(t_rel))
+
+    def _measure(self, sol: Solution, s: np.ndarray, t_abs: np.ndarray, per_interval: int,
+                 rounds: int = dev.REFINE_ROUNDS, intervals=None, speed: bool = False):
+        mode, knot_t = self._timing(sol, t_abs - t_abs[0])
+        m = dev.measure(self.ref.checker, sol.trajectory, knot_t, s, offset=float(t_abs[0]),
+                        same_parameter=mode == "time_law", per_interval=per_interval,
+                        rounds=rounds, intervals=intervals,
+                        timing=speed or self.tol.timing > 0.0, speed=speed)
+        return mode, m
+
+    def trial(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
+              final: bool = False) -> _Trial:
+        try:
+            sol, t_abs = self._run(s)
+        except SolverError as err:
+            if self.best is None:  # the method cannot run on these knots at all
+                raise
+            # it refuses this knot set (too many knots, ...): a failed trial, keep the best
+            self.refusals.append(f"{len(s)} knots: {err.reason}")
+            return _Trial(s, self.best.solution, dev.Measure.failed(len(s) - 1), np.inf,
+                          "refused")
+        mode, m = self._measure(sol, s, t_abs, per_interval,
+                                dev.REPORT_REFINE_ROUNDS if final else dev.REFINE_ROUNDS,
+                                speed=final)
+        tr = _Trial(s, sol, m, m.score(self.tol), mode)
+        if self.best is None or _better(tr, self.best):
+            self.best = tr
+        return tr
+
+    # -------------------------------------------------------------- uniform
+    def uniform_knots(self, m: int) -> np.ndarray:
+        """About m equidistant intervals over the path, every requested point a knot."""
+        b = self.point_s
+        parts = []
+        for a, c in zip(b[:-1], b[1:], strict=True):
+            n = max(1, int(np.ceil(m * (c - a) - 1e-9)))
+            parts.append(np.linspace(a, c, n + 1)[:-1])
+        return np.concatenate(parts + [[1.0]])
+
+    def uniform(self, limit: int = MAX_KNOTS) -> _Trial | None:
+        """Smallest uniform count meeting the tolerance, searched up to ``limit`` knots.
+
+        Counts grow by the error model score ~ C m^-2 (at least by one, at most 16-fold)
+        until one passes, then bisection between the last failing and the passing count.
+        None when ``limit < MAX_KNOTS`` and no count up to it passes.
+        """
+        m, lo, hi, hi_trial = 1, 0, None, None
+        best, stale = np.inf, 0
+        while self._budget_left():
+            s = self.uniform_knots(m)
+            if len(s) > limit:
+                if limit >= MAX_KNOTS:
+                    break
+                while m > lo + 1 and len(self.uniform_knots(m)) > limit:
+                    m -= 1
+                s = self.uniform_knots(m)
+                if m <= lo or len(s) > limit:
+                    return None
+                tr = self.trial(s)
+                if tr.score > 1.0:
+                    return None
+                hi, hi_trial = m, tr
+                break
+            tr = self.trial(s)
+            if tr.score <= 1.0:
+                hi, hi_trial = m, tr
+                break
+            lo = m
+            if tr.mode == "refused" or len(s) >= MAX_KNOTS:  # more knots will not help
+                break
+            stale = 0 if tr.score < STALL_FACTOR * best else stale + 1
+            best = min(best, tr.score)
+            if stale >= STALL_ROUNDS:
+                self.stalled = f"more uniform knots stopped helping at {len(s)}"
+                break
+            grow = np.sqrt(tr.score / STEP_TARGET) if np.isfinite(tr.score) else 2.0
+            m = int(min(max(m + 1, np.ceil(m * min(grow, 16.0))), MAX_KNOTS))
+        if hi is None:
+            return None if limit < MAX_KNOTS else self.best
+        while hi - lo > 1 and self._budget_left():
+            mid = (lo + hi) // 2
+            tr = self.trial(self.uniform_knots(mid))
+            if tr.score <= 1.0:
+                hi, hi_trial = mid, tr
+            else:
+                lo = mid
+        return hi_trial
+
+    # -------------------------------------------------------------- adaptive
+    def _local_score(self, prev: float | None, a: float, b: float) -> float:
+        """Score (<= 1: within tolerance) of the interval [a, b], the method run on a local
+        window (its neighbours prev and b + (b - a)); inf when the method cannot run there."""
+        nxt = min(1.0, b + (b - a))
+        window = ([prev] if prev is not None else []) + [a, b] + ([nxt] if nxt > b else [])
+        s = np.array(window)
+        try:
+            if self.refuses_velocities:
+                raise SolverError("NOT_APPLICABLE", "refused moving ends before")
+            sol, t_abs = self._run(s, exact_velocities=True)
+        except SolverError as err:  # the method refuses moving ends: try it at rest
+            try:
+                sol, t_abs = self._run(s)
+            except SolverError:
+                return np.inf
+            # a method that is NOT_APPLICABLE with velocities but runs at rest (the
+            # stop-at-every-knot ones) will refuse them on every window: skip the attempt
+            self.refuses_velocities = self.refuses_velocities or err.not_applicable
+        k = 1 if prev is not None else 0
+        _, m = self._measure(sol, s, t_abs, SEARCH_SAMPLES, intervals=[k])
+        return m.score(self.tol)
+
+    def _longest_step(self, prev: float | None, cur: float, h: float, rest: float,
+                      order: float, min_step: float) -> tuple[float, float | None, float]:
+        """Longest step from ``cur`` meeting the tolerance: (good, bad or None, order).
+
+        Every accepted step was checked (score <= 1). The trial lengths come from the error
+        model score(h) ~ C h^p (p = ``order``, re-estimated from each bracket): extrapolated
+        from one checked step, interpolated in log-log between a good and a bad one; the
+        search stops when good and bad are within :data:`STEP_RESOLUTION` of each other, or
+        when the model says the good step cannot grow by more than that.
+        """
+        def predict(h0, e0):  # step where the model reaches the target score
+            if not np.isfinite(e0):
+                return 0.5 * h0
+            if e0 <= 0.0:
+                return 4.0 * h0
+            return h0 * (STEP_TARGET / e0) ** (1.0 / order)
+
+        h = min(h, rest)
+        e = self._local_score(prev, cur, cur + h)
+        good = bad = None
+        e_good = e_bad = None
+        if e <= 1.0:
+            good, e_good = h, e
+        else:
+            bad, e_bad = h, e
+            first_h, first_e, shrinks = h, e, 0
+            while good is None:  # shrink until a step meets the tolerance
+                if bad <= min_step:
+                    return bad, None, order
+                if shrinks >= STALL_ROUNDS and not e_bad < STALL_FACTOR * first_e:
+                    # shorter steps do not help (the method leaves the path whatever the
+                    # step): keep the first step, the global re-check bisects if it can
+                    return first_h, None, order
+                shrinks += 1
+                trial = float(np.clip(predict(bad, e_bad), bad / 8.0, bad / 1.25))
+                trial = max(trial, min(min_step, bad))
+                e = self._local_score(prev, cur, cur + trial)
+                if e <= 1.0:
+                    good, e_good = trial, e
+                else:
+                    bad, e_bad = trial, e
+        for _ in range(STEP_TRIALS):
+            if good >= rest:
+                break
+            if bad is not None and bad <= good * (1.0 + STEP_RESOLUTION):
+                break
+            if bad is None:  # far below the tolerance: at least double (the model may be
+                # wrong there, e.g. first order near a rest point), at most quadruple
+                floor = 2.0 * good if e_good < 0.5 else good
+                trial = float(np.clip(predict(good, e_good), floor, 4.0 * good))
+                if trial <= good * (1.0 + STEP_RESOLUTION):
+                    break  # the model says the step is (nearly) as long as it can be
+            else:
+                if np.isfinite(e_bad) and e_good > 0.0 and e_bad > e_good:
+                    p = np.log(e_bad / e_good) / np.log(bad / good)
+                    order = float(np.clip(p, 1.0, 6.0))
+                    trial = good * (STEP_TARGET / e_good) ** (1.0 / order)
+                else:
+                    trial = 0.5 * (good + bad)
+                gap = bad - good  # stay inside the bracket, not at its ends
+                trial = float(np.clip(trial, good + 0.1 * gap, bad - 0.1 * gap))
+            trial = min(trial, rest)
+            e = self._local_score(prev, cur, cur + trial)
+            if e <= 1.0:
+                good, e_good = trial, e
+            else:
+                bad, e_bad = trial, e
+        return good, bad, order
+
+    def greedy(self) -> np.ndarray:
+        """From each knot, the longest step meeting the tolerance (:meth:`_longest_step`)."""
+        b = self.point_s
+        knots = [0.0]
+        prev = None
+        h = float(np.min(np.diff(b)))
+        min_step = 1.0 / MAX_KNOTS
+        order = 2.0
+        for a_seg, b_seg in zip(b[:-1], b[1:], strict=True):
+            cur = a_seg
+            while b_seg - cur > 1e-12:
+                if not self._budget_left() or len(knots) >= MAX_KNOTS:
+                    return np.unique(np.concatenate([knots, self.point_s[self.point_s > cur]]))
+                rest = b_seg - cur
+                good, bad, order = self._longest_step(prev, cur, h, rest, order, min_step)
+                if good < rest and rest - good < 0.05 * good:  # a sliver would be left
+                    # before the point: reach the point in one step if that checks, else
+                    # keep the sliver (a step no longer than the rest already failed: do
+                    # not try it)
+                    if (bad is None or bad > rest) and self._local_score(
+                            prev, cur, b_seg) <= 1.0:
+                        good = rest
+                prev = cur
+                cur = b_seg if good >= rest else cur + good
+                knots.append(cur)
+                h = good
+            knots[-1] = b_seg
+        return np.unique(np.array(knots))
+
+    def refine(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
+               final: bool = False) -> _Trial:
+        """Dense global re-check; bisect every interval still out of tolerance (Taylor)."""
+        tr = self.trial(s, per_interval, final)
+        best, stale = tr.score, 0
+        while (tr.score > 1.0 and tr.mode != "refused" and len(tr.s) < MAX_KNOTS
+               and self._budget_left()):
+            bad = tr.measure.interval_scores(self.tol) > 1.0
+            if not np.any(bad):
+                break
+            mids = 0.5 * (tr.s[:-1] + tr.s[1:])[bad]
+            tr = self.trial(np.unique(np.concatenate([tr.s, mids])), per_interval, final)
+            stale = 0 if tr.score < STALL_FACTOR * best else stale + 1
+            best = min(best, tr.score)
+            if stale >= STALL_ROUNDS and tr.score > 1.0:
+                self.stalled = f"bisection stopped at {len(tr.s)} knots"
+                break
+        return tr
+
+    # -------------------------------------------------------------- entry
+    def run(self, placement: str, reuse: np.ndarray | None = None):
+        """(Solution, CartesianDeviation, knots) of the method on the knots it needs."""
+        chosen = None
+        label = placement
+        if reuse is not None:  # the knots of the method whose path this one follows
+            tr = self.trial(reuse)
+            if tr.score <= 1.0:
+                chosen, label = tr, placement + f" (the knots of {self.method.reuses_knots_of})"
+        if chosen is None:
+            chosen = self._search(placement)
+        if chosen.score > 1.0 and self.best is not None and self.best.score < chosen.score:
+            chosen = self.best
+        # the reported figure: a denser, more refined check of the chosen knots
+        final = self.trial(chosen.s, REPORT_SAMPLES, final=True)
+        if final.score > 1.0 and chosen.score <= 1.0 and self._budget_left():
+            final = self.refine(chosen.s, REPORT_SAMPLES, final=True)
+        return (*self._result(final, label), final.s)
+
+    def _search(self, placement: str) -> _Trial:
+        first = self.trial(self.point_s)
+        if first.mode != "time_law" and len(self.stop_s):
+            # re-timing method on a path with corners: run it between the stops
+            self.split_at_stops = True
+            self.best = None
+            first = self.trial(self.point_s)
+        if first.score <= 1.0:
+            return first
+        if placement == "uniform":
+            return self.uniform()
+        if first.mode == "time_law":
+            chosen = self.refine(self.greedy())
+            if chosen.score <= 1.0 and len(chosen.s) > 2 and self._budget_left():
+                # the step search is exact for local interpolants; for a global one (the C2
+                # spline) its windows are an approximation: no uniform count may do better
+                even = self.uniform(limit=len(chosen.s) - 1)
+                if even is not None and _better(even, chosen):
+                    chosen = even
+            elif chosen.score > 1.0 and self._budget_left():
+                even = self.uniform()
+                if even is not None and _better(even, chosen):
+                    chosen = even
+            return chosen
+        # the method re-times or leaves the path: local windows mean nothing; bisection
+        # only halves, so it can need more knots than uniform: take the fewer
+        bisected = self.refine(self.point_s)
+        even = self.uniform() if self._budget_left() else None
+        return even if even is not None and _better(even, bisected) else bisected
+
+    def _result(self, tr: _Trial, placement: str) -> tuple[Solution, CartesianDeviation]:
+        sol = tr.solution
+        notes = []
+        if self.refusals:
+            notes.append("the method refused some knot sets (" + "; ".join(self.refusals[:3])
+                         + ")")
+        if tr.score > 1.0:
+            notes.append("the tolerance was NOT met: best knots found are returned"
+                         + (" (search budget exhausted)" if self.out_of_budget else "")
+                         + (f" (the search stopped early: the error did not fall by "
+                            f"{1 - STALL_FACTOR:.0%} in {STALL_ROUNDS} rounds of more knots; "
+                            f"{self.stalled})" if self.stalled else "")
+                         + (f" (knot cap {MAX_KNOTS})" if len(tr.s) >= MAX_KNOTS else ""))
+        diags = list(sol.diagnostics)
+        diags.append(Diagnostic("cartesian_knots", tr.s.tolist(), "",
+                                f"{placement} knots, path parameters ({len(tr.s)} knots, "
+                                f"{self.evaluations} method runs in the search)"))
+        diags.append(_deviation_diagnostic(
+            tr.measure, f"{_DEFINITION[tr.mode]}; dense FK, {REPORT_SAMPLES} samples per "
+            "knot interval, every local maximum refined"
+            + ("; " + "; ".join(notes) if notes else "")))
+        wt = None
+        if sol.waypoint_times is not None and len(sol.waypoint_times) == len(tr.s):
+            idx = np.searchsorted(tr.s, self.point_s)
+            if np.allclose(tr.s[np.clip(idx, 0, len(tr.s) - 1)], self.point_s):
+                wt = np.asarray(sol.waypoint_times, float)[idx]
+        return Solution(sol.trajectory, diags, wt), deviation_of(self.ref, tr.measure,
+                                                                 len(tr.s))
