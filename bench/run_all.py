@@ -1,4 +1,6 @@
-"""Run every benchmark module in bench/ (``make bench``); each writes bench/results/<name>.*.
+"""Run every benchmark module in bench/ (``make bench``); each writes bench/results/<name>.*
+(bench_cartesian, bench_interpolants, bench_kinematics, bench_optimal, bench_service: every
+bench_*.py here is found automatically).
 
 Usage: ``python -m bench.run_all [name ...]`` (names without the ``bench_`` prefix).
 """

@@ -43,6 +43,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from solvers.kinematics.batched import BatchedKinematics
+
 TASK_AXES: tuple[str, ...] = ("x", "y", "z", "rx", "ry", "rz")
 
 MAX_URDF_CHARS = 4_000_000
@@ -117,6 +119,7 @@ class RobotModel:
     -------
     fk(q, frame=None) -> (position (3,), rotation (3, 3))   q: shape (dof,), in rad / m
     fk_many(qs, frame=None) -> (positions (m, 3), rotations (m, 3, 3))
+    fk_jacobians(qs, frame=None) -> (positions (m, 3), rotations (m, 3, 3), J (m, 6, dof))
     jacobian(q, frame=None) -> ndarray (6, dof), linear rows first, in the base frame
         orientation (Pinocchio LOCAL_WORLD_ALIGNED)
     """
@@ -134,6 +137,7 @@ class RobotModel:
         urdf: str = "",
     ) -> None:
         self._model = pin_model
+        self._batched = BatchedKinematics(pin_model)
         self.name = name
         self.description = description
         self.joints = tuple(joints)
@@ -242,8 +246,16 @@ class RobotModel:
         m = pin.updateFramePlacement(self._model, data, fid)
         return np.array(m.translation), np.array(m.rotation)
 
+    def _check_samples(self, qs) -> np.ndarray:
+        qs = np.asarray(qs, dtype=float)
+        if qs.ndim != 2 or qs.shape[1] != self.dof:
+            raise ValueError(f"joint samples have shape {qs.shape}, expected (m, {self.dof})")
+        if not np.all(np.isfinite(qs)):
+            raise ValueError("joint samples contain NaN or inf")
+        return qs
+
     def fk_many(self, qs: np.ndarray, frame: str | None = None):
-        """Vectorised :meth:`fk` over samples (one Pinocchio Data for the whole call).
+        """Vectorised :meth:`fk` over samples (:mod:`solvers.kinematics.batched`).
 
         Parameters
         ----------
@@ -255,24 +267,16 @@ class RobotModel:
         rotations : ndarray (m, 3, 3)
         """
         fid = self.frame_id(frame)
-        qs = np.asarray(qs, dtype=float)
-        if qs.ndim != 2 or qs.shape[1] != self.dof:
-            raise ValueError(f"joint samples have shape {qs.shape}, expected (m, {self.dof})")
-        if not np.all(np.isfinite(qs)):
-            raise ValueError("joint samples contain NaN or inf")
-        model = self._model
-        data = model.createData()
-        m = qs.shape[0]
-        pos = np.empty((m, 3))
-        rot = np.empty((m, 3, 3))
-        fk = pin.forwardKinematics
-        upd = pin.updateFramePlacement
-        for i in range(m):
-            fk(model, data, qs[i])
-            pl = upd(model, data, fid)
-            pos[i] = pl.translation
-            rot[i] = pl.rotation
-        return pos, rot
+        return self._batched.fk(self._check_samples(qs), fid)
+
+    def fk_jacobians(self, qs: np.ndarray, frame: str | None = None):
+        """Poses and Jacobians of all samples in one pass.
+
+        qs (m, dof) -> positions (m, 3), rotations (m, 3, 3), J (m, 6, dof) (linear rows
+        first, LOCAL_WORLD_ALIGNED, as :meth:`jacobian`).
+        """
+        fid = self.frame_id(frame)
+        return self._batched.fk_jacobian(self._check_samples(qs), fid)
 
     def jacobian(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
         """Frame Jacobian, shape (6, dof): rows [vx, vy, vz, wx, wy, wz] in world axes.
@@ -302,16 +306,7 @@ class RobotModel:
 
     def jacobians(self, qs: np.ndarray, frame: str | None = None) -> np.ndarray:
         """Vectorised :meth:`jacobian`: qs (m, dof) -> (m, 6, dof)."""
-        fid = self.frame_id(frame)
-        qs = np.asarray(qs, dtype=float)
-        if qs.ndim != 2 or qs.shape[1] != self.dof:
-            raise ValueError(f"joint samples have shape {qs.shape}, expected (m, {self.dof})")
-        data = self._model.createData()
-        out = np.empty((qs.shape[0], 6, self.dof))
-        for i in range(qs.shape[0]):
-            out[i] = pin.computeFrameJacobian(self._model, data, qs[i], fid,
-                                              pin.LOCAL_WORLD_ALIGNED)
-        return out
+        return self.fk_jacobians(qs, frame)[2]
 
     def task_jacobian(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
         """The Jacobian rows of the task mask, shape (len(task_mask), dof)."""
