@@ -149,9 +149,9 @@ class Checker:
         self.robot, self.frame, self.path, self.errors = robot, frame, path, errors
         self.s_of_t, self.s_dot, self.duration = s_of_t, s_dot, float(duration)
         axes = errors.pos_axes
-        self._bounds = path.boundaries
         self.extent = max(path.total_extent, 1e-300)
-        self._bound_pos = path.positions(path.boundaries)[:, axes]
+        self._inner = path.boundaries[1:-1]  # interior segment boundaries
+        self._inner_pos = path.positions(self._inner)[:, axes] if self._inner.size else None
         t = np.linspace(0.0, self.duration, 4001)
         self.peak_speed = float(np.max(self.requested_speed(t))) if len(axes) else 0.0
 
@@ -170,43 +170,39 @@ class Checker:
         path, axes = self.path, self.errors.pos_axes
         xa = x[:, axes]
         sig = np.minimum(np.maximum(sigma0, 0.0), 1.0)
-        cand_s, cand_d = [], []
-        for step in range(NEAREST_STEPS + 1):
-            diff = xa - path.positions(sig)[:, axes]
-            cand_s.append(sig)
-            cand_d.append(np.sqrt(np.einsum("ij,ij->i", diff, diff)))
-            if step == 0:
-                # every path point nearer than the guess lies within twice the guess's
-                # distance of it along the path: widen the knots' neighbourhood to that
-                w = NEIGHBOURHOOD * cand_d[0] / self.extent
-                lo = np.maximum(np.minimum(lo, sig - w), 0.0)
-                hi = np.minimum(np.maximum(hi, sig + w), 1.0)
-            if step == NEAREST_STEPS:
-                break
+        diff = xa - path.positions(sig)[:, axes]
+        best_d = np.sqrt((diff * diff).sum(axis=1))
+        best_s = sig
+        # every path point nearer than the guess lies within twice the guess's distance of
+        # it along the path: widen the knots' neighbourhood to that
+        w = NEIGHBOURHOOD * best_d / self.extent
+        lo = np.maximum(np.minimum(lo, sig - w), 0.0)
+        hi = np.minimum(np.maximum(hi, sig + w), 1.0)
+        for _ in range(NEAREST_STEPS):
             tangent = path.tangents(sig)[:, axes]
-            tt = np.einsum("ij,ij->i", tangent, tangent)
-            delta = np.einsum("ij,ij->i", diff, tangent) / np.maximum(tt, 1e-300)
+            tt = (tangent * tangent).sum(axis=1)
+            delta = (diff * tangent).sum(axis=1) / np.maximum(tt, 1e-300)
             delta[tt <= 1e-24] = 0.0  # a pure re-orientation: the position does not move
             new = np.minimum(np.maximum(sig + delta, lo), hi)
             if np.all(np.abs(new - sig) <= 1e-15):
                 break
             sig = new
-        inner = (self._bounds[None, :] > lo[:, None]) & (self._bounds[None, :] < hi[:, None])
-        if np.any(inner):  # segment boundaries (corners) in the neighbourhood
-            d = np.linalg.norm(xa[:, None, :] - self._bound_pos[None, :, :], axis=2)
-            d = np.where(inner, d, np.inf)
-            j = np.argmin(d, axis=1)
-            cand_s.append(self._bounds[j])
-            cand_d.append(d[np.arange(len(j)), j])
-        if len(cand_s) == 1:
-            return cand_s[0], cand_d[0]
-        s_all, d_all = np.stack(cand_s, axis=1), np.stack(cand_d, axis=1)
-        best = d_all.min(axis=1, keepdims=True)
-        # ties (a pure re-orientation keeps the position): the one nearest the guess
-        far = np.where(d_all <= best + 1e-12, np.abs(s_all - sigma0[:, None]), np.inf)
-        k = np.argmin(far, axis=1)
-        rows = np.arange(len(k))
-        return s_all[rows, k], d_all[rows, k]
+            diff = xa - path.positions(sig)[:, axes]
+            d = np.sqrt((diff * diff).sum(axis=1))
+            better = d < best_d  # strictly: a tie keeps the point nearer the guess
+            best_s = np.where(better, sig, best_s)
+            best_d = np.where(better, d, best_d)
+        if self._inner.size:  # segment boundaries (corners) in the neighbourhood
+            inner = (self._inner[None, :] > lo[:, None]) & (self._inner[None, :] < hi[:, None])
+            if np.any(inner):
+                d = np.linalg.norm(xa[:, None, :] - self._inner_pos[None, :, :], axis=2)
+                d = np.where(inner, d, np.inf)
+                j = np.argmin(d, axis=1)
+                dj = d[np.arange(len(j)), j]
+                better = dj < best_d
+                best_s = np.where(better, self._inner[j], best_s)
+                best_d = np.where(better, dj, best_d)
+        return best_s, best_d
 
     def errors_at(self, traj, t: np.ndarray, offset: float, sigma0: np.ndarray,
                   lo: np.ndarray, hi: np.ndarray, channels: int) -> tuple[np.ndarray, np.ndarray]:
@@ -214,7 +210,10 @@ class Checker:
         sigma* (m,): path position, path orientation, timing position, timing orientation,
         speed."""
         q = traj.evaluate(t)
-        p, rot = self.robot.fk_many(q, self.frame)
+        if channels > SPEED:
+            p, rot, jac = self.robot.fk_jacobians(q, self.frame)
+        else:
+            p, rot = self.robot.fk_many(q, self.frame)
         sig, dist = self.nearest(p, sigma0, lo, hi)
         err = self.errors
         out = np.zeros((len(t), channels))
@@ -228,7 +227,6 @@ class Checker:
             if channels > TIME_ORI and oriented:
                 out[:, TIME_ORI] = err.orientation(rot, self.path.rotations_at(s_law))
         if channels > SPEED:
-            jac = self.robot.jacobians(q, self.frame)
             v = np.einsum("mij,mj->mi", jac[:, :3, :], traj.evaluate(t, 1))[:, err.pos_axes]
             real = np.linalg.norm(v, axis=1)
             out[:, SPEED] = (np.abs(real - self.requested_speed(t + offset))
@@ -245,7 +243,8 @@ def interval_times(knot_t: np.ndarray, per_interval: int) -> np.ndarray:
 def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
             offset: float = 0.0, same_parameter: bool = True, per_interval: int = 16,
             rounds: int = REFINE_ROUNDS, intervals: np.ndarray | None = None,
-            timing: bool = True, speed: bool = False) -> Measure:
+            timing: bool = True, speed: bool = False,
+            decide: Tolerance | None = None) -> Measure:
     """Refined maxima of the errors of ``traj`` between its knot times ``knot_t`` (k,).
 
     knot_s : (k,) path parameters of the knots. offset : absolute time of ``traj``'s t = 0 on
@@ -254,6 +253,9 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
     at the path parameter interpolated between the knots' times). intervals : the knot
     intervals to measure (default all; the others report 0). timing : also measure the timing
     deviation; speed : and the speed deviation (needs Jacobians; the reported figure only).
+    decide : when the measure only decides pass or fail against this tolerance (the knot
+    search), only the local maxima that can reach it (sampled at 0.8 of it or more) are
+    refined; the others stay sampled figures well below the tolerance.
     """
     knot_t = np.asarray(knot_t, dtype=float)
     knot_s = np.asarray(knot_s, dtype=float)
@@ -291,6 +293,10 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
     peak = (v3 >= left) & (v3 >= right) & (v3 > 0.0)
     top = v3.max(axis=1, keepdims=True)
     peak &= v3 >= 0.5 * top  # lower local maxima cannot decide the interval's figure
+    if decide is not None:
+        limit = np.array([decide.position, decide.orientation,
+                          decide.timing if decide.timing > 0 else np.inf, np.inf, np.inf])
+        peak &= v3 >= 0.8 * limit[:n_ch]
     iv, jv, cv = np.nonzero(peak)
     if iv.size and rounds > 0:
         tg = grid  # (len(which), m)

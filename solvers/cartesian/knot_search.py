@@ -248,7 +248,8 @@ class _KnotSearch:
         m = dev.measure(self.ref.checker, sol.trajectory, knot_t, s, offset=float(t_abs[0]),
                         same_parameter=mode == "time_law", per_interval=per_interval,
                         rounds=rounds, intervals=intervals,
-                        timing=speed or self.tol.timing > 0.0, speed=speed)
+                        timing=speed or self.tol.timing > 0.0, speed=speed,
+                        decide=None if speed else self.tol)
         return mode, m
 
     def trial(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
@@ -332,8 +333,12 @@ class _KnotSearch:
     # -------------------------------------------------------------- adaptive
     def _local_score(self, prev: float | None, a: float, b: float) -> float:
         """Score (<= 1: within tolerance) of the interval [a, b], the method run on a local
-        window (its neighbours prev and b + (b - a)); inf when the method cannot run there."""
-        nxt = min(1.0, b + (b - a))
+        window (its neighbours prev and b + (b - a), never across a stop, where the tool is
+        at rest); inf when the method cannot run there."""
+        later = self.stop_s[self.stop_s >= b - 1e-12]
+        nxt = min(1.0, b + (b - a), float(later[0]) if later.size else 1.0)
+        if prev is not None and np.any(np.abs(self.stop_s - a) <= 1e-12):
+            prev = None
         window = ([prev] if prev is not None else []) + [a, b] + ([nxt] if nxt > b else [])
         s = np.array(window)
         try:
@@ -386,7 +391,7 @@ class _KnotSearch:
                     # step): keep the first step, the global re-check bisects if it can
                     return first_h, None, order
                 shrinks += 1
-                trial = float(np.clip(predict(bad, e_bad), bad / 8.0, bad / 1.25))
+                trial = float(np.clip(predict(bad, e_bad), bad / 8.0, bad / 1.02))
                 trial = max(trial, min(min_step, bad))
                 e = self._local_score(prev, cur, cur + trial)
                 if e <= 1.0:
@@ -394,8 +399,8 @@ class _KnotSearch:
                 else:
                     bad, e_bad = trial, e
         for _ in range(STEP_TRIALS):
-            if good >= rest:
-                break
+            if good >= rest or e_good >= STEP_TARGET:
+                break  # (at the target score the model has nothing left to gain)
             if bad is not None and bad <= good * (1.0 + STEP_RESOLUTION):
                 break
             if bad is None:  # far below the tolerance: at least double (the model may be
@@ -429,6 +434,7 @@ class _KnotSearch:
         h = float(np.min(np.diff(b)))
         min_step = 1.0 / MAX_KNOTS
         order = 2.0
+        h_full = None
         for a_seg, b_seg in zip(b[:-1], b[1:], strict=True):
             cur = a_seg
             while b_seg - cur > 1e-12:
@@ -446,8 +452,11 @@ class _KnotSearch:
                 prev = cur
                 cur = b_seg if good >= rest else cur + good
                 knots.append(cur)
+                if good < rest or h_full is None:  # a step the segment's end did not cut
+                    h_full = good
                 h = good
             knots[-1] = b_seg
+            h = h_full  # the next segment starts from a full step, not the last sliver
         return np.unique(np.array(knots))
 
     def refine(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
@@ -474,10 +483,12 @@ class _KnotSearch:
         """(Solution, CartesianDeviation, knots) of the method on the knots it needs."""
         chosen = None
         label = placement
-        if reuse is not None:  # the knots of the method whose path this one follows
-            tr = self.trial(reuse)
+        if reuse is not None:  # the knots of the method whose path this one follows:
+            # where its path bends off them a little, bisect the intervals that miss
+            tr = self.refine(reuse)
             if tr.score <= 1.0:
-                chosen, label = tr, placement + f" (the knots of {self.method.reuses_knots_of})"
+                chosen, label = tr, placement + f" (from the knots of " \
+                                                f"{self.method.reuses_knots_of})"
         if chosen is None:
             chosen = self._search(placement)
         if chosen.score > 1.0 and self.best is not None and self.best.score < chosen.score:

@@ -214,4 +214,5 @@ METHOD = Method(
                "via point (tau shortened where needed); 0 = no bound"),
         *FIT_OPTIONS,
     ),
+    reuses_knots_of="linear",  # linear segments, blended at the knots
 )

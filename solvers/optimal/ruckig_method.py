@@ -509,4 +509,5 @@ METHOD = Method(
         Option("use_times", "", 1, "1 = requested waypoint times are each segment's minimum "
                "duration (coordinated motion), 0 = ignore them (time-optimal)"),
     ),
+    reuses_knots_of="toppra",  # through the knots, with TOPPRA's velocities
 )

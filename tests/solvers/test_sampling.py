@@ -250,10 +250,10 @@ class PointRobot:
     def fk_many(self, qs, frame=None):
         return np.asarray(qs), np.tile(np.eye(3), (len(qs), 1, 1))
 
-    def jacobians(self, qs, frame=None):
+    def fk_jacobians(self, qs, frame=None):
         jac = np.zeros((len(qs), 6, 3))
         jac[:, :3, :] = np.eye(3)
-        return jac
+        return (*self.fk_many(qs), jac)
 
 
 def _checker(duration: float = 1.0, length: float = 1.0):
