@@ -103,13 +103,15 @@ def run_method(method: Method, problem: Problem) -> MethodResult:
         return MethodResult(method.name, "FAILED", "NUMERICAL_ERROR",
                             "the method produced non-finite coefficients", solve_time=elapsed)
     problem.deadline.check()
+    measured = checks.Measured(traj)  # exact peaks, computed once for both checks
     result = MethodResult(
         method.name,
         "OK",
         solution=solution,
         joint_checks=checks.check_limits(traj, problem.limits, problem.start_velocity,
-                                          problem.end_velocity),
-        continuity=checks.continuity(traj, problem.start_velocity, problem.end_velocity),
+                                          problem.end_velocity, measured),
+        continuity=checks.continuity(traj, problem.start_velocity, problem.end_velocity,
+                                     measured),
         passes_through_waypoints=(
             solution.waypoint_times is not None
             and checks.passes_through(traj, solution.waypoint_times, _waypoints(problem))
