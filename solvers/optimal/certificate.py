@@ -48,24 +48,26 @@ def constant_accel_duration(grid: np.ndarray, b: np.ndarray) -> float:
     return float(np.sum(2.0 * np.diff(grid) / (sd[:-1] + sd[1:])))
 
 
-def constraint_matrix(dq: np.ndarray, ddq: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """Rows (dense, shape (2 N dof, N + 1)) giving the joint accelerations at both interval ends.
+def constraint_matrix(dq: np.ndarray, ddq: np.ndarray,
+                      grid: np.ndarray) -> scipy.sparse.csc_matrix:
+    """Rows (sparse, shape (2 N dof, N + 1), two non-zeros each) giving the joint
+    accelerations at both interval ends; row (end, k, j) = end * N * dof + k * dof + j.
 
     ``dq``, ``ddq``: q'(s_k), q''(s_k), shape (N + 1, dof).
     """
     n = len(grid) - 1
     dof = dq.shape[1]
-    ds = np.diff(grid)
-    rows = np.zeros((2, n, dof, n + 1))
-    k = np.arange(n)
-    for j in range(dof):
-        # start of interval k: q'(s_k) (b_k+1 - b_k) / (2 ds) + q''(s_k) b_k
-        rows[0, k, j, k] += -dq[:-1, j] / (2 * ds) + ddq[:-1, j]
-        rows[0, k, j, k + 1] += dq[:-1, j] / (2 * ds)
-        # end of interval k: q'(s_k+1) (b_k+1 - b_k) / (2 ds) + q''(s_k+1) b_k+1
-        rows[1, k, j, k] += -dq[1:, j] / (2 * ds)
-        rows[1, k, j, k + 1] += dq[1:, j] / (2 * ds) + ddq[1:, j]
-    return rows.reshape(2 * n * dof, n + 1)
+    ds = np.diff(grid)[:, None]
+    # start of interval k: q'(s_k) (b_k+1 - b_k) / (2 ds) + q''(s_k) b_k
+    # end of interval k: q'(s_k+1) (b_k+1 - b_k) / (2 ds) + q''(s_k+1) b_k+1
+    left = np.stack([-dq[:-1] / (2 * ds) + ddq[:-1], -dq[1:] / (2 * ds)])  # (2, n, dof)
+    right = np.stack([dq[:-1] / (2 * ds), dq[1:] / (2 * ds) + ddq[1:]])
+    rows = np.arange(2 * n * dof)
+    col = np.broadcast_to(np.arange(n)[None, :, None], (2, n, dof)).ravel()
+    return scipy.sparse.csc_matrix(
+        (np.concatenate([left.ravel(), right.ravel()]),
+         (np.concatenate([rows, rows]), np.concatenate([col, col + 1]))),
+        shape=(2 * n * dof, n + 1))
 
 
 def solve_certificate(path, grid: np.ndarray, max_velocity: np.ndarray,
@@ -80,7 +82,7 @@ def solve_certificate(path, grid: np.ndarray, max_velocity: np.ndarray,
     grid : ndarray, shape (N + 1,), in s
     max_velocity, max_acceleration : ndarray, shape (dof,)
     sd_start, sd_end : float, path velocities at the ends
-    max_wall_time : float, s, or None: IPOPT stops (unsuccessfully) after this long
+    max_wall_time : float, s, or None: the call stops (unsuccessfully) after about this long
     """
     start = time.perf_counter()
     grid = np.asarray(grid, dtype=float)
@@ -100,21 +102,25 @@ def solve_certificate(path, grid: np.ndarray, max_velocity: np.ndarray,
     b0, bN = sd_start**2, sd_end**2
     guess[0], guess[-1] = b0, bN
 
-    b = casadi.SX.sym("b", n + 1)
-    c = casadi.SX.sym("c", n + 1)
+    # MX: building the solver is linear in the grid (SX took seconds beyond 1000 points)
+    x_sym = casadi.MX.sym("x", 2 * (n + 1))
+    b, c = x_sym[: n + 1], x_sym[n + 1:]
     ds = casadi.DM(np.diff(grid))
     objective = casadi.sum1(2.0 * ds / (c[:-1] + c[1:]))
-    csc = scipy.sparse.csc_matrix(M)
+    csc = M
+    csc.sort_indices()
     sparse = casadi.DM(casadi.Sparsity(M.shape[0], M.shape[1], csc.indptr.tolist(),
                                        csc.indices.tolist()), csc.data)
     g_acc = casadi.mtimes(sparse, b)
     g_sqrt = c**2 - b
     g = casadi.densify(casadi.vertcat(g_acc, g_sqrt))  # a joint at rest leaves zero rows
-    nlp = {"x": casadi.vertcat(b, c), "f": objective, "g": g}
+    nlp = {"x": x_sym, "f": objective, "g": g}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.tol": tol, "ipopt.max_iter": 500}
-    if max_wall_time is not None:
-        opts["ipopt.max_wall_time"] = max(float(max_wall_time), 1e-3)
+    if max_wall_time is not None:  # the whole call's budget: less the set-up so far and
+        # building the solver (about 0.1 ms per grid point)
+        left = float(max_wall_time) - (time.perf_counter() - start) - 1e-4 * n
+        opts["ipopt.max_wall_time"] = max(left, 1e-3)
     solver = casadi.nlpsol("certificate", "ipopt", nlp, opts)
     ub_b = np.where(np.isfinite(bcap), bcap, 1e20)
     lbx = np.concatenate([np.zeros(n + 1), np.zeros(n + 1)])

@@ -27,10 +27,13 @@ for this path carries over unchanged (only the timing differs).
 Grid (:func:`solvers.optimal.path.make_grid`): every knot, uniform cuts per knot interval
 bounding toppra's error estimate, denser at ends at rest; option ``grid_points`` fixes the
 count. Reported: the grid, sd at every grid point, the limit scales and the solver attempts,
-so a direct toppra call reproduces the result. Also reported: the duration on the grid split
-in two (``doubled_grid_duration``, the order of what the discretisation costs) and the CasADi
-certificate (:mod:`solvers.optimal.certificate`: the same discrete problem solved
-independently, ``certificate_duration`` and ``toppra_to_certificate_ratio``).
+so a direct toppra call reproduces the result. On request (option ``certificate`` = 1), the
+CasADi certificate (:mod:`solvers.optimal.certificate`: the same discrete problem solved
+independently, ``certificate_duration`` and ``toppra_to_certificate_ratio``) on the final
+grid, whatever its size, within what the deadline leaves (or a note saying why it did not
+run or finish). The duration on the grid split in two (``doubled_grid_duration``, the order
+of what the discretisation costs) is solved only where the exact peaks cannot show that the
+limits hold between grid points (the remedies stopped short), or on request.
 
 Failures: the remedies tried in order are the proposed grid, then a grid twice and four times
 as dense (toppra #226 / #14 / #16 / #183). Only the ``seidel`` solver wrapper is used:
@@ -71,8 +74,10 @@ MAX_REMEDIES = 16
 #: more than REFINE_ABOVE (relative) are split in two
 TIGHTEN_FIRST = 2
 REFINE_ABOVE = 1e-4
-#: the certificate runs by default up to this many grid points (option certificate = 1)
-CERTIFICATE_AUTO_POINTS = 300
+#: the certificate is not started when the deadline leaves less than this (s); IPOPT gets
+#: CERTIFICATE_SHARE of what is left, so the Plan can still answer
+CERTIFICATE_MIN_TIME = 0.05
+CERTIFICATE_SHARE = 0.8
 
 
 def toppra_path(path: SplinePath) -> toppra.SplineInterpolator:
@@ -325,27 +330,40 @@ def solve(problem: Problem) -> Solution:
     ]
     if tighten_note:
         diags.append(Diagnostic("note", text=tighten_note))
-    diags += _doubling_check(problem, tpath, initial, vmax, amax, path, first_duration)
+    pv, pa = peaks(path, grid, sd)
+    holds = bool(np.all(pv <= vmax) and np.all(pa <= amax))
+    diags += _doubling_check(problem, tpath, initial, vmax, amax, path, first_duration, holds)
     diags += _certificate(problem, path, grid, v_used, a_used, duration)
     return Solution(traj, diags + notes, waypoint_times=waypoint_times)
 
 
+def _mode(problem: Problem, name: str, default: int, allowed: tuple[int, ...]) -> int:
+    value = problem.option(name, default)
+    if value not in allowed:
+        raise SolverError("INVALID_OPTION", f"{name} must be one of {list(allowed)}, got {value}")
+    return int(value)
+
+
 def _certificate(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.ndarray,
                  amax: np.ndarray, duration: float) -> list[Diagnostic]:
-    mode = int(problem.option("certificate", 1))
-    if mode == 1 and problem.cartesian is not None:
-        return [Diagnostic("certificate", text="not run in a Cartesian request's knot search "
-                           "(the method is solved many times there); certificate = 2 forces it")]
-    if mode == 0 or (mode == 1 and len(grid) > CERTIFICATE_AUTO_POINTS):
-        return [Diagnostic("certificate", text=f"not run (option certificate = {mode}, "
-                           f"{len(grid)} grid points; auto runs up to "
-                           f"{CERTIFICATE_AUTO_POINTS})")]
+    """The CasADi certificate on the final grid when asked for (any grid size), within the
+    deadline: IPOPT gets CERTIFICATE_SHARE of the time left; not started below
+    CERTIFICATE_MIN_TIME (the note says so)."""
+    if _mode(problem, "certificate", 0, (0, 1, 2)) == 0:
+        return []
     problem.deadline.check()
+    left = problem.deadline.remaining()
+    if left is not None and left < CERTIFICATE_MIN_TIME:
+        return [Diagnostic("certificate", text=f"not run: the deadline leaves {left:.3g} s, "
+                           f"less than the {CERTIFICATE_MIN_TIME} s the certificate needs at "
+                           f"least ({len(grid)} grid points)")]
     cert = solve_certificate(path, grid, vmax, amax, path.sd_start, path.sd_end,
-                             max_wall_time=problem.deadline.remaining())
-    text = (f"CasADi/IPOPT on the same path, grid and limits as the final toppra call "
-            f"(limit_scale times the given ones); status "
-            f"{cert.status}, max relative constraint violation {cert.max_violation:.2e}")
+                             max_wall_time=None if left is None else CERTIFICATE_SHARE * left)
+    text = (f"CasADi/IPOPT on the same path, grid ({len(grid)} points) and limits as the final "
+            f"toppra call (limit_scale times the given ones); status {cert.status}, max "
+            f"relative constraint violation {cert.max_violation:.2e}")
+    if cert.status == "Maximum_WallTime_Exceeded":
+        text += "; stopped at the deadline's share, so not a certificate"
     out = [Diagnostic("certificate_duration", [cert.duration], "s", text),
            Diagnostic("certificate_solve_time", [cert.solve_time], "s")]
     if cert.success and cert.duration > 0:
@@ -360,11 +378,12 @@ def _split(grid: np.ndarray, which: np.ndarray) -> np.ndarray:
 
 
 def _doubling_check(problem: Problem, tpath, grid: np.ndarray, vmax: np.ndarray,
-                    amax: np.ndarray, path: SplinePath,
-                    first_duration: float) -> list[Diagnostic]:
-    """The untightened duration on the grid split in two: what a denser grid would gain."""
-    mode = int(problem.option("doubling_check", 1))
-    if mode == 0 or (mode == 1 and problem.cartesian is not None):
+                    amax: np.ndarray, path: SplinePath, first_duration: float,
+                    holds: bool) -> list[Diagnostic]:
+    """The untightened duration on the grid split in two: what a denser grid would gain.
+    Mode 1 solves it only where the exact peaks do not show the limits hold (``holds``)."""
+    mode = _mode(problem, "doubling_check", 1, (0, 1, 2))
+    if mode == 0 or (mode == 1 and (holds or problem.cartesian is not None)):
         return []
     problem.deadline.check()
     fine = _refine(grid, 2)
@@ -410,10 +429,13 @@ METHOD = Method(
         Option("max_step", "rad", 0.2, "largest grid step in s"),
         Option("min_grid_points", "", 100, "at least this many grid points"),
         Option("doubling_check", "", 1, "1 = also solve on the doubled grid and report the "
-               "duration there (the discretisation effect; not in Cartesian knot searches), "
+               "duration there (the discretisation effect) when the exact peaks do not show "
+               "the limits hold between grid points (not in Cartesian knot searches), "
                "2 = always, 0 = off"),
-        Option("certificate", "", 1, "0 = off, 1 = when the grid has <= 300 points (not in "
-               "Cartesian knot searches), 2 = always"),
+        Option("certificate", "", 0, "1 = also solve the minimum-time problem on the final "
+               "grid with CasADi/IPOPT (any grid size, within the deadline; in a Cartesian "
+               "request every knot-search solve runs it) and report its duration and "
+               "toppra's ratio to it; 0 = off"),
     ),
     reuses_knots_of="cubic_spline",
 )

@@ -42,7 +42,7 @@ def _joint_rates(problem, grid, b):
 def test_certificate_never_above_toppra_and_toppra_within_one_percent(seed):
     problem = _random(seed)
     result = run_method(METHOD, problem.with_options({**METHOD.option_defaults(),
-                                                      "certificate": 2}))
+                                                      "certificate": 1}))
     assert result.ok, result.message
     toppra_T = result.trajectory.duration
     cert_T = _diag(result, "certificate_duration")[0]
@@ -55,7 +55,7 @@ def test_certificate_never_above_toppra_and_toppra_within_one_percent(seed):
 def test_toppra_profile_is_feasible_for_the_certificate_problem_and_costs_its_duration():
     problem = _random(7)
     result = run_method(METHOD, problem.with_options({**METHOD.option_defaults(),
-                                                      "certificate": 2}))
+                                                      "certificate": 1}))
     grid = np.asarray(_diag(result, "grid"))
     sd = np.asarray(_diag(result, "path_velocity"))
     scale = np.asarray(_diag(result, "limit_scale"))
@@ -82,23 +82,61 @@ def test_certificate_solution_satisfies_its_constraints():
     assert np.isfinite(cert.duration) and cert.duration > 0
 
 
-def test_certificate_runs_by_default_for_small_grids_and_can_be_disabled():
+def test_certificate_is_off_by_default_and_runs_on_request():
     problem = _random(9, n=3)
-    on = run_method(METHOD, problem.with_options(METHOD.option_defaults()))
-    off = run_method(METHOD, problem.with_options({**METHOD.option_defaults(),
-                                                   "certificate": 0}))
+    off = run_method(METHOD, problem.with_options(METHOD.option_defaults()))
+    on = run_method(METHOD, problem.with_options({**METHOD.option_defaults(),
+                                                  "certificate": 1}))
+    assert not any(d.name.startswith("certificate") for d in off.diagnostics)
     assert any(d.name == "certificate_duration" for d in on.diagnostics)
-    assert not any(d.name == "certificate_duration" for d in off.diagnostics)
 
 
-def test_certificate_is_skipped_by_default_inside_a_cartesian_knot_search_but_can_be_forced():
+def test_certificate_runs_on_a_grid_beyond_the_old_300_point_cap():
+    problem = _random(11, n=3)
+    result = METHOD.solve(problem.with_options({**METHOD.option_defaults(),
+                                                "grid_points": 400, "certificate": 1}))
+    assert _diag(result, "grid_point_count")[0] == 400
+    ratio = _diag(result, "toppra_to_certificate_ratio")[0]
+    assert 1.0 - 1e-6 <= ratio <= 1.01
+
+
+def test_certificate_says_why_it_did_not_run_when_the_deadline_leaves_no_time():
+    from dataclasses import replace
+
+    from solvers.optimal.toppra_method import CERTIFICATE_MIN_TIME
+    from solvers.problem import Deadline
+
+    class AlmostOver(Deadline):  # not expired yet, but less time left than a solve needs
+        def remaining(self):
+            return CERTIFICATE_MIN_TIME / 2
+
+    problem = _random(12, n=3).with_options({**METHOD.option_defaults(), "certificate": 1})
+    result = METHOD.solve(replace(problem, deadline=AlmostOver()))
+    note = next(d for d in result.diagnostics if d.name == "certificate")
+    assert "not run" in note.text and "deadline" in note.text
+    assert not any(d.name == "certificate_duration" for d in result.diagnostics)
+
+
+def test_certificate_stops_within_the_time_the_deadline_leaves():
+    from dataclasses import replace
+
+    from solvers.problem import Deadline
+
+    problem = _random(13, n=6).with_options({**METHOD.option_defaults(), "certificate": 1,
+                                             "grid_points": 3000})
+    result = METHOD.solve(replace(problem, deadline=Deadline.after(1.5)))
+    spent = _diag(result, "certificate_solve_time")[0]
+    assert spent < 1.5
+
+
+def test_certificate_runs_inside_a_cartesian_request_when_asked():
     from dataclasses import replace
 
     problem = replace(_random(10, n=3), cartesian=object())  # any Cartesian context
     auto = METHOD.solve(problem.with_options(METHOD.option_defaults()))
-    forced = METHOD.solve(problem.with_options({**METHOD.option_defaults(), "certificate": 2}))
+    asked = METHOD.solve(problem.with_options({**METHOD.option_defaults(), "certificate": 1}))
     assert not any(d.name == "certificate_duration" for d in auto.diagnostics)
-    assert any(d.name == "certificate_duration" for d in forced.diagnostics)
+    assert any(d.name == "certificate_duration" for d in asked.diagnostics)
 
 
 class _StraightLine:

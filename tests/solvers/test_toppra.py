@@ -221,7 +221,7 @@ def test_zero_or_non_finite_limits_are_invalid_argument(vmax, amax):
 
 def test_doubled_grid_duration_equals_direct_toppra_call_on_the_split_grid():
     problem = _random(2, n=4)
-    result = _run(problem, certificate=0, grid_points=80)
+    result = _run(problem, certificate=0, grid_points=80, doubling_check=2)
     grid = np.asarray(_diag(result, "grid").values)
     fine = np.sort(np.concatenate([grid, 0.5 * (grid[:-1] + grid[1:])]))
     q = problem.positions
