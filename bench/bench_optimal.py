@@ -9,15 +9,28 @@
 - Ruckig per segment (one ``calculate``) and per chain (the ``ruckig`` method, with the
   stop-at-waypoints rule so that no TOPPRA solve is included, and with the default TOPPRA
   pass-through velocities and accelerations);
-- the durations of every registered method side by side (``solvers.plan.plan``).
+- the durations of every registered method side by side (``solvers.plan.plan``);
+- ``plan_time``: the whole in-process Plan (every registered method, default options) at
+  6 joints x 8 waypoints (median of 15, each on other seeded waypoints) and x 512 waypoints
+  (median of 3), beside one direct toppra call on the same 8 waypoints and default grid,
+  for this tree and for a baseline commit (``git archive`` of it into a temporary
+  directory, each in a fresh subprocess, alternating), so the ratios come from one run.
 
-Run: ``python -m bench.bench_optimal``; writes ``bench/results/optimal.json``.
+Every measurement is cold: the toppra timing memo (:data:`toppra_method._TIMED`, which
+lets ruckig reuse toppra's timing within one Plan) is cleared before each repetition.
+
+Run: ``python -m bench.bench_optimal [--baseline COMMIT]`` (default :data:`BASELINE`, ``''``
+for none); writes ``bench/results/optimal.json``.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -31,6 +44,16 @@ from solvers.plan import plan
 from solvers.problem import Limits, Problem
 
 RESULTS = Path(__file__).parent / "results" / "optimal.json"
+REPO = Path(__file__).resolve().parent.parent
+#: the commit before the exact checks and the on-request certificate
+BASELINE = "85cebad"
+
+
+def _cold() -> None:
+    """Forget toppra's remembered timings (absent in older trees)."""
+    memo = getattr(toppra_method, "_TIMED", None)
+    if memo is not None:
+        memo.clear()
 
 
 def make_problem(seed: int = 0) -> Problem:
@@ -62,7 +85,7 @@ def bench_toppra(problem: Problem) -> list[dict]:
         t_direct, _ = _median_time(lambda g=grid: toppra_method.run_toppra(
             tpath, g, lim.max_velocity, lim.max_acceleration, 0.0, 0.0), repeats)
         sub = problem.with_options({"grid_points": n, "certificate": 0, "doubling_check": 0})
-        t_method, sol = _median_time(lambda s=sub: toppra_method.solve(s), repeats)
+        t_method, sol = _median_time(lambda s=sub: (_cold(), toppra_method.solve(s))[1], repeats)
         scale = next(d for d in sol.diagnostics if d.name == "limit_scale").array()
         t_cert, cert = _median_time(lambda g=grid, s=scale: solve_certificate(
             path, g, lim.max_velocity * s[0], lim.max_acceleration * s[1]), 3 if n <= 200 else 1)
@@ -99,9 +122,10 @@ def bench_ruckig(problem: Problem) -> dict:
                                          lim.max_velocity, lim.max_acceleration, lim.max_jerk)
             seg_times.append(time.perf_counter() - start)
     stop = problem.with_options({"pass_through": 2})
-    t_stop, sol_stop = _median_time(lambda: ruckig_method.solve(stop), 10)
+    t_stop, sol_stop = _median_time(lambda: (_cold(), ruckig_method.solve(stop))[1], 10)
     default = problem.with_options({"pass_through": 0})
-    t_default, sol_default = _median_time(lambda: ruckig_method.solve(default), 10)
+    t_default, sol_default = _median_time(lambda: (_cold(), ruckig_method.solve(default))[1],
+                                          10)
 
     def diag(sol, name):
         return next(d for d in sol.diagnostics if d.name == name).values
@@ -120,8 +144,89 @@ def bench_ruckig(problem: Problem) -> dict:
     }
 
 
+#: run in a fresh interpreter with the tree under test first on sys.path; prints one JSON line
+_TIME_PLAN = r"""
+import json, statistics, sys, time
+import numpy as np
+from solvers.optimal import toppra_method
+from solvers.optimal.path import build_path, make_grid
+from solvers.plan import plan
+from solvers.problem import Limits, Problem
+
+def cold():
+    memo = getattr(toppra_method, "_TIMED", None)
+    if memo is not None:
+        memo.clear()
+
+LIM = Limits(np.array([2.0, 2.0, 2.5, 3.0, 3.0, 3.5]), np.array([4.0, 4.0, 5.0, 8.0, 8.0, 10.0]),
+             np.array([20.0, 20.0, 25.0, 40.0, 40.0, 50.0]))
+
+def problem(n, seed):
+    q = np.random.default_rng(seed).uniform(-1.5, 1.5, (n, 6))
+    return Problem(tuple(f"j{i}" for i in range(6)), q, LIM)
+
+def timed(fn):
+    cold()
+    start = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - start, out
+
+plan(problem(8, 99))  # imports, first calls
+out = {"plan_8": [], "direct_toppra_8": [], "plan_512": [], "methods_8": {}}
+for seed in range(15):
+    p = problem(8, seed)
+    path = build_path(p.positions)
+    grid = make_grid(path, max_error=5e-3, max_step=0.2, min_points=100)
+    tpath = toppra_method.toppra_path(path)
+    out["direct_toppra_8"].append(timed(lambda: toppra_method.run_toppra(
+        tpath, grid, LIM.max_velocity, LIM.max_acceleration, 0.0, 0.0))[0])
+    t, results = timed(lambda: plan(p))
+    out["plan_8"].append(t)
+    for r in results:
+        out["methods_8"].setdefault(r.method, []).append(r.solve_time)
+for seed in range(3):
+    p = problem(512, seed)
+    t, results = timed(lambda: plan(p))
+    out["plan_512"].append(t)
+summary = {k: statistics.median(v) for k, v in out.items() if k != "methods_8"}
+summary["methods_8_median_solve_s"] = {m: statistics.median(v)
+                                        for m, v in out["methods_8"].items()}
+summary["statuses_512"] = {r.method: r.status for r in results}
+print(json.dumps(summary))
+"""
+
+
+def _time_plan(root: Path) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")])
+    out = subprocess.run([sys.executable, "-c", _TIME_PLAN], env=env, cwd=str(root),
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def plan_time(baseline: str | None = BASELINE) -> dict:
+    """Whole-Plan times of this tree and of ``baseline`` (alternating, one run each)."""
+    out: dict = {"baseline_commit": baseline}
+    with tempfile.TemporaryDirectory() as tmp:
+        if baseline:
+            archive = subprocess.run(["git", "-C", str(REPO), "archive", baseline],
+                                     capture_output=True, check=True).stdout
+            subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+            out["before"] = _time_plan(Path(tmp))
+        out["after"] = _time_plan(REPO)
+    after = out["after"]
+    out["after_plan_8_over_direct_toppra"] = after["plan_8"] / after["direct_toppra_8"]
+    if "before" in out:
+        before = out["before"]
+        out["before_plan_8_over_direct_toppra"] = before["plan_8"] / before["direct_toppra_8"]
+        out["after_over_before_plan_8"] = after["plan_8"] / before["plan_8"]
+        out["after_over_before_plan_512"] = after["plan_512"] / before["plan_512"]
+    return out
+
+
 def bench_plan(problem: Problem) -> list[dict]:
     rows = []
+    _cold()
     for r in plan(problem, list(METHODS)):
         rows.append({
             "method": r.method,
@@ -139,9 +244,14 @@ def bench_plan(problem: Problem) -> list[dict]:
     return rows
 
 
-def main() -> dict:
+def main(argv: list[str] | None = None) -> dict:
+    argv = sys.argv[1:] if argv is None else argv
+    baseline = BASELINE
+    if "--baseline" in argv:
+        baseline = argv[argv.index("--baseline") + 1] or None
     problem = make_problem()
     out = {
+        "plan_time": plan_time(baseline),
         "problem": {"dof": 6, "waypoints": 8, "seed": 0,
                     "max_velocity": problem.limits.max_velocity.tolist(),
                     "max_acceleration": problem.limits.max_acceleration.tolist(),
@@ -175,6 +285,17 @@ def main() -> dict:
         print(f"  {row['method']:24s} {row['status']:15s} {dur:>12s} {row['continuity']:3s} "
               f"{1e3 * row['solve_time_s']:7.1f} ms  exceeded: "
               f"{','.join(row['limits_exceeded']) or '-'}")
+    pt = out["plan_time"]
+    for side in ("before", "after"):
+        if side in pt:
+            r = pt[side]
+            ratio = r["plan_8"] / r["direct_toppra_8"]
+            print(f"Plan ({side}): 6x8 every method {1e3 * r['plan_8']:.1f} ms median, direct "
+                  f"toppra {1e3 * r['direct_toppra_8']:.2f} ms (x{ratio:.1f}); "
+                  f"6x512 {1e3 * r['plan_512']:.0f} ms")
+    if "after_over_before_plan_8" in pt:
+        print(f"after / before: 6x8 {pt['after_over_before_plan_8']:.3f}, 6x512 "
+              f"{pt['after_over_before_plan_512']:.3f}")
     print(f"written to {RESULTS}")
     return out
 

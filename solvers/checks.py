@@ -74,20 +74,36 @@ def dense_times(traj: Trajectory, samples: int = DENSE_SAMPLES) -> np.ndarray:
 
 
 class Measured:
-    """The exact joint peaks of one trajectory, each derivative computed once and shared by
-    :func:`check_limits` and :func:`continuity`."""
+    """The exact joint peaks and the boundary jumps of one trajectory, each computed once
+    and shared by :func:`check_limits` and :func:`continuity`."""
 
     def __init__(self, traj: Trajectory) -> None:
         self.traj = traj
         self._peaks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._jumps: dict[int, np.ndarray] = {}
 
     def peaks(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
         if derivative not in self._peaks:
             self._peaks[derivative] = joint_peaks(self.traj, derivative)
         return self._peaks[derivative]
 
+    def jumps(self, derivative: int) -> np.ndarray:
+        if derivative not in self._jumps:
+            self._jumps[derivative] = jumps(self.traj, derivative)
+        return self._jumps[derivative]
 
-# ---------------------------------------------------------------------------- the checks
+    def scale(self, derivative: int) -> np.ndarray:
+        """Per joint, the size of a derivative: its exact peak (positions: the largest
+        value at a piece end, enough for a tolerance)."""
+        if derivative == 0:
+            idx = np.arange(self.traj.pieces)
+            ends = np.abs(np.concatenate([
+                self.traj.piece_values(idx, np.zeros(len(idx))),
+                self.traj.piece_values(idx, np.diff(self.traj.breaks))]))
+            return ends.max(axis=0)
+        return self.peaks(derivative)[0]
+
+
 def jumps(traj: Trajectory, derivative: int) -> np.ndarray:
     """Per interior boundary and joint, |right limit - left limit| of a derivative.
 
@@ -108,7 +124,7 @@ def jumps(traj: Trajectory, derivative: int) -> np.ndarray:
 
 def _jump_tol(measured: Measured, derivative: int) -> np.ndarray:
     """Tolerance for calling a jump real: relative to the derivative's own (exact) scale."""
-    return 1e-6 * np.maximum(measured.peaks(derivative)[0], 1.0) + 1e-9
+    return 1e-6 * np.maximum(measured.scale(derivative), 1.0) + 1e-9
 
 
 def _end_states(traj: Trajectory, start_velocity, end_velocity):
@@ -136,7 +152,7 @@ def continuity(traj: Trajectory, start_velocity: np.ndarray | None = None,
     """
     measured = measured or Measured(traj)
     for d, name in ((0, "DISCONTINUOUS"), (1, "C0"), (2, "C1")):
-        if traj.pieces > 1 and np.any(jumps(traj, d) > _jump_tol(measured, d)):
+        if traj.pieces > 1 and np.any(measured.jumps(d) > _jump_tol(measured, d)):
             return name
         if d == 1:
             tol = _jump_tol(measured, 1)
@@ -159,8 +175,8 @@ def check_limits(traj: Trajectory, limits: Limits, start_velocity: np.ndarray | 
     """
     measured = measured or Measured(traj)
     times = list(traj.breaks[1:-1])
-    jump_v = [jumps(traj, 1)]
-    jump_a = [jumps(traj, 2)]
+    jump_v = [measured.jumps(1)]
+    jump_a = [measured.jumps(2)]
     for when, v, a, v_rest in _end_states(traj, start_velocity, end_velocity):
         jump_v.append(np.abs(v - v_rest)[None, :])
         jump_a.append(np.abs(a)[None, :])

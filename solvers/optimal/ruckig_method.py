@@ -245,8 +245,11 @@ def _toppra_states(problem: Problem, points: np.ndarray):
     traj, wt = sol.trajectory, sol.waypoint_times
     v = traj.evaluate(wt, 1)
     a = np.zeros_like(v)
-    for i in range(1, len(wt) - 1):
-        a[i] = 0.5 * (traj.one_sided(wt[i], 2, "left") + traj.one_sided(wt[i], 2, "right"))
+    if len(wt) > 2:  # both one-sided limits at the interior waypoints (every one a break)
+        b = traj.breaks
+        right = np.clip(np.searchsorted(b, wt[1:-1], side="right") - 1, 1, traj.pieces - 1)
+        a[1:-1] = 0.5 * (traj.piece_values(right - 1, b[right] - b[right - 1], 2)
+                         + traj.piece_values(right, np.zeros(len(right)), 2))
     return np.clip(v, -problem.limits.max_velocity, problem.limits.max_velocity), a
 
 

@@ -46,7 +46,10 @@ Then ``SolverError("INFEASIBLE")`` says at which grid point and which joint limi
 
 from __future__ import annotations
 
+import threading
 import time
+from collections import OrderedDict
+from dataclasses import dataclass
 
 import numpy as np
 import toppra
@@ -209,29 +212,57 @@ def _check_endpoints(problem: Problem) -> None:
                               f"({vel[j]:.6g} rad/s) exceeds its limit {v[j]:.6g} rad/s")
 
 
-def solve(problem: Problem) -> Solution:
-    if problem.motion != MotionType.COORDINATED:
-        raise SolverError("NOT_APPLICABLE", "TOPPRA times one geometric path for all joints "
-                          "together: it applies to coordinated motion only", not_applicable=True)
-    lim = problem.limits
-    validate_limits(lim)
-    vmax = np.asarray(lim.max_velocity, dtype=float)
-    amax = np.asarray(lim.max_acceleration, dtype=float)
-    _check_endpoints(problem)
-    path = build_path(problem.positions, problem.start_velocity, problem.end_velocity)
-    notes = _notes(problem)
-    if path.spline is None:
-        return Solution(hold(path.points[0], 0.0),
-                        [Diagnostic("path", text="zero-length path: a zero-duration hold")
-                         ] + notes, waypoint_times=np.zeros(len(problem.positions)))
-    grid = make_grid(path, max_error=problem.option("max_error", 5e-3),
-                     max_step=problem.option("max_step", 0.2),
-                     min_points=int(problem.option("min_grid_points", 100)),
-                     points=int(problem.option("grid_points", 0)))
-    if int(problem.option("grid_points", 0)) == 0 and len(grid) >= MAX_AUTO_GRID_POINTS:
-        notes.append(Diagnostic("note", text=f"the automatic grid stopped at its grid cap of "
-                                f"{MAX_AUTO_GRID_POINTS} points: the discretisation error "
-                                "bound (max_error) is not met on this long path"))
+@dataclass(frozen=True)
+class _Timed:
+    """TOPPRA's timing of a path after the limit remedies (see :func:`_time_path`)."""
+
+    tpath: object
+    grid: np.ndarray
+    sd: np.ndarray
+    traj: Trajectory
+    initial: np.ndarray  # the grid of the first successful solve
+    first_duration: float
+    v_used: np.ndarray
+    a_used: np.ndarray
+    attempts: tuple[str, ...]
+    tighten_note: str
+    toppra_time: float
+
+
+#: the last few timings, by their inputs: within one Plan, ruckig re-times the very path
+#: toppra just timed (its pass-through velocities); toppra is deterministic
+_TIMED: OrderedDict[bytes, _Timed] = OrderedDict()
+_TIMED_SIZE = 4
+_TIMED_LOCK = threading.Lock()
+
+
+def _time_path(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.ndarray,
+               amax: np.ndarray) -> _Timed:
+    """:func:`_remedied`, remembered for the last few inputs (every input it reads is in
+    the key: path points and end conditions, grid, limits, the grid-count option)."""
+    v_floor = np.maximum(np.abs(problem.start_velocity), np.abs(problem.end_velocity))
+    parts = [path.points, np.asarray(path.bc_type[0][1]), np.asarray(path.bc_type[1][1]),
+             np.array([path.sd_start, path.sd_end, problem.option("grid_points", 0)]),
+             grid, vmax, amax, v_floor]
+    key = repr([p.shape for p in parts]).encode() + b"".join(
+        np.ascontiguousarray(p, dtype=float).tobytes() for p in parts)
+    with _TIMED_LOCK:
+        hit = _TIMED.get(key)
+        if hit is not None:
+            _TIMED.move_to_end(key)
+            return hit
+    timed = _remedied(problem, path, grid, vmax, amax)
+    with _TIMED_LOCK:
+        _TIMED[key] = timed
+        while len(_TIMED) > _TIMED_SIZE:
+            _TIMED.popitem(last=False)
+    return timed
+
+
+def _remedied(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.ndarray,
+              amax: np.ndarray) -> _Timed:
+    """The first feasible toppra solve (grid, then twice and four times as dense), then the
+    limit remedies of the module doc."""
     tpath = toppra_path(path)
     start = time.perf_counter()
     attempts = []
@@ -297,6 +328,38 @@ def solve(problem: Problem) -> Solution:
                     "points")
     toppra_time = time.perf_counter() - start
     traj = compose(path, grid, sd)
+    return _Timed(tpath, grid, sd, traj, initial, first_duration, v_used, a_used,
+                  tuple(attempts), tighten_note, toppra_time)
+
+
+def solve(problem: Problem) -> Solution:
+    if problem.motion != MotionType.COORDINATED:
+        raise SolverError("NOT_APPLICABLE", "TOPPRA times one geometric path for all joints "
+                          "together: it applies to coordinated motion only", not_applicable=True)
+    lim = problem.limits
+    validate_limits(lim)
+    vmax = np.asarray(lim.max_velocity, dtype=float)
+    amax = np.asarray(lim.max_acceleration, dtype=float)
+    _check_endpoints(problem)
+    path = build_path(problem.positions, problem.start_velocity, problem.end_velocity)
+    notes = _notes(problem)
+    if path.spline is None:
+        return Solution(hold(path.points[0], 0.0),
+                        [Diagnostic("path", text="zero-length path: a zero-duration hold")
+                         ] + notes, waypoint_times=np.zeros(len(problem.positions)))
+    grid = make_grid(path, max_error=problem.option("max_error", 5e-3),
+                     max_step=problem.option("max_step", 0.2),
+                     min_points=int(problem.option("min_grid_points", 100)),
+                     points=int(problem.option("grid_points", 0)))
+    if int(problem.option("grid_points", 0)) == 0 and len(grid) >= MAX_AUTO_GRID_POINTS:
+        notes.append(Diagnostic("note", text=f"the automatic grid stopped at its grid cap of "
+                                f"{MAX_AUTO_GRID_POINTS} points: the discretisation error "
+                                "bound (max_error) is not met on this long path"))
+    timed = _time_path(problem, path, grid, vmax, amax)
+    tpath, grid, sd, traj = timed.tpath, timed.grid, timed.sd, timed.traj
+    v_used, a_used, initial = timed.v_used, timed.a_used, timed.initial
+    first_duration, toppra_time = timed.first_duration, timed.toppra_time
+    attempts, tighten_note = list(timed.attempts), timed.tighten_note
     times = traj.breaks
     at_knot = np.searchsorted(grid, path.knots)
     waypoint_times = times[at_knot][path.index]
