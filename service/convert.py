@@ -74,13 +74,11 @@ def build_problem(inp: PlanInput, deadline: Deadline) -> tuple[Problem, list[Dia
 
 def _cartesian_field(err: SolverError) -> str:
     """Field path of a Cartesian SolverError: its ``field``, else the requested point its
-    ``index`` attribute names (``UnreachablePoseError``, ``PathTrackingError`` and the path
-    IK's re-addressed errors carry one), else the whole point list. The message text is
-    never parsed: inner messages number dense path samples, not requested points."""
-    path = getattr(err, "field", None)
-    if path:
-        return str(path)
-    index = getattr(err, "index", None)
+    ``index`` names, else the whole point list. The message text is never parsed: inner
+    messages number dense path samples, not requested points."""
+    if err.field:
+        return str(err.field)
+    index = err.index
     base = "cartesian_waypoints.points"
     if isinstance(index, int | np.integer) and index >= 0:
         return f"{base}[{int(index)}]"

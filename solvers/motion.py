@@ -28,7 +28,7 @@ import numpy as np
 
 from solvers.interpolants._knots import check_times, matrix
 from solvers.method import Option
-from solvers.problem import Diagnostic, Limits, MotionType, Problem, SolverError
+from solvers.problem import Diagnostic, Limits, MotionType, Problem, Reason, SolverError
 from solvers.timing import joint_segment_times
 from solvers.trajectory import Trajectory, hold, stack_pieces
 
@@ -97,7 +97,7 @@ def rest_to_rest(problem: Problem, profile: Profile, refuse_velocities: bool = T
         return hold(q[0]), np.zeros(1), [], None
     given_v = problem.velocities
     if refuse_velocities and given_v is not None and np.any(np.asarray(given_v) != 0.0):
-        raise SolverError("NOT_APPLICABLE", f"{profile.name} moves rest to rest through every "
+        raise SolverError(Reason.NOT_APPLICABLE, f"{profile.name} moves rest to rest through every "
                           "waypoint; it cannot honour the given non-zero velocities",
                           not_applicable=True)
     lim = problem.limits
@@ -112,7 +112,8 @@ def rest_to_rest(problem: Problem, profile: Profile, refuse_velocities: bool = T
     total = float(move_start[-1])
     if total <= 1e-12:  # nothing (or only a sub-picosecond sliver) to move: hold
         if given is not None and np.any(q != q[0]):
-            raise SolverError("INVALID_TIMES", f"the given times span {total:.3g} s, too short "
+            raise SolverError(Reason.INVALID_TIMES,
+                              f"the given times span {total:.3g} s, too short "
                               "to move between different waypoints")
         return hold(q[-1]), move_start, [], slots
     breaks, polys, harmonics = [], [], []
@@ -159,7 +160,7 @@ def scaled_limits(problem: Problem) -> Limits:
     fa = problem.option("acceleration_fraction", 1.0)
     for name, f in (("velocity_fraction", fv), ("acceleration_fraction", fa)):
         if not (0.0 < f <= 1.0):
-            raise SolverError("INVALID_OPTION", f"{name} must be in (0, 1], got {f}")
+            raise SolverError(Reason.INVALID_OPTION, f"{name} must be in (0, 1], got {f}")
     lim = problem.limits
     return Limits(lim.max_velocity * fv, lim.max_acceleration * fa, lim.max_jerk)
 

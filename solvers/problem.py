@@ -15,7 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from solvers.errors import Reason, SolverError
 from solvers.trajectory import Trajectory
+
+__all__ = ["Cancelled", "Deadline", "Diagnostic", "Limits", "MotionType", "Problem",
+           "Reason", "Solution", "SolverError"]  # SolverError, Reason: from solvers.errors
 
 
 class MotionType(StrEnum):
@@ -24,20 +28,6 @@ class MotionType(StrEnum):
     AXIS_BY_AXIS = "axis_by_axis"
     SIMULTANEOUS = "simultaneous"
     COORDINATED = "coordinated"
-
-
-class SolverError(Exception):
-    """A method cannot produce a trajectory for this problem.
-
-    ``reason`` is a fixed UPPER_SNAKE code (``INFEASIBLE``, ``SINGULAR_PATH``,
-    ``NOT_APPLICABLE``, ...); ``message`` says what and where, with the values.
-    """
-
-    def __init__(self, reason: str, message: str, *, not_applicable: bool = False) -> None:
-        super().__init__(message)
-        self.reason = reason
-        self.message = message
-        self.not_applicable = not_applicable
 
 
 class Cancelled(Exception):

@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from solvers.method import Option
-from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
+from solvers.problem import Diagnostic, MotionType, Problem, Reason, Solution, SolverError
 from solvers.trajectory import Trajectory, from_hermite, hold
 
 
@@ -46,16 +46,16 @@ def distinct_knots(times: np.ndarray, positions: np.ndarray,
 def check_times(problem: Problem, times: np.ndarray) -> None:
     """Refuse times that are not finite and non-decreasing (validated upstream too)."""
     if times.shape != (len(problem.positions),):
-        raise SolverError("INVALID_TIMES",
+        raise SolverError(Reason.INVALID_TIMES,
                           f"{len(times)} times for {len(problem.positions)} waypoints")
     if not np.all(np.isfinite(times)) or np.any(np.diff(times) < 0):
-        raise SolverError("INVALID_TIMES", "waypoint times must be finite and increasing")
+        raise SolverError(Reason.INVALID_TIMES, "waypoint times must be finite and increasing")
     if problem.times is None:  # derived: zero only for (numerically) repeated waypoints
         return
     moves = np.any(np.diff(problem.positions, axis=0) != 0, axis=1)
     bad = np.flatnonzero((np.diff(times) <= 0) & moves)
     if len(bad):
-        raise SolverError("INVALID_TIMES", f"segment {int(bad[0])} has zero duration but its "
+        raise SolverError(Reason.INVALID_TIMES, f"segment {int(bad[0])} has zero duration but its "
                           "waypoints differ (infinite velocity)")
 
 
@@ -126,7 +126,7 @@ def fitted(problem: Problem, build, times: np.ndarray, derived: bool
     name = "fit_derived_times" if derived else "fit_given_times"
     want = problem.option(name, 1.0 if derived else 0.0)
     if want not in (0.0, 1.0):
-        raise SolverError("INVALID_OPTION", f"{name} must be 0 or 1, got {want}")
+        raise SolverError(Reason.INVALID_OPTION, f"{name} must be 0 or 1, got {want}")
     if want:
         traj, used, r = fit_times(build, times, problem.limits, problem.deadline)
         k = float(used[-1] / times[-1]) if times[-1] > 0 else 1.0
@@ -198,6 +198,6 @@ def hermite_through(problem: Problem, name: str,
 def require_coordinated(problem: Problem, name: str) -> None:
     if problem.motion != MotionType.COORDINATED:
         raise SolverError(
-            "NOT_APPLICABLE", f"{name} moves every joint through the shared waypoint times "
-            f"(coordinated); the {problem.motion.value} motion type does not apply (use "
+            Reason.NOT_APPLICABLE, f"{name} moves every joint through the shared waypoint "
+            f"times (coordinated); the {problem.motion.value} motion type does not apply (use "
             "trapezoid, sinusoidal or linear)", not_applicable=True)

@@ -22,7 +22,7 @@ from solvers.interpolants._knots import (
     require_coordinated,
 )
 from solvers.method import Method
-from solvers.problem import Problem, Solution, SolverError
+from solvers.problem import Problem, Reason, Solution, SolverError
 from solvers.trajectory import Trajectory, from_hermite
 
 
@@ -57,12 +57,12 @@ def cubic_through(times: np.ndarray, positions: np.ndarray,
 def solve(problem: Problem) -> Solution:
     require_coordinated(problem, "cubic_given_velocities")
     if problem.velocities is None or not problem.pass_through_given:
-        raise SolverError("NOT_APPLICABLE", "cubic_given_velocities needs pass-through "
+        raise SolverError(Reason.NOT_APPLICABLE, "cubic_given_velocities needs pass-through "
                           "velocities at every interior waypoint", not_applicable=True)
     q = np.asarray(problem.positions, dtype=float)
     v = np.asarray(problem.velocities, dtype=float)
     if v.shape != q.shape or not np.all(np.isfinite(v)):
-        raise SolverError("INVALID_VELOCITIES",
+        raise SolverError(Reason.INVALID_VELOCITIES,
                           f"velocities must be finite with shape {q.shape}, got {v.shape}")
     return hermite_through(problem, "cubic_given_velocities", lambda t, q, vk: vk,
                            "given velocity at each waypoint, waypoint x joint", reported=v)

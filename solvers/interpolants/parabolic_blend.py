@@ -42,7 +42,7 @@ from solvers.interpolants._knots import (
     times_diagnostic,
 )
 from solvers.method import Method, Option
-from solvers.problem import Diagnostic, Limits, Problem, Solution, SolverError
+from solvers.problem import Diagnostic, Limits, Problem, Reason, Solution, SolverError
 from solvers.trajectory import Trajectory
 
 
@@ -170,7 +170,7 @@ def solve(problem: Problem) -> Solution:
     max_error = problem.option("max_blend_error", 0.0)
     for name, value in (("blend_time", blend_time), ("max_blend_error", max_error)):
         if not (np.isfinite(value) and value >= 0.0):
-            raise SolverError("INVALID_OPTION", f"{name} must be >= 0 (0 = automatic), "
+            raise SolverError(Reason.INVALID_OPTION, f"{name} must be >= 0 (0 = automatic), "
                               f"got {value}")
     problem.deadline.check()
 

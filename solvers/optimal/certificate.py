@@ -45,7 +45,8 @@ class Certificate:
 def constant_accel_duration(grid: np.ndarray, b: np.ndarray) -> float:
     """sum_k 2 ds_k / (sqrt(b_k) + sqrt(b_k+1)): the duration of the profile b on the grid."""
     sd = np.sqrt(np.maximum(b, 0.0))
-    return float(np.sum(2.0 * np.diff(grid) / (sd[:-1] + sd[1:])))
+    with np.errstate(divide="ignore"):  # a profile stopping inside the path: infinite
+        return float(np.sum(2.0 * np.diff(grid) / (sd[:-1] + sd[1:])))
 
 
 def constraint_matrix(dq: np.ndarray, ddq: np.ndarray,

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from solvers.problem import SolverError
+from solvers.problem import Reason, SolverError
 
 #: consecutive waypoints closer than this (rad, Euclidean in joint space) are one waypoint
 DUPLICATE_TOL = 1e-9
@@ -95,7 +95,8 @@ def build_path(positions: np.ndarray, start_velocity: np.ndarray | None = None,
     """The clamped chord-length spline through ``positions`` (n, dof); see the module doc."""
     q = np.asarray(positions, dtype=float)
     if q.ndim != 2 or q.shape[0] < 1:
-        raise SolverError("INVALID_ARGUMENT", f"waypoints must have shape (n, dof), got {q.shape}")
+        raise SolverError(Reason.INVALID_ARGUMENT,
+                          f"waypoints must have shape (n, dof), got {q.shape}")
     dof = q.shape[1]
     v0 = np.zeros(dof) if start_velocity is None else np.asarray(start_velocity, dtype=float)
     v1 = np.zeros(dof) if end_velocity is None else np.asarray(end_velocity, dtype=float)
@@ -109,8 +110,7 @@ def build_path(positions: np.ndarray, start_velocity: np.ndarray | None = None,
     index_arr = np.asarray(index, dtype=int)
     if len(points) == 1:
         if np.any(v0 != 0.0) or np.any(v1 != 0.0):
-            raise SolverError(
-                "INFEASIBLE",
+            raise SolverError(Reason.INFEASIBLE,
                 "the waypoints describe a zero-length path: a non-zero start or end velocity "
                 "cannot be realised on it",
             )
@@ -162,8 +162,7 @@ def make_grid(path: SplinePath, max_error: float = 1e-3, max_step: float = 0.1,
     if points > 0:
         total = int(points) - 1
         if total < m:
-            raise SolverError(
-                "INVALID_ARGUMENT",
+            raise SolverError(Reason.INVALID_ARGUMENT,
                 f"grid_points = {points} is less than the {m + 1} waypoints of the path",
             )
     else:
@@ -211,5 +210,6 @@ def validate_limits(limits, names: tuple[str, ...] = ("max_velocity", "max_accel
         bad = ~(np.isfinite(values) & (values > 0.0))
         if bad.any():
             j = int(np.argmax(bad))
-            raise SolverError("INVALID_ARGUMENT", f"{name} of joint {j} is {float(values[j])}: it "
+            raise SolverError(Reason.INVALID_ARGUMENT,
+                              f"{name} of joint {j} is {float(values[j])}: it "
                               "must be finite and positive")

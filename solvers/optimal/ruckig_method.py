@@ -66,7 +66,7 @@ import ruckig
 from solvers import timing
 from solvers.method import Method, Option
 from solvers.optimal.path import DUPLICATE_TOL, build_path, validate_limits
-from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
+from solvers.problem import Diagnostic, MotionType, Problem, Reason, Solution, SolverError
 from solvers.trajectory import Trajectory, hold
 
 #: relative excess over a limit that makes a segment count as overshooting
@@ -132,7 +132,7 @@ def exact_trajectory(rtraj, dof: int) -> Trajectory:
                 own.append((t0, t0 + prof.t[k], prof.j[k]))
                 t0 += prof.t[k]
         if prof.accel.duration > 0.0:
-            raise SolverError("NUMERICAL_ERROR", "unsupported Ruckig profile with a final "
+            raise SolverError(Reason.NUMERICAL_ERROR, "unsupported Ruckig profile with a final "
                               "acceleration phase")
         phases.append(own)
         bounds.extend(end for _, end, _ in own)
@@ -161,7 +161,7 @@ def exact_trajectory(rtraj, dof: int) -> Trajectory:
     want = states[1:, 0]
     scale = max(1.0, float(np.max(np.abs(want))))
     if np.max(np.abs(end_p - want)) > 1e-8 * scale:
-        raise SolverError("NUMERICAL_ERROR", "the cubic pieces built from the Ruckig profile "
+        raise SolverError(Reason.NUMERICAL_ERROR, "the cubic pieces built from the Ruckig profile "
                           f"do not match its evaluation (error {np.max(np.abs(end_p - want)):.3g})")
     return traj
 
@@ -300,7 +300,7 @@ def _chain(problem, points, vel, vmax, amax, jmax, min_durations=None, acc=None)
                                          None if acc is None else acc[i],
                                          None if acc is None else acc[i + 1])
             except ruckig.RuckigError as err:
-                raise SolverError("INFEASIBLE", f"Ruckig rejected segment {i}: "
+                raise SolverError(Reason.INFEASIBLE, f"Ruckig rejected segment {i}: "
                                   f"{str(err).strip().splitlines()[0]}") from err
             times.append(time.perf_counter() - start)
             _raise_if_error(res, i, None)
@@ -318,7 +318,7 @@ def _chain(problem, points, vel, vmax, amax, jmax, min_durations=None, acc=None)
 def _raise_if_error(res, segment: int, joint) -> None:
     if res not in (ruckig.Result.Working, ruckig.Result.Finished):
         who = "" if joint is None else f", joint {joint}"
-        raise SolverError("INFEASIBLE", f"Ruckig failed on segment {segment}{who}: {res.name}")
+        raise SolverError(Reason.INFEASIBLE, f"Ruckig failed on segment {segment}{who}: {res.name}")
 
 
 def _deviation(traj: Trajectory, seg_times: np.ndarray, points: np.ndarray, path) -> tuple:
@@ -355,19 +355,21 @@ def solve(problem: Problem) -> Solution:
     jmax = np.asarray(lim.max_jerk, dtype=float)
     if np.any(np.isinf(jmax)):
         j = int(np.argmax(np.isinf(jmax)))
-        raise SolverError("NOT_APPLICABLE", f"Ruckig needs a jerk limit for every joint (joint "
+        raise SolverError(Reason.NOT_APPLICABLE,
+                          f"Ruckig needs a jerk limit for every joint (joint "
                           f"{j} has none): give max_jerk", not_applicable=True)
     validate_limits(lim, ("max_velocity", "max_acceleration", "max_jerk"))
     for name, v in (("start", problem.start_velocity), ("end", problem.end_velocity)):
         if np.any(np.abs(v) > vmax * (1 + 1e-12)):
             j = int(np.argmax(np.abs(v) > vmax))
-            raise SolverError("INFEASIBLE", f"the requested {name} velocity of joint {j} "
+            raise SolverError(Reason.INFEASIBLE, f"the requested {name} velocity of joint {j} "
                               f"({v[j]:.6g} rad/s) exceeds its limit {vmax[j]:.6g} rad/s")
     keep, index = _dedupe(problem)
     points = problem.positions[keep]
     moving = problem.motion == MotionType.COORDINATED
     if not moving and (np.any(problem.start_velocity) or np.any(problem.end_velocity)):
-        raise SolverError("NOT_APPLICABLE", f"{problem.motion.value} motion starts and ends at "
+        raise SolverError(Reason.NOT_APPLICABLE,
+                          f"{problem.motion.value} motion starts and ends at "
                           "rest here: non-zero start / end velocities need coordinated motion",
                           not_applicable=True)
     if len(points) == 1 and not (np.any(problem.start_velocity) or np.any(problem.end_velocity)):
@@ -395,7 +397,8 @@ def solve(problem: Problem) -> Solution:
             base[1:-1] = np.asarray(given, dtype=float)[keep][1:-1]
             rule_text = "caller-given pass-through velocities"
             if np.any(np.abs(base) > vmax * (1 + 1e-12)):
-                raise SolverError("INFEASIBLE", "a given pass-through velocity exceeds its limit")
+                raise SolverError(Reason.INFEASIBLE,
+                                  "a given pass-through velocity exceeds its limit")
         elif rule == 0 and t_given is None:
             states = _toppra_states(problem, points)
             if states is not None:
@@ -445,7 +448,7 @@ def solve(problem: Problem) -> Solution:
         tol = 1.0 + OVERSHOOT_RTOL
         if np.all(pv <= vmax * tol) and np.all(pa <= amax * tol) and np.all(pj <= jmax * tol):
             break
-        last_err = SolverError("INFEASIBLE", "a Ruckig segment exceeds a limit "
+        last_err = SolverError(Reason.INFEASIBLE, "a Ruckig segment exceeds a limit "
                                f"(peaks v {pv}, a {pa}, j {pj})")
     else:
         raise last_err

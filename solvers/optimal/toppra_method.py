@@ -41,7 +41,7 @@ toppra 0.6.10 switches its ECOS wrapper off in its own source ("ecos solver is c
 failing"), qpOASES has no package on the index, and the cvxpy wrapper (tried with cvxpy
 1.9.3) returned no solution on a 6-DOF problem that seidel solves, so "another wrapper" is
 not a remedy here; the failure message says so.
-Then ``SolverError("INFEASIBLE")`` says at which grid point and which joint limits bind.
+Then ``SolverError(Reason.INFEASIBLE)`` says at which grid point and which joint limits bind.
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ from solvers.optimal.path import (
     make_grid,
     validate_limits,
 )
-from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
+from solvers.problem import Diagnostic, MotionType, Problem, Reason, Solution, SolverError
 from solvers.trajectory import Trajectory, hold
 
 toppra.setup_logging("CRITICAL")
@@ -107,7 +107,7 @@ def compose(path: SplinePath, grid: np.ndarray, sd: np.ndarray) -> Trajectory:
     den = sd[:-1] + sd[1:]
     if np.any(den <= 0.0):
         i = int(np.argmax(den <= 0.0))
-        raise SolverError("INFEASIBLE", f"the path velocity is zero on grid interval {i} "
+        raise SolverError(Reason.INFEASIBLE, f"the path velocity is zero on grid interval {i} "
                           f"(s = {grid[i]:.6g} .. {grid[i + 1]:.6g} rad): the motion stops there")
     dt = 2.0 * ds / den
     u = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
@@ -208,7 +208,7 @@ def _check_endpoints(problem: Problem) -> None:
         over = np.abs(vel) > v * (1 + 1e-12)
         if over.any():
             j = int(np.argmax(over))
-            raise SolverError("INFEASIBLE", f"the requested {name} velocity of joint {j} "
+            raise SolverError(Reason.INFEASIBLE, f"the requested {name} velocity of joint {j} "
                               f"({vel[j]:.6g} rad/s) exceeds its limit {v[j]:.6g} rad/s")
 
 
@@ -277,7 +277,7 @@ def _remedied(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.nda
         if sd is not None:
             break
     if sd is None:
-        raise SolverError("INFEASIBLE", _explain_failure(path, grid, K, vmax, amax)
+        raise SolverError(Reason.INFEASIBLE, _explain_failure(path, grid, K, vmax, amax)
                           + "; tried " + "; ".join(attempts)
                           + " (no other toppra solver wrapper is installed)")
     first_duration = constant_accel_duration(grid, sd**2)
@@ -334,7 +334,7 @@ def _remedied(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.nda
 
 def solve(problem: Problem) -> Solution:
     if problem.motion != MotionType.COORDINATED:
-        raise SolverError("NOT_APPLICABLE", "TOPPRA times one geometric path for all joints "
+        raise SolverError(Reason.NOT_APPLICABLE, "TOPPRA times one geometric path for all joints "
                           "together: it applies to coordinated motion only", not_applicable=True)
     lim = problem.limits
     validate_limits(lim)
@@ -403,7 +403,8 @@ def solve(problem: Problem) -> Solution:
 def _mode(problem: Problem, name: str, default: int, allowed: tuple[int, ...]) -> int:
     value = problem.option(name, default)
     if value not in allowed:
-        raise SolverError("INVALID_OPTION", f"{name} must be one of {list(allowed)}, got {value}")
+        raise SolverError(Reason.INVALID_OPTION,
+                          f"{name} must be one of {list(allowed)}, got {value}")
     return int(value)
 
 

@@ -301,7 +301,7 @@ def test_no_times_and_no_limits_is_a_clear_error():
     with pytest.raises(SolverError) as err:
         prepare(robot, CartesianRequest(tuple(points)), Limits.uniform(6, np.inf, np.inf),
                 MotionType.COORDINATED, Deadline.none())
-    assert err.value.reason == "MISSING_LIMITS"
+    assert err.value.reason == "MISSING_LIMIT"
 
 
 def _polyline_distance(p, corners):

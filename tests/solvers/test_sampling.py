@@ -142,7 +142,7 @@ def test_a_method_refusing_many_knots_returns_its_best_flagged(placement):
 
     def solve(problem):
         if len(problem.positions) > 6:
-            raise SolverError("TOO_MANY_WAYPOINTS", "at most 6 waypoints")
+            raise SolverError("INFEASIBLE", "at most 6 waypoints")
         return METHODS["linear"].solve(problem)
 
     problem = _prepare(placement, 1e-4)
