@@ -18,6 +18,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from solvers import peaks
 from solvers.problem import Deadline, Limits, Problem
 from solvers.trajectory import Trajectory
 
@@ -99,43 +100,21 @@ def waypoint_times(problem: Problem, profile: str = "trapezoid") -> np.ndarray:
 def limit_ratio(traj: Trajectory, limits: Limits) -> float:
     """max over joints of peak|v|/V and sqrt(peak|a|/A) (1 = exactly at a limit).
 
-    Exact for piecewise cubics without harmonic terms (peaks at the piece ends or at the
-    velocity's vertex); otherwise sampled densely.
+    Exact (:mod:`solvers.peaks`).
     """
     v_peak, a_peak = peak_velocity_acceleration(traj)
     return float(_ratio(v_peak, a_peak, limits))
 
 
-def piece_peaks(traj: Trajectory) -> tuple[np.ndarray, np.ndarray] | None:
-    """Exact per-piece peak |velocity| and |acceleration| of a piecewise cubic (no harmonic
-    term), shapes (pieces, dof); None for other trajectories."""
-    if traj.harmonic is not None or traj.poly.shape[1] > 4:
-        return None
-    c = traj.with_order(4).poly  # (n, 4, dof)
-    h = np.diff(traj.breaks)[:, None]
-    c1, c2, c3 = c[:, 1], c[:, 2], c[:, 3]
-    v0 = np.abs(c1)
-    v1 = np.abs(c1 + 2 * c2 * h + 3 * c3 * h * h)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tv = np.where(c3 != 0, -c2 / np.where(c3 != 0, 3 * c3, 1.0), -1.0)
-    inside = (tv > 0) & (tv < h)
-    tv = np.where(inside, tv, 0.0)
-    vv = np.where(inside, np.abs(c1 + 2 * c2 * tv + 3 * c3 * tv * tv), 0.0)
-    a0 = np.abs(2 * c2)
-    a1 = np.abs(2 * c2 + 6 * c3 * h)
-    return np.maximum(np.maximum(v0, v1), vv), np.maximum(a0, a1)
+def piece_peaks(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Exact per-piece peak |velocity| and |acceleration| (:mod:`solvers.peaks`), shapes
+    (pieces, dof) each."""
+    return peaks.piece_peaks(traj, 1)[0], peaks.piece_peaks(traj, 2)[0]
 
 
 def peak_velocity_acceleration(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """Per joint peak |velocity| and |acceleration|, shapes (dof,)."""
-    pieces = piece_peaks(traj)
-    if pieces is None:
-        from solvers.checks import dense_times
-
-        t = dense_times(traj)
-        return (np.max(np.abs(traj.evaluate(t, 1)), axis=0),
-                np.max(np.abs(traj.evaluate(t, 2)), axis=0))
-    return np.max(pieces[0], axis=0), np.max(pieces[1], axis=0)
+    """Per joint exact peak |velocity| and |acceleration|, shapes (dof,)."""
+    return peaks.joint_peaks(traj, 1)[0], peaks.joint_peaks(traj, 2)[0]
 
 
 def _ratio(v_peak: np.ndarray, a_peak: np.ndarray, limits: Limits) -> np.ndarray:
@@ -170,10 +149,9 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
         for _ in range(iterations):
             if deadline is not None:
                 deadline.check()
-            peaks = piece_peaks(traj)
-            if peaks is None or r <= 1.0 + 1e-9:
+            if r <= 1.0 + 1e-9:
                 break
-            per_piece = _ratio(peaks[0], peaks[1], limits)
+            per_piece = _ratio(*piece_peaks(traj), limits)
             mids = 0.5 * (traj.breaks[:-1] + traj.breaks[1:]) + times[0]
             seg = np.clip(np.searchsorted(times, mids, side="right") - 1, 0, len(times) - 2)
             r_seg = np.zeros(len(times) - 1)

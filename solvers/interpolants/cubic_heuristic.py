@@ -26,14 +26,15 @@ from solvers.problem import Problem, Solution
 
 def heuristic_velocities(times: np.ndarray, positions: np.ndarray, start_velocity: np.ndarray,
                          end_velocity: np.ndarray) -> np.ndarray:
-    """Pass-through velocities of the sign rule. times (n,) strictly increasing, positions
-    (n, dof); returns (n, dof) in rad/s with the given end velocities."""
+    """Pass-through velocities of the sign rule (its one implementation; ruckig's heuristic
+    rule calls it). times (n,) increasing, positions (n, dof); returns (n, dof) in rad/s
+    with the given end velocities."""
     q = np.asarray(positions, dtype=float)
     v = np.zeros_like(q)
     v[0], v[-1] = start_velocity, end_velocity
     if len(q) > 2:
-        slope = np.diff(q, axis=0) / np.diff(times)[:, None]
         dq = np.diff(q, axis=0)
+        slope = dq / np.maximum(np.diff(times), 1e-300)[:, None]  # same sign as dq
         same = np.sign(dq[:-1]) == np.sign(dq[1:])
         v[1:-1] = np.where(same, 0.5 * (slope[:-1] + slope[1:]), 0.0)
     return v

@@ -90,6 +90,30 @@ class SplinePath:
         return self.spline(s, order)
 
 
+def distinct_waypoints(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Consecutive waypoints closer than :data:`DUPLICATE_TOL` merged: the indices kept
+    (m,), and for every waypoint (n,) the index of its kept twin among them."""
+    q = np.asarray(positions, dtype=float)
+    keep, index = [0], [0]
+    for i in range(1, len(q)):
+        if np.linalg.norm(q[i] - q[keep[-1]]) > DUPLICATE_TOL:
+            keep.append(i)
+        index.append(len(keep) - 1)
+    return np.asarray(keep, dtype=int), np.asarray(index, dtype=int)
+
+
+def check_end_velocities(start_velocity: np.ndarray, end_velocity: np.ndarray,
+                         max_velocity: np.ndarray) -> None:
+    """INFEASIBLE when a requested start or end velocity exceeds its joint's limit."""
+    v = np.asarray(max_velocity, dtype=float)
+    for name, vel in (("start", start_velocity), ("end", end_velocity)):
+        over = np.abs(vel) > v * (1 + 1e-12)
+        if over.any():
+            j = int(np.argmax(over))
+            raise SolverError(Reason.INFEASIBLE, f"the requested {name} velocity of joint {j} "
+                              f"({vel[j]:.6g} rad/s) exceeds its limit {v[j]:.6g} rad/s")
+
+
 def build_path(positions: np.ndarray, start_velocity: np.ndarray | None = None,
                end_velocity: np.ndarray | None = None) -> SplinePath:
     """The clamped chord-length spline through ``positions`` (n, dof); see the module doc."""
@@ -100,14 +124,8 @@ def build_path(positions: np.ndarray, start_velocity: np.ndarray | None = None,
     dof = q.shape[1]
     v0 = np.zeros(dof) if start_velocity is None else np.asarray(start_velocity, dtype=float)
     v1 = np.zeros(dof) if end_velocity is None else np.asarray(end_velocity, dtype=float)
-    keep = [0]
-    index = [0]
-    for i in range(1, len(q)):
-        if np.linalg.norm(q[i] - q[keep[-1]]) > DUPLICATE_TOL:
-            keep.append(i)
-        index.append(len(keep) - 1)
+    keep, index_arr = distinct_waypoints(q)
     points = q[keep]
-    index_arr = np.asarray(index, dtype=int)
     if len(points) == 1:
         if np.any(v0 != 0.0) or np.any(v1 != 0.0):
             raise SolverError(Reason.INFEASIBLE,

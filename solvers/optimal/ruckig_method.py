@@ -63,9 +63,16 @@ import time
 import numpy as np
 import ruckig
 
-from solvers import timing
+from solvers import peaks, timing
+from solvers.interpolants.cubic_heuristic import heuristic_velocities as sign_rule_velocities
+from solvers.interpolants.cubic_spline import spline_velocities
 from solvers.method import Method, Option
-from solvers.optimal.path import DUPLICATE_TOL, build_path, validate_limits
+from solvers.optimal.path import (
+    build_path,
+    check_end_velocities,
+    distinct_waypoints,
+    validate_limits,
+)
 from solvers.problem import Diagnostic, MotionType, Problem, Reason, Solution, SolverError
 from solvers.trajectory import Trajectory, hold
 
@@ -167,52 +174,37 @@ def exact_trajectory(rtraj, dof: int) -> Trajectory:
 
 
 def piece_extrema(traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact peak |v|, |a|, |j| per joint of a piecewise cubic. Shapes (dof,) x3."""
-    c = traj.poly
-    h = np.diff(traj.breaks)[:, None]
-    v0, a0, j = c[:, 1], 2.0 * c[:, 2], 6.0 * c[:, 3]
-    v1 = v0 + a0 * h + 0.5 * j * h * h
-    a1 = a0 + j * h
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ts = np.where(j != 0.0, -a0 / j, -1.0)
-    inside = (ts > 0.0) & (ts < h)
-    vs = np.where(inside, np.abs(v0 + a0 * ts + 0.5 * j * ts * ts), 0.0)
-    vpk = np.max(np.maximum(np.maximum(np.abs(v0), np.abs(v1)), vs), axis=0)
-    apk = np.max(np.maximum(np.abs(a0), np.abs(a1)), axis=0)
-    jpk = np.max(np.abs(j), axis=0)
-    return vpk, apk, jpk
+    """Exact peak |v|, |a|, |j| per joint (:mod:`solvers.peaks`). Shapes (dof,) x3."""
+    return tuple(peaks.joint_peaks(traj, d)[0] for d in (1, 2, 3))
 
 
 def heuristic_velocities(problem: Problem, points: np.ndarray,
                          times: np.ndarray | None = None) -> np.ndarray:
-    """The lecture's heuristic pass-through velocities, clipped to the limits. (m, dof).
-
-    ``times`` (m,): the waypoint times; default: the limits' eq.-13 times.
-    """
+    """The lecture's heuristic pass-through velocities (the sign rule,
+    :func:`solvers.interpolants.cubic_heuristic.heuristic_velocities`), clipped to the
+    limits, ends 0. (m, dof). ``times`` (m,): the waypoint times; default: the limits'
+    eq.-13 times."""
     vmax = problem.limits.max_velocity
     if times is None:
         h = timing.segment_durations(points, vmax, problem.limits.max_acceleration)
-    else:
-        h = np.diff(np.asarray(times, dtype=float))
-    slopes = np.diff(points, axis=0) / np.maximum(h, 1e-300)[:, None]
-    v = np.zeros_like(points)
-    left, right = slopes[:-1], slopes[1:]
-    same = np.sign(left) == np.sign(right)
-    v[1:-1] = np.where(same, 0.5 * (left + right), 0.0)
+        times = np.concatenate([[0.0], np.cumsum(h)])
+    zero = np.zeros(points.shape[1])
+    v = sign_rule_velocities(np.asarray(times, dtype=float), points, zero, zero)
     return np.clip(v, -vmax, vmax)
 
 
 def spline_states(points: np.ndarray, times: np.ndarray, v_start: np.ndarray,
                   v_end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Velocities and accelerations at the waypoints of the C2 cubic spline through them at
-    ``times``, clamped to the end velocities (lecture eq. 12); end accelerations 0.
+    ``times``, clamped to the end velocities (lecture eq. 11-12,
+    :func:`solvers.interpolants.cubic_spline.spline_velocities`); end accelerations 0.
     Shapes (m, dof) x2."""
-    from scipy.interpolate import CubicSpline
-
-    cs = CubicSpline(times, points, bc_type=((1, v_start), (1, v_end)))
-    acc = cs(times, 2)
-    acc[0] = acc[-1] = 0.0
-    return cs(times, 1), acc
+    t = np.asarray(times, dtype=float)
+    vel = spline_velocities(t, points, v_start, v_end)
+    h = np.diff(t)[:, None]
+    acc = np.zeros_like(vel)  # 2 c2 of the eq.-10 cubic leaving each interior waypoint
+    acc[1:-1] = (2.0 * (3.0 * np.diff(points, axis=0) / h - 2.0 * vel[:-1] - vel[1:]) / h)[1:]
+    return vel, acc
 
 
 def valid_accelerations(acc: np.ndarray, vel: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
@@ -251,16 +243,6 @@ def _toppra_states(problem: Problem, points: np.ndarray):
         a[1:-1] = 0.5 * (traj.piece_values(right - 1, b[right] - b[right - 1], 2)
                          + traj.piece_values(right, np.zeros(len(right)), 2))
     return np.clip(v, -problem.limits.max_velocity, problem.limits.max_velocity), a
-
-
-def _dedupe(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    q = problem.positions
-    keep, index = [0], [0]
-    for i in range(1, len(q)):
-        if np.linalg.norm(q[i] - q[keep[-1]]) > DUPLICATE_TOL:
-            keep.append(i)
-        index.append(len(keep) - 1)
-    return np.asarray(keep), np.asarray(index)
 
 
 def _chain(problem, points, vel, vmax, amax, jmax, min_durations=None, acc=None):
@@ -359,12 +341,8 @@ def solve(problem: Problem) -> Solution:
                           f"Ruckig needs a jerk limit for every joint (joint "
                           f"{j} has none): give max_jerk", not_applicable=True)
     validate_limits(lim, ("max_velocity", "max_acceleration", "max_jerk"))
-    for name, v in (("start", problem.start_velocity), ("end", problem.end_velocity)):
-        if np.any(np.abs(v) > vmax * (1 + 1e-12)):
-            j = int(np.argmax(np.abs(v) > vmax))
-            raise SolverError(Reason.INFEASIBLE, f"the requested {name} velocity of joint {j} "
-                              f"({v[j]:.6g} rad/s) exceeds its limit {vmax[j]:.6g} rad/s")
-    keep, index = _dedupe(problem)
+    check_end_velocities(problem.start_velocity, problem.end_velocity, vmax)
+    keep, index = distinct_waypoints(problem.positions)
     points = problem.positions[keep]
     moving = problem.motion == MotionType.COORDINATED
     if not moving and (np.any(problem.start_velocity) or np.any(problem.end_velocity)):

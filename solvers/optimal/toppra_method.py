@@ -62,6 +62,7 @@ from solvers.optimal.path import (
     MAX_AUTO_GRID_POINTS,
     SplinePath,
     build_path,
+    check_end_velocities,
     make_grid,
     validate_limits,
 )
@@ -202,14 +203,6 @@ def _explain_failure(path: SplinePath, grid: np.ndarray, K, vmax, amax) -> str:
                "reach it in time): lower it" if path.sd_start > 0 or path.sd_end > 0 else ""))
 
 
-def _check_endpoints(problem: Problem) -> None:
-    v = problem.limits.max_velocity
-    for name, vel in (("start", problem.start_velocity), ("end", problem.end_velocity)):
-        over = np.abs(vel) > v * (1 + 1e-12)
-        if over.any():
-            j = int(np.argmax(over))
-            raise SolverError(Reason.INFEASIBLE, f"the requested {name} velocity of joint {j} "
-                              f"({vel[j]:.6g} rad/s) exceeds its limit {v[j]:.6g} rad/s")
 
 
 @dataclass(frozen=True)
@@ -340,7 +333,7 @@ def solve(problem: Problem) -> Solution:
     validate_limits(lim)
     vmax = np.asarray(lim.max_velocity, dtype=float)
     amax = np.asarray(lim.max_acceleration, dtype=float)
-    _check_endpoints(problem)
+    check_end_velocities(problem.start_velocity, problem.end_velocity, vmax)
     path = build_path(problem.positions, problem.start_velocity, problem.end_velocity)
     notes = _notes(problem)
     if path.spline is None:
