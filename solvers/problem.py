@@ -15,10 +15,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from solvers.errors import Reason, SolverError
 from solvers.trajectory import Trajectory
 
 if TYPE_CHECKING:  # annotations only: the Cartesian types build on this module
     from solvers.cartesian.reference import CartesianKnots, CartesianReference
+
+__all__ = ["Cancelled", "Deadline", "Diagnostic", "Limits", "MotionType", "Problem",
+           "Reason", "Solution", "SolverError"]  # SolverError, Reason: from solvers.errors
 
 
 class MotionType(StrEnum):
@@ -27,20 +31,6 @@ class MotionType(StrEnum):
     AXIS_BY_AXIS = "axis_by_axis"
     SIMULTANEOUS = "simultaneous"
     COORDINATED = "coordinated"
-
-
-class SolverError(Exception):
-    """A method cannot produce a trajectory for this problem.
-
-    ``reason`` is a fixed UPPER_SNAKE code (``INFEASIBLE``, ``SINGULAR_PATH``,
-    ``NOT_APPLICABLE``, ...); ``message`` says what and where, with the values.
-    """
-
-    def __init__(self, reason: str, message: str, *, not_applicable: bool = False) -> None:
-        super().__init__(message)
-        self.reason = reason
-        self.message = message
-        self.not_applicable = not_applicable
 
 
 class Cancelled(Exception):

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from solvers.problem import SolverError
+from solvers.problem import Reason, SolverError
 
 #: consecutive waypoints closer than this (rad, Euclidean in joint space) are one waypoint
 DUPLICATE_TOL = 1e-9
@@ -90,27 +90,45 @@ class SplinePath:
         return self.spline(s, order)
 
 
+def distinct_waypoints(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Consecutive waypoints closer than :data:`DUPLICATE_TOL` merged: the indices kept
+    (m,), and for every waypoint (n,) the index of its kept twin among them."""
+    q = np.asarray(positions, dtype=float)
+    keep, index = [0], [0]
+    for i in range(1, len(q)):
+        if np.linalg.norm(q[i] - q[keep[-1]]) > DUPLICATE_TOL:
+            keep.append(i)
+        index.append(len(keep) - 1)
+    return np.asarray(keep, dtype=int), np.asarray(index, dtype=int)
+
+
+def check_end_velocities(start_velocity: np.ndarray, end_velocity: np.ndarray,
+                         max_velocity: np.ndarray) -> None:
+    """INFEASIBLE when a requested start or end velocity exceeds its joint's limit."""
+    v = np.asarray(max_velocity, dtype=float)
+    for name, vel in (("start", start_velocity), ("end", end_velocity)):
+        over = np.abs(vel) > v * (1 + 1e-12)
+        if over.any():
+            j = int(np.argmax(over))
+            raise SolverError(Reason.INFEASIBLE, f"the requested {name} velocity of joint {j} "
+                              f"({vel[j]:.6g} rad/s) exceeds its limit {v[j]:.6g} rad/s")
+
+
 def build_path(positions: np.ndarray, start_velocity: np.ndarray | None = None,
                end_velocity: np.ndarray | None = None) -> SplinePath:
     """The clamped chord-length spline through ``positions`` (n, dof); see the module doc."""
     q = np.asarray(positions, dtype=float)
     if q.ndim != 2 or q.shape[0] < 1:
-        raise SolverError("INVALID_ARGUMENT", f"waypoints must have shape (n, dof), got {q.shape}")
+        raise SolverError(Reason.INVALID_ARGUMENT,
+                          f"waypoints must have shape (n, dof), got {q.shape}")
     dof = q.shape[1]
     v0 = np.zeros(dof) if start_velocity is None else np.asarray(start_velocity, dtype=float)
     v1 = np.zeros(dof) if end_velocity is None else np.asarray(end_velocity, dtype=float)
-    keep = [0]
-    index = [0]
-    for i in range(1, len(q)):
-        if np.linalg.norm(q[i] - q[keep[-1]]) > DUPLICATE_TOL:
-            keep.append(i)
-        index.append(len(keep) - 1)
+    keep, index_arr = distinct_waypoints(q)
     points = q[keep]
-    index_arr = np.asarray(index, dtype=int)
     if len(points) == 1:
         if np.any(v0 != 0.0) or np.any(v1 != 0.0):
-            raise SolverError(
-                "INFEASIBLE",
+            raise SolverError(Reason.INFEASIBLE,
                 "the waypoints describe a zero-length path: a non-zero start or end velocity "
                 "cannot be realised on it",
             )
@@ -162,8 +180,7 @@ def make_grid(path: SplinePath, max_error: float = 1e-3, max_step: float = 0.1,
     if points > 0:
         total = int(points) - 1
         if total < m:
-            raise SolverError(
-                "INVALID_ARGUMENT",
+            raise SolverError(Reason.INVALID_ARGUMENT,
                 f"grid_points = {points} is less than the {m + 1} waypoints of the path",
             )
     else:
@@ -211,5 +228,6 @@ def validate_limits(limits, names: tuple[str, ...] = ("max_velocity", "max_accel
         bad = ~(np.isfinite(values) & (values > 0.0))
         if bad.any():
             j = int(np.argmax(bad))
-            raise SolverError("INVALID_ARGUMENT", f"{name} of joint {j} is {float(values[j])}: it "
+            raise SolverError(Reason.INVALID_ARGUMENT,
+                              f"{name} of joint {j} is {float(values[j])}: it "
                               "must be finite and positive")
