@@ -281,29 +281,35 @@ class _KnotSearch:
             parts.append(np.linspace(a, c, n + 1)[:-1])
         return np.concatenate(parts + [[1.0]])
 
-    def uniform(self, limit: int = MAX_KNOTS) -> _Trial | None:
+    def uniform(self, limit: int = MAX_KNOTS, start: int = 1) -> _Trial | None:
         """Smallest uniform count meeting the tolerance, searched up to ``limit`` knots.
 
         Counts grow by the error model score ~ C m^-2 (at least by one, at most 16-fold)
-        until one passes, then bisection between the last failing and the passing count.
-        None when ``limit < MAX_KNOTS`` and no count up to it passes.
+        until one passes, then bisection between the last failing and the passing count
+        (from ``start`` intervals: a count known to fail, e.g. that of the method whose path
+        this one follows). None when ``limit < MAX_KNOTS`` and no count up to it passes.
         """
-        m, lo, hi, hi_trial = 1, 0, None, None
+        m, lo, hi, hi_trial = max(1, start), 0, None, None
         best, stale = np.inf, 0
-        while self._budget_left():
+        if limit < MAX_KNOTS:  # below a count already met: the largest count under it first
+            m = max(1, limit - 1)
+            while m > 1 and len(self.uniform_knots(m)) > limit:
+                m -= 1
+            if len(self.uniform_knots(m)) > limit:
+                return None
+            tr = self.trial(self.uniform_knots(m))
+            if tr.score > 1.0:
+                return None
+            hi, hi_trial = m, tr
+            lo = max(0, int(m * 0.7))  # (below it the count is bisected down to a failure)
+            while lo > 0 and self._budget_left():
+                tr = self.trial(self.uniform_knots(lo))
+                if tr.score > 1.0:
+                    break
+                hi, hi_trial, lo = lo, tr, int(lo * 0.7)
+        while hi is None and self._budget_left():
             s = self.uniform_knots(m)
             if len(s) > limit:
-                if limit >= MAX_KNOTS:
-                    break
-                while m > lo + 1 and len(self.uniform_knots(m)) > limit:
-                    m -= 1
-                s = self.uniform_knots(m)
-                if m <= lo or len(s) > limit:
-                    return None
-                tr = self.trial(s)
-                if tr.score > 1.0:
-                    return None
-                hi, hi_trial = m, tr
                 break
             tr = self.trial(s)
             if tr.score <= 1.0:
@@ -478,6 +484,28 @@ class _KnotSearch:
                 break
         return tr
 
+    def equidistribute(self, tr: _Trial, order: float = 2.0) -> np.ndarray:
+        """Knots re-placed from a trial's interval scores by the error model score ~ C h^p:
+        interval i of width h_i and score e_i wants steps h_i (STEP_TARGET / e_i)^(1/p) (at
+        most twice h_i, the model is not trusted further); the knot density is integrated
+        over each stretch between requested points and the fewest equal shares taken."""
+        s, e = tr.s, np.maximum(tr.measure.interval_scores(self.tol), 1e-12)
+        h = np.diff(s)
+        want = h * np.minimum((STEP_TARGET / e) ** (1.0 / order), 2.0)
+        density = 1.0 / want  # intervals per unit path parameter, piecewise constant
+        knots = [0.0]
+        for a, b in zip(self.point_s[:-1], self.point_s[1:], strict=True):
+            sel = (s[:-1] >= a - 1e-12) & (s[1:] <= b + 1e-12)
+            if not np.any(sel):
+                knots.append(float(b))
+                continue
+            cum = np.concatenate([[0.0], np.cumsum(h[sel] * density[sel])])
+            n = max(1, int(np.ceil(cum[-1] - 1e-9)))
+            edges = np.concatenate([[s[:-1][sel][0]], s[1:][sel]])
+            knots.extend(np.interp(np.arange(1, n + 1) * cum[-1] / n, cum, edges)[:-1])
+            knots.append(float(b))
+        return np.unique(np.array(knots))
+
     # -------------------------------------------------------------- entry
     def run(self, placement: str, reuse: np.ndarray | None = None):
         """(Solution, CartesianDeviation, knots) of the method on the knots it needs."""
@@ -485,12 +513,32 @@ class _KnotSearch:
         label = placement
         if reuse is not None:  # the knots of the method whose path this one follows:
             # where its path bends off them a little, bisect the intervals that miss
-            tr = self.refine(reuse)
-            if tr.score <= 1.0:
+            tr = self.trial(reuse)
+            if placement == "uniform":  # equidistant knots stay equidistant
+                chosen = tr if tr.score <= 1.0 else self.uniform(start=len(reuse) - 1)
+                label = placement + f" (from the count of {self.method.reuses_knots_of})"
+            elif tr.score > 1.0 and tr.mode != "refused" and np.all(
+                    np.isfinite(tr.measure.interval_scores(self.tol))):
+                tr = self.refine(self.equidistribute(tr))
+            if chosen is not None:
+                pass
+            elif tr.score <= 1.0:
                 chosen, label = tr, placement + f" (from the knots of " \
                                                 f"{self.method.reuses_knots_of})"
+            elif tr.mode != "time_law" and self._budget_left():
+                # it leaves the path: bisection did not get there, uniform counts may
+                even = self.uniform()
+                chosen = even if even is not None and _better(even, tr) else tr
         if chosen is None:
             chosen = self._search(placement)
+        if (placement == "adaptive" and chosen.score <= 1.0 and len(chosen.s) > 2
+                and self._budget_left()):
+            # the step search is exact for local interpolants; for a global one (the C2
+            # spline) or knots taken from another method it is not: no uniform count with
+            # fewer knots may do better
+            even = self.uniform(limit=len(chosen.s) - 1)
+            if even is not None and _better(even, chosen):
+                chosen = even
         if chosen.score > 1.0 and self.best is not None and self.best.score < chosen.score:
             chosen = self.best
         # the reported figure: a denser, more refined check of the chosen knots
@@ -512,13 +560,7 @@ class _KnotSearch:
             return self.uniform()
         if first.mode == "time_law":
             chosen = self.refine(self.greedy())
-            if chosen.score <= 1.0 and len(chosen.s) > 2 and self._budget_left():
-                # the step search is exact for local interpolants; for a global one (the C2
-                # spline) its windows are an approximation: no uniform count may do better
-                even = self.uniform(limit=len(chosen.s) - 1)
-                if even is not None and _better(even, chosen):
-                    chosen = even
-            elif chosen.score > 1.0 and self._budget_left():
+            if chosen.score > 1.0 and self._budget_left():
                 even = self.uniform()
                 if even is not None and _better(even, chosen):
                     chosen = even

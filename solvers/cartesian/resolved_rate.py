@@ -50,12 +50,17 @@ def solve(problem: Problem) -> Solution:
     smins = np.empty(steps + 1)
     damped = np.zeros(steps + 1, dtype=bool)
 
-    def rate(tk: float, qk: np.ndarray):
+    # the requested motion at every RK4 stage time (steps, half steps), evaluated at once
+    t_half = 0.5 * (t[:-1] + t[1:])
+    p_at, r_at, v_at = ref.pose_at(np.concatenate([t, t_half]))
+    xd_at = v_at[:, mask]
+    full = steps + 1  # stage index: k for t[k], full + k for the half step after it
+
+    def rate(i: int, qk: np.ndarray):
         p, rot, jac = robot.fk_jacobian(qk, frame)
-        p_ref, r_ref, v_ref = ref.pose_at(np.array([tk]))
-        xd = v_ref[0][mask]
+        xd = xd_at[i]
         if gain > 0.0:
-            xd = xd + gain * robot.pose_error_vector(p, rot, p_ref[0], r_ref[0])[mask]
+            xd = xd + gain * robot.pose_error_vector(p, rot, p_at[i], r_at[i])[mask]
         inv, smin, lam2 = dls_inverse(jac[mask], sigma0, lam_max)
         return inv @ xd, smin, lam2 > 0.0
 
@@ -64,22 +69,21 @@ def solve(problem: Problem) -> Solution:
     for k in range(steps + 1):
         if k % 64 == 0:
             problem.deadline.check()
-        qds[k], smins[k], damped[k] = rate(t[k], q)
+        qds[k], smins[k], damped[k] = rate(k, q)
         qs[k] = q
         if k == steps:
             break
         h = t[k + 1] - t[k]
         k1 = qds[k]
-        k2 = rate(t[k] + h / 2, q + h / 2 * k1)[0]
-        k3 = rate(t[k] + h / 2, q + h / 2 * k2)[0]
-        k4 = rate(t[k] + h, q + h * k3)[0]
+        k2 = rate(full + k, q + h / 2 * k1)[0]
+        k3 = rate(full + k, q + h / 2 * k2)[0]
+        k4 = rate(k + 1, q + h * k3)[0]
         q = q + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         if not np.all(np.isfinite(q)):
             raise SolverError("NUMERICAL_ERROR", f"integration diverged at t = {t[k]:.4g} s")
     traj = from_hermite(t, qs, qds)
-    p_ref, r_ref, _ = ref.pose_at(t)
     p, rot = robot.fk_many(qs, frame)
-    pos_err, ori_err = ref.errors(p, rot, p_ref, r_ref)
+    pos_err, ori_err = ref.errors(p, rot, p_at[:full], r_at[:full])
     diags = [
         Diagnostic("min_singular_value", smins.tolist(), "",
                    f"smallest singular value of the task Jacobian at each of the {steps + 1} "
