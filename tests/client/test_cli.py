@@ -31,12 +31,14 @@ def test_plan_prints_a_row_for_every_method(isochron_address, client, path):
     assert set(run.plan.methods) <= set(listed)
     table_rows = [line for line in run.stdout.splitlines() if line.startswith("│")]
     assert [row.split("│")[1].strip() for row in table_rows] == run.plan.methods
-    for header in ("vel %", "acc %", "jerk %", "limits ok", "continuity", "Cartesian dev."):
+    for header in ("vel %", "acc %", "jerk %", "limits ok", "continuity", "path dev.",
+                   "speed dev."):
         assert header in run.stdout
-    if run.cartesian:  # every OK method reports its measured deviation in mm
+    if run.cartesian:  # every OK method reports its path and speed deviation
         for row, result in zip(table_rows, run.plan.results, strict=True):
             if result.ok and result.cartesian_deviation is not None:
                 assert " mm / " in row.split("│")[10]
+                assert " % (" in row.split("│")[11]
 
 
 def test_plan_env_address_and_method_override(isochron_address, monkeypatch):

@@ -113,7 +113,8 @@ def plan_table(plan: PlanResult, title: str = "") -> Table:
     table.add_column("limits ok", justify="center")
     table.add_column("continuity", justify="center")
     table.add_column("through wp", justify="center")
-    table.add_column("Cartesian dev.", justify="right")
+    table.add_column("path dev.", justify="right")
+    table.add_column("speed dev.", justify="right")
     table.add_column("solve ms", justify="right")
     for r in plan.results:
         table.add_row(*_row(r))
@@ -126,13 +127,15 @@ def _row(r: MethodResult) -> list[str]:
         status = "[yellow]n/a[/yellow]" if r.status == "NOT_APPLICABLE" else "[red]FAILED[/red]"
         if r.reason and r.reason != "NOT_APPLICABLE":
             status += f" {r.reason}"
-        return [r.method, status, "", "", "", "", "", "", "", "", solve]
-    dev = ""
+        return [r.method, status, "", "", "", "", "", "", "", "", "", solve]
+    dev = speed = ""
     if r.cartesian_deviation is not None:
         d = r.cartesian_deviation
         colour = "green" if d.within_tolerance else "red"
         dev = (f"[{colour}]{1e3 * d.max_position_error:.3g} mm / "
                f"{1e3 * d.max_orientation_error:.3g} mrad[/{colour}], {d.knot_count} knots")
+        speed = (f"{100 * d.max_speed_deviation:.3g} % "
+                 f"({1e3 * d.max_timing_position_error:.3g} mm)")
     return [
         r.method,
         "[green]OK[/green]",
@@ -144,6 +147,7 @@ def _row(r: MethodResult) -> list[str]:
         r.continuity or "—",
         _mark(r.passes_through_waypoints),
         dev,
+        speed,
         solve,
     ]
 

@@ -91,13 +91,18 @@ class JointCheck:
 
 @dataclass(frozen=True)
 class CartesianDeviation:
-    """Realised tool path against the requested one (dense forward kinematics)."""
+    """Realised tool path against the requested one (dense forward kinematics, refined
+    maxima). Path deviation: to the nearest point of the requested path (what the tolerance
+    bounds); timing deviation: at the same path parameter of the requested time law."""
 
-    max_position_error: float  # m
-    max_orientation_error: float  # rad
+    max_position_error: float  # m, path deviation
+    max_orientation_error: float  # rad, at the nearest path point
     within_tolerance: bool
     knot_count: int
     path_parameter_of_max: float  # 0..1 along the path
+    max_timing_position_error: float = 0.0  # m, same path parameter
+    max_timing_orientation_error: float = 0.0  # rad, same path parameter
+    max_speed_deviation: float = 0.0  # relative to the requested peak tool speed
 
 
 @dataclass(frozen=True)
@@ -166,7 +171,10 @@ class MethodResult:
             d = m.cartesian_deviation
             deviation = CartesianDeviation(d.max_position_error, d.max_orientation_error,
                                            d.within_tolerance, d.knot_count,
-                                           d.path_parameter_of_max)
+                                           d.path_parameter_of_max,
+                                           d.max_timing_position_error,
+                                           d.max_timing_orientation_error,
+                                           d.max_speed_deviation)
         diagnostics = {}
         for d in m.diagnostics:
             values = np.array(d.values, dtype=float)
