@@ -41,7 +41,7 @@ NEAREST_STEPS = 3
 #: along the path (2 covers every nearer point of a straight path; a margin for curvature)
 NEIGHBOURHOOD = 3.0
 #: refinement rounds of every local maximum (search / reported figure)
-REFINE_ROUNDS = 3
+REFINE_ROUNDS = 1
 REPORT_REFINE_ROUNDS = 5
 _GOLDEN = 0.3819660112501051
 

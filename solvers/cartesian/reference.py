@@ -182,7 +182,7 @@ class CartesianReference:
         xd = self.task_velocity_at(s, t)[:, list(self.robot.task_mask)]
         if len(q) == 0:
             return np.empty_like(q)
-        jac = np.stack([self.robot.task_jacobian(qi, self.frame) for qi in q])
+        jac = self.robot.jacobians(q, self.frame)[:, list(self.robot.task_mask)]
         return np.einsum("kij,kj->ki", np.linalg.pinv(jac, rcond=1e-9), xd)
 
     def knot_times(self, s: np.ndarray) -> np.ndarray:

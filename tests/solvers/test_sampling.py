@@ -273,7 +273,8 @@ def test_the_dense_check_finds_an_error_that_the_midpoint_check_misses():
     q = np.stack([t, c * np.sin(2 * np.pi * t / h), 0 * t], axis=1)
     qd = np.stack([np.ones_like(t), c * 2 * np.pi / h * np.cos(2 * np.pi * t / h), 0 * t], 1)
     traj = from_hermite(t, q, qd)
-    m = dev.measure(_checker(), traj, knots_t, knots_t, per_interval=7)
+    m = dev.measure(_checker(), traj, knots_t, knots_t, per_interval=7,
+                    rounds=dev.REPORT_REFINE_ROUNDS)
     assert m.max_position == pytest.approx(c, rel=1e-6)  # 7 samples miss the peak: refined
     mids = dev.measure(_checker(), traj, knots_t, knots_t, per_interval=2, rounds=0)
     assert mids.max_position < 1e-9  # knots and midpoints only
