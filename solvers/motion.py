@@ -29,7 +29,6 @@ import numpy as np
 from solvers.interpolants._knots import check_times, matrix
 from solvers.method import Option
 from solvers.problem import Diagnostic, Limits, MotionType, Problem, Reason, SolverError
-from solvers.timing import joint_segment_times
 from solvers.trajectory import Trajectory, hold, stack_pieces
 
 #: (distance (m,), slot duration (m,), V, a) -> (lengths (m, P), poly (m, P, k), harmonic
@@ -38,12 +37,18 @@ PieceBuilder = Callable[[np.ndarray, np.ndarray, float, float],
                         tuple[np.ndarray, np.ndarray, np.ndarray | None]]
 
 
+#: (distance, V, a, J) -> the profile's minimum rest-to-rest time, elementwise, s
+ProfileTime = Callable[..., np.ndarray]
+
+
 @dataclass(frozen=True)
 class Profile:
-    """A one-joint rest-to-rest profile: its minimum time and its pieces for a given time."""
+    """A one-joint rest-to-rest profile: its minimum time and its pieces for a given time.
+    Each lives with its interpolant (eq. 8 linear, eq. 13 trapezoid, eq. 16 sinusoidal)."""
 
-    name: str  # key of solvers.timing.PROFILE_TIMES
+    name: str
     pieces: PieceBuilder
+    time: ProfileTime
 
 
 @dataclass
@@ -101,7 +106,8 @@ def rest_to_rest(problem: Problem, profile: Profile, refuse_velocities: bool = T
                           "waypoint; it cannot honour the given non-zero velocities",
                           not_applicable=True)
     lim = problem.limits
-    solo = joint_segment_times(q, lim, profile.name)
+    solo = profile.time(np.diff(q, axis=0), lim.max_velocity[None, :],
+                        lim.max_acceleration[None, :], lim.max_jerk[None, :])
     given = None
     if problem.times is not None:
         times = np.asarray(problem.times, dtype=float)
@@ -204,66 +210,3 @@ def _joint_pieces(qj: np.ndarray, move_start: np.ndarray, slot_start: np.ndarray
         zero = np.zeros((m, 1, 3))
         h = np.concatenate([zero, harm, zero], axis=1).reshape(-1, 3)
     return b, p, h
-
-
-# ---------------------------------------------------------------------------- profiles
-def linear_pieces(d: np.ndarray, T: np.ndarray, v_max: float, a_max: float):
-    """Constant speed d/T over the slot (eq. 8)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        slope = np.where(T > 0, d / np.where(T > 0, T, 1.0), 0.0)
-    poly = np.zeros((len(d), 1, 2))
-    poly[:, 0, 1] = slope
-    return T[:, None].copy(), poly, None
-
-
-def trapezoid_shape(d: np.ndarray, T: np.ndarray, a_max: float
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Acceleration a, cruise speed V' and blend time tau of eq. 13 lasting exactly T.
-
-    a = max(a_max, 4|d|/T^2) (above a_max only when T is shorter than the triangular minimum),
-    V' the smaller root of T = |d|/V' + V'/a, i.e. V' = 2 a |d| / (aT + sqrt(a^2 T^2 - 4 a|d|)),
-    tau = V'/a. At the solo time this is eq. 13 itself (V' = V, or sqrt(a|d|) when triangular).
-    """
-    ad = np.abs(d)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a = np.where(T > 0, np.maximum(a_max, 4.0 * ad / np.where(T > 0, T * T, 1.0)), a_max)
-        disc = np.maximum(a * a * T * T - 4.0 * a * ad, 0.0)
-        denom = a * T + np.sqrt(disc)
-        vp = np.where(denom > 0, 2.0 * a * ad / np.where(denom > 0, denom, 1.0), 0.0)
-        tau = np.where(a > 0, np.minimum(vp / a, T / 2.0), 0.0)
-    return a, vp, tau
-
-
-def trapezoid_pieces(d: np.ndarray, T: np.ndarray, v_max: float, a_max: float):
-    """Accelerate, cruise, decelerate (eq. 13) lasting the slot time T."""
-    s = np.sign(d)
-    a, vp, tau = trapezoid_shape(d, T, a_max)
-    cruise = np.maximum(T - 2.0 * tau, 0.0)
-    lengths = np.stack([tau, cruise, tau], axis=1)
-    m = len(d)
-    poly = np.zeros((m, 3, 3))
-    poly[:, 0, 2] = s * a / 2.0
-    poly[:, 1, 0] = s * a * tau * tau / 2.0
-    poly[:, 1, 1] = s * vp
-    poly[:, 2, 0] = s * (a * tau * tau / 2.0 + vp * cruise)
-    poly[:, 2, 1] = s * vp
-    poly[:, 2, 2] = -s * a / 2.0
-    return lengths, poly, None
-
-
-def cycloid_pieces(d: np.ndarray, T: np.ndarray, v_max: float, a_max: float):
-    """q0 + d (t/T - sin(2 pi t/T) / (2 pi)) over the slot (eq. 16, rest to rest)."""
-    pos = T > 0
-    Ts = np.where(pos, T, 1.0)
-    m = len(d)
-    poly = np.zeros((m, 1, 2))
-    poly[:, 0, 1] = np.where(pos, d / Ts, 0.0)
-    harm = np.zeros((m, 1, 3))
-    harm[:, 0, 0] = np.where(pos, -d / (2.0 * np.pi), 0.0)
-    harm[:, 0, 2] = np.where(pos, 2.0 * np.pi / Ts, 0.0)
-    return T[:, None].copy(), poly, harm
-
-
-LINEAR = Profile("linear", linear_pieces)
-TRAPEZOID = Profile("trapezoid", trapezoid_pieces)
-CYCLOID = Profile("cycloid", cycloid_pieces)

@@ -2,10 +2,11 @@
 
 Per segment, every joint's own minimum rest-to-rest time for the move is taken from a
 profile under its velocity and acceleration limits: by default the three-segment
-(trapezoidal) profile of eq. 13 (triangular when the distance is too short to reach V); the
-segment lasts as long as the slowest joint (coordinated motion), so every interpolant has a
-defined duration. The rest-to-rest methods use their own profile's minimum time
-(:data:`PROFILE_TIMES`: linear ``|d|/V``, trapezoid eq. 13, cycloid eq. 16).
+(trapezoidal) profile of eq. 13 (:func:`solvers.interpolants.trapezoid.trapezoid_time`,
+triangular when the distance is too short to reach V); the segment lasts as long as the
+slowest joint (coordinated motion), so every interpolant has a defined duration. The
+rest-to-rest methods use their own profile's minimum time (:mod:`solvers.motion`; eq. 8, 13
+and 16 each live in their interpolant's module).
 
 :func:`fit_times` lengthens the segments of a set of times until a method's trajectory
 respects the velocity and acceleration limits (an explicit, reported option of the cubic and blend
@@ -19,81 +20,33 @@ from collections.abc import Callable
 import numpy as np
 
 from solvers import peaks
+from solvers.interpolants.trapezoid import trapezoid_time
 from solvers.problem import Deadline, Limits, Problem
 from solvers.trajectory import Trajectory
 
 
-def trapezoid_time(distance: np.ndarray, max_velocity: np.ndarray,
-                   max_acceleration: np.ndarray, max_jerk: object = None) -> np.ndarray:
-    """Minimum rest-to-rest time of eq. 13 for |distance| under V and a (elementwise).
-
-    T = |d|/V + V/a when a|d| >= V^2, else the triangular 2 sqrt(|d|/a); 0 for d = 0.
-    ``max_jerk`` is ignored: the profile's acceleration steps, its jerk is unbounded.
-    """
-    d = np.abs(np.asarray(distance, dtype=float))
-    v = np.asarray(max_velocity, dtype=float)
-    a = np.asarray(max_acceleration, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        full = d / v + v / a
-        triangular = 2.0 * np.sqrt(d / a)
-    return np.where(d == 0.0, 0.0, np.where(a * d >= v * v, full, triangular))
-
-
-def cycloid_time(distance: np.ndarray, max_velocity: np.ndarray,
-                 max_acceleration: np.ndarray, max_jerk: np.ndarray | float = np.inf
-                 ) -> np.ndarray:
-    """Minimum time of the cycloid of eq. 16 (peak speed 2|d|/T, peak acceleration
-    2 pi |d|/T^2, peak jerk 4 pi^2 |d|/T^3).
-
-    T = max(2|d|/V, sqrt(2 pi |d| / a), cbrt(4 pi^2 |d| / J)); 0 for d = 0.
-    """
-    d = np.abs(np.asarray(distance, dtype=float))
-    v = np.asarray(max_velocity, dtype=float)
-    a = np.asarray(max_acceleration, dtype=float)
-    j = np.asarray(max_jerk, dtype=float)
-    return np.maximum(np.maximum(2.0 * d / v, np.sqrt(2.0 * np.pi * d / a)),
-                      np.cbrt(4.0 * np.pi**2 * d / j))
-
-
-def linear_time(distance: np.ndarray, max_velocity: np.ndarray,
-                max_acceleration: np.ndarray, max_jerk: object = None) -> np.ndarray:
-    """Time of the constant-speed move of eq. 8 at the velocity limit, |d|/V (a unused)."""
-    d = np.abs(np.asarray(distance, dtype=float))
-    return d / np.asarray(max_velocity, dtype=float) + 0.0 * np.asarray(max_acceleration)
-
-
-#: profile name -> per-joint minimum rest-to-rest time (distance, V, a, J) -> T, elementwise
-PROFILE_TIMES: dict[str, Callable[..., np.ndarray]] = {
-    "trapezoid": trapezoid_time,
-    "cycloid": cycloid_time,
-    "linear": linear_time,
-}
-
-
-def joint_segment_times(positions: np.ndarray, limits: Limits,
-                        profile: str = "trapezoid") -> np.ndarray:
-    """Each joint's own minimum time per segment under its velocity, acceleration (and, for
-    the cycloid, jerk) limits. positions (n, dof); returns (n - 1, dof), s."""
+def joint_segment_times(positions: np.ndarray, limits: Limits) -> np.ndarray:
+    """Each joint's own minimum rest-to-rest time per segment under its velocity and
+    acceleration limits (eq. 13). positions (n, dof); returns (n - 1, dof), s."""
     dq = np.diff(np.asarray(positions, dtype=float), axis=0)
-    return PROFILE_TIMES[profile](dq, limits.max_velocity[None, :],
-                                  limits.max_acceleration[None, :], limits.max_jerk[None, :])
+    return trapezoid_time(dq, limits.max_velocity[None, :], limits.max_acceleration[None, :])
 
 
 def segment_durations(positions: np.ndarray, max_velocity: np.ndarray,
-                      max_acceleration: np.ndarray, profile: str = "trapezoid") -> np.ndarray:
+                      max_acceleration: np.ndarray) -> np.ndarray:
     """Per segment, the slowest joint's minimum time (eq. 13 by default). Shape (n - 1,)."""
     v = np.asarray(max_velocity, dtype=float)
     lim = Limits(v, np.asarray(max_acceleration, dtype=float), np.full(v.shape, np.inf))
-    times = joint_segment_times(positions, lim, profile)
+    times = joint_segment_times(positions, lim)
     return np.max(times, axis=1) if times.shape[0] else np.zeros(0)
 
 
-def waypoint_times(problem: Problem, profile: str = "trapezoid") -> np.ndarray:
+def waypoint_times(problem: Problem) -> np.ndarray:
     """The caller's times, or times derived from the limits. Shape (n,), first 0."""
     if problem.times is not None:
         return np.asarray(problem.times, dtype=float)
     h = segment_durations(problem.positions, problem.limits.max_velocity,
-                          problem.limits.max_acceleration, profile)
+                          problem.limits.max_acceleration)
     return np.concatenate([[0.0], np.cumsum(h)])
 
 

@@ -23,8 +23,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import PchipInterpolator, PPoly
 
+from solvers.interpolants.trapezoid import trapezoid_time
 from solvers.problem import SolverError
-from solvers.timing import trapezoid_time
 
 
 class TimeLaw:

@@ -15,9 +15,30 @@ reports the start/end velocity mismatch.
 
 from __future__ import annotations
 
+import numpy as np
+
 from solvers.method import Method
-from solvers.motion import LINEAR, rest_to_rest
+from solvers.motion import Profile, rest_to_rest
 from solvers.problem import Problem, Solution
+
+
+def linear_time(distance: np.ndarray, max_velocity: np.ndarray,
+                max_acceleration: np.ndarray, max_jerk: object = None) -> np.ndarray:
+    """Time of the constant-speed move of eq. 8 at the velocity limit, |d|/V (a unused)."""
+    d = np.abs(np.asarray(distance, dtype=float))
+    return d / np.asarray(max_velocity, dtype=float) + 0.0 * np.asarray(max_acceleration)
+
+
+def linear_pieces(d: np.ndarray, T: np.ndarray, v_max: float, a_max: float):
+    """Constant speed d/T over the slot (eq. 8)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = np.where(T > 0, d / np.where(T > 0, T, 1.0), 0.0)
+    poly = np.zeros((len(d), 1, 2))
+    poly[:, 0, 1] = slope
+    return T[:, None].copy(), poly, None
+
+
+LINEAR = Profile("linear", linear_pieces, linear_time)
 
 
 def solve(problem: Problem) -> Solution:

@@ -18,9 +18,43 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
+
 from solvers.method import Method
-from solvers.motion import CYCLOID, fraction_options, rest_to_rest, scaled_limits
+from solvers.motion import Profile, fraction_options, rest_to_rest, scaled_limits
 from solvers.problem import Problem, Solution
+
+
+def cycloid_time(distance: np.ndarray, max_velocity: np.ndarray,
+                 max_acceleration: np.ndarray, max_jerk: np.ndarray | float = np.inf
+                 ) -> np.ndarray:
+    """Minimum time of the cycloid of eq. 16 (peak speed 2|d|/T, peak acceleration
+    2 pi |d|/T^2, peak jerk 4 pi^2 |d|/T^3).
+
+    T = max(2|d|/V, sqrt(2 pi |d| / a), cbrt(4 pi^2 |d| / J)); 0 for d = 0.
+    """
+    d = np.abs(np.asarray(distance, dtype=float))
+    v = np.asarray(max_velocity, dtype=float)
+    a = np.asarray(max_acceleration, dtype=float)
+    j = np.asarray(max_jerk, dtype=float)
+    return np.maximum(np.maximum(2.0 * d / v, np.sqrt(2.0 * np.pi * d / a)),
+                      np.cbrt(4.0 * np.pi**2 * d / j))
+
+
+def cycloid_pieces(d: np.ndarray, T: np.ndarray, v_max: float, a_max: float):
+    """q0 + d (t/T - sin(2 pi t/T) / (2 pi)) over the slot (eq. 16, rest to rest)."""
+    pos = T > 0
+    Ts = np.where(pos, T, 1.0)
+    m = len(d)
+    poly = np.zeros((m, 1, 2))
+    poly[:, 0, 1] = np.where(pos, d / Ts, 0.0)
+    harm = np.zeros((m, 1, 3))
+    harm[:, 0, 0] = np.where(pos, -d / (2.0 * np.pi), 0.0)
+    harm[:, 0, 2] = np.where(pos, 2.0 * np.pi / Ts, 0.0)
+    return T[:, None].copy(), poly, harm
+
+
+CYCLOID = Profile("cycloid", cycloid_pieces, cycloid_time)
 
 
 def solve(problem: Problem) -> Solution:

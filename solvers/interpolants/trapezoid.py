@@ -35,14 +35,62 @@ import numpy as np
 
 from solvers.interpolants._knots import matrix
 from solvers.method import Method
-from solvers.motion import (
-    TRAPEZOID,
-    fraction_options,
-    rest_to_rest,
-    scaled_limits,
-    trapezoid_shape,
-)
+from solvers.motion import Profile, fraction_options, rest_to_rest, scaled_limits
 from solvers.problem import Problem, Solution
+
+
+def trapezoid_time(distance: np.ndarray, max_velocity: np.ndarray,
+                   max_acceleration: np.ndarray, max_jerk: object = None) -> np.ndarray:
+    """Minimum rest-to-rest time of eq. 13 for |distance| under V and a (elementwise).
+
+    T = |d|/V + V/a when a|d| >= V^2, else the triangular 2 sqrt(|d|/a); 0 for d = 0.
+    ``max_jerk`` is ignored: the profile's acceleration steps, its jerk is unbounded.
+    """
+    d = np.abs(np.asarray(distance, dtype=float))
+    v = np.asarray(max_velocity, dtype=float)
+    a = np.asarray(max_acceleration, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        full = d / v + v / a
+        triangular = 2.0 * np.sqrt(d / a)
+    return np.where(d == 0.0, 0.0, np.where(a * d >= v * v, full, triangular))
+
+
+def trapezoid_shape(d: np.ndarray, T: np.ndarray, a_max: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Acceleration a, cruise speed V' and blend time tau of eq. 13 lasting exactly T.
+
+    a = max(a_max, 4|d|/T^2) (above a_max only when T is shorter than the triangular minimum),
+    V' the smaller root of T = |d|/V' + V'/a, i.e. V' = 2 a |d| / (aT + sqrt(a^2 T^2 - 4 a|d|)),
+    tau = V'/a. At the solo time this is eq. 13 itself (V' = V, or sqrt(a|d|) when triangular).
+    """
+    ad = np.abs(d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(T > 0, np.maximum(a_max, 4.0 * ad / np.where(T > 0, T * T, 1.0)), a_max)
+        disc = np.maximum(a * a * T * T - 4.0 * a * ad, 0.0)
+        denom = a * T + np.sqrt(disc)
+        vp = np.where(denom > 0, 2.0 * a * ad / np.where(denom > 0, denom, 1.0), 0.0)
+        tau = np.where(a > 0, np.minimum(vp / a, T / 2.0), 0.0)
+    return a, vp, tau
+
+
+def trapezoid_pieces(d: np.ndarray, T: np.ndarray, v_max: float, a_max: float):
+    """Accelerate, cruise, decelerate (eq. 13) lasting the slot time T."""
+    s = np.sign(d)
+    a, vp, tau = trapezoid_shape(d, T, a_max)
+    cruise = np.maximum(T - 2.0 * tau, 0.0)
+    lengths = np.stack([tau, cruise, tau], axis=1)
+    m = len(d)
+    poly = np.zeros((m, 3, 3))
+    poly[:, 0, 2] = s * a / 2.0
+    poly[:, 1, 0] = s * a * tau * tau / 2.0
+    poly[:, 1, 1] = s * vp
+    poly[:, 2, 0] = s * (a * tau * tau / 2.0 + vp * cruise)
+    poly[:, 2, 1] = s * vp
+    poly[:, 2, 2] = -s * a / 2.0
+    return lengths, poly, None
+
+
+TRAPEZOID = Profile("trapezoid", trapezoid_pieces, trapezoid_time)
 
 
 def solve(problem: Problem) -> Solution:

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from numpy.polynomial import polynomial as P
 
 from solvers import timing
+from solvers.interpolants import linear, sinusoidal, trapezoid
 from solvers.problem import Limits
 from solvers.trajectory import Trajectory, from_hermite
 
@@ -18,12 +19,13 @@ from solvers.trajectory import Trajectory, from_hermite
 def test_eq13_and_cycloid_minimum_times_by_hand():
     d = np.array([2.0, 0.2, 0.0, -2.0])
     # V = 1, a = 2: full profile 2/1 + 1/2 = 2.5 s; triangular (a d = 0.4 < 1) 2 sqrt(0.1)
-    np.testing.assert_allclose(timing.trapezoid_time(d, 1.0, 2.0),
+    np.testing.assert_allclose(trapezoid.trapezoid_time(d, 1.0, 2.0),
                                [2.5, 2 * np.sqrt(0.1), 0.0, 2.5], rtol=1e-15)
     # cycloid: peak speed 2|d|/T, peak acceleration 2 pi |d|/T^2, peak jerk 4 pi^2 |d|/T^3
-    T = timing.cycloid_time(np.array([0.5, 10.0, 1.0]), 1.0, 1.0, np.array([np.inf, np.inf, 2.0]))
+    T = sinusoidal.cycloid_time(np.array([0.5, 10.0, 1.0]), 1.0, 1.0,
+                                np.array([np.inf, np.inf, 2.0]))
     np.testing.assert_allclose(T, [np.sqrt(np.pi), 20.0, np.cbrt(2 * np.pi**2)], rtol=1e-15)
-    np.testing.assert_allclose(timing.linear_time(d, 0.5, 1.0), [4.0, 0.4, 0.0, 4.0])
+    np.testing.assert_allclose(linear.linear_time(d, 0.5, 1.0), [4.0, 0.4, 0.0, 4.0])
 
 
 @settings(max_examples=30, deadline=None)
