@@ -29,19 +29,22 @@ _QUARTER_TURN = ((1, 0), (0, 1), (-1, 0), (0, -1))  # (cos, sin) of d pi / 2
 def _cells(traj: Trajectory, derivative: int
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """The ``derivative``-th derivative of every (piece, joint) cell, cell m = piece * dof +
-    joint, in the piece's unit time x = tau / h: polynomial coefficients (M, k') lowest
-    order first (values unchanged; d/dx = h d/dtau), h (M,), and the harmonic term as
-    ``[S, C, theta]`` (M, 3) with f(x) += S sin(theta x) + C cos(theta x), theta = w h >= 0
-    (None when there is none; a zero frequency is folded into the constant)."""
+    joint, in the piece's unit time x = tau / h: polynomial coefficients (k', M), lowest
+    order first, one contiguous row per power (values unchanged; d/dx = h d/dtau), h (M,),
+    and the harmonic term as ``[S, C, theta]`` (M, 3) with f(x) += S sin(theta x) +
+    C cos(theta x), theta = w h >= 0 (None when there is none; a zero frequency is folded
+    into the constant)."""
     n, k, dof = traj.poly.shape
-    c = np.moveaxis(traj.poly, 2, 1).reshape(n * dof, k)
     h = np.repeat(np.diff(traj.breaks), dof)
     if derivative >= k:
-        f = np.zeros((n * dof, 1))
+        f = np.zeros((1, n * dof))
     else:
-        i = np.arange(k - derivative)
-        fac = np.array([factorial(j + derivative) / factorial(j) for j in i])
-        f = c[:, derivative:] * fac * h[:, None] ** i
+        c = np.moveaxis(traj.poly[:, derivative:, :], 1, 0).reshape(k - derivative, n * dof)
+        f = np.empty_like(c)
+        hp = np.ones(n * dof)
+        for i in range(k - derivative):
+            f[i] = c[i] * (factorial(i + derivative) / factorial(i)) * hp
+            hp = hp * h
     if traj.harmonic is None:
         return f, h, None
     hm = np.moveaxis(traj.harmonic, 2, 1).reshape(n * dof, 3)
@@ -52,8 +55,7 @@ def _cells(traj: Trajectory, derivative: int
     wd = w**derivative
     big_s, big_c = wd * (s * cq - co * sq), wd * (s * sq + co * cq)
     still = w == 0.0
-    f = f.copy()
-    f[still, 0] += big_c[still]
+    f[0] = f[0] + np.where(still, big_c, 0.0)
     big_s, big_c = np.where(still, 0.0, big_s), np.where(still, 0.0, big_c)
     return f, h, np.stack([big_s, big_c, w * h], axis=1)
 
@@ -66,76 +68,101 @@ def _horner(c: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
+def _horner_rows(c: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Polynomials c (k, M) (lowest order first) at x (..., M)."""
+    out = np.zeros_like(x)
+    for i in range(c.shape[0] - 1, -1, -1):
+        out = out * x + c[i]
+    return out
+
+
 @lru_cache(maxsize=16)
 def _bernstein(k: int) -> np.ndarray:
-    """B (k, k): power coefficients on [0, 1] @ B = Bernstein coefficients."""
+    """B (k, k): Bernstein coefficients = B @ power coefficients (rows), on [0, 1]."""
     p = k - 1
-    return np.array([[comb(j, i) / comb(p, i) if i <= j else 0.0 for j in range(k)]
-                     for i in range(k)])
+    return np.array([[comb(j, i) / comb(p, i) if i <= j else 0.0 for i in range(k)]
+                     for j in range(k)])
 
 
 def real_roots(g: np.ndarray) -> np.ndarray:
     """Real parts of the roots of the polynomials g (M, k) (lowest order first), NaN-padded,
-    shape (M, k - 1). Highest coefficients below 1e-14 of a row's largest are dropped (their
+    shape (M, k - 1); see :func:`_roots`."""
+    return _roots(np.ascontiguousarray(np.asarray(g, dtype=float).T)).T
+
+
+def _roots(g: np.ndarray) -> np.ndarray:
+    """Real parts of the roots of the polynomials g (k, M) (rows: powers), NaN-padded, shape
+    (k - 1, M). Highest coefficients below 1e-14 of a column's largest are dropped (their
     roots lie far away); closed forms up to degree 2, batched companion-matrix eigenvalues
     above. A complex pair gives its real part: evaluating there never raises a maximum, and
     a near-double real root is not lost."""
-    m, k = g.shape
-    out = np.full((m, max(k - 1, 0)), np.nan)
+    k, m = g.shape
+    out = np.full((max(k - 1, 0), m), np.nan)
     if k < 2 or m == 0:
         return out
-    big = np.abs(g) > 1e-14 * np.max(np.abs(g), axis=1, keepdims=True)
-    deg = np.where(big.any(axis=1), k - 1 - np.argmax(big[:, ::-1], axis=1), 0)
+    big = np.abs(g) > 1e-14 * np.max(np.abs(g), axis=0)
+    deg = np.where(big.any(axis=0), k - 1 - np.argmax(big[::-1], axis=0), 0)
     one = deg == 1
-    out[one, 0] = -g[one, 0] / g[one, 1]
-    two = deg == 2
-    if two.any():
-        a, b, c = g[two, 2], g[two, 1], g[two, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out[0] = np.where(one, -g[0] / g[1], np.nan)
+    two = np.flatnonzero(deg == 2)
+    if len(two):
+        a, b, c = g[2, two], g[1, two], g[0, two]
         disc = b * b - 4.0 * a * c
         real = disc >= 0.0
         half = -0.5 * (b + np.copysign(np.sqrt(np.maximum(disc, 0.0)), b))
         with np.errstate(divide="ignore", invalid="ignore"):
             r1 = np.where(real, half / a, -b / (2.0 * a))
             r2 = np.where(real & (half != 0.0), c / half, r1)
-        out[two, 0], out[two, 1] = r1, r2
+        out[0, two], out[1, two] = r1, r2
     for d in range(3, k):
-        rows = np.flatnonzero(deg == d)
-        if len(rows):
-            comp = np.zeros((len(rows), d, d))
+        cols = np.flatnonzero(deg == d)
+        if len(cols):
+            comp = np.zeros((len(cols), d, d))
             comp[:, 1:, :-1] = np.eye(d - 1)
-            comp[:, :, -1] = -g[rows, :d] / g[rows, d:d + 1]
-            out[rows, :d] = np.linalg.eigvals(comp).real
+            comp[:, :, -1] = -(g[:d, cols] / g[d, cols]).T
+            out[:d, cols] = np.linalg.eigvals(comp).real.T
     return out
+
+
+def _poly_peaks(f: np.ndarray, floor: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Max |f| on [0, 1] of the polynomials f (k, M) (rows: powers) and where (x): the ends
+    and the real roots of f' inside. With ``floor`` (M,), a cell whose Bernstein bound (an
+    upper bound of |f| on [0, 1]) does not exceed it is not searched (its end value is
+    kept)."""
+    k, m = f.shape
+    start, end = np.abs(f[0]), np.abs(f.sum(axis=0))
+    peak = np.maximum(start, end)
+    at = (end > start).astype(float)
+    if k < 3:
+        return peak, at
+    cols = None
+    if floor is not None:
+        bound = np.max(np.abs(_bernstein(k) @ f), axis=0)
+        cols = np.flatnonzero(bound > np.maximum(floor, peak))
+        if not len(cols):
+            return peak, at
+        f = f[:, cols]
+    x = _roots(f[1:] * np.arange(1, k)[:, None])
+    best, where = np.full(f.shape[1], -1.0), np.zeros(f.shape[1])
+    for r in x:  # at most k - 2 candidates per cell
+        inside = (r > 0.0) & (r < 1.0)
+        r = np.where(inside, r, 0.0)
+        v = np.where(inside, np.abs(_horner_rows(f, r)), -1.0)
+        better = v > best
+        best, where = np.where(better, v, best), np.where(better, r, where)
+    if cols is None:
+        better = best > peak
+        return np.where(better, best, peak), np.where(better, where, at)
+    better = best > peak[cols]
+    peak[cols[better]], at[cols[better]] = best[better], where[better]
+    return peak, at
 
 
 def _best(values: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     k = np.argmax(values, axis=1)
     r = np.arange(len(k))
     return values[r, k], x[r, k]
-
-
-def _poly_peaks(f: np.ndarray, floor: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """Max |f| on [0, 1] of the polynomials f (M, k) and where (x): the ends and the real
-    roots of f' inside. With ``floor`` (M,), a cell whose Bernstein bound (an upper bound
-    of |f| on [0, 1]) does not exceed it is not searched (its end value is kept)."""
-    m, k = f.shape
-    x_end = np.stack([np.zeros(m), np.ones(m)], axis=1)
-    peak, at = _best(np.stack([np.abs(f[:, 0]), np.abs(f.sum(axis=1))], axis=1), x_end)
-    if k < 3:
-        return peak, at
-    rows = np.arange(m)
-    if floor is not None:
-        bound = np.max(np.abs(f @ _bernstein(k)), axis=1)
-        rows = np.flatnonzero(bound > np.maximum(floor, peak))
-    if len(rows):
-        fr = f[rows]
-        x = real_roots(fr[:, 1:] * np.arange(1, k))
-        inside = (x > 0.0) & (x < 1.0)
-        x = np.where(inside, x, 0.0)
-        v, xv = _best(np.where(inside, np.abs(_horner(fr, x)), -1.0), x)
-        better = v > peak[rows]
-        peak[rows[better]], at[rows[better]] = v[better], xv[better]
-    return peak, at
 
 
 def _harmonic_peaks(f: np.ndarray, harm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -202,22 +229,30 @@ def _cell_peaks(traj: Trajectory, derivative: int, per_joint: bool
     maxima need be exact (pieces that cannot reach them keep their end values)."""
     f, h, harm = _cells(traj, derivative)
     n, dof = traj.pieces, traj.dof
-    has_h = np.zeros(len(h), dtype=bool) if harm is None else (harm[:, 0] != 0) | (harm[:, 1] != 0)
-    peak = np.zeros(len(h))
-    x = np.zeros(len(h))
-    plain = np.flatnonzero(~has_h)
+    if harm is None:
+        has_h = None
+    else:
+        has_h = (harm[:, 0] != 0) | (harm[:, 1] != 0)
+        if not has_h.any():
+            has_h = None
     floor = None
     if per_joint:
-        ends = np.maximum(np.abs(f[:, 0]), np.abs(f.sum(axis=1)))
-        if harm is not None:
+        ends = np.maximum(np.abs(f[0]), np.abs(f.sum(axis=0)))
+        if has_h is not None:
             ends = np.where(has_h, np.maximum(
-                np.abs(f[:, 0] + harm[:, 1]),
-                np.abs(f.sum(axis=1) + harm[:, 0] * np.sin(harm[:, 2])
+                np.abs(f[0] + harm[:, 1]),
+                np.abs(f.sum(axis=0) + harm[:, 0] * np.sin(harm[:, 2])
                        + harm[:, 1] * np.cos(harm[:, 2]))), ends)
-        floor = np.tile(ends.reshape(n, dof).max(axis=0), n)[plain]
-    peak[plain], x[plain] = _poly_peaks(f[plain], floor)
-    if has_h.any():
-        peak[has_h], x[has_h] = _harmonic_peaks(f[has_h], harm[has_h])
+        floor = np.tile(ends.reshape(n, dof).max(axis=0), n)
+    if has_h is None:
+        peak, x = _poly_peaks(f, floor)
+    else:
+        peak, x = np.zeros(len(h)), np.zeros(len(h))
+        plain = np.flatnonzero(~has_h)
+        peak[plain], x[plain] = _poly_peaks(f[:, plain],
+                                            None if floor is None else floor[plain])
+        peak[has_h], x[has_h] = _harmonic_peaks(np.ascontiguousarray(f[:, has_h].T),
+                                                harm[has_h])
     times = np.repeat(traj.breaks[:-1], dof) + x * h
     return peak.reshape(n, dof), times.reshape(n, dof)
 
