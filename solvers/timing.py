@@ -97,14 +97,18 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
     """
     times = np.asarray(times, dtype=float).copy()
     traj = build(times)
-    r = limit_ratio(traj, limits)
+
+    def measure(tr: Trajectory) -> tuple[float, np.ndarray]:  # limit_ratio, per piece
+        per = _ratio(*piece_peaks(tr), limits)
+        return float(np.max(per, initial=0.0)), per
+
+    r, per_piece = measure(traj)
     if len(times) > 2:
         for _ in range(iterations):
             if deadline is not None:
                 deadline.check()
             if r <= 1.0 + 1e-9:
                 break
-            per_piece = _ratio(*piece_peaks(traj), limits)
             mids = 0.5 * (traj.breaks[:-1] + traj.breaks[1:]) + times[0]
             seg = np.clip(np.searchsorted(times, mids, side="right") - 1, 0, len(times) - 2)
             r_seg = np.zeros(len(times) - 1)
@@ -112,10 +116,10 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
             grow = np.where(r_seg > 1.0 + 1e-9, r_seg, 1.0)
             new_times = times[0] + np.concatenate([[0.0], np.cumsum(np.diff(times) * grow)])
             new_traj = build(new_times)
-            r_new = limit_ratio(new_traj, limits)
+            r_new, per_new = measure(new_traj)
             if not (r_new - 1.0 < 0.9 * (r - 1.0) or r_new <= 1.0 + 1e-9):
                 break
-            times, traj, r = new_times, new_traj, r_new
+            times, traj, r, per_piece = new_times, new_traj, r_new, per_new
     k = 1.0
     for _ in range(iterations):
         if deadline is not None:
