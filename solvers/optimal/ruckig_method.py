@@ -351,29 +351,38 @@ def _raise_if_error(res, segment: int, joint) -> None:
 
 
 def _deviation(traj: Trajectory, seg_times: np.ndarray, points: np.ndarray, path) -> tuple:
-    """Max distance (rad) from the polyline and from the spline path, and where."""
-    worst_line = (0.0, 0.0)
+    """Max distance (rad) from the polyline and from the spline path, and where; every
+    segment at once (the first segment attaining a maximum wins)."""
+    m = len(points) - 1
+    if m < 1:
+        return (0.0, 0.0), (0.0, 0.0)
+    per = int(np.clip(DEVIATION_BUDGET // max(m, 1), 16, DEVIATION_SAMPLES))
+    frac = np.linspace(0.0, 1.0, per)
+    t = seg_times[:-1, None] + (seg_times[1:] - seg_times[:-1])[:, None] * frac  # (m, per)
+    t[:, -1] = seg_times[1:]
+    q = traj.evaluate(t.ravel()).reshape(m, per, -1)
+    a, ab = points[:-1, None, :], (points[1:] - points[:-1])[:, None, :]
+    w = np.clip(np.sum((q - a) * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=2), 1e-300),
+                0.0, 1.0)
+    d_line = np.linalg.norm(q - (a + w[..., None] * ab), axis=2)
+    k = int(np.argmax(d_line))
+    worst_line = (float(d_line.flat[k]), float(t.flat[k])) if d_line.flat[k] > 0 else (0.0, 0.0)
     worst_spline = (0.0, 0.0)
-    per = int(np.clip(DEVIATION_BUDGET // max(len(points) - 1, 1), 16, DEVIATION_SAMPLES))
-    for i in range(len(points) - 1):
-        t = np.linspace(seg_times[i], seg_times[i + 1], per)
-        q = traj.evaluate(t)
-        a, b = points[i], points[i + 1]
-        ab = b - a
-        w = np.clip((q - a) @ ab / max(float(ab @ ab), 1e-300), 0.0, 1.0)
-        d_line = np.linalg.norm(q - (a + w[:, None] * ab), axis=1)
-        k = int(np.argmax(d_line))
-        if d_line[k] > worst_line[0]:
-            worst_line = (float(d_line[k]), float(t[k]))
-        if path is not None and path.spline is not None:
-            s = np.linspace(path.knots[i], path.knots[i + 1], 2 * per)
-            curve = path(s)
-            d2 = (np.sum(q * q, axis=1)[:, None] + np.sum(curve * curve, axis=1)[None, :]
-                  - 2.0 * q @ curve.T)
-            d_sp = np.sqrt(np.maximum(np.min(d2, axis=1), 0.0))
-            k = int(np.argmax(d_sp))
-            if d_sp[k] > worst_spline[0]:
-                worst_spline = (float(d_sp[k]), float(t[k]))
+    if path is not None and path.spline is not None:
+        sfrac = np.linspace(0.0, 1.0, 2 * per)
+        s = path.knots[:-1, None] + (path.knots[1:] - path.knots[:-1])[:, None] * sfrac
+        s[:, -1] = path.knots[1:]
+        curve = path(s.ravel()).reshape(m, 2 * per, -1)
+        d_sp = np.empty((m, per))
+        step = max(1, 1_000_000 // (2 * per * per))  # segments per block of distances
+        for i in range(0, m, step):
+            qb, cb = q[i:i + step], curve[i:i + step]
+            d2 = (np.sum(qb * qb, axis=2)[:, :, None] + np.sum(cb * cb, axis=2)[:, None, :]
+                  - 2.0 * np.einsum("spd,scd->spc", qb, cb))
+            d_sp[i:i + step] = np.sqrt(np.maximum(np.min(d2, axis=2), 0.0))
+        k = int(np.argmax(d_sp))
+        if d_sp.flat[k] > 0:
+            worst_spline = (float(d_sp.flat[k]), float(t.flat[k]))
     return worst_line, worst_spline
 
 
