@@ -53,13 +53,11 @@ def test_reported_peaks_match_dense_local_evaluation(isochron_address, path):
             for j, check in enumerate(result.checks(quantity)):
                 if check.unbounded:
                     continue
-                # Both are sampled maxima; the server's grid (solvers/checks.py) is coarser, so
-                # it can miss the top of a peak but must not report more than the trajectory
-                # has. Measured: up to 0.93 % low (sinusoidal on the SCARA arc, 88 pieces,
-                # acceleration), never more than 6e-8 high.
+                # The server's peak is exact (solvers/peaks.py): never below this sample, and
+                # above it by no more than a 20001-point sample can miss.
                 where = (result.method, quantity, j, check.peak, dense[j])
                 assert check.peak <= dense[j] * (1 + 1e-3) + 1e-12, where
-                assert check.peak >= dense[j] * (1 - 0.02), where
+                assert check.peak >= dense[j] * (1 - 1e-9) - 1e-12, where
 
 
 def test_sample_chunks_stream_in_order_with_progress(client):
