@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from solvers.kinematics import dls
 from solvers.kinematics.ik import PathTrackingError, UnreachablePoseError, ik, ik_path
 from solvers.problem import SolverError
 
@@ -25,23 +26,11 @@ UNREACHABLE_TOL = 1e-6
 
 def dls_refine(robot, frame, q: np.ndarray, p_target: np.ndarray, rot_target: np.ndarray,
                mask, iterations: int = 60, damping: float = 1e-6) -> tuple[np.ndarray, float]:
-    """Damped Newton on the task error from ``q``; returns (q, residual norm)."""
-    q = np.array(q, dtype=float)
-    mask = list(mask)
-    res = np.inf
-    for _ in range(iterations):
-        p, rot, jac = robot.fk_jacobian(q, frame)
-        err = robot.pose_error_vector(p, rot, p_target, rot_target)[mask]
-        res = float(np.linalg.norm(err))
-        if res < RESIDUAL_TOL:
-            break
-        jm = jac[mask]
-        step = jm.T @ np.linalg.solve(jm @ jm.T + damping * np.eye(len(mask)), err)
-        norm = float(np.linalg.norm(step))
-        if norm > 0.5:  # trust region: stay near the seed's branch
-            step *= 0.5 / norm
-        q = q + step
-    return q, res
+    """Damped least squares on the task error from ``q`` (:func:`solvers.kinematics.dls.refine`,
+    the project's one DLS solver); returns (q, residual norm in m|rad)."""
+    sol = dls.refine(robot, q, (p_target, rot_target), frame, mask, iterations, damping,
+                     RESIDUAL_TOL)
+    return sol.q, sol.residual
 
 
 def solve_path(robot, frame, positions, rotations, seed, point_of_sample):

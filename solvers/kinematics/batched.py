@@ -314,3 +314,40 @@ def pinocchio_configuration(model: pin.Model, qs) -> np.ndarray:
         else:
             out[:, jm.idx_q] = v
     return out[0] if single else out
+
+
+class ConfigurationMap:
+    """Fast map from one value per velocity coordinate (nv,) to Pinocchio's q (nq,).
+
+    ``identity`` is True when the two coincide (no continuous joint): then ``__call__``
+    returns its argument unchanged.
+    """
+
+    def __init__(self, model: pin.Model) -> None:
+        plain_q, plain_v, rub_q, rub_v = [], [], [], []
+        for i in range(1, model.njoints):
+            jm = model.joints[i]
+            if jm.nq == 0 or jm.shortname() == "JointModelMimic":
+                continue
+            if jm.shortname() in _UNBOUNDED:
+                rub_q.append(jm.idx_q)
+                rub_v.append(jm.idx_v)
+            else:
+                plain_q.append(jm.idx_q)
+                plain_v.append(jm.idx_v)
+        self.nq = int(model.nq)
+        self._plain_q = np.array(plain_q, dtype=int)
+        self._plain_v = np.array(plain_v, dtype=int)
+        self._rub_q = np.array(rub_q, dtype=int)
+        self._rub_v = np.array(rub_v, dtype=int)
+        self.identity = not rub_q and plain_q == plain_v == list(range(self.nq))
+
+    def __call__(self, v: np.ndarray) -> np.ndarray:
+        if self.identity:
+            return v
+        out = np.empty(self.nq)
+        out[self._plain_q] = v[self._plain_v]
+        ang = v[self._rub_v]
+        out[self._rub_q] = np.cos(ang)
+        out[self._rub_q + 1] = np.sin(ang)
+        return out

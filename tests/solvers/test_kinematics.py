@@ -254,11 +254,12 @@ def test_urdf_naming_missing_mesh_files_still_loads_its_kinematics():
         assert needle not in kinematic_xml
 
 
-def test_continuous_joint_becomes_an_unbounded_revolute_with_nq_equal_nv():
+def test_continuous_joint_takes_the_plain_angle_with_pinocchio_cos_sin_kept_inside():
     text = (km.robots_dir() / "planar_2dof.urdf").read_text()
     text = text.replace('type="revolute"', 'type="continuous"', 1)
     robot = load_urdf(text)
-    assert robot.pin_model.nq == robot.pin_model.nv == 2
+    assert robot.dof == 2
+    assert (robot.pin_model.nq, robot.pin_model.nv) == (3, 2)  # Pinocchio's (cos, sin) joint
     assert robot.joints[0].kind == "continuous"
     assert robot.lower[0] == -np.inf and robot.upper[0] == np.inf
     q = np.array([7.0, 0.4])  # beyond 2 pi: still the closed form
@@ -303,7 +304,8 @@ def _robot(body):
          "NaN or inf"),
         (_robot(_GOOD_JOINT.replace('link="b"', 'link="zz"')), "not defined"),
         (_robot(_GOOD_JOINT + _GOOD_JOINT.replace('"j1"', '"j2"')), "child of two joints"),
-        (_robot(_GOOD_JOINT.replace("</joint>", '<mimic joint="j0"/></joint>')), "mimic"),
+        (_robot(_GOOD_JOINT.replace("</joint>", '<mimic joint="j0"/></joint>')),
+         "mimics joint 'j0', which is not defined"),
         ('<!DOCTYPE r [<!ENTITY x SYSTEM "file:///etc/passwd">]><robot name="r">&x;</robot>',
          "DOCTYPE"),
     ],
