@@ -53,13 +53,14 @@ def duration(seconds: float) -> duration_pb2.Duration:
 # --------------------------------------------------------------------------- Problem
 def build_problem(inp: PlanInput, deadline: Deadline) -> tuple[Problem, list[Diagnostic]]:
     """The Problem of a validated request, and the request's shared diagnostics."""
+    held = held_diagnostics(inp.robot)
     if inp.cartesian is None:
         problem = Problem(
             joint_names=inp.joint_names, positions=inp.positions, limits=inp.limits,
             times=inp.times, velocities=inp.velocities,
             pass_through_given=inp.pass_through_given, motion=inp.motion, robot=inp.robot,
             deadline=deadline)
-        return problem, []
+        return problem, held
     try:
         problem, shared = cartesian_request.prepare(inp.robot, inp.cartesian, inp.limits,
                                                     inp.motion, deadline)
@@ -69,7 +70,20 @@ def build_problem(inp: PlanInput, deadline: Deadline) -> tuple[Problem, list[Dia
     except NotImplementedError as err:
         raise ServiceError(grpc.StatusCode.UNIMPLEMENTED, errors.UNAVAILABLE_FEATURE,
                            "Cartesian planning is not available in this build") from err
-    return problem, list(shared)
+    return problem, list(shared) + held
+
+
+def held_diagnostics(robot) -> list[Diagnostic]:
+    """One ``held_joint`` diagnostic per joint outside the planning group: text = the joint's
+    name, values = [its position] in rad (or m); mimic joints held with their leader too."""
+    out = []
+    for h in getattr(robot, "held_joints", lambda: ())():
+        kind = next((j.kind for j in robot.model_joints if j.name == h.name), "")
+        if not kind:
+            kind = next((m.kind for m in robot.mimic_joints if m.name == h.name), "")
+        out.append(Diagnostic("held_joint", [h.position], "m" if kind == "prismatic" else "rad",
+                              h.name))
+    return out
 
 
 def _cartesian_field(err: SolverError) -> str:

@@ -29,6 +29,7 @@ JOINT_COUNT_MISMATCH = "JOINT_COUNT_MISMATCH"
 UNKNOWN_JOINT = "UNKNOWN_JOINT"
 DUPLICATE_JOINT = "DUPLICATE_JOINT"
 MISSING_JOINT = "MISSING_JOINT"  # a robot joint absent from joint_names
+MIMIC_JOINT = "MIMIC_JOINT"  # a mimic joint named where only joints that can be planned go
 NON_INCREASING_TIMES = "NON_INCREASING_TIMES"
 INVALID_TIME = "INVALID_TIME"  # first time not 0, negative, or some points without a time
 INVALID_LIMIT = "INVALID_LIMIT"  # zero / negative limit

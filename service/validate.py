@@ -24,7 +24,7 @@ from service import errors, robots
 from service.config import ServerConfig
 from service.errors import ServiceError, Violation
 from solvers.cartesian.request import CartesianPoint, CartesianRequest
-from solvers.kinematics.model import UrdfError
+from solvers.kinematics.errors import PlanningGroupError, UrdfError
 from solvers.methods import METHODS
 from solvers.problem import Limits, MotionType
 
@@ -236,16 +236,17 @@ def _joint_order(bad: _Collector, names: list[str], robot, path: str) -> None:
             seen[name] = i
     if robot is not None:
         model = list(robot.joint_names)
+        mimic = {m.name: m.leader for m in getattr(robot, "mimic_joints", ())}
         for i, name in enumerate(names):
-            if name and name not in model:
+            if name in mimic:
+                bad.add(errors.MIMIC_JOINT, f"{path}[{i}]",
+                        f"joint {name!r} is a mimic joint: it follows {mimic[name]!r} and is "
+                        "never planned on its own (plan its leader)")
+            elif name and name not in model:
                 bad.add(errors.UNKNOWN_JOINT, f"{path}[{i}]",
                         f"robot {getattr(robot, 'name', '')!r} has no joint {name!r} "
                         f"(its joints: {', '.join(model)})")
-        missing = [n for n in model if n not in seen]
-        if missing:
-            bad.add(errors.MISSING_JOINT, path,
-                    f"robot joints missing: {', '.join(missing)} (give all of "
-                    f"{', '.join(model)})")
+        # the robot's joints not named here are held (RobotSpec.held_positions)
 
 
 def _times(bad: _Collector, points, prefix: str) -> np.ndarray | None:
@@ -344,6 +345,63 @@ def _joint_motion(bad: _Collector, wp: pb.JointWaypoints, robot, config: ServerC
     return names, positions, times, vel, pass_through
 
 
+# --------------------------------------------------------------------------- planning group
+_GROUP_REASON = {"unknown": errors.UNKNOWN_JOINT, "mimic": errors.MIMIC_JOINT,
+                 "duplicate": errors.DUPLICATE_JOINT, "planned": errors.INVALID_VALUE,
+                 "range": errors.POSITION_OUT_OF_RANGE, "empty": errors.INVALID_VALUE}
+
+
+def _planning_group(bad: _Collector, spec: pb.RobotSpec, robot, names: list[str] | None,
+                    tool_frame, prefix: str):
+    """The model of the request's planning group (``robot`` itself when nothing is held).
+
+    ``names``: the joint waypoints' joint names (they are the planning joints), or None for
+    Cartesian motion (``spec.planning_joints``, default the tool frame's chain)."""
+    path = f"{prefix}robot"
+    given = list(spec.planning_joints)
+    if names is not None:
+        if given and sorted(given) != sorted(names):
+            bad.add(errors.INVALID_VALUE, f"{path}.planning_joints",
+                    "with joint waypoints the planning joints are their joint_names: leave "
+                    f"planning_joints empty or give the same joints (got {', '.join(given)})")
+            return robot
+        planning = list(names)
+    else:
+        chain = set(robot.chain_joints(tool_frame))
+        planning = given or [n for n in robot.joint_names if n in chain]
+        if not planning:
+            bad.add(errors.INVALID_VALUE, f"{path}.tool_frame",
+                    f"no movable joint moves tool frame {tool_frame!r} of robot "
+                    f"{robot.name!r}")
+            return robot
+        if given and not chain & set(given) and all(n in robot.joint_names for n in given):
+            bad.add(errors.INVALID_VALUE, f"{path}.planning_joints",
+                    f"none of the planning joints {', '.join(given)} moves tool frame "
+                    f"{tool_frame!r} (its chain: {', '.join(sorted(chain)) or 'none'})")
+            return robot
+    held = {}
+    for name, value in sorted(spec.held_positions.items()):
+        if not math.isfinite(value):
+            bad.add(errors.INVALID_NUMBER, f'{path}.held_positions["{name}"]',
+                    f"must be a finite number, got {_fmt(value)}")
+        held[name] = float(value)
+    if bad:
+        return robot
+    try:
+        return robot.planning_group(planning, held)
+    except PlanningGroupError as err:
+        if err.field == "held_positions":
+            where = f'{path}.held_positions["{err.joint}"]'
+        elif names is not None:
+            where = f"{prefix}joint_waypoints.joint_names"
+        else:
+            where = f"{path}.planning_joints"
+            if err.joint in given:
+                where += f"[{given.index(err.joint)}]"
+        bad.add(_GROUP_REASON.get(err.kind, errors.INVALID_VALUE), where, str(err))
+        return robot
+
+
 # --------------------------------------------------------------------------- Cartesian
 def _cartesian_motion(bad: _Collector, wp: pb.CartesianWaypoints, robot, tool_frame,
                       req: pb.PlanRequest, prefix: str, config: ServerConfig):
@@ -395,7 +453,8 @@ def _cartesian_motion(bad: _Collector, wp: pb.CartesianWaypoints, robot, tool_fr
     if len(wp.seed_positions):
         if len(wp.seed_positions) != robot.dof:
             bad.add(errors.JOINT_COUNT_MISMATCH, f"{path}.seed_positions",
-                    f"{len(wp.seed_positions)} seed positions for {robot.dof} joints")
+                    f"{len(wp.seed_positions)} seed positions for {robot.dof} planning joints "
+                    f"({', '.join(robot.joint_names)})")
         else:
             seed = _finite(bad, wp.seed_positions, f"{path}.seed_positions")
     tol = req.cartesian_tolerance
@@ -505,7 +564,16 @@ def validate_plan(req: pb.PlanRequest, config: ServerConfig, prefix: str = "") -
     if motion_kind == "joint_waypoints":
         names, positions, times, velocities, pass_through = _joint_motion(
             bad, req.joint_waypoints, robot, config, prefix)
+        bad.raise_if_any()
+        if robot is not None:
+            robot = _planning_group(bad, req.robot, robot, names, tool_frame, prefix)
+        elif len(req.robot.planning_joints) or len(req.robot.held_positions):
+            bad.add(errors.MISSING_ROBOT, f"{prefix}robot",
+                    "planning_joints / held_positions given without a robot")
     else:
+        if robot is not None:
+            robot = _planning_group(bad, req.robot, robot, None, tool_frame, prefix)
+            bad.raise_if_any()
         names = list(robot.joint_names) if robot is not None else []
         cartesian = _cartesian_motion(bad, req.cartesian_waypoints, robot, tool_frame, req,
                                       prefix, config)

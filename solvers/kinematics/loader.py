@@ -20,7 +20,7 @@ from solvers.kinematics.urdf import read_urdf
 def _default_tool_frame(model: pin.Model, gripper_joints: set[int]) -> str:
     """The deepest link, counting movable joints then all joints, ties to the last in the
     tree; links below a gripper joint (a mimic joint or a mimic leader) are passed over
-    while any other link exists."""
+    while another moving link exists."""
     best, best_key = None, None
     for fr in model.frames:
         if fr.type != pin.FrameType.BODY:
@@ -30,7 +30,7 @@ def _default_tool_frame(model: pin.Model, gripper_joints: set[int]) -> str:
             depth += 1
             gripper = gripper or j in gripper_joints
             j = model.parents[j]
-        key = (not gripper, depth, _fixed_depth(model, fr))
+        key = (depth > 0 and not gripper, depth, _fixed_depth(model, fr))
         if best_key is None or key >= best_key:
             best, best_key = fr.name, key
     return best

@@ -357,18 +357,19 @@ class RobotModel:
             if name in mimic:
                 raise PlanningGroupError(
                     f"joint {name!r} is a mimic joint: it follows {mimic[name].leader!r} and "
-                    "is never planned on its own; plan its leader", name, "planning_joints")
+                    "is never planned on its own; plan its leader", name, "planning_joints",
+                    "mimic")
             if name not in index:
                 raise PlanningGroupError(
                     f"robot {root.name!r} has no joint {name!r} (its joints: "
-                    f"{', '.join(index)})", name, "planning_joints")
+                    f"{', '.join(index)})", name, "planning_joints", "unknown")
             if index[name] in cols:
                 raise PlanningGroupError(f"joint {name!r} is listed twice", name,
-                                         "planning_joints")
+                                         "planning_joints", "duplicate")
             cols.append(index[name])
         if not cols:
             raise PlanningGroupError("a planning group needs at least one joint", "",
-                                     "planning_joints")
+                                     "planning_joints", "empty")
         cols.sort()
         held = dict(held or {})
         base = np.array([neutral_position(j) for j in root.model_joints])
@@ -376,20 +377,20 @@ class RobotModel:
             if name in mimic:
                 raise PlanningGroupError(
                     f"joint {name!r} is a mimic joint: it follows {mimic[name].leader!r}; give "
-                    "the leader's position instead", name, "held_positions")
+                    "the leader's position instead", name, "held_positions", "mimic")
             k = index.get(name)
             if k is None:
                 raise PlanningGroupError(f"robot {root.name!r} has no joint {name!r}", name,
-                                         "held_positions")
+                                         "held_positions", "unknown")
             if k in cols:
                 raise PlanningGroupError(f"joint {name!r} is planned, so it cannot be held",
-                                         name, "held_positions")
+                                         name, "held_positions", "planned")
             j = root.model_joints[k]
             v = float(value)
             if not math.isfinite(v) or not j.lower - 1e-12 <= v <= j.upper + 1e-12:
                 raise PlanningGroupError(
                     f"held position {v!r} of joint {name!r} is outside its range "
-                    f"[{j.lower!r}, {j.upper!r}]", name, "held_positions")
+                    f"[{j.lower!r}, {j.upper!r}]", name, "held_positions", "range")
             base[k] = v
         if len(cols) == len(base):
             return root

@@ -139,9 +139,11 @@ def _warnings(root: ET.Element) -> list[str]:
             meshes.append(mesh.get("filename", ""))
     for tag, n in sorted(parts.items()):
         out.append(f"link <{tag}> ignored ({n} element{'s' if n > 1 else ''}): kinematics only")
-    if meshes:
-        shown = ", ".join(repr(m) for m in meshes[:3]) + (" ..." if len(meshes) > 3 else "")
-        out.append(f"{len(meshes)} mesh file{'s' if len(meshes) > 1 else ''} not opened: {shown}")
+    files = list(dict.fromkeys(meshes))
+    if files:
+        shown = ", ".join(repr(m) for m in files[:3]) + (" ..." if len(files) > 3 else "")
+        out.append(f"{len(files)} mesh file{'s' if len(files) > 1 else ''} not opened "
+                   f"({len(meshes)} reference{'s' if len(meshes) > 1 else ''}): {shown}")
     extra: Counter = Counter()
     for jel in root.findall("joint"):
         for el in jel:

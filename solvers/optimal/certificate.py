@@ -112,7 +112,8 @@ def solve_certificate(path, grid: np.ndarray, max_velocity: np.ndarray,
     g = casadi.densify(casadi.vertcat(g_acc, g_sqrt))  # a joint at rest leaves zero rows
     nlp = {"x": casadi.vertcat(b, c), "f": objective, "g": g}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.tol": tol, "ipopt.max_iter": 500}
+            "ipopt.tol": tol, "ipopt.max_iter": 500,
+            "ipopt.option_file_name": ""}  # IPOPT otherwise opens ./ipopt.opt on every solve
     if max_wall_time is not None:
         opts["ipopt.max_wall_time"] = max(float(max_wall_time), 1e-3)
     solver = casadi.nlpsol("certificate", "ipopt", nlp, opts)
