@@ -351,3 +351,49 @@ def encode_sample_points(times_ns, q: np.ndarray, v: np.ndarray, a: np.ndarray) 
     out[at[has_n]] = 0x10  # Duration.nanos
     _put(out, at[has_n] + 1, ns_b[has_n], ns_l[has_n])
     return out.tobytes()
+
+
+def encode_description(inp) -> pb.DescribeRobotResponse:
+    """DescribeRobotResponse of a validated :class:`service.validate.DescribeInput`."""
+    robot, group = inp.robot, inp.group
+    urdf_joints = getattr(robot, "urdf_joints", {}) or {}
+    mimic = {m.name: m for m in robot.mimic_joints}
+    out = pb.DescribeRobotResponse(
+        name=robot.name, description=robot.description or "",
+        root_link=getattr(robot, "root_link", "") or "", default_tool_frame=robot.tool_frame,
+        tool_frame=inp.tool_frame, planning_joints=list(group.joint_names),
+        task_axes=list(group.task_axes), frames=list(robot.frames))
+    model = {j.name: j for j in robot.model_joints}
+    for name in robot.joint_order:
+        uj = urdf_joints.get(name)
+        jd = out.joints.add(name=name, parent_link=getattr(uj, "parent", ""),
+                            child_link=getattr(uj, "child", ""))
+        j = model.get(name)
+        if j is None:  # a mimic joint: its own kind, no limits of its own in the model
+            m = mimic[name]
+            jd.type = m.kind
+            jd.mimic_leader, jd.mimic_multiplier, jd.mimic_offset = (m.leader, m.multiplier,
+                                                                     m.offset)
+            continue
+        jd.type = j.kind
+        jd.position_limited = bool(np.isfinite(j.lower) and np.isfinite(j.upper))
+        if jd.position_limited:
+            jd.lower, jd.upper = float(j.lower), float(j.upper)
+        for attr in ("max_velocity", "max_acceleration", "max_jerk"):
+            v = float(getattr(j, attr))
+            if np.isfinite(v) and v > 0:
+                setattr(jd, attr, v)
+    for leaf in robot.leaf_links:
+        chain = robot.chain_joints(leaf)
+        on_chain = [m.name for m in robot.mimic_joints if m.name in robot.joints_above(leaf)]
+        out.chains.add(tool_frame=leaf, joints=list(chain), mimic_joints=on_chain)
+    for h in group.held_joints():
+        out.held_joints.add(name=h.name, position=float(h.position), mimic_leader=h.leader)
+    out.warnings.extend(robot.warnings)
+    for j in group.joints:
+        for attr, what in (("max_velocity", "the URDF has no velocity limit"),
+                           ("max_acceleration", "a URDF cannot hold acceleration limits")):
+            if not np.isfinite(getattr(j, attr)):
+                out.warnings.append(f"joint {j.name!r} has no {attr} ({what}): give "
+                                    f"limits[].{attr} in the PlanRequest")
+    return out

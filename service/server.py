@@ -254,6 +254,10 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
         return pb.ListRobotsResponse(
             robots=[convert.encode_robot(name, r) for name, r in robots.builtin().items()])
 
+    @_unary("DescribeRobot")
+    def DescribeRobot(self, request, context, call):  # noqa: N802 - gRPC method name
+        return convert.encode_description(validate.validate_describe(request))
+
     @_unary("ListMethods")
     def ListMethods(self, request, context, call):  # noqa: N802 - gRPC method name
         return pb.ListMethodsResponse(

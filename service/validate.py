@@ -388,7 +388,7 @@ def _planning_group(bad: _Collector, spec: pb.RobotSpec, robot, names: list[str]
     if bad:
         return robot
     try:
-        return robot.planning_group(planning, held)
+        return robot.planning_group(planning, held, tool_frame)
     except PlanningGroupError as err:
         if err.field == "held_positions":
             where = f'{path}.held_positions["{err.joint}"]'
@@ -651,3 +651,25 @@ def sample_count(duration: float, period: float) -> int:
     n = math.floor(duration / period + 1e-9)
     regular_end = n * period
     return n + 1 + (1 if duration - regular_end > period * 1e-6 else 0)
+
+
+# --------------------------------------------------------------------------- DescribeRobot
+@dataclass
+class DescribeInput:
+    """A validated DescribeRobotRequest: the robot, its tool frame and planning group."""
+
+    robot: object  # the whole robot's RobotModel
+    tool_frame: str
+    group: object  # the RobotModel of the planning group for Cartesian motion of tool_frame
+
+
+def validate_describe(req: pb.DescribeRobotRequest) -> DescribeInput:
+    """Check a DescribeRobotRequest (fields under ``robot.``) like a Cartesian Plan's robot."""
+    robot, tool_frame = resolve_robot(req.robot)
+    if robot is None:
+        raise errors.invalid(errors.MISSING_ROBOT, "robot",
+                             "name a robot: a built-in name or a URDF document")
+    bad = _Collector()
+    group = _planning_group(bad, req.robot, robot, None, tool_frame, "")
+    bad.raise_if_any()
+    return DescribeInput(robot, tool_frame, group)

@@ -130,7 +130,7 @@ def load_urdf(text: str, name: str | None = None, *, description: str = "",
     robot = RobotModel(model, name or doc.robot_name,
                        description or f"URDF robot {doc.robot_name!r}", joints, tool_frame,
                        task_mask, (), home, urdf=text, mimic_joints=tuple(mimics),
-                       warnings=doc.warnings, root_link=doc.root)
+                       warnings=doc.warnings, root_link=doc.root, urdf_joints=doc.joints)
     robot.branch_indicators = _indicators(robot, names, branches)
     return robot
 

@@ -163,6 +163,7 @@ class RobotModel:
         mimic_joints: tuple[MimicInfo, ...] = (),
         warnings: tuple[str, ...] = (),
         root_link: str = "",
+        urdf_joints: Mapping | None = None,
         _group: tuple | None = None,
     ) -> None:
         self._model = pin_model
@@ -172,6 +173,7 @@ class RobotModel:
         self.mimic_joints = tuple(mimic_joints)
         self.warnings = tuple(warnings)
         self.root_link = root_link
+        self.urdf_joints = dict(urdf_joints or {})
         if _group is None:  # the whole robot
             if len(joints) != pin_model.nv:
                 raise UrdfError(f"{len(joints)} joints for a model with nv={pin_model.nv}")
@@ -324,6 +326,25 @@ class RobotModel:
         return {m.name: m.multiplier * float(full[index[m.leader]]) + m.offset
                 for m in self.mimic_joints}
 
+    # ------------------------------------------------------------------ structure
+    @property
+    def joint_order(self) -> tuple[str, ...]:
+        """Every movable joint, mimic joints included, in model order."""
+        return tuple(self._model.names)[1:]
+
+    @property
+    def leaf_links(self) -> tuple[str, ...]:
+        """Links that carry no further joint (the ends of the chains), in model order."""
+        if self.urdf_joints:
+            parents = {j.parent for j in self.urdf_joints.values()}
+            return tuple(f for f in self.frames if f not in parents)
+        return self.frames
+
+    def joints_above(self, frame: str | None = None) -> tuple[str, ...]:
+        """The movable joints (mimic joints included) between the root and ``frame``."""
+        fr = self._model.frames[self.frame_id(frame)]
+        return tuple(self._model.names[j] for j in self._model.supports[fr.parentJoint][1:])
+
     # ------------------------------------------------------------------ planning groups
     def chain_joints(self, frame: str | None = None) -> tuple[str, ...]:
         """The independent joints that move ``frame`` (model order): the default planning
@@ -332,8 +353,8 @@ class RobotModel:
         cols = self._batched.chain_columns(self.frame_id(frame))
         return tuple(self.model_joints[c].name for c in cols)
 
-    def planning_group(self, joints: Sequence[str],
-                       held: Mapping[str, float] | None = None) -> RobotModel:
+    def planning_group(self, joints: Sequence[str], held: Mapping[str, float] | None = None,
+                       tool_frame: str | None = None) -> RobotModel:
         """The model of the planning joints ``joints``; every other joint held.
 
         Parameters
@@ -343,6 +364,8 @@ class RobotModel:
         held : name -> position (rad or m) for joints not in the group; default for each
             one not named: its neutral position (0 moved inside its limits). Mimic joints
             follow their leader and cannot be named in either.
+        tool_frame : the group's default tool frame (default: the robot's); the task mask
+            of a group is chosen from the Jacobian rank of this frame.
 
         Raises
         ------
@@ -392,26 +415,34 @@ class RobotModel:
                     f"held position {v!r} of joint {name!r} is outside its range "
                     f"[{j.lower!r}, {j.upper!r}]", name, "held_positions", "range")
             base[k] = v
-        if len(cols) == len(base):
+        frame = root.tool_frame if tool_frame is None else tool_frame
+        root.frame_id(frame)  # FrameError when unknown
+        if len(cols) == len(base) and frame == root.tool_frame:
             return root
-        key = (tuple(cols), tuple(base[k] for k in range(len(base)) if k not in cols))
+        key = (tuple(cols), tuple(base[k] for k in range(len(base)) if k not in cols), frame)
         with root._groups_lock:
             cached = root._groups.get(key)
             if cached is not None:
                 root._groups.move_to_end(key)
                 return cached
-        group = root._make_group(cols, base)
+        group = root._make_group(cols, base, frame)
         with root._groups_lock:
             root._groups[key] = group
             while len(root._groups) > _GROUP_CACHE_SIZE:
                 root._groups.popitem(last=False)
         return group
 
-    def _make_group(self, cols: list[int], base: np.ndarray) -> RobotModel:
+    def _make_group(self, cols: list[int], base: np.ndarray, frame: str) -> RobotModel:
+        whole = len(cols) == len(base)
         group = RobotModel(
-            self._model, self.name, self.description, (), self.tool_frame, None, (),
+            self._model, self.name, self.description, (), frame,
+            self.task_mask if whole else None, (),
             np.asarray(self.home)[cols], self.urdf, mimic_joints=self.mimic_joints,
-            warnings=self.warnings, root_link=self.root_link, _group=(self, cols, base))
+            warnings=self.warnings, root_link=self.root_link, urdf_joints=self.urdf_joints,
+            _group=(self, cols, base))
+        if whole:  # only the tool frame differs
+            group.branch_indicators = self.branch_indicators
+            return group
         indicators = []
         for ind in self.branch_indicators:
             if ind.kind == "sin":

@@ -4,6 +4,7 @@
     isochron sample examples/ur5_joint.yaml --method cubic_spline --period 0.004 --out q.csv
     isochron robots
     isochron methods
+    isochron describe my_robot.urdf [--tool-frame tool0] [--planning-joints a,b] [--held c=0.1]
 
 The server address comes from ``--address`` or ``$ISOCHRON_ADDRESS`` (default
 localhost:50051). ``plan`` prints the methods side by side: status, duration, the peak use of
@@ -322,6 +323,87 @@ def robots(address: Address = DEFAULT_ADDRESS, timeout: Timeout = 120.0) -> None
     console.print(table)
     for robot in listed:
         console.print(f"[bold]{robot.name}[/bold]: {robot.description}", highlight=False)
+
+
+def _parse_held(text: str | None) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in filter(None, (t.strip() for t in (text or "").split(","))):
+        name, sep, value = item.partition("=")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not name.strip():
+            raise typer.BadParameter(f"expected name=value, got {item!r}", param_hint="--held")
+    return out
+
+
+def _limit(jd, attr: str) -> str:
+    return f"{getattr(jd, attr):.4g}" if jd.HasField(attr) else "—"
+
+
+@app.command()
+def describe(
+    urdf: Annotated[Path | None, typer.Argument(help="URDF file (read here, sent as text).")]
+    = None,
+    robot: Annotated[str | None, typer.Option("--robot", help="A built-in robot instead.")]
+    = None,
+    tool_frame: Annotated[str, typer.Option("--tool-frame", help="Tool frame.")] = "",
+    planning_joints: Annotated[str, typer.Option(
+        "--planning-joints", help="Comma-separated planning joints.")] = "",
+    held: Annotated[str, typer.Option("--held", help="Held positions name=value,...")] = "",
+    address: Address = DEFAULT_ADDRESS, timeout: Timeout = 120.0,
+) -> None:
+    """Show what the server builds from a URDF: joints, chains, planning group, warnings."""
+    if (urdf is None) == (robot is None):
+        raise typer.BadParameter("give a URDF file or --robot NAME (one of them)")
+    text = None
+    if urdf is not None:
+        try:
+            text = urdf.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            _console(stderr=True).print(f"[red]cannot read {urdf}: {exc}[/red]")
+            raise typer.Exit(2) from None
+    joints = [j.strip() for j in planning_joints.split(",") if j.strip()]
+    try:
+        with IsochronClient(address, timeout=timeout) as client:
+            d = client.describe(text, robot=robot, tool_frame=tool_frame,
+                                planning_joints=joints, held_positions=_parse_held(held))
+    except IsochronError as exc:
+        _fail(exc)
+    console = _console()
+    table = Table(title=f"{d.name}: joints (root link {d.root_link or '?'})")
+    for name in ("joint", "type", "lower", "upper", "max vel", "max acc", "max jerk",
+                 "mimic of", "parent → child"):
+        table.add_column(name, no_wrap=True, justify="right" if name in (
+            "lower", "upper", "max vel", "max acc", "max jerk") else "left")
+    for j in d.joints:
+        limited = j.position_limited
+        mimic = (f"{j.mimic_leader} × {j.mimic_multiplier:g} + {j.mimic_offset:g}"
+                 if j.mimic_leader else "")
+        table.add_row(j.name, j.type, f"{j.lower:.4g}" if limited else "—",
+                      f"{j.upper:.4g}" if limited else "—", _limit(j, "max_velocity"),
+                      _limit(j, "max_acceleration"), _limit(j, "max_jerk"), mimic,
+                      f"{j.parent_link} → {j.child_link}" if j.parent_link else "")
+    console.print(table)
+    chains = Table(title="chains (a tool frame picks its chain)")
+    chains.add_column("tool frame", no_wrap=True, style="bold")
+    chains.add_column("planning joints")
+    chains.add_column("mimic joints")
+    for c in d.chains:
+        chains.add_row(c.tool_frame, ", ".join(c.joints) or "—", ", ".join(c.mimic_joints))
+    console.print(chains)
+    held_text = ", ".join(f"{h.name} = {h.position:g}" + (f" (follows {h.mimic_leader})"
+                                                          if h.mimic_leader else "")
+                          for h in d.held_joints) or "none"
+    for label, value in (("default tool frame", d.default_tool_frame),
+                         ("tool frame", d.tool_frame),
+                         ("planning joints", ", ".join(d.planning_joints)),
+                         ("held", held_text), ("task axes", " ".join(d.task_axes)),
+                         ("frames", ", ".join(d.frames))):
+        console.print(f"[bold]{label}[/bold]: {value}", highlight=False)
+    for w in d.warnings:
+        console.print(f"[yellow]warning[/yellow]: {w}", highlight=False)
 
 
 @app.command()

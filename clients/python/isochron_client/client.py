@@ -488,6 +488,26 @@ class IsochronClient:
             for r in reply.robots
         ]
 
+    def describe(self, urdf: str | None = None, *, robot: str | None = None,
+                 tool_frame: str = "", planning_joints: Sequence[str] = (),
+                 held_positions: Mapping[str, float] | None = None,
+                 timeout: float | None = None) -> pb.DescribeRobotResponse:
+        """What the server builds from a robot: ``urdf`` (the document's text) or the
+        built-in ``robot``; with ``tool_frame`` / ``planning_joints`` / ``held_positions``
+        as a PlanRequest would give them. Returns the DescribeRobotResponse (joints with
+        type, limits and mimic relations, chains, planning group, held joints, frames,
+        warnings)."""
+        if (urdf is None) == (robot is None):
+            raise ValueError("give exactly one of urdf (text) and robot (a built-in name)")
+        spec = pb.RobotSpec(tool_frame=tool_frame, planning_joints=list(planning_joints),
+                            held_positions=dict(held_positions or {}))
+        if urdf is not None:
+            spec.urdf = urdf
+        else:
+            spec.name = robot
+        return self._call(self._stub.DescribeRobot, pb.DescribeRobotRequest(robot=spec),
+                          timeout)
+
     def methods(self, timeout: float | None = None) -> list[MethodInfo]:
         """The planning methods, in the order Plan runs them."""
         reply = self._call(self._stub.ListMethods, pb.ListMethodsRequest(), timeout)
