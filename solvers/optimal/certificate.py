@@ -117,7 +117,8 @@ def solve_certificate(path, grid: np.ndarray, max_velocity: np.ndarray,
     g = casadi.densify(casadi.vertcat(g_acc, g_sqrt))  # a joint at rest leaves zero rows
     nlp = {"x": x_sym, "f": objective, "g": g}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.tol": tol, "ipopt.max_iter": 500}
+            "ipopt.tol": tol, "ipopt.max_iter": 500,
+            "ipopt.option_file_name": ""}  # IPOPT otherwise opens ./ipopt.opt on every solve
     if max_wall_time is not None:  # the whole call's budget: less the set-up so far and
         # building the solver (about 0.1 ms per grid point)
         left = float(max_wall_time) - (time.perf_counter() - start) - 1e-4 * n
