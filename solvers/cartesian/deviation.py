@@ -31,9 +31,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from solvers.cartesian.orientation import rotation_angle
+from solvers.cartesian.orientation import rotation_angle, rotation_vector
 
 #: Gauss-Newton steps of the nearest-point search (at most; a line needs one)
 NEAREST_STEPS = 3
@@ -114,26 +113,6 @@ class PoseErrors:
 
     def __call__(self, p, rot, p_req, rot_req) -> tuple[np.ndarray, np.ndarray]:
         return self.position(p, p_req), self.orientation(rot, rot_req)
-
-
-def rotation_vector(rel: np.ndarray) -> np.ndarray:
-    """Rotation vectors (m, 3) of rotation matrices (m, 3, 3): angle times unit axis.
-
-    From the axial vector ``a = (R32 - R23, R13 - R31, R21 - R12) = 2 sin(theta) u`` and
-    ``theta = atan2(|a| / 2, (tr R - 1) / 2)``; within 1e-3 rad of a half turn (where ``a``
-    vanishes) SciPy's quaternion route is used for those rows.
-    """
-    ax = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0],
-                   rel[:, 1, 0] - rel[:, 0, 1]], axis=-1)
-    n = np.linalg.norm(ax, axis=1)
-    theta = np.arctan2(0.5 * n, 0.5 * (np.trace(rel, axis1=1, axis2=2) - 1.0))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        f = np.where(n > 1e-12, theta / n, 0.5)
-    out = f[:, None] * ax
-    far = theta > np.pi - 1e-3
-    if np.any(far):
-        out[far] = Rotation.from_matrix(rel[far]).as_rotvec()
-    return out
 
 
 class Checker:

@@ -19,6 +19,7 @@ angular velocity per unit u in the base frame, (m, 3), for task-space velocities
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from solvers.problem import SolverError
 
@@ -80,6 +81,26 @@ def rotation_angle(r_a: np.ndarray, r_b: np.ndarray) -> np.ndarray:
     ax = np.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0],
                    rel[..., 1, 0] - rel[..., 0, 1]], axis=-1)
     return np.arctan2(0.5 * np.linalg.norm(ax, axis=-1), 0.5 * (tr - 1.0))
+
+
+def rotation_vector(rel: np.ndarray) -> np.ndarray:
+    """Rotation vectors (m, 3) of rotation matrices (m, 3, 3): angle times unit axis.
+
+    From the axial vector ``a = (R32 - R23, R13 - R31, R21 - R12) = 2 sin(theta) u`` and
+    ``theta = atan2(|a| / 2, (tr R - 1) / 2)``; within 1e-3 rad of a half turn (where ``a``
+    vanishes) SciPy's quaternion route is used for those rows.
+    """
+    ax = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0],
+                   rel[:, 1, 0] - rel[:, 0, 1]], axis=-1)
+    n = np.linalg.norm(ax, axis=1)
+    theta = np.arctan2(0.5 * n, 0.5 * (np.trace(rel, axis1=1, axis2=2) - 1.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(n > 1e-12, theta / n, 0.5)
+    out = f[:, None] * ax
+    far = theta > np.pi - 1e-3
+    if np.any(far):
+        out[far] = Rotation.from_matrix(rel[far]).as_rotvec()
+    return out
 
 
 def rot_z(a: np.ndarray) -> np.ndarray:

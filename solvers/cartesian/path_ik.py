@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from solvers.cartesian.orientation import rotation_vector
 from solvers.kinematics import dls
 from solvers.kinematics.ik import PathTrackingError, UnreachablePoseError, ik, ik_path
 from solvers.problem import SolverError
@@ -98,6 +99,29 @@ def _on_path(err: SolverError, point_of_sample, positions, what: str) -> SolverE
     return out
 
 
+def newton_knots(robot, frame, seeds: np.ndarray, p_target: np.ndarray,
+                 rot_target: np.ndarray, iterations: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton steps on the masked task error of every knot at once (batched kinematics),
+    from seeds on the same branch close to the solution (the dense IK grid): (q (m, dof),
+    residual norm (m,), m|rad). Knots that do not converge are left to :func:`dls_refine`.
+    """
+    mask = list(robot.task_mask)
+    q = np.array(seeds, dtype=float)
+    res = np.full(len(q), np.inf)
+    for _ in range(iterations + 1):
+        p, rot, jac = robot.fk_jacobians(q, frame)
+        err = np.concatenate([p_target - p, rotation_vector(
+            rot_target @ np.transpose(rot, (0, 2, 1)))], axis=1)[:, mask]
+        res = np.linalg.norm(err, axis=1)
+        if np.all(res <= RESIDUAL_TOL):
+            break
+        j = jac[:, mask, :]
+        jt = np.transpose(j, (0, 2, 1))
+        step = np.linalg.solve(jt @ j + 1e-9 * np.eye(q.shape[1]), (jt @ err[:, :, None]))
+        q = np.clip(q + step[:, :, 0], robot.lower, robot.upper)
+    return q, res
+
+
 class KnotSolver:
     """IK at arbitrary path parameters, seeded from the nearest solved one, cached."""
 
@@ -130,9 +154,12 @@ class KnotSolver:
             # seed: linear blend of the two bracketing grid solutions (same branch)
             f = ((sm - left) / np.maximum(right - left, 1e-300))[:, None]
             seeds = (1 - f) * self.q_sorted[idx - 1] + f * self.q_sorted[idx]
+            q_new, res_new = newton_knots(self.robot, self.frame, seeds, p_req, rot_req)
             for j, i in enumerate(missing):
-                q, res = dls_refine(self.robot, self.frame, seeds[j], p_req[j], rot_req[j],
-                                    self.robot.task_mask)
+                q, res = q_new[j], res_new[j]
+                if not res <= RESIDUAL_TOL:  # not converged together: on its own
+                    q, res = dls_refine(self.robot, self.frame, seeds[j], p_req[j],
+                                        rot_req[j], self.robot.task_mask)
                 self.solves += 1
                 if res > UNREACHABLE_TOL:
                     k = int(np.clip(np.searchsorted(self.path.boundaries, sm[j]), 0,

@@ -449,6 +449,8 @@ def test_a_knot_the_ik_cannot_reach_names_the_point_of_its_segment(monkeypatch, 
     robot = get_robot("planar_2dof")
     solver = path_ik.KnotSolver(robot, None, path, np.array([0.0, 1.0]), np.zeros((2, 2)))
     monkeypatch.setattr(path_ik, "dls_refine", lambda robot, frame, q, *a, **k: (q, 1.0))
+    monkeypatch.setattr(path_ik, "newton_knots",
+                        lambda robot, frame, seeds, *a, **k: (seeds, np.ones(len(seeds))))
     with pytest.raises(SolverError) as err:
         solver(np.array([s]))
     assert err.value.reason == "UNREACHABLE_POSE" and err.value.index == point
@@ -539,9 +541,29 @@ def test_a_search_whose_error_stops_falling_stops_early_and_reports_the_miss_it_
 def test_rotation_vector_of_the_yaw_error_matches_the_rotation_it_was_built_from(angle):
     """The closed-form rotation vector used for partial orientation errors (SCARA yaw)
     returns the rotation vector the matrices were built from by scipy's from_rotvec."""
-    from solvers.cartesian.deviation import rotation_vector
+    from solvers.cartesian.orientation import rotation_vector
 
     axes = np.random.default_rng(7).normal(size=(64, 3))
     vec = axes / np.linalg.norm(axes, axis=1)[:, None] * angle
     got = rotation_vector(Rotation.from_rotvec(vec).as_matrix())
     np.testing.assert_allclose(got, vec, atol=1e-9)
+
+
+@pytest.mark.parametrize("case", ["scara", "ur5"])
+def test_knot_ik_solved_together_reaches_the_requested_poses(case):
+    """The batched Gauss-Newton IK of the knots: forward kinematics by Pinocchio straight from
+    the URDF at the returned joints equals the requested pose (eq. 3 line, SLERP) to 1e-9."""
+    robot, points, (a, b) = (_scara_line if case == "scara" else _ur5_line)()
+    req = CartesianRequest(tuple(points), position_tolerance=1e-3, orientation_tolerance=1e-2)
+    problem, _ = prepare(robot, req, robot.default_limits(), MotionType.COORDINATED,
+                         Deadline.none())
+    ref = problem.cartesian
+    s = np.random.default_rng(5).uniform(0.0, 1.0, 40)
+    q = ref.ik(s)
+    p, rot = RawFk(case)(q)
+    np.testing.assert_allclose(p, a + s[:, None] * (b - a), atol=1e-9)
+    r_req = ref.path.rotations_at(s)
+    mask = [i - 3 for i in robot.task_mask if i >= 3]
+    from solvers.cartesian.orientation import rotation_vector
+    err = rotation_vector(r_req @ np.transpose(rot, (0, 2, 1)))[:, mask]
+    assert np.max(np.abs(err)) <= 1e-9
