@@ -8,7 +8,7 @@ BUF := $(TOOLS)/node_modules/.bin/buf
 GEN := gen/python/isochron/v1/isochron_pb2.py
 export PATH := $(TOOLS)/bin:$(PATH)
 
-.PHONY: setup run test pytest lint docker-smoke bench fmt clean
+.PHONY: setup run test pytest lint docker-smoke bench fmt clean cpp cpp-deps cpp-test
 
 $(VENV)/.deps: requirements.txt requirements-dev.txt
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -55,7 +55,7 @@ docker-smoke: setup
 	elif docker info >/dev/null 2>&1; then scripts/docker-smoke; \
 	else echo "docker-smoke: needs Docker (or $(WITH_DOCKER))" >&2; exit 1; fi
 
-test: lint pytest docker-smoke
+test: lint pytest cpp-test docker-smoke
 
 bench: setup
 	$(PY) -m bench.run_all
@@ -63,5 +63,32 @@ bench: setup
 fmt: setup
 	$(VENV)/bin/ruff check --fix .
 
+# The C++ client (clients/cpp): Debian's gRPC, protobuf and GoogleTest, installed where missing.
+CPP_DEBS := cmake g++ pkg-config protobuf-compiler libprotobuf-dev protobuf-compiler-grpc \
+  libgrpc++-dev libgtest-dev
+CPP_BUILD := clients/cpp/build
+SUDO := $(if $(filter 0,$(shell id -u)),,sudo)
+
+cpp-deps:
+	@missing=$$(for p in $(CPP_DEBS); do \
+	  dpkg-query -W -f='$${Status}\n' "$$p" 2>/dev/null | grep -q 'ok installed' || echo "$$p"; \
+	done); \
+	if [ -n "$$missing" ]; then \
+	  echo "apt-get install" $$missing; log=$$(mktemp); \
+	  { $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install \
+	    -y -qq --no-install-recommends $$missing; } >"$$log" 2>&1 || { cat "$$log"; exit 1; }; \
+	  rm -f "$$log"; \
+	fi
+
+# The google/rpc protos (status, error details) come from the pinned googleapis-common-protos.
+cpp: cpp-deps setup
+	cmake -S clients/cpp -B $(CPP_BUILD) -DCMAKE_BUILD_TYPE=Release \
+	  -DISOCHRON_GOOGLEAPIS_PROTOS="$$($(PY) -c 'import pathlib, google.rpc.status_pb2 as m; \
+	    print(pathlib.Path(m.__file__).parents[2])')" >/dev/null
+	cmake --build $(CPP_BUILD) -j2
+
+cpp-test: cpp
+	cd $(CPP_BUILD) && ctest --output-on-failure
+
 clean:
-	rm -rf $(VENV) gen $(TOOLS)
+	rm -rf $(VENV) gen $(TOOLS) $(CPP_BUILD)
