@@ -54,19 +54,21 @@ add_custom_command(
           "${GOOGLEAPIS_DIR}/google/rpc/error_details.proto"
   COMMENT "protoc: isochron/v1 and google/rpc stubs")
 
-add_library(isochron_client
-  ${GEN_SRCS}
-  src/client.cc
-  src/error.cc
-  src/request.cc
-  src/trajectory.cc)
+# The generated stubs, compiled once (without the warnings asked of the code below).
+add_library(isochron_proto STATIC ${GEN_SRCS})
+target_include_directories(isochron_proto PUBLIC "${GEN_DIR}")
+target_link_libraries(isochron_proto PUBLIC gRPC::grpc++ protobuf::libprotobuf)
+
+set(ISOCHRON_WARNINGS -Wall -Wextra -Wpedantic)
+add_library(isochron_client src/client.cc src/error.cc src/request.cc src/trajectory.cc)
 add_library(isochron::client ALIAS isochron_client)
-target_include_directories(isochron_client PUBLIC
-  "${CMAKE_CURRENT_SOURCE_DIR}/include" "${GEN_DIR}")
-target_link_libraries(isochron_client PUBLIC gRPC::grpc++ protobuf::libprotobuf Threads::Threads)
+target_include_directories(isochron_client PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")
+target_link_libraries(isochron_client PUBLIC isochron_proto Threads::Threads)
+target_compile_options(isochron_client PRIVATE ${ISOCHRON_WARNINGS})
 
 add_executable(isochron-cpp-plan examples/isochron_cpp_plan.cc)
 target_link_libraries(isochron-cpp-plan PRIVATE isochron_client)
+target_compile_options(isochron-cpp-plan PRIVATE ${ISOCHRON_WARNINGS})
 
 option(ISOCHRON_BUILD_TESTS "Build the GoogleTest suites" ON)
 if(ISOCHRON_BUILD_TESTS)
@@ -76,10 +78,12 @@ if(ISOCHRON_BUILD_TESTS)
   # In-process: the evaluator against calculus, the client against fake servers.
   add_executable(isochron_cpp_unit_tests tests/trajectory_test.cc tests/client_fake_server_test.cc)
   target_link_libraries(isochron_cpp_unit_tests PRIVATE isochron_client GTest::gtest_main)
+  target_compile_options(isochron_cpp_unit_tests PRIVATE ${ISOCHRON_WARNINGS})
   # Against the real server (python -m service.server on a free port, one per program).
   add_executable(isochron_cpp_server_tests
     tests/test_server.cc tests/client_real_server_test.cc tests/example_program_test.cc)
   target_link_libraries(isochron_cpp_server_tests PRIVATE isochron_client GTest::gtest_main)
+  target_compile_options(isochron_cpp_server_tests PRIVATE ${ISOCHRON_WARNINGS})
   target_compile_definitions(isochron_cpp_server_tests PRIVATE
     ISOCHRON_REPO_ROOT="${REPO_ROOT}" ISOCHRON_PLAN_EXE="$<TARGET_FILE:isochron-cpp-plan>")
   add_test(NAME unit COMMAND isochron_cpp_unit_tests)

@@ -2,8 +2,8 @@
 // stream one method's samples at a controller period.
 //
 //   isochron-cpp-plan --address localhost:50051 examples/point_to_point.json
-//   isochron-cpp-plan --address localhost:50051 examples/point_to_point.json \
-//       --sample ruckig --period 0.004
+//   isochron-cpp-plan --address localhost:50051 examples/point_to_point.json --sample ruckig
+//       --period 0.004
 //
 // Exit codes: 0 done, 1 the service refused the call (the error and its field violations are
 // printed), 2 bad usage or a malformed request file.

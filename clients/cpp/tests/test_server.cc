@@ -79,8 +79,9 @@ ServerProcess::ServerProcess(const std::vector<std::string>& extra_args) {
     if (at != std::string::npos) port_ = std::atoi(line.c_str() + at + 18);
     line.clear();
   }
-  close(out[0]);
+  stdout_fd_ = out[0];
   if (port_ == 0) {
+    close(stdout_fd_);
     kill(pid_, SIGKILL);
     waitpid(pid_, nullptr, 0);
     throw std::runtime_error("the server did not start; its log:\n" + ReadFile(log_path_));
@@ -103,6 +104,7 @@ ServerProcess::~ServerProcess() {
       waitpid(pid_, &status, 0);
     }
   }
+  if (stdout_fd_ >= 0) close(stdout_fd_);
   if (!log_path_.empty()) std::remove(log_path_.c_str());
 }
 

@@ -27,6 +27,7 @@ class ServerProcess {
 
  private:
   pid_t pid_ = -1;
+  int stdout_fd_ = -1;  // kept open: a closed pipe would kill the server on its next print
   int port_ = 0;
   std::string log_path_;
 };
