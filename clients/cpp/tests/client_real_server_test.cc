@@ -46,6 +46,41 @@ v1::PlanRequest ThreeJointsFourWaypoints() {
   return r;
 }
 
+// examples/ur5_joint.yaml in proto-JSON (the robot's own limits on four joints).
+v1::PlanRequest Ur5FourWaypoints() {
+  return isochron::ParsePlanRequestJson(R"({
+    "robot": {"name": "ur5"},
+    "jointWaypoints": {
+      "jointNames": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                     "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"],
+      "points": [{"positions": [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]},
+                 {"positions": [0.6, -1.2, 1.3, -1.7, -1.5708, 0.4]},
+                 {"positions": [1.2, -1.0, 0.9, -1.5, -1.3, 0.9]},
+                 {"positions": [1.5, -1.4, 1.6, -1.8, -1.5708, 1.2]}]},
+    "limits": [
+      {"jointName": "shoulder_pan_joint", "maxVelocity": 1.5, "maxAcceleration": 3.0,
+       "maxJerk": 30.0},
+      {"jointName": "shoulder_lift_joint", "maxVelocity": 1.5, "maxAcceleration": 3.0,
+       "maxJerk": 30.0}],
+    "motionType": "MOTION_TYPE_COORDINATED"})");
+}
+
+// examples/planar_2dof_line.yaml in proto-JSON (the lecture's straight line, given times), with
+// the methods whose Sample re-solves the Cartesian path quickly.
+v1::PlanRequest PlanarLine() {
+  return isochron::ParsePlanRequestJson(R"({
+    "robot": {"name": "planar_2dof"},
+    "cartesian_waypoints": {
+      "knot_placement": "KNOT_PLACEMENT_ADAPTIVE",
+      "points": [
+        {"pose": {"position": {"x": 1.2, "y": 0.4}, "orientation": {"w": 1}},
+         "time_from_start": "0s"},
+        {"pose": {"position": {"x": 0.4, "y": 1.2}, "orientation": {"w": 1}},
+         "time_from_start": "2s", "shape": "SEGMENT_SHAPE_LINE"}]},
+    "cartesian_tolerance": {"position": 1e-3},
+    "methods": ["linear", "cubic_spline", "cubic_task_velocities"]})");
+}
+
 std::vector<std::string> Names(const v1::PlanResponse& plan) {
   return {plan.joint_names().begin(), plan.joint_names().end()};
 }
@@ -100,9 +135,12 @@ TEST(RealServer, LocalEvaluationEqualsTheSampleStream) {
   // An odd period: the evaluation at times off any regular grid.
   ExpectEvaluationEqualsSampleStream(PointToPoint(), 0.0037, &methods, &points, &worst);
   ExpectEvaluationEqualsSampleStream(ThreeJointsFourWaypoints(), 0.004, &methods, &points, &worst);
+  ExpectEvaluationEqualsSampleStream(Ur5FourWaypoints(), 0.002, &methods, &points, &worst);
+  ExpectEvaluationEqualsSampleStream(PlanarLine(), 0.004, &methods, &points, &worst);
   // point_to_point: linear, two cubics, trapezoid, parabolic_blend, sinusoidal (the harmonic
-  // term), toppra (degree 6), ruckig; the same on the 3-joint request.
-  EXPECT_GE(methods, 20);
+  // term), toppra (degree 6), ruckig; the same on the 3-joint and the UR5 requests; three
+  // methods through the IK knots of a Cartesian line.
+  EXPECT_GE(methods, 30);
   std::cout << "compared " << methods << " method streams, " << points
             << " points; largest |local - streamed| " << worst << "\n";
 }
