@@ -138,14 +138,22 @@ TEST(ClientFakeServer, RoundRobinSpreadsCallsOverEveryAddress) {
   // One target resolving to both servers, as a headless Service's DNS name does.
   isochron::Client client("ipv4:" + a.address() + "," + b.address(), FastRetries());
   ASSERT_TRUE(client.WaitForConnected(isochron::DoubleSeconds(5.0)));
+  // The channel is READY with the first connected address; the other may take a moment.
   int seen_a = 0, seen_b = 0;
-  for (int i = 0; i < 20; ++i) {
+  for (int i = 0; i < 200 && (seen_a < 10 || seen_b < 10); ++i) {
     const auto name = client.ListRobots().robots(0).name();
     (name == "a" ? seen_a : seen_b) += 1;
   }
   EXPECT_EQ(client.channel()->GetLoadBalancingPolicyName(), "round_robin");
-  EXPECT_GE(seen_a, 5);
-  EXPECT_GE(seen_b, 5);
+  EXPECT_GE(seen_a, 10);
+  EXPECT_GE(seen_b, 10);
+  seen_a = seen_b = 0;
+  for (int i = 0; i < 20; ++i) {  // once both are connected, strictly in turn
+    const auto name = client.ListRobots().robots(0).name();
+    (name == "a" ? seen_a : seen_b) += 1;
+  }
+  EXPECT_EQ(seen_a, 10);
+  EXPECT_EQ(seen_b, 10);
 
   auto pick_first = FastRetries();
   pick_first.load_balancing = "";
