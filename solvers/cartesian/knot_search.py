@@ -248,7 +248,8 @@ class _KnotSearch:
         m = dev.measure(self.ref.checker, sol.trajectory, knot_t, s, offset=float(t_abs[0]),
                         same_parameter=mode == "time_law", per_interval=per_interval,
                         rounds=rounds, intervals=intervals,
-                        timing=speed or self.tol.timing > 0.0, speed=speed)
+                        timing=speed or self.tol.timing > 0.0, speed=speed,
+                        decide=None if speed else self.tol)
         return mode, m
 
     def trial(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
@@ -280,29 +281,35 @@ class _KnotSearch:
             parts.append(np.linspace(a, c, n + 1)[:-1])
         return np.concatenate(parts + [[1.0]])
 
-    def uniform(self, limit: int = MAX_KNOTS) -> _Trial | None:
+    def uniform(self, limit: int = MAX_KNOTS, start: int = 1) -> _Trial | None:
         """Smallest uniform count meeting the tolerance, searched up to ``limit`` knots.
 
         Counts grow by the error model score ~ C m^-2 (at least by one, at most 16-fold)
-        until one passes, then bisection between the last failing and the passing count.
-        None when ``limit < MAX_KNOTS`` and no count up to it passes.
+        until one passes, then bisection between the last failing and the passing count
+        (from ``start`` intervals: a count known to fail, e.g. that of the method whose path
+        this one follows). None when ``limit < MAX_KNOTS`` and no count up to it passes.
         """
-        m, lo, hi, hi_trial = 1, 0, None, None
+        m, lo, hi, hi_trial = max(1, start), 0, None, None
         best, stale = np.inf, 0
-        while self._budget_left():
+        if limit < MAX_KNOTS:  # below a count already met: the largest count under it first
+            m = max(1, limit - 1)
+            while m > 1 and len(self.uniform_knots(m)) > limit:
+                m -= 1
+            if len(self.uniform_knots(m)) > limit:
+                return None
+            tr = self.trial(self.uniform_knots(m))
+            if tr.score > 1.0:
+                return None
+            hi, hi_trial = m, tr
+            lo = max(0, int(m * 0.7))  # (below it the count is bisected down to a failure)
+            while lo > 0 and self._budget_left():
+                tr = self.trial(self.uniform_knots(lo))
+                if tr.score > 1.0:
+                    break
+                hi, hi_trial, lo = lo, tr, int(lo * 0.7)
+        while hi is None and self._budget_left():
             s = self.uniform_knots(m)
             if len(s) > limit:
-                if limit >= MAX_KNOTS:
-                    break
-                while m > lo + 1 and len(self.uniform_knots(m)) > limit:
-                    m -= 1
-                s = self.uniform_knots(m)
-                if m <= lo or len(s) > limit:
-                    return None
-                tr = self.trial(s)
-                if tr.score > 1.0:
-                    return None
-                hi, hi_trial = m, tr
                 break
             tr = self.trial(s)
             if tr.score <= 1.0:
@@ -332,8 +339,12 @@ class _KnotSearch:
     # -------------------------------------------------------------- adaptive
     def _local_score(self, prev: float | None, a: float, b: float) -> float:
         """Score (<= 1: within tolerance) of the interval [a, b], the method run on a local
-        window (its neighbours prev and b + (b - a)); inf when the method cannot run there."""
-        nxt = min(1.0, b + (b - a))
+        window (its neighbours prev and b + (b - a), never across a stop, where the tool is
+        at rest); inf when the method cannot run there."""
+        later = self.stop_s[self.stop_s >= b - 1e-12]
+        nxt = min(1.0, b + (b - a), float(later[0]) if later.size else 1.0)
+        if prev is not None and np.any(np.abs(self.stop_s - a) <= 1e-12):
+            prev = None
         window = ([prev] if prev is not None else []) + [a, b] + ([nxt] if nxt > b else [])
         s = np.array(window)
         try:
@@ -386,7 +397,7 @@ class _KnotSearch:
                     # step): keep the first step, the global re-check bisects if it can
                     return first_h, None, order
                 shrinks += 1
-                trial = float(np.clip(predict(bad, e_bad), bad / 8.0, bad / 1.25))
+                trial = float(np.clip(predict(bad, e_bad), bad / 8.0, bad / 1.02))
                 trial = max(trial, min(min_step, bad))
                 e = self._local_score(prev, cur, cur + trial)
                 if e <= 1.0:
@@ -394,8 +405,8 @@ class _KnotSearch:
                 else:
                     bad, e_bad = trial, e
         for _ in range(STEP_TRIALS):
-            if good >= rest:
-                break
+            if good >= rest or e_good >= STEP_TARGET:
+                break  # (at the target score the model has nothing left to gain)
             if bad is not None and bad <= good * (1.0 + STEP_RESOLUTION):
                 break
             if bad is None:  # far below the tolerance: at least double (the model may be
@@ -429,6 +440,7 @@ class _KnotSearch:
         h = float(np.min(np.diff(b)))
         min_step = 1.0 / MAX_KNOTS
         order = 2.0
+        h_full = None
         for a_seg, b_seg in zip(b[:-1], b[1:], strict=True):
             cur = a_seg
             while b_seg - cur > 1e-12:
@@ -446,8 +458,11 @@ class _KnotSearch:
                 prev = cur
                 cur = b_seg if good >= rest else cur + good
                 knots.append(cur)
+                if good < rest or h_full is None:  # a step the segment's end did not cut
+                    h_full = good
                 h = good
             knots[-1] = b_seg
+            h = h_full  # the next segment starts from a full step, not the last sliver
         return np.unique(np.array(knots))
 
     def refine(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
@@ -469,17 +484,61 @@ class _KnotSearch:
                 break
         return tr
 
+    def equidistribute(self, tr: _Trial, order: float = 2.0) -> np.ndarray:
+        """Knots re-placed from a trial's interval scores by the error model score ~ C h^p:
+        interval i of width h_i and score e_i wants steps h_i (STEP_TARGET / e_i)^(1/p) (at
+        most twice h_i, the model is not trusted further); the knot density is integrated
+        over each stretch between requested points and the fewest equal shares taken."""
+        s, e = tr.s, np.maximum(tr.measure.interval_scores(self.tol), 1e-12)
+        h = np.diff(s)
+        want = h * np.minimum((STEP_TARGET / e) ** (1.0 / order), 2.0)
+        density = 1.0 / want  # intervals per unit path parameter, piecewise constant
+        knots = [0.0]
+        for a, b in zip(self.point_s[:-1], self.point_s[1:], strict=True):
+            sel = (s[:-1] >= a - 1e-12) & (s[1:] <= b + 1e-12)
+            if not np.any(sel):
+                knots.append(float(b))
+                continue
+            cum = np.concatenate([[0.0], np.cumsum(h[sel] * density[sel])])
+            n = max(1, int(np.ceil(cum[-1] - 1e-9)))
+            edges = np.concatenate([[s[:-1][sel][0]], s[1:][sel]])
+            knots.extend(np.interp(np.arange(1, n + 1) * cum[-1] / n, cum, edges)[:-1])
+            knots.append(float(b))
+        return np.unique(np.array(knots))
+
     # -------------------------------------------------------------- entry
     def run(self, placement: str, reuse: np.ndarray | None = None):
         """(Solution, CartesianDeviation, knots) of the method on the knots it needs."""
         chosen = None
         label = placement
-        if reuse is not None:  # the knots of the method whose path this one follows
+        if reuse is not None:  # the knots of the method whose path this one follows:
+            # where its path bends off them a little, bisect the intervals that miss
             tr = self.trial(reuse)
-            if tr.score <= 1.0:
-                chosen, label = tr, placement + f" (the knots of {self.method.reuses_knots_of})"
+            if placement == "uniform":  # equidistant knots stay equidistant
+                chosen = tr if tr.score <= 1.0 else self.uniform(start=len(reuse) - 1)
+                label = placement + f" (from the count of {self.method.reuses_knots_of})"
+            elif tr.score > 1.0 and tr.mode != "refused" and np.all(
+                    np.isfinite(tr.measure.interval_scores(self.tol))):
+                tr = self.refine(self.equidistribute(tr))
+            if chosen is not None:
+                pass
+            elif tr.score <= 1.0:
+                chosen, label = tr, placement + f" (from the knots of " \
+                                                f"{self.method.reuses_knots_of})"
+            elif tr.mode != "time_law" and self._budget_left():
+                # it leaves the path: bisection did not get there, uniform counts may
+                even = self.uniform()
+                chosen = even if even is not None and _better(even, tr) else tr
         if chosen is None:
             chosen = self._search(placement)
+        if (placement == "adaptive" and chosen.score <= 1.0 and len(chosen.s) > 2
+                and self._budget_left()):
+            # the step search is exact for local interpolants; for a global one (the C2
+            # spline) or knots taken from another method it is not: no uniform count with
+            # fewer knots may do better
+            even = self.uniform(limit=len(chosen.s) - 1)
+            if even is not None and _better(even, chosen):
+                chosen = even
         if chosen.score > 1.0 and self.best is not None and self.best.score < chosen.score:
             chosen = self.best
         # the reported figure: a denser, more refined check of the chosen knots
@@ -501,13 +560,7 @@ class _KnotSearch:
             return self.uniform()
         if first.mode == "time_law":
             chosen = self.refine(self.greedy())
-            if chosen.score <= 1.0 and len(chosen.s) > 2 and self._budget_left():
-                # the step search is exact for local interpolants; for a global one (the C2
-                # spline) its windows are an approximation: no uniform count may do better
-                even = self.uniform(limit=len(chosen.s) - 1)
-                if even is not None and _better(even, chosen):
-                    chosen = even
-            elif chosen.score > 1.0 and self._budget_left():
+            if chosen.score > 1.0 and self._budget_left():
                 even = self.uniform()
                 if even is not None and _better(even, chosen):
                     chosen = even

@@ -27,10 +27,13 @@ for this path carries over unchanged (only the timing differs).
 Grid (:func:`solvers.optimal.path.make_grid`): every knot, uniform cuts per knot interval
 bounding toppra's error estimate, denser at ends at rest; option ``grid_points`` fixes the
 count. Reported: the grid, sd at every grid point, the limit scales and the solver attempts,
-so a direct toppra call reproduces the result. Also reported: the duration on the grid split
-in two (``doubled_grid_duration``, the order of what the discretisation costs) and the CasADi
-certificate (:mod:`solvers.optimal.certificate`: the same discrete problem solved
-independently, ``certificate_duration`` and ``toppra_to_certificate_ratio``).
+so a direct toppra call reproduces the result. On request (option ``certificate`` = 1), the
+CasADi certificate (:mod:`solvers.optimal.certificate`: the same discrete problem solved
+independently, ``certificate_duration`` and ``toppra_to_certificate_ratio``) on the final
+grid, whatever its size, within what the deadline leaves (or a note saying why it did not
+run or finish). The duration on the grid split in two (``doubled_grid_duration``, the order
+of what the discretisation costs) is solved only where the exact peaks cannot show that the
+limits hold between grid points (the remedies stopped short), or on request.
 
 Failures: the remedies tried in order are the proposed grid, then a grid twice and four times
 as dense (toppra #226 / #14 / #16 / #183). Only the ``seidel`` solver wrapper is used:
@@ -38,12 +41,15 @@ toppra 0.6.10 switches its ECOS wrapper off in its own source ("ecos solver is c
 failing"), qpOASES has no package on the index, and the cvxpy wrapper (tried with cvxpy
 1.9.3) returned no solution on a 6-DOF problem that seidel solves, so "another wrapper" is
 not a remedy here; the failure message says so.
-Then ``SolverError("INFEASIBLE")`` says at which grid point and which joint limits bind.
+Then ``SolverError(Reason.INFEASIBLE)`` says at which grid point and which joint limits bind.
 """
 
 from __future__ import annotations
 
+import threading
 import time
+from collections import OrderedDict
+from dataclasses import dataclass
 
 import numpy as np
 import toppra
@@ -56,10 +62,11 @@ from solvers.optimal.path import (
     MAX_AUTO_GRID_POINTS,
     SplinePath,
     build_path,
+    check_end_velocities,
     make_grid,
     validate_limits,
 )
-from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
+from solvers.problem import Diagnostic, MotionType, Problem, Reason, Solution, SolverError
 from solvers.trajectory import Trajectory, hold
 
 toppra.setup_logging("CRITICAL")
@@ -71,8 +78,10 @@ MAX_REMEDIES = 16
 #: more than REFINE_ABOVE (relative) are split in two
 TIGHTEN_FIRST = 2
 REFINE_ABOVE = 1e-4
-#: the certificate runs by default up to this many grid points (option certificate = 1)
-CERTIFICATE_AUTO_POINTS = 300
+#: the certificate is not started when the deadline leaves less than this (s); IPOPT gets
+#: CERTIFICATE_SHARE of what is left, so the Plan can still answer
+CERTIFICATE_MIN_TIME = 0.05
+CERTIFICATE_SHARE = 0.8
 
 
 def toppra_path(path: SplinePath) -> toppra.SplineInterpolator:
@@ -99,7 +108,7 @@ def compose(path: SplinePath, grid: np.ndarray, sd: np.ndarray) -> Trajectory:
     den = sd[:-1] + sd[1:]
     if np.any(den <= 0.0):
         i = int(np.argmax(den <= 0.0))
-        raise SolverError("INFEASIBLE", f"the path velocity is zero on grid interval {i} "
+        raise SolverError(Reason.INFEASIBLE, f"the path velocity is zero on grid interval {i} "
                           f"(s = {grid[i]:.6g} .. {grid[i + 1]:.6g} rad): the motion stops there")
     dt = 2.0 * ds / den
     u = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
@@ -194,39 +203,59 @@ def _explain_failure(path: SplinePath, grid: np.ndarray, K, vmax, amax) -> str:
                "reach it in time): lower it" if path.sd_start > 0 or path.sd_end > 0 else ""))
 
 
-def _check_endpoints(problem: Problem) -> None:
-    v = problem.limits.max_velocity
-    for name, vel in (("start", problem.start_velocity), ("end", problem.end_velocity)):
-        over = np.abs(vel) > v * (1 + 1e-12)
-        if over.any():
-            j = int(np.argmax(over))
-            raise SolverError("INFEASIBLE", f"the requested {name} velocity of joint {j} "
-                              f"({vel[j]:.6g} rad/s) exceeds its limit {v[j]:.6g} rad/s")
 
 
-def solve(problem: Problem) -> Solution:
-    if problem.motion != MotionType.COORDINATED:
-        raise SolverError("NOT_APPLICABLE", "TOPPRA times one geometric path for all joints "
-                          "together: it applies to coordinated motion only", not_applicable=True)
-    lim = problem.limits
-    validate_limits(lim)
-    vmax = np.asarray(lim.max_velocity, dtype=float)
-    amax = np.asarray(lim.max_acceleration, dtype=float)
-    _check_endpoints(problem)
-    path = build_path(problem.positions, problem.start_velocity, problem.end_velocity)
-    notes = _notes(problem)
-    if path.spline is None:
-        return Solution(hold(path.points[0], 0.0),
-                        [Diagnostic("path", text="zero-length path: a zero-duration hold")
-                         ] + notes, waypoint_times=np.zeros(len(problem.positions)))
-    grid = make_grid(path, max_error=problem.option("max_error", 5e-3),
-                     max_step=problem.option("max_step", 0.2),
-                     min_points=int(problem.option("min_grid_points", 100)),
-                     points=int(problem.option("grid_points", 0)))
-    if int(problem.option("grid_points", 0)) == 0 and len(grid) >= MAX_AUTO_GRID_POINTS:
-        notes.append(Diagnostic("note", text=f"the automatic grid stopped at its grid cap of "
-                                f"{MAX_AUTO_GRID_POINTS} points: the discretisation error "
-                                "bound (max_error) is not met on this long path"))
+@dataclass(frozen=True)
+class _Timed:
+    """TOPPRA's timing of a path after the limit remedies (see :func:`_time_path`)."""
+
+    tpath: object
+    grid: np.ndarray
+    sd: np.ndarray
+    traj: Trajectory
+    initial: np.ndarray  # the grid of the first successful solve
+    first_duration: float
+    v_used: np.ndarray
+    a_used: np.ndarray
+    attempts: tuple[str, ...]
+    tighten_note: str
+    toppra_time: float
+
+
+#: the last few timings, by their inputs: within one Plan, ruckig re-times the very path
+#: toppra just timed (its pass-through velocities); toppra is deterministic
+_TIMED: OrderedDict[bytes, _Timed] = OrderedDict()
+_TIMED_SIZE = 4
+_TIMED_LOCK = threading.Lock()
+
+
+def _time_path(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.ndarray,
+               amax: np.ndarray) -> _Timed:
+    """:func:`_remedied`, remembered for the last few inputs (every input it reads is in
+    the key: path points and end conditions, grid, limits, the grid-count option)."""
+    v_floor = np.maximum(np.abs(problem.start_velocity), np.abs(problem.end_velocity))
+    parts = [path.points, np.asarray(path.bc_type[0][1]), np.asarray(path.bc_type[1][1]),
+             np.array([path.sd_start, path.sd_end, problem.option("grid_points", 0)]),
+             grid, vmax, amax, v_floor]
+    key = repr([p.shape for p in parts]).encode() + b"".join(
+        np.ascontiguousarray(p, dtype=float).tobytes() for p in parts)
+    with _TIMED_LOCK:
+        hit = _TIMED.get(key)
+        if hit is not None:
+            _TIMED.move_to_end(key)
+            return hit
+    timed = _remedied(problem, path, grid, vmax, amax)
+    with _TIMED_LOCK:
+        _TIMED[key] = timed
+        while len(_TIMED) > _TIMED_SIZE:
+            _TIMED.popitem(last=False)
+    return timed
+
+
+def _remedied(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.ndarray,
+              amax: np.ndarray) -> _Timed:
+    """The first feasible toppra solve (grid, then twice and four times as dense), then the
+    limit remedies of the module doc."""
     tpath = toppra_path(path)
     start = time.perf_counter()
     attempts = []
@@ -241,7 +270,7 @@ def solve(problem: Problem) -> Solution:
         if sd is not None:
             break
     if sd is None:
-        raise SolverError("INFEASIBLE", _explain_failure(path, grid, K, vmax, amax)
+        raise SolverError(Reason.INFEASIBLE, _explain_failure(path, grid, K, vmax, amax)
                           + "; tried " + "; ".join(attempts)
                           + " (no other toppra solver wrapper is installed)")
     first_duration = constant_accel_duration(grid, sd**2)
@@ -292,6 +321,38 @@ def solve(problem: Problem) -> Solution:
                     "points")
     toppra_time = time.perf_counter() - start
     traj = compose(path, grid, sd)
+    return _Timed(tpath, grid, sd, traj, initial, first_duration, v_used, a_used,
+                  tuple(attempts), tighten_note, toppra_time)
+
+
+def solve(problem: Problem) -> Solution:
+    if problem.motion != MotionType.COORDINATED:
+        raise SolverError(Reason.NOT_APPLICABLE, "TOPPRA times one geometric path for all joints "
+                          "together: it applies to coordinated motion only", not_applicable=True)
+    lim = problem.limits
+    validate_limits(lim)
+    vmax = np.asarray(lim.max_velocity, dtype=float)
+    amax = np.asarray(lim.max_acceleration, dtype=float)
+    check_end_velocities(problem.start_velocity, problem.end_velocity, vmax)
+    path = build_path(problem.positions, problem.start_velocity, problem.end_velocity)
+    notes = _notes(problem)
+    if path.spline is None:
+        return Solution(hold(path.points[0], 0.0),
+                        [Diagnostic("path", text="zero-length path: a zero-duration hold")
+                         ] + notes, waypoint_times=np.zeros(len(problem.positions)))
+    grid = make_grid(path, max_error=problem.option("max_error", 5e-3),
+                     max_step=problem.option("max_step", 0.2),
+                     min_points=int(problem.option("min_grid_points", 100)),
+                     points=int(problem.option("grid_points", 0)))
+    if int(problem.option("grid_points", 0)) == 0 and len(grid) >= MAX_AUTO_GRID_POINTS:
+        notes.append(Diagnostic("note", text=f"the automatic grid stopped at its grid cap of "
+                                f"{MAX_AUTO_GRID_POINTS} points: the discretisation error "
+                                "bound (max_error) is not met on this long path"))
+    timed = _time_path(problem, path, grid, vmax, amax)
+    tpath, grid, sd, traj = timed.tpath, timed.grid, timed.sd, timed.traj
+    v_used, a_used, initial = timed.v_used, timed.a_used, timed.initial
+    first_duration, toppra_time = timed.first_duration, timed.toppra_time
+    attempts, tighten_note = list(timed.attempts), timed.tighten_note
     times = traj.breaks
     at_knot = np.searchsorted(grid, path.knots)
     waypoint_times = times[at_knot][path.index]
@@ -325,27 +386,41 @@ def solve(problem: Problem) -> Solution:
     ]
     if tighten_note:
         diags.append(Diagnostic("note", text=tighten_note))
-    diags += _doubling_check(problem, tpath, initial, vmax, amax, path, first_duration)
+    pv, pa = peaks(path, grid, sd)
+    holds = bool(np.all(pv <= vmax) and np.all(pa <= amax))
+    diags += _doubling_check(problem, tpath, initial, vmax, amax, path, first_duration, holds)
     diags += _certificate(problem, path, grid, v_used, a_used, duration)
     return Solution(traj, diags + notes, waypoint_times=waypoint_times)
 
 
+def _mode(problem: Problem, name: str, default: int, allowed: tuple[int, ...]) -> int:
+    value = problem.option(name, default)
+    if value not in allowed:
+        raise SolverError(Reason.INVALID_OPTION,
+                          f"{name} must be one of {list(allowed)}, got {value}")
+    return int(value)
+
+
 def _certificate(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.ndarray,
                  amax: np.ndarray, duration: float) -> list[Diagnostic]:
-    mode = int(problem.option("certificate", 1))
-    if mode == 1 and problem.cartesian is not None:
-        return [Diagnostic("certificate", text="not run in a Cartesian request's knot search "
-                           "(the method is solved many times there); certificate = 2 forces it")]
-    if mode == 0 or (mode == 1 and len(grid) > CERTIFICATE_AUTO_POINTS):
-        return [Diagnostic("certificate", text=f"not run (option certificate = {mode}, "
-                           f"{len(grid)} grid points; auto runs up to "
-                           f"{CERTIFICATE_AUTO_POINTS})")]
+    """The CasADi certificate on the final grid when asked for (any grid size), within the
+    deadline: IPOPT gets CERTIFICATE_SHARE of the time left; not started below
+    CERTIFICATE_MIN_TIME (the note says so)."""
+    if _mode(problem, "certificate", 0, (0, 1, 2)) == 0:
+        return []
     problem.deadline.check()
+    left = problem.deadline.remaining()
+    if left is not None and left < CERTIFICATE_MIN_TIME:
+        return [Diagnostic("certificate", text=f"not run: the deadline leaves {left:.3g} s, "
+                           f"less than the {CERTIFICATE_MIN_TIME} s the certificate needs at "
+                           f"least ({len(grid)} grid points)")]
     cert = solve_certificate(path, grid, vmax, amax, path.sd_start, path.sd_end,
-                             max_wall_time=problem.deadline.remaining())
-    text = (f"CasADi/IPOPT on the same path, grid and limits as the final toppra call "
-            f"(limit_scale times the given ones); status "
-            f"{cert.status}, max relative constraint violation {cert.max_violation:.2e}")
+                             max_wall_time=None if left is None else CERTIFICATE_SHARE * left)
+    text = (f"CasADi/IPOPT on the same path, grid ({len(grid)} points) and limits as the final "
+            f"toppra call (limit_scale times the given ones); status {cert.status}, max "
+            f"relative constraint violation {cert.max_violation:.2e}")
+    if cert.status == "Maximum_WallTime_Exceeded":
+        text += "; stopped at the deadline's share, so not a certificate"
     out = [Diagnostic("certificate_duration", [cert.duration], "s", text),
            Diagnostic("certificate_solve_time", [cert.solve_time], "s")]
     if cert.success and cert.duration > 0:
@@ -360,11 +435,12 @@ def _split(grid: np.ndarray, which: np.ndarray) -> np.ndarray:
 
 
 def _doubling_check(problem: Problem, tpath, grid: np.ndarray, vmax: np.ndarray,
-                    amax: np.ndarray, path: SplinePath,
-                    first_duration: float) -> list[Diagnostic]:
-    """The untightened duration on the grid split in two: what a denser grid would gain."""
-    mode = int(problem.option("doubling_check", 1))
-    if mode == 0 or (mode == 1 and problem.cartesian is not None):
+                    amax: np.ndarray, path: SplinePath, first_duration: float,
+                    holds: bool) -> list[Diagnostic]:
+    """The untightened duration on the grid split in two: what a denser grid would gain.
+    Mode 1 solves it only where the exact peaks do not show the limits hold (``holds``)."""
+    mode = _mode(problem, "doubling_check", 1, (0, 1, 2))
+    if mode == 0 or (mode == 1 and (holds or problem.cartesian is not None)):
         return []
     problem.deadline.check()
     fine = _refine(grid, 2)
@@ -410,10 +486,13 @@ METHOD = Method(
         Option("max_step", "rad", 0.2, "largest grid step in s"),
         Option("min_grid_points", "", 100, "at least this many grid points"),
         Option("doubling_check", "", 1, "1 = also solve on the doubled grid and report the "
-               "duration there (the discretisation effect; not in Cartesian knot searches), "
+               "duration there (the discretisation effect) when the exact peaks do not show "
+               "the limits hold between grid points (not in Cartesian knot searches), "
                "2 = always, 0 = off"),
-        Option("certificate", "", 1, "0 = off, 1 = when the grid has <= 300 points (not in "
-               "Cartesian knot searches), 2 = always"),
+        Option("certificate", "", 0, "1 = also solve the minimum-time problem on the final "
+               "grid with CasADi/IPOPT (any grid size, within the deadline; in a Cartesian "
+               "request every knot-search solve runs it) and report its duration and "
+               "toppra's ratio to it; 0 = off"),
     ),
     reuses_knots_of="cubic_spline",
 )

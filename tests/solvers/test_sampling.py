@@ -230,7 +230,7 @@ def test_unmeetable_tolerance_returns_the_best_flagged_and_stops_at_the_knot_cap
 def test_a_method_refusing_many_knots_returns_its_best_flagged(placement):
     def solve(problem):
         if len(problem.positions) > 6:
-            raise SolverError("TOO_MANY_WAYPOINTS", "at most 6 waypoints")
+            raise SolverError("INFEASIBLE", "at most 6 waypoints")
         return METHODS["linear"].solve(problem)
 
     problem = _prepare(placement, 1e-5)
@@ -250,10 +250,10 @@ class PointRobot:
     def fk_many(self, qs, frame=None):
         return np.asarray(qs), np.tile(np.eye(3), (len(qs), 1, 1))
 
-    def jacobians(self, qs, frame=None):
+    def fk_jacobians(self, qs, frame=None):
         jac = np.zeros((len(qs), 6, 3))
         jac[:, :3, :] = np.eye(3)
-        return jac
+        return (*self.fk_many(qs), jac)
 
 
 def _checker(duration: float = 1.0, length: float = 1.0):
@@ -273,7 +273,8 @@ def test_the_dense_check_finds_an_error_that_the_midpoint_check_misses():
     q = np.stack([t, c * np.sin(2 * np.pi * t / h), 0 * t], axis=1)
     qd = np.stack([np.ones_like(t), c * 2 * np.pi / h * np.cos(2 * np.pi * t / h), 0 * t], 1)
     traj = from_hermite(t, q, qd)
-    m = dev.measure(_checker(), traj, knots_t, knots_t, per_interval=7)
+    m = dev.measure(_checker(), traj, knots_t, knots_t, per_interval=7,
+                    rounds=dev.REPORT_REFINE_ROUNDS)
     assert m.max_position == pytest.approx(c, rel=1e-6)  # 7 samples miss the peak: refined
     mids = dev.measure(_checker(), traj, knots_t, knots_t, per_interval=2, rounds=0)
     assert mids.max_position < 1e-9  # knots and midpoints only

@@ -91,13 +91,18 @@ class JointCheck:
 
 @dataclass(frozen=True)
 class CartesianDeviation:
-    """Realised tool path against the requested one (dense forward kinematics)."""
+    """Realised tool path against the requested one (dense forward kinematics, refined
+    maxima). Path deviation: to the nearest point of the requested path (what the tolerance
+    bounds); timing deviation: at the same path parameter of the requested time law."""
 
-    max_position_error: float  # m
-    max_orientation_error: float  # rad
+    max_position_error: float  # m, path deviation
+    max_orientation_error: float  # rad, at the nearest path point
     within_tolerance: bool
     knot_count: int
     path_parameter_of_max: float  # 0..1 along the path
+    max_timing_position_error: float = 0.0  # m, same path parameter
+    max_timing_orientation_error: float = 0.0  # rad, same path parameter
+    max_speed_deviation: float = 0.0  # relative to the requested peak tool speed
 
 
 @dataclass(frozen=True)
@@ -166,7 +171,10 @@ class MethodResult:
             d = m.cartesian_deviation
             deviation = CartesianDeviation(d.max_position_error, d.max_orientation_error,
                                            d.within_tolerance, d.knot_count,
-                                           d.path_parameter_of_max)
+                                           d.path_parameter_of_max,
+                                           d.max_timing_position_error,
+                                           d.max_timing_orientation_error,
+                                           d.max_speed_deviation)
         diagnostics = {}
         for d in m.diagnostics:
             values = np.array(d.values, dtype=float)
@@ -487,6 +495,26 @@ class IsochronClient:
                   r.tool_frame)
             for r in reply.robots
         ]
+
+    def describe(self, urdf: str | None = None, *, robot: str | None = None,
+                 tool_frame: str = "", planning_joints: Sequence[str] = (),
+                 held_positions: Mapping[str, float] | None = None,
+                 timeout: float | None = None) -> pb.DescribeRobotResponse:
+        """What the server builds from a robot: ``urdf`` (the document's text) or the
+        built-in ``robot``; with ``tool_frame`` / ``planning_joints`` / ``held_positions``
+        as a PlanRequest would give them. Returns the DescribeRobotResponse (joints with
+        type, limits and mimic relations, chains, planning group, held joints, frames,
+        warnings)."""
+        if (urdf is None) == (robot is None):
+            raise ValueError("give exactly one of urdf (text) and robot (a built-in name)")
+        spec = pb.RobotSpec(tool_frame=tool_frame, planning_joints=list(planning_joints),
+                            held_positions=dict(held_positions or {}))
+        if urdf is not None:
+            spec.urdf = urdf
+        else:
+            spec.name = robot
+        return self._call(self._stub.DescribeRobot, pb.DescribeRobotRequest(robot=spec),
+                          timeout)
 
     def methods(self, timeout: float | None = None) -> list[MethodInfo]:
         """The planning methods, in the order Plan runs them."""
