@@ -50,8 +50,14 @@ from solvers.method import Method, Option
 from solvers.optimal import topp_jerk_nlp as nlp
 from solvers.optimal import toppra_method
 from solvers.optimal.certificate import constant_accel_duration
-from solvers.optimal.path import SplinePath, build_path, make_grid, validate_limits
-from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
+from solvers.optimal.path import (
+    SplinePath,
+    build_path,
+    check_end_velocities,
+    make_grid,
+    validate_limits,
+)
+from solvers.problem import Diagnostic, MotionType, Problem, Reason, Solution, SolverError
 from solvers.trajectory import hold
 
 #: a peak counts as exceeding when above limit * (1 - LIMIT_MARGIN); bounds are tightened to
@@ -163,7 +169,8 @@ def check_ends(path: SplinePath, a_ends, limits) -> None:
         acc = d2 * sd**2 + d1 * sdd
         if np.any(np.abs(acc) > amax * (1.0 + 1e-9)):
             j = int(np.argmax(np.abs(acc) / amax))
-            raise SolverError("INFEASIBLE", f"at the {name} (grid point {point}) the requested "
+            raise SolverError(Reason.INFEASIBLE, f"at the {name} (grid point {point}) the "
+                              "requested "
                               f"velocity and the path's curvature give joint {j} an "
                               f"acceleration of {acc[j]:.4g} rad/s^2, over its limit "
                               f"{amax[j]:.4g}: lower the {name} velocity")
@@ -178,7 +185,8 @@ def check_ends(path: SplinePath, a_ends, limits) -> None:
         if stuck.any() or lo.max() > hi.min():
             j1 = int(np.argmax(stuck)) if stuck.any() else int(np.argmax(lo))
             j2 = int(np.argmin(hi))
-            raise SolverError("INFEASIBLE", f"at the {name} (grid point {point}) the requested "
+            raise SolverError(Reason.INFEASIBLE, f"at the {name} (grid point {point}) the "
+                              "requested "
                               "velocity fixes the path velocity and acceleration; no path jerk "
                               f"keeps the jerk of joint {j1} and of joint {j2} within their "
                               f"limits ({jmax[j1]:.4g}, {jmax[j2]:.4g} rad/s^3) at once: lower "
@@ -252,19 +260,21 @@ def _locate(rows, bounds: Bounds) -> str:
 
 def _check_problem(problem: Problem) -> None:
     if problem.motion != MotionType.COORDINATED:
-        raise SolverError("NOT_APPLICABLE", "topp_jerk times one geometric path for all joints "
+        raise SolverError(Reason.NOT_APPLICABLE, "topp_jerk times one geometric path for all "
+                          "joints "
                           "together: it applies to coordinated motion only", not_applicable=True)
     validate_limits(problem.limits)
     jmax = np.asarray(problem.limits.max_jerk, dtype=float)
     bad = ~(jmax > 0.0)
     if bad.any():
         j = int(np.argmax(bad))
-        raise SolverError("INVALID_ARGUMENT", f"max_jerk of joint {j} is {float(jmax[j])}: it "
+        raise SolverError(Reason.INVALID_ARGUMENT, f"max_jerk of joint {j} is {float(jmax[j])}: it "
                           "must be positive (or unlimited)")
     if not np.any(np.isfinite(jmax)):
-        raise SolverError("NOT_APPLICABLE", "no jerk limit given: the time-optimal timing of "
+        raise SolverError(Reason.NOT_APPLICABLE, "no jerk limit given: the time-optimal timing of "
                           "this path is toppra's", not_applicable=True)
-    toppra_method._check_endpoints(problem)
+    check_end_velocities(problem.start_velocity, problem.end_velocity,
+                         problem.limits.max_velocity)
 
 
 def _binding(rows, bounds: Bounds, v, d1, ds, length) -> list[float]:
@@ -298,7 +308,7 @@ def solve(problem: Problem) -> Solution:
                      points=int(problem.option("grid_points", 0)))
     if int(problem.option("grid_points", 0)) <= 0 and len(grid) > MAX_AUTO_GRID_POINTS:
         if len(path.knots) > MAX_AUTO_GRID_POINTS // 2:
-            raise SolverError("NOT_APPLICABLE", f"{len(path.knots)} distinct waypoints: more "
+            raise SolverError(Reason.NOT_APPLICABLE, f"{len(path.knots)} distinct waypoints: more "
                               f"than topp_jerk solves on its automatic grid (at most "
                               f"{MAX_AUTO_GRID_POINTS // 2}; option grid_points forces a "
                               "grid)", not_applicable=True)
@@ -315,7 +325,7 @@ def solve(problem: Problem) -> Solution:
     sd_t, _ = toppra_method.run_toppra(toppra_method.toppra_path(path), grid, vmax, amax,
                                        path.sd_start, path.sd_end)
     if sd_t is None:
-        raise SolverError("INFEASIBLE", "toppra finds no timing of the path on the "
+        raise SolverError(Reason.INFEASIBLE, "toppra finds no timing of the path on the "
                           f"{n + 1}-point grid even without the jerk limit (the toppra "
                           "method's message says where)")
     toppra_duration = constant_accel_duration(grid, sd_t**2)
@@ -338,7 +348,7 @@ def solve(problem: Problem) -> Solution:
             why = (f"stopped at its time cap of {time_cap:g} s" if stats["stopped"]
                    == "time cap" else f"IPOPT status {status}")
             if rounds == 1:
-                raise SolverError("INFEASIBLE", f"no jerk-limited timing of the path found on "
+                raise SolverError(Reason.INFEASIBLE, f"no jerk-limited timing of the path found on "
                                   f"the {n + 1}-point grid ({why}); most violated: {where}")
             remains = (f"a re-solve failed ({why}; most violated: {where}); the previous "
                        "solution is returned")

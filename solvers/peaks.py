@@ -1,0 +1,272 @@
+"""Exact extrema of a :class:`~solvers.trajectory.Trajectory`, all pieces and joints at once.
+
+Every piece is a polynomial plus at most one harmonic term, so the peak of |a derivative|
+on a piece lies at one of its ends or at a real root of the next derivative inside it. The
+roots come from closed forms up to degree 2 and batched companion-matrix eigenvalues above
+(toppra's degree-6 pieces: velocity peaks need the roots of a quartic); the cycloid's
+harmonic term (on an at most linear polynomial) has them in closed form; a harmonic term on
+a non-linear polynomial gets a bracketed search. For the peak of a joint over the whole
+trajectory, pieces whose Bernstein bound (an upper bound of the piece, convex hull
+property) cannot reach the joint's largest end value are not searched: the result is the
+same, the work a fraction.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from math import comb, factorial
+
+import numpy as np
+
+from solvers.trajectory import Trajectory
+
+#: harmonic pieces on a non-linear polynomial: derivative samples per half-period
+_HARMONIC_SAMPLES = 16
+
+_QUARTER_TURN = ((1, 0), (0, 1), (-1, 0), (0, -1))  # (cos, sin) of d pi / 2
+
+
+def _cells(traj: Trajectory, derivative: int
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The ``derivative``-th derivative of every (piece, joint) cell, cell m = piece * dof +
+    joint, in the piece's unit time x = tau / h: polynomial coefficients (k', M), lowest
+    order first, one contiguous row per power (values unchanged; d/dx = h d/dtau), h (M,),
+    and the harmonic term as ``[S, C, theta]`` (M, 3) with f(x) += S sin(theta x) +
+    C cos(theta x), theta = w h >= 0 (None when there is none; a zero frequency is folded
+    into the constant)."""
+    n, k, dof = traj.poly.shape
+    h = np.repeat(np.diff(traj.breaks), dof)
+    if derivative >= k:
+        f = np.zeros((1, n * dof))
+    else:
+        c = np.moveaxis(traj.poly[:, derivative:, :], 1, 0).reshape(k - derivative, n * dof)
+        f = np.empty_like(c)
+        hp = np.ones(n * dof)
+        for i in range(k - derivative):
+            f[i] = c[i] * (factorial(i + derivative) / factorial(i)) * hp
+            hp = hp * h
+    if traj.harmonic is None:
+        return f, h, None
+    hm = np.moveaxis(traj.harmonic, 2, 1).reshape(n * dof, 3)
+    s, co, w = hm[:, 0], hm[:, 1], hm[:, 2]
+    s = np.where(w < 0.0, -s, s)
+    w = np.abs(w)
+    cq, sq = _QUARTER_TURN[derivative % 4]
+    wd = w**derivative
+    big_s, big_c = wd * (s * cq - co * sq), wd * (s * sq + co * cq)
+    still = w == 0.0
+    f[0] = f[0] + np.where(still, big_c, 0.0)
+    big_s, big_c = np.where(still, 0.0, big_s), np.where(still, 0.0, big_c)
+    return f, h, np.stack([big_s, big_c, w * h], axis=1)
+
+
+def _horner(c: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Polynomials c (M, k) (lowest order first) at x (M, C)."""
+    out = np.zeros_like(x)
+    for i in range(c.shape[1] - 1, -1, -1):
+        out = out * x + c[:, i:i + 1]
+    return out
+
+
+def _horner_rows(c: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Polynomials c (k, M) (lowest order first) at x (..., M)."""
+    out = np.zeros_like(x)
+    for i in range(c.shape[0] - 1, -1, -1):
+        out = out * x + c[i]
+    return out
+
+
+@lru_cache(maxsize=16)
+def _bernstein(k: int) -> np.ndarray:
+    """B (k, k): Bernstein coefficients = B @ power coefficients (rows), on [0, 1]."""
+    p = k - 1
+    return np.array([[comb(j, i) / comb(p, i) if i <= j else 0.0 for i in range(k)]
+                     for j in range(k)])
+
+
+def real_roots(g: np.ndarray) -> np.ndarray:
+    """Real parts of the roots of the polynomials g (M, k) (lowest order first), NaN-padded,
+    shape (M, k - 1); see :func:`_roots`."""
+    return _roots(np.ascontiguousarray(np.asarray(g, dtype=float).T)).T
+
+
+def _roots(g: np.ndarray) -> np.ndarray:
+    """Real parts of the roots of the polynomials g (k, M) (rows: powers), NaN-padded, shape
+    (k - 1, M). Highest coefficients below 1e-14 of a column's largest are dropped (their
+    roots lie far away); closed forms up to degree 2, batched companion-matrix eigenvalues
+    above. A complex pair gives its real part: evaluating there never raises a maximum, and
+    a near-double real root is not lost."""
+    k, m = g.shape
+    out = np.full((max(k - 1, 0), m), np.nan)
+    if k < 2 or m == 0:
+        return out
+    big = np.abs(g) > 1e-14 * np.max(np.abs(g), axis=0)
+    deg = np.where(big.any(axis=0), k - 1 - np.argmax(big[::-1], axis=0), 0)
+    one = deg == 1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out[0] = np.where(one, -g[0] / g[1], np.nan)
+    two = np.flatnonzero(deg == 2)
+    if len(two):
+        a, b, c = g[2, two], g[1, two], g[0, two]
+        disc = b * b - 4.0 * a * c
+        real = disc >= 0.0
+        half = -0.5 * (b + np.copysign(np.sqrt(np.maximum(disc, 0.0)), b))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r1 = np.where(real, half / a, -b / (2.0 * a))
+            r2 = np.where(real & (half != 0.0), c / half, r1)
+        out[0, two], out[1, two] = r1, r2
+    for d in range(3, k):
+        cols = np.flatnonzero(deg == d)
+        if len(cols):
+            comp = np.zeros((len(cols), d, d))
+            comp[:, 1:, :-1] = np.eye(d - 1)
+            comp[:, :, -1] = -(g[:d, cols] / g[d, cols]).T
+            out[:d, cols] = np.linalg.eigvals(comp).real.T
+    return out
+
+
+def _poly_peaks(f: np.ndarray, floor: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Max |f| on [0, 1] of the polynomials f (k, M) (rows: powers) and where (x): the ends
+    and the real roots of f' inside. With ``floor`` (M,), a cell whose Bernstein bound (an
+    upper bound of |f| on [0, 1]) does not exceed it is not searched (its end value is
+    kept)."""
+    k, m = f.shape
+    start, end = np.abs(f[0]), np.abs(f.sum(axis=0))
+    peak = np.maximum(start, end)
+    at = (end > start).astype(float)
+    if k < 3:
+        return peak, at
+    cols = None
+    if floor is not None:
+        bound = np.max(np.abs(_bernstein(k) @ f), axis=0)
+        cols = np.flatnonzero(bound > np.maximum(floor, peak))
+        if not len(cols):
+            return peak, at
+        f = f[:, cols]
+    x = _roots(f[1:] * np.arange(1, k)[:, None])
+    best, where = np.full(f.shape[1], -1.0), np.zeros(f.shape[1])
+    for r in x:  # at most k - 2 candidates per cell
+        inside = (r > 0.0) & (r < 1.0)
+        r = np.where(inside, r, 0.0)
+        v = np.where(inside, np.abs(_horner_rows(f, r)), -1.0)
+        better = v > best
+        best, where = np.where(better, v, best), np.where(better, r, where)
+    if cols is None:
+        better = best > peak
+        return np.where(better, best, peak), np.where(better, where, at)
+    better = best > peak[cols]
+    peak[cols[better]], at[cols[better]] = best[better], where[better]
+    return peak, at
+
+
+def _best(values: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    k = np.argmax(values, axis=1)
+    r = np.arange(len(k))
+    return values[r, k], x[r, k]
+
+
+def _harmonic_peaks(f: np.ndarray, harm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Max |f(x) + S sin(theta x) + C cos(theta x)| on [0, 1] and where, for cells with a
+    harmonic term. The derivative is f'(x) + theta (S cos - C sin)(theta x): where f' is
+    zero (the cycloid: f at most linear) its roots are theta x = atan2(S, C) + j pi;
+    otherwise a bracketed search: sign changes on a uniform sample (16 points per
+    half-period and per polynomial degree at least), each bisected to rounding."""
+    m, k = f.shape
+    s, c, theta = harm[:, 0], harm[:, 1], harm[:, 2]
+    df = f[:, 1:] * np.arange(1, k) if k > 1 else np.zeros((m, 1))
+
+    def part(rows: np.ndarray, x: np.ndarray, poly: np.ndarray, sign: float) -> np.ndarray:
+        th = theta[rows, None] * x
+        if sign > 0:  # the function
+            return _horner(poly[rows], x) + s[rows, None] * np.sin(th) \
+                + c[rows, None] * np.cos(th)
+        return _horner(poly[rows], x) + theta[rows, None] * (
+            s[rows, None] * np.cos(th) - c[rows, None] * np.sin(th))
+
+    cand = [np.zeros((m, 1)), np.ones((m, 1))]
+    pure = ~np.any(df != 0.0, axis=1)
+    if pure.any():
+        phi = np.arctan2(s[pure], c[pure])
+        j0 = np.ceil(-phi / np.pi)
+        count = max(int(np.max(np.floor((theta[pure] - phi) / np.pi) - j0)) + 1, 0)
+        xs = np.full((m, count), np.nan)
+        if count:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                xs[pure] = (phi[:, None] + (j0[:, None] + np.arange(count)) * np.pi) \
+                    / theta[pure, None]
+        cand.append(xs)
+    rows = np.flatnonzero(~pure)
+    if len(rows):
+        n = int(min(4096, _HARMONIC_SAMPLES * max(k, int(np.ceil(np.max(theta[rows]) / np.pi)))))
+        grid = np.broadcast_to(np.linspace(0.0, 1.0, n + 1), (len(rows), n + 1))
+        g = part(rows, grid, df, -1.0)
+        ri, ci = np.nonzero(np.sign(g[:, :-1]) * np.sign(g[:, 1:]) < 0)
+        lo, hi, glo = grid[ri, ci], grid[ri, ci + 1], g[ri, ci]
+        who = rows[ri]
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            gm = part(who, mid[:, None], df, -1.0)[:, 0]
+            same = np.sign(gm) == np.sign(glo)
+            lo, glo, hi = np.where(same, mid, lo), np.where(same, gm, glo), \
+                np.where(same, hi, mid)
+        xs = np.full((m, n + 1), np.nan)
+        xs[rows] = grid  # the samples themselves (lower bounds, never above the peak)
+        width = int(np.bincount(who, minlength=m).max(initial=0))
+        roots = np.full((m, width), np.nan)
+        if width:
+            rank = np.arange(len(who)) - np.searchsorted(who, who)  # who is sorted
+            roots[who, rank] = 0.5 * (lo + hi)
+        cand += [xs, roots]
+    x = np.concatenate(cand, axis=1)
+    inside = np.isfinite(x) & (x >= 0.0) & (x <= 1.0)
+    x = np.where(inside, x, 0.0)
+    return _best(np.where(inside, np.abs(part(np.arange(m), x, f, 1.0)), -1.0), x)
+
+
+def _cell_peaks(traj: Trajectory, derivative: int, per_joint: bool
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Peak |derivative| per cell (pieces, dof) and its time. ``per_joint``: only the joint
+    maxima need be exact (pieces that cannot reach them keep their end values)."""
+    f, h, harm = _cells(traj, derivative)
+    n, dof = traj.pieces, traj.dof
+    if harm is None:
+        has_h = None
+    else:
+        has_h = (harm[:, 0] != 0) | (harm[:, 1] != 0)
+        if not has_h.any():
+            has_h = None
+    floor = None
+    if per_joint:
+        ends = np.maximum(np.abs(f[0]), np.abs(f.sum(axis=0)))
+        if has_h is not None:
+            ends = np.where(has_h, np.maximum(
+                np.abs(f[0] + harm[:, 1]),
+                np.abs(f.sum(axis=0) + harm[:, 0] * np.sin(harm[:, 2])
+                       + harm[:, 1] * np.cos(harm[:, 2]))), ends)
+        floor = np.tile(ends.reshape(n, dof).max(axis=0), n)
+    if has_h is None:
+        peak, x = _poly_peaks(f, floor)
+    else:
+        peak, x = np.zeros(len(h)), np.zeros(len(h))
+        plain = np.flatnonzero(~has_h)
+        peak[plain], x[plain] = _poly_peaks(f[:, plain],
+                                            None if floor is None else floor[plain])
+        peak[has_h], x[has_h] = _harmonic_peaks(np.ascontiguousarray(f[:, has_h].T),
+                                                harm[has_h])
+    times = np.repeat(traj.breaks[:-1], dof) + x * h
+    return peak.reshape(n, dof), times.reshape(n, dof)
+
+
+def piece_peaks(traj: Trajectory, derivative: int) -> tuple[np.ndarray, np.ndarray]:
+    """Exact peak |d^derivative q / dt^derivative| on every piece, per joint, and its time.
+    Shapes (pieces, dof) x2."""
+    return _cell_peaks(traj, derivative, per_joint=False)
+
+
+def joint_peaks(traj: Trajectory, derivative: int) -> tuple[np.ndarray, np.ndarray]:
+    """Exact peak |d^derivative q / dt^derivative| per joint over the whole trajectory, and
+    its time. Shapes (dof,) x2."""
+    vals, times = _cell_peaks(traj, derivative, per_joint=True)
+    k = np.argmax(vals, axis=0)
+    j = np.arange(traj.dof)
+    return vals[k, j], times[k, j]
