@@ -437,6 +437,9 @@ def solve(problem: Problem) -> Solution:
                                 "acceleration shown makes |q_ddot| smallest, it is not zero"))
     if remains:
         diags.append(Diagnostic("note", text=remains))
+    if problem.times is not None:
+        diags.append(Diagnostic("note", text="the requested waypoint times are not used: "
+                                "topp_jerk gives the time-optimal timing of the path"))
     return Solution(traj, diags, waypoint_times=waypoint_times)
 
 
