@@ -60,12 +60,43 @@ def test_cartesian_line_stays_within_tolerance_of_the_line_by_closed_form_fk(iso
         np.testing.assert_allclose(xy[-1], J4, atol=1e-6)
         off_line = distance_to_segment(xy, J1, J4).max()
         dev = r.cartesian_deviation
-        # the distance to the line is at most the distance to the same-parameter point
-        assert off_line <= dev.max_position_error * (1 + 1e-3) + 1e-9, r.method
-        if dev.within_tolerance:
-            assert dev.max_position_error <= 1e-3 * (1 + 1e-6)
-            assert off_line <= 1e-3 * (1 + 1e-3), r.method
+        # the path deviation is the distance to the line: an upper bound, and tight
+        assert off_line <= dev.max_position_error * (1 + 1e-6) + 1e-12, r.method
+        assert dev.max_position_error <= 1.02 * off_line + 1e-9, r.method
+        assert dev.within_tolerance and off_line <= 1e-3 * (1 + 1e-6), r.method
+        # the timing deviation is never below the path deviation (same-parameter point)
+        assert dev.max_timing_position_error >= dev.max_position_error * (1 - 1e-9)
         assert dev.knot_count >= 2
+
+
+def test_a_timing_bound_holds_the_same_parameter_error_too(isochron_stub):
+    """With `timing_position`, the knots also bound the distance to the requested point at
+    the same path parameter. Oracle: the time law of two points given at 0 s and 2 s, at rest
+    at both (a cubic Hermite with zero end slopes: s = 3 u^2 - 2 u^3, u = t / 2 s), the line
+    eq. 3 at s(t), and the closed-form FK of the returned pieces."""
+    request = line_request(methods=("linear",))
+    request.cartesian_tolerance.timing_position = 2e-3
+    (r,) = isochron_stub.Plan(request, timeout=300).results
+    dev = r.cartesian_deviation
+    assert r.status == pb.METHOD_STATUS_OK and dev.within_tolerance
+    t = np.linspace(0.0, 2.0, 20001)
+    u = t / 2.0
+    requested = J1 + (3 * u**2 - 2 * u**3)[:, None] * (J4 - J1)
+    err = np.linalg.norm(tip(evaluate_pieces(r.trajectory, t, 0)) - requested, axis=1).max()
+    assert err <= dev.max_timing_position_error * (1 + 1e-6) + 1e-12
+    assert dev.max_timing_position_error <= 2e-3 * (1 + 1e-9)
+    (free,) = isochron_stub.Plan(line_request(methods=("linear",)), timeout=300).results
+    # unbounded, its knots miss the timing bound: the bound costs knots
+    assert free.cartesian_deviation.max_timing_position_error > 2e-3
+    assert dev.knot_count > free.cartesian_deviation.knot_count
+
+
+def test_a_negative_timing_bound_is_invalid_argument_naming_the_field(isochron_stub):
+    request = line_request()
+    request.cartesian_tolerance.timing_position = -1.0
+    err = call_error(isochron_stub.Plan, request, timeout=60)
+    assert err.code == grpc.StatusCode.INVALID_ARGUMENT
+    assert [f for f, _ in err.violations] == ["cartesian_tolerance.timing_position"]
 
 
 def test_unreachable_cartesian_pose_is_failed_precondition_naming_the_point(isochron_stub):
