@@ -26,24 +26,26 @@ error, the best knots found are returned with ``within_tolerance = False`` and a
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from solvers.cartesian import deviation as dev
-from solvers.cartesian.reference import REPORT_SAMPLES, CartesianKnots, CartesianReference
+from solvers.cartesian.knot_trials import (
+    DEFINITION,
+    SEARCH_SAMPLES,
+    KnotTrials,
+    Trial,
+    better,
+    knots_for,
+)
+from solvers.cartesian.reference import REPORT_SAMPLES, CartesianReference
 from solvers.method import Method
 from solvers.problem import Diagnostic, Problem, Solution, SolverError
 from solvers.result import CartesianDeviation
-from solvers.trajectory import Trajectory
 
 #: most knots any method gets (the search stops there and reports the best it found)
 MAX_KNOTS = 2000
-#: wall-clock budget of one method's knot search, s (the deadline is polled as well)
-MAX_SEARCH_SECONDS = 10.0
-#: dense samples per knot interval during the search (the reported figure: REPORT_SAMPLES)
-SEARCH_SAMPLES = 16
 #: adaptive step search: score aimed at by the error model, relative resolution of the step
 #: length (stop when good and bad steps are this close), most trials after the first success
 STEP_TARGET = 0.97
@@ -72,12 +74,6 @@ def solve(method: Method, problem: Problem) -> tuple[Solution, CartesianDeviatio
                                             ref.chosen.get(method.reuses_knots_of))
     ref.chosen[method.name] = knots
     return solution, deviation
-
-
-def knots_for(ref: CartesianReference, s: np.ndarray, t_abs: np.ndarray) -> CartesianKnots:
-    """The knots a method is given: path parameters s, times from ``t_abs[0]``."""
-    return CartesianKnots(ref, s, t_abs - t_abs[0], float(t_abs[0]),
-                          ref.task_velocity_at(s, t_abs))
 
 
 def deviation_of(ref: CartesianReference, m: dev.Measure, knots: int) -> CartesianDeviation:
@@ -132,146 +128,9 @@ def _integrate(method: Method, problem: Problem, ref: CartesianReference):
     return sol, deviation_of(ref, m, len(t))
 
 
-@dataclass
-class _Trial:
-    s: np.ndarray
-    solution: Solution
-    measure: dev.Measure
-    score: float
-    mode: str  # "time_law" | "retimed" | "nearest" | "refused"
-
-
-def _better(a: _Trial, b: _Trial) -> bool:
-    """a is better than b: within tolerance with fewer knots, else a smaller error."""
-    if a.score <= 1.0 and b.score <= 1.0:
-        return len(a.s) < len(b.s)
-    if a.score <= 1.0 or b.score <= 1.0:
-        return a.score <= 1.0
-    return a.score < b.score
-
-
-_DEFINITION = {
-    "time_law": "the method keeps the requested time law",
-    "retimed": "the method re-timed the knots (same geometry, its own times)",
-    "nearest": "the method leaves the knot timing",
-    "refused": "the method refused these knots",
-}
-
-
-class _KnotSearch:
+class _KnotSearch(KnotTrials):
     """Knot selection for one method (uniform or adaptive), with dense re-checks."""
 
-    def __init__(self, ref: CartesianReference, method: Method, problem: Problem) -> None:
-        self.ref, self.method, self.problem = ref, method, problem
-        self.tol = ref.tolerance
-        self.started = time.perf_counter()
-        # leave time for the other methods of the plan: at most a quarter of what is left
-        remaining = problem.deadline.remaining()
-        self.budget = MAX_SEARCH_SECONDS if remaining is None else max(
-            0.0, min(MAX_SEARCH_SECONDS, 0.25 * remaining))
-        self.evaluations = 0
-        self.best: _Trial | None = None
-        self.out_of_budget = False
-        self.point_s = ref.path.boundaries
-        self.split_at_stops = False
-        self.refusals: list[str] = []
-        self.refuses_velocities = False
-        self.stalled: str | None = None  # why a search stopped early (error not improving)
-        self.stop_s = ref.path.boundaries[ref.path.corners()]
-
-    # -------------------------------------------------------------- one trial
-    def _budget_left(self) -> bool:
-        self.problem.deadline.check()
-        if time.perf_counter() - self.started > self.budget:
-            self.out_of_budget = True
-        return not self.out_of_budget
-
-    def _run(self, s: np.ndarray, exact_velocities: bool = False):
-        """Run the method on knots s; returns (solution, absolute knot times).
-
-        ``exact_velocities``: give the requested joint velocities J^+ x_dot at every knot as
-        ``problem.velocities`` (local windows: their ends are not at rest).
-        """
-        ref = self.ref
-        q = ref.ik(s)
-        t_abs = ref.knot_times(s)  # the requested points keep their exact (given) times
-        vel = ref.knot_velocities(q, s, t_abs) if exact_velocities else None
-        self.evaluations += 1
-        if self.split_at_stops:
-            return self._run_split(s, q, t_abs), t_abs
-        sub = replace(self.problem, positions=q, times=t_abs - t_abs[0], velocities=vel,
-                      knots=knots_for(ref, s, t_abs))
-        return self.method.solve(sub), t_abs
-
-    def _run_split(self, s: np.ndarray, q: np.ndarray, t_abs: np.ndarray) -> Solution:
-        """The method run separately on each stretch between stops, chained in time.
-
-        The requested tool is at rest at every corner, so a method that re-times its own
-        spline (which would round the corner) is run on each corner-free stretch instead.
-        """
-        cuts = [0] + [int(np.searchsorted(s, b)) for b in self.stop_s] + [len(s) - 1]
-        parts, times, diags = [], [0.0], []
-        offset = 0.0
-        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-            if b <= a:
-                continue
-            sl = slice(a, b + 1)
-            sub = replace(self.problem, positions=q[sl], times=t_abs[sl] - t_abs[a],
-                          velocities=None, knots=knots_for(self.ref, s[sl], t_abs[sl]))
-            sol = self.method.solve(sub)
-            parts.append(sol.trajectory)
-            wt = sol.waypoint_times if sol.waypoint_times is not None else np.linspace(
-                0.0, sol.trajectory.duration, b - a + 1)
-            times.extend(offset + np.asarray(wt[1:], float))
-            offset += sol.trajectory.duration
-            diags.extend(sol.diagnostics)
-        diags.append(Diagnostic("cartesian_stretches", list(self.stop_s), "",
-                                "the method was run separately between the stops at these "
-                                "path parameters (corners, where the tool is at rest)"))
-        return Solution(Trajectory.concatenate(parts), diags, np.array(times))
-
-    def _timing(self, sol: Solution, t_rel: np.ndarray) -> tuple[str, np.ndarray]:
-        """(mode, the knots' times on the trajectory) of ``sol`` run on knots timed t_rel."""
-        traj, wt = sol.trajectory, sol.waypoint_times
-        same_times = wt is not None and len(wt) == len(t_rel) and np.allclose(
-            wt, t_rel, atol=1e-9)
-        same_span = abs(traj.duration - t_rel[-1]) <= 1e-6 * max(1.0, t_rel[-1])
-        if same_times or (wt is None and same_span):
-            return "time_law", t_rel
-        if wt is not None and len(wt) == len(t_rel) and np.all(np.diff(wt) > 0):
-            return "retimed", np.asarray(wt, float)
-        return "nearest", np.linspace(0.0, traj.duration, len(t_rel))
-
-    def _measure(self, sol: Solution, s: np.ndarray, t_abs: np.ndarray, per_interval: int,
-                 rounds: int = dev.REFINE_ROUNDS, intervals=None, speed: bool = False):
-        mode, knot_t = self._timing(sol, t_abs - t_abs[0])
-        m = dev.measure(self.ref.checker, sol.trajectory, knot_t, s, offset=float(t_abs[0]),
-                        same_parameter=mode == "time_law", per_interval=per_interval,
-                        rounds=rounds, intervals=intervals,
-                        timing=speed or self.tol.timing > 0.0, speed=speed,
-                        decide=None if speed else self.tol)
-        return mode, m
-
-    def trial(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
-              final: bool = False) -> _Trial:
-        try:
-            sol, t_abs = self._run(s)
-        except SolverError as err:
-            if self.best is None:  # the method cannot run on these knots at all
-                raise
-            # it refuses this knot set (too many knots, ...): a failed trial, keep the best
-            self.refusals.append(f"{len(s)} knots: {err.reason}")
-            return _Trial(s, self.best.solution, dev.Measure.failed(len(s) - 1), np.inf,
-                          "refused")
-        mode, m = self._measure(sol, s, t_abs, per_interval,
-                                dev.REPORT_REFINE_ROUNDS if final else dev.REFINE_ROUNDS,
-                                speed=final)
-        tr = _Trial(s, sol, m, m.score(self.tol), mode)
-        if self.best is None or _better(tr, self.best):
-            self.best = tr
-        return tr
-
-    # -------------------------------------------------------------- uniform
     def uniform_knots(self, m: int) -> np.ndarray:
         """About m equidistant intervals over the path, every requested point a knot."""
         b = self.point_s
@@ -281,7 +140,7 @@ class _KnotSearch:
             parts.append(np.linspace(a, c, n + 1)[:-1])
         return np.concatenate(parts + [[1.0]])
 
-    def uniform(self, limit: int = MAX_KNOTS, start: int = 1) -> _Trial | None:
+    def uniform(self, limit: int = MAX_KNOTS, start: int = 1) -> Trial | None:
         """Smallest uniform count meeting the tolerance, searched up to ``limit`` knots.
 
         Counts grow by the error model score ~ C m^-2 (at least by one, at most 16-fold)
@@ -337,31 +196,6 @@ class _KnotSearch:
         return hi_trial
 
     # -------------------------------------------------------------- adaptive
-    def _local_score(self, prev: float | None, a: float, b: float) -> float:
-        """Score (<= 1: within tolerance) of the interval [a, b], the method run on a local
-        window (its neighbours prev and b + (b - a), never across a stop, where the tool is
-        at rest); inf when the method cannot run there."""
-        later = self.stop_s[self.stop_s >= b - 1e-12]
-        nxt = min(1.0, b + (b - a), float(later[0]) if later.size else 1.0)
-        if prev is not None and np.any(np.abs(self.stop_s - a) <= 1e-12):
-            prev = None
-        window = ([prev] if prev is not None else []) + [a, b] + ([nxt] if nxt > b else [])
-        s = np.array(window)
-        try:
-            if self.refuses_velocities:
-                raise SolverError("NOT_APPLICABLE", "refused moving ends before")
-            sol, t_abs = self._run(s, exact_velocities=True)
-        except SolverError as err:  # the method refuses moving ends: try it at rest
-            try:
-                sol, t_abs = self._run(s)
-            except SolverError:
-                return np.inf
-            # a method that is NOT_APPLICABLE with velocities but runs at rest (the
-            # stop-at-every-knot ones) will refuse them on every window: skip the attempt
-            self.refuses_velocities = self.refuses_velocities or err.not_applicable
-        k = 1 if prev is not None else 0
-        _, m = self._measure(sol, s, t_abs, SEARCH_SAMPLES, intervals=[k])
-        return m.score(self.tol)
 
     def _longest_step(self, prev: float | None, cur: float, h: float, rest: float,
                       order: float, min_step: float) -> tuple[float, float | None, float]:
@@ -466,7 +300,7 @@ class _KnotSearch:
         return np.unique(np.array(knots))
 
     def refine(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
-               final: bool = False) -> _Trial:
+               final: bool = False) -> Trial:
         """Dense global re-check; bisect every interval still out of tolerance (Taylor)."""
         tr = self.trial(s, per_interval, final)
         best, stale = tr.score, 0
@@ -484,7 +318,7 @@ class _KnotSearch:
                 break
         return tr
 
-    def equidistribute(self, tr: _Trial, order: float = 2.0) -> np.ndarray:
+    def equidistribute(self, tr: Trial, order: float = 2.0) -> np.ndarray:
         """Knots re-placed from a trial's interval scores by the error model score ~ C h^p:
         interval i of width h_i and score e_i wants steps h_i (STEP_TARGET / e_i)^(1/p) (at
         most twice h_i, the model is not trusted further); the knot density is integrated
@@ -528,7 +362,7 @@ class _KnotSearch:
             elif tr.mode != "time_law" and self._budget_left():
                 # it leaves the path: bisection did not get there, uniform counts may
                 even = self.uniform()
-                chosen = even if even is not None and _better(even, tr) else tr
+                chosen = even if even is not None and better(even, tr) else tr
         if chosen is None:
             chosen = self._search(placement)
         if (placement == "adaptive" and chosen.score <= 1.0 and len(chosen.s) > 2
@@ -537,7 +371,7 @@ class _KnotSearch:
             # spline) or knots taken from another method it is not: no uniform count with
             # fewer knots may do better
             even = self.uniform(limit=len(chosen.s) - 1)
-            if even is not None and _better(even, chosen):
+            if even is not None and better(even, chosen):
                 chosen = even
         if chosen.score > 1.0 and self.best is not None and self.best.score < chosen.score:
             chosen = self.best
@@ -547,7 +381,7 @@ class _KnotSearch:
             final = self.refine(chosen.s, REPORT_SAMPLES, final=True)
         return (*self._result(final, label), final.s)
 
-    def _search(self, placement: str) -> _Trial:
+    def _search(self, placement: str) -> Trial:
         first = self.trial(self.point_s)
         if first.mode != "time_law" and len(self.stop_s):
             # re-timing method on a path with corners: run it between the stops
@@ -562,16 +396,16 @@ class _KnotSearch:
             chosen = self.refine(self.greedy())
             if chosen.score > 1.0 and self._budget_left():
                 even = self.uniform()
-                if even is not None and _better(even, chosen):
+                if even is not None and better(even, chosen):
                     chosen = even
             return chosen
         # the method re-times or leaves the path: local windows mean nothing; bisection
         # only halves, so it can need more knots than uniform: take the fewer
         bisected = self.refine(self.point_s)
         even = self.uniform() if self._budget_left() else None
-        return even if even is not None and _better(even, bisected) else bisected
+        return even if even is not None and better(even, bisected) else bisected
 
-    def _result(self, tr: _Trial, placement: str) -> tuple[Solution, CartesianDeviation]:
+    def _result(self, tr: Trial, placement: str) -> tuple[Solution, CartesianDeviation]:
         sol = tr.solution
         notes = []
         if self.refusals:
@@ -589,7 +423,7 @@ class _KnotSearch:
                                 f"{placement} knots, path parameters ({len(tr.s)} knots, "
                                 f"{self.evaluations} method runs in the search)"))
         diags.append(_deviation_diagnostic(
-            tr.measure, f"{_DEFINITION[tr.mode]}; dense FK, {REPORT_SAMPLES} samples per "
+            tr.measure, f"{DEFINITION[tr.mode]}; dense FK, {REPORT_SAMPLES} samples per "
             "knot interval, every local maximum refined"
             + ("; " + "; ".join(notes) if notes else "")))
         wt = None
