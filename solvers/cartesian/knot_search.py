@@ -143,7 +143,7 @@ class _KnotSearch(KnotTrials):
     def uniform(self, limit: int = MAX_KNOTS, start: int = 1) -> Trial | None:
         """Smallest uniform count meeting the tolerance, searched up to ``limit`` knots.
 
-        Counts grow by the error model score ~ C m^-2 (at least by one, at most 16-fold)
+        Counts grow by the error model score ~ C m^-2 (at least by one, at most 4-fold)
         until one passes, then bisection between the last failing and the passing count
         (from ``start`` intervals: a count known to fail, e.g. that of the method whose path
         this one follows). None when ``limit < MAX_KNOTS`` and no count up to it passes.
@@ -157,18 +157,23 @@ class _KnotSearch(KnotTrials):
             if len(self.uniform_knots(m)) > limit:
                 return None
             tr = self.trial(self.uniform_knots(m))
-            if tr.score > 1.0:
-                return None
-            hi, hi_trial = m, tr
-            lo = max(0, int(m * 0.7))  # (below it the count is bisected down to a failure)
-            while lo > 0 and self._budget_left():
-                tr = self.trial(self.uniform_knots(lo))
-                if tr.score > 1.0:
-                    break
-                hi, hi_trial, lo = lo, tr, int(lo * 0.7)
+            if tr.score <= 1.0:
+                hi, hi_trial = m, tr
+                lo = max(0, int(m * 0.7))  # (below it the count is bisected down to a failure)
+                while lo > 0 and self._budget_left():
+                    tr = self.trial(self.uniform_knots(lo))
+                    if tr.score > 1.0:
+                        break
+                    hi, hi_trial, lo = lo, tr, int(lo * 0.7)
+            elif tr.mode == "time_law":
+                return None  # the error falls with the count: no fewer knots pass
+            else:  # a method that leaves the path: its error need not fall with the count,
+                m = 1  # so the counts under the limit are searched from the start
         while hi is None and self._budget_left():
             s = self.uniform_knots(m)
             if len(s) > limit:
+                if limit < MAX_KNOTS:
+                    return None
                 break
             tr = self.trial(s)
             if tr.score <= 1.0:
@@ -183,7 +188,10 @@ class _KnotSearch(KnotTrials):
                 self.stalled = f"more uniform knots stopped helping at {len(s)}"
                 break
             grow = np.sqrt(tr.score / STEP_TARGET) if np.isfinite(tr.score) else 2.0
-            m = int(min(max(m + 1, np.ceil(m * min(grow, 16.0))), MAX_KNOTS))
+            # the model is trusted up to 4-fold, and only 2-fold for a method that left the
+            # requested timing (its error need not follow the knot spacing)
+            m = int(min(max(m + 1, np.ceil(m * min(grow, 4.0 if tr.mode == "time_law"
+                                                   else 2.0))), MAX_KNOTS))
         if hi is None:
             return None if limit < MAX_KNOTS else self.best
         while hi - lo > 1 and self._budget_left():
@@ -252,7 +260,7 @@ class _KnotSearch(KnotTrials):
             else:
                 if np.isfinite(e_bad) and e_good > 0.0 and e_bad > e_good:
                     p = np.log(e_bad / e_good) / np.log(bad / good)
-                    order = float(np.clip(p, 1.0, 6.0))
+                    order = float(np.clip(p, 1.0, 4.0))
                     trial = good * (STEP_TARGET / e_good) ** (1.0 / order)
                 else:
                     trial = 0.5 * (good + bad)
