@@ -15,13 +15,18 @@ the result with :mod:`solvers.cartesian.deviation`:
   deviation); a uniform count below the adaptive one is tried, so adaptive never needs more.
 
 A method that follows another's path (``Method.reuses_knots_of``: the stop-at-every-knot
-interpolants follow linear's joint path, TOPPRA re-times the spline) is first tried on that
-method's knots. A method that re-times the knots or leaves them (Ruckig, blends) has no
-meaningful local window: its knots come from bisection and uniform counts, the fewer wins.
+interpolants follow linear's joint path, TOPPRA re-times the spline, Ruckig passes TOPPRA's
+knots) is first tried on that method's knots; where it misses, adaptive knots are re-placed
+from the measured interval scores by the error model (:meth:`_KnotSearch.equidistribute`) and
+bisected, uniform counts grow from that method's. A method that re-times the knots or leaves
+them has no meaningful local window: its knots come from bisection and uniform counts, the
+fewer wins. The trials themselves (a method run on knots and measured) are
+:mod:`solvers.cartesian.knot_trials`.
 
-Search limits: at most :data:`MAX_KNOTS` knots and :data:`MAX_SEARCH_SECONDS` per method (at
-most a quarter of the remaining deadline); past them, or when more knots stop lowering the
-error, the best knots found are returned with ``within_tolerance = False`` and a note.
+Search limits: at most :data:`MAX_KNOTS` knots and
+:data:`~solvers.cartesian.knot_trials.MAX_SEARCH_SECONDS` per method (at most a quarter of the
+remaining deadline); past them, or when more knots stop lowering the error, the best knots
+found are returned with ``within_tolerance = False`` and a note.
 """
 
 from __future__ import annotations
