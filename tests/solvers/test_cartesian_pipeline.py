@@ -567,3 +567,40 @@ def test_knot_ik_solved_together_reaches_the_requested_poses(case):
     from solvers.cartesian.orientation import rotation_vector
     err = rotation_vector(r_req @ np.transpose(rot, (0, 2, 1)))[:, mask]
     assert np.max(np.abs(err)) <= 1e-9
+
+
+@pytest.mark.parametrize("method", ["linear", "cubic_spline", "trapezoid", "toppra", "ruckig",
+                                    "cubic_task_velocities"])
+def test_path_deviation_on_an_arc_against_a_brute_force_nearest_point_search(method):
+    """The SCARA example's path (a half circle through a via point, then a descent): the
+    distance of each realised tool position (raw Pinocchio FK, 10x the reported sample density)
+    to the nearest of 400 001 points of the path, found by a KD-tree: never above the reported
+    path deviation, and the reported figure tight."""
+    from scipy.spatial import cKDTree
+
+    robot = get_robot("scara")
+    ident = np.array([0.0, 0.0, 0.0, 1.0])
+    yaw = Rotation.from_rotvec([0.0, 0.0, 1.0]).as_quat()
+    points = [CartesianPoint(np.array([0.5, 0.0, 0.25]), ident),
+              CartesianPoint(np.array([0.2, 0.0, 0.25]), yaw, shape="arc_through",
+                             arc_via=np.array([0.35, 0.15, 0.25])),
+              CartesianPoint(np.array([0.2, 0.0, 0.2]), yaw)]
+    problem, _, results = _plan(robot, points, [method], "adaptive", tol=1e-3, tol_o=1e-2)
+    res = results[method]
+    assert res.ok, res.message
+    # the path, densely, from the closed-form circle (centre (0.35, 0, 0.25), r = 0.15) and line
+    phi = np.linspace(0.0, np.pi, 300001)
+    arc = np.stack([0.35 + 0.15 * np.cos(phi), 0.15 * np.sin(phi), np.full_like(phi, 0.25)], 1)
+    z = np.linspace(0.25, 0.2, 100001)
+    line = np.stack([np.full_like(z, 0.2), np.zeros_like(z), z], 1)
+    tree = cKDTree(np.concatenate([arc, line]))
+    traj = res.trajectory
+    per = 10 * 48
+    breaks = traj.breaks
+    t = np.unique((breaks[:-1, None] + np.linspace(0, 1, per + 1)[None, :]
+                   * np.diff(breaks)[:, None]).ravel())
+    p, _ = RawFk("scara")(traj.evaluate(t))
+    worst = float(np.max(tree.query(p)[0]))
+    reported = res.cartesian_deviation.max_position_error
+    assert worst <= reported * (1 + 1e-6) + 2e-9, (worst, reported)
+    assert reported <= worst * 1.02 + 2e-9, (worst, reported)
