@@ -142,3 +142,18 @@ def test_omit_trajectories_maps_onto_the_request_flag():
     spec = {"joint_names": ["a"], "positions": [[0.0], [1.0]], "omit_trajectories": True}
     assert build_plan_request(spec).omit_trajectories is True
     assert build_plan_request({**spec, "omit_trajectories": False}).omit_trajectories is False
+
+
+def test_cartesian_tolerance_maps_path_and_timing_bounds_onto_the_proto_fields():
+    request = build_plan_request({
+        "robot": "planar_2dof",
+        "cartesian_waypoints": {"points": [{"position": [1.2, 0.4]}, {"position": [0.4, 1.2]}]},
+        "cartesian_tolerance": {"position": 1e-4, "orientation": 2e-3,
+                                "timing_position": 5e-4},
+    })
+    tol = request.cartesian_tolerance
+    assert (tol.position, tol.orientation, tol.timing_position) == (1e-4, 2e-3, 5e-4)
+    with pytest.raises(RequestError, match="timing"):
+        build_plan_request({"robot": "planar_2dof", "cartesian_waypoints": {"points": [
+            {"position": [1.2, 0.4]}, {"position": [0.4, 1.2]}]},
+            "cartesian_tolerance": {"timing": 1e-3}})

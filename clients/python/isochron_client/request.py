@@ -147,13 +147,12 @@ def _build(merged: dict[str, Any], base_dir: str | Path | None,
                                     "motion_type")
     if merged.get("cartesian_tolerance") is not None:
         tol = _mapping(merged["cartesian_tolerance"], "cartesian_tolerance")
-        _check_keys(tol, {"position", "orientation"}, "cartesian_tolerance")
-        if "position" in tol:
-            request.cartesian_tolerance.position = _float(tol["position"],
-                                                          "cartesian_tolerance.position")
-        if "orientation" in tol:
-            request.cartesian_tolerance.orientation = _float(tol["orientation"],
-                                                             "cartesian_tolerance.orientation")
+        _check_keys(tol, {"position", "orientation", "timing_position"},
+                    "cartesian_tolerance")
+        for key in ("position", "orientation", "timing_position"):  # m, rad, m
+            if key in tol:
+                setattr(request.cartesian_tolerance, key,
+                        _float(tol[key], f"cartesian_tolerance.{key}"))
     if merged.get("sample_period") is not None:
         set_duration(request.sample_period, _float(merged["sample_period"], "sample_period"),
                      "sample_period")
