@@ -250,7 +250,7 @@ def goals(result: dict) -> dict:
             "goal": 10, "value": b["knot_count"], "method": b["method"],
             "placement": b["placement"], "met": b["knot_count"] <= 10}
     worse = [r for r in result.get("summary", []) if r["adaptive_knots"] > r["uniform_knots"]
-             and r["adaptive_within"]]
+             and r["adaptive_within"] and r["uniform_within"]]
     out["adaptive never more knots than uniform"] = {
         "met": not worse, "exceptions": [(r["case"], r["tolerance_m"], r["method"])
                                          for r in worse]}
