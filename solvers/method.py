@@ -37,6 +37,9 @@ class Method:
     itself, e.g. resolved-rate; only its step count is searched). ``reuses_knots_of``: a
     method whose geometric path this one follows (the stop-at-every-knot interpolants follow
     linear's joint path, TOPPRA re-times the spline): its knots are tried first.
+    ``local_support``: how many knots on each side of an interval its shape depends on (0:
+    its two ends alone, as joint-linear interpolation or a Hermite cubic with given end
+    velocities); the Cartesian step search checks an interval on a window that wide.
     """
 
     name: str
@@ -48,6 +51,7 @@ class Method:
     needs_robot: bool = False
     cartesian_knots: str = "search"
     reuses_knots_of: str | None = None
+    local_support: int = 1
 
     def option_defaults(self) -> dict[str, float]:
         return {o.name: o.default for o in self.options}

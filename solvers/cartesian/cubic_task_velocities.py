@@ -72,4 +72,5 @@ METHOD = Method(
     ),
     cartesian=True,
     needs_robot=True,
+    local_support=0,  # Hermite: ends and their velocities
 )

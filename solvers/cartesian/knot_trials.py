@@ -178,9 +178,12 @@ class KnotTrials:
     def _local_score(self, prev: float | None, a: float, b: float) -> float:
         """Score (<= 1: within tolerance) of the interval [a, b], the method run on a local
         window (its neighbours prev and b + (b - a), never across a stop, where the tool is
-        at rest); inf when the method cannot run there."""
+        at rest; none for a method whose intervals depend on their ends alone,
+        ``Method.local_support = 0``); inf when the method cannot run there."""
         later = self.stop_s[self.stop_s >= b - 1e-12]
         nxt = min(1.0, b + (b - a), float(later[0]) if later.size else 1.0)
+        if self.method.local_support == 0:
+            prev, nxt = None, b
         if prev is not None and np.any(np.abs(self.stop_s - a) <= 1e-12):
             prev = None
         window = ([prev] if prev is not None else []) + [a, b] + ([nxt] if nxt > b else [])

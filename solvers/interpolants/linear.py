@@ -51,4 +51,5 @@ METHOD = Method(
     description="Linear interpolation between waypoints; velocity jumps at the knots.",
     source="lecture eq. 8-9",
     solve=solve,
+    local_support=0,  # a segment's chord depends on its ends alone
 )

@@ -71,4 +71,5 @@ METHOD = Method(
     solve=solve,
     options=fraction_options("peak speed", "peak acceleration"),
     reuses_knots_of="linear",  # at rest at every knot: linear's joint path
+    local_support=0,  # rest to rest: each segment on its own
 )

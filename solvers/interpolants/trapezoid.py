@@ -118,4 +118,5 @@ METHOD = Method(
     solve=solve,
     options=fraction_options("cruise speed V", "acceleration a"),
     reuses_knots_of="linear",  # at rest at every knot: linear's joint path
+    local_support=0,  # rest to rest: each segment on its own
 )
