@@ -8,7 +8,7 @@ BUF := $(TOOLS)/node_modules/.bin/buf
 GEN := gen/python/isochron/v1/isochron_pb2.py
 export PATH := $(TOOLS)/bin:$(PATH)
 
-.PHONY: setup run test pytest lint docker-smoke bench fmt clean
+.PHONY: setup run test pytest lint docker-smoke bench fmt clean deploy-tools
 
 $(VENV)/.deps: requirements.txt requirements-dev.txt
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -34,17 +34,30 @@ $(TOOLS)/.installed:
 	npm install --silent --no-audit --no-fund --prefix $(TOOLS) @bufbuild/buf@1.75.0
 	touch $@
 
+# The Helm chart's linter and renderer, the load generator and the L7 balancer of the
+# multi-replica test (tests/deploy, bench/bench_deploy.py).
+$(TOOLS)/bin/helm:
+	mkdir -p $(TOOLS)/bin
+	GOBIN=$(TOOLS)/bin go install helm.sh/helm/v4/cmd/helm@v4.3.2
+$(TOOLS)/bin/ghz:
+	mkdir -p $(TOOLS)/bin
+	GOBIN=$(TOOLS)/bin go install github.com/bojand/ghz/cmd/ghz@v0.93.0
+deploy-tools: $(TOOLS)/bin/helm $(TOOLS)/bin/ghz
+	@command -v nginx >/dev/null || command -v /usr/sbin/nginx >/dev/null || \
+	  { apt-get update -qq && apt-get install -y -qq --no-install-recommends nginx; }
+
 setup: $(VENV)/.installed
 
 run: setup
 	$(PY) -m service.server $(ARGS)
 
-lint: setup $(TOOLS)/.installed
+lint: setup $(TOOLS)/.installed deploy-tools
 	$(VENV)/bin/ruff check .
 	cd proto && $(BUF) lint
 	$(VENV)/bin/hadolint Dockerfile
+	$(TOOLS)/bin/helm lint --strict deploy/helm/isochron
 
-pytest: setup $(TOOLS)/.installed
+pytest: setup $(TOOLS)/.installed deploy-tools
 	$(PY) -m pytest -q $(PYTEST_ARGS)
 
 # On this project's registry-less CI, with-docker provides the daemon and a local base image;
