@@ -462,6 +462,7 @@ def run_client(workdir: Path, args) -> dict:
         "service_config": CLIENT_SERVICE_CONFIG,
         "replicas_are": "processes (python -m service.server), not containers",
         "calls": len(records),
+        "calls_per_s": len(records) / args.load_s,
         "status": dict(Counter(c["code"] for c in records)),
         "errors": dict(Counter(c["message"] for c in failed)),
         "failed": len(failed),

@@ -300,3 +300,23 @@ def test_helm_lint_strict():
     out = subprocess.run([HELM, "lint", "--strict", str(CHART)], capture_output=True, text=True,
                          timeout=60)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_shipped_nginx_config_is_valid(tmp_path):
+    """deploy/nginx/isochron.conf as shipped, included in a minimal main configuration, passes
+    ``nginx -t``."""
+    from bench.bench_deploy import NGINX_CONF, tool
+
+    nginx = tool("nginx")
+    if nginx is None:
+        pytest.skip("nginx not installed (make deploy-tools installs it)")
+    site = NGINX_CONF.read_text().replace("/var/log/nginx/isochron.log",
+                                          str(tmp_path / "access.log"))
+    (tmp_path / "isochron.conf").write_text(site)
+    main = tmp_path / "nginx.conf"
+    main.write_text(f"pid {tmp_path}/nginx.pid;\nerror_log {tmp_path}/error.log;\n"
+                    f"events {{}}\nhttp {{ include {tmp_path}/isochron.conf; }}\n")
+    out = subprocess.run([nginx, "-t", "-p", str(tmp_path), "-c", str(main)],
+                         capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    assert "grpc_pass grpc://isochron;" in site and "listen 50051 http2;" in site
