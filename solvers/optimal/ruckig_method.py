@@ -63,10 +63,17 @@ import time
 import numpy as np
 import ruckig
 
-from solvers import timing
+from solvers import peaks, timing
+from solvers.interpolants.cubic_heuristic import heuristic_velocities as sign_rule_velocities
+from solvers.interpolants.cubic_spline import spline_velocities
 from solvers.method import Method, Option
-from solvers.optimal.path import DUPLICATE_TOL, build_path, validate_limits
-from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
+from solvers.optimal.path import (
+    build_path,
+    check_end_velocities,
+    distinct_waypoints,
+    validate_limits,
+)
+from solvers.problem import Diagnostic, MotionType, Problem, Reason, Solution, SolverError
 from solvers.trajectory import Trajectory, hold
 
 #: relative excess over a limit that makes a segment count as overshooting
@@ -113,106 +120,133 @@ def ruckig_segment(p0, v0, p1, v1, vmax, amax, jmax,
 
 def exact_trajectory(rtraj, dof: int) -> Trajectory:
     """The Ruckig trajectory as exact cubic pieces (see module doc)."""
-    total = float(rtraj.duration)
-    if total <= 0.0:
-        p, _, _ = rtraj.at_time(0.0)
-        return hold(np.asarray(p, dtype=float), 0.0)
-    phases = []  # per dof: list of (start, end, jerk)
-    bounds = [0.0, total]
-    for d in range(dof):
-        prof = rtraj.profiles[0][d]
-        t0, own = 0.0, []
-        brake = prof.brake
-        for k in range(len(brake.t)):
-            if brake.t[k] > 0.0:
-                own.append((t0, t0 + brake.t[k], brake.j[k]))
-                t0 += brake.t[k]
-        for k in range(7):
-            if prof.t[k] > 0.0:
-                own.append((t0, t0 + prof.t[k], prof.j[k]))
-                t0 += prof.t[k]
-        if prof.accel.duration > 0.0:
-            raise SolverError("NUMERICAL_ERROR", "unsupported Ruckig profile with a final "
-                              "acceleration phase")
-        phases.append(own)
-        bounds.extend(end for _, end, _ in own)
-    bounds = np.unique(np.clip(bounds, 0.0, total))
-    keep = [bounds[0]]
-    for b in bounds[1:]:
-        if b - keep[-1] > 1e-12 * max(1.0, total):
-            keep.append(b)
-    keep[-1] = total
-    breaks = np.array(keep)
-    states = np.array([rtraj.at_time(float(b)) for b in breaks], dtype=float)  # (n+1, 3, dof)
-    mids = 0.5 * (breaks[:-1] + breaks[1:])
-    jerk = np.zeros((len(mids), dof))
-    for d in range(dof):
-        if not phases[d]:
-            continue
-        start, end, j = (np.array(col, dtype=float) for col in zip(*phases[d], strict=True))
-        k = np.minimum(np.searchsorted(end, mids, side="right"), len(end) - 1)
-        inside = (start[k] <= mids) & (mids < end[k])
-        jerk[:, d] = np.where(inside, j[k], 0.0)
-    poly = np.stack([states[:-1, 0], states[:-1, 1], 0.5 * states[:-1, 2], jerk / 6.0], axis=1)
-    traj = Trajectory(breaks, poly)
-    # verify every piece end against Ruckig's own evaluation
-    h = np.diff(breaks)[:, None]
+    return exact_chain([rtraj], dof)
+
+
+def _profile_arrays(rtrajs, dof: int):
+    """Every segment's and joint's phases (2 brake + 7 profile + the final state held with
+    zero jerk): durations (S, dof, 10), start states (S, dof, 10, 3), jerks (S, dof, 10)."""
+    dur, state, jerk = [], [], []
+    for rt in rtrajs:
+        for d in range(dof):
+            prof = rt.profiles[0][d]
+            if prof.accel.duration > 0.0:
+                raise SolverError(Reason.NUMERICAL_ERROR, "unsupported Ruckig profile with a "
+                                  "final acceleration phase")
+            brake = prof.brake
+            dur.append([*brake.t, *prof.t, 0.0])
+            state.append([[*brake.p, *prof.p[:7], prof.pf], [*brake.v, *prof.v[:7], prof.vf],
+                          [*brake.a, *prof.a[:7], prof.af]])
+            jerk.append([*brake.j, *prof.j, 0.0])
+    s = len(rtrajs)
+    return (np.asarray(dur, dtype=float).reshape(s, dof, 10),
+            np.transpose(np.asarray(state, dtype=float).reshape(s, dof, 3, 10), (0, 1, 3, 2)),
+            np.asarray(jerk, dtype=float).reshape(s, dof, 10))
+
+
+def exact_chain(rtrajs, dof: int) -> Trajectory:
+    """Ruckig segments one after the other as one trajectory of exact cubic pieces, all
+    segments at once (the same pieces as concatenating :func:`exact_trajectory` of each).
+
+    Per segment the pieces are the union of every joint's phase boundaries (closer than
+    1e-12 of the segment merged); each piece's cubic is [p, v, a/2, j/6] from its start
+    state, integrated from the joint's own phase start with the phase's jerk (Ruckig's own
+    arithmetic). Every piece end is checked against the state there, and each segment's end
+    against Ruckig's ``at_time``.
+    """
+    totals = np.array([float(rt.duration) for rt in rtrajs])
+    dur, state, jerk = _profile_arrays(rtrajs, dof)
+    starts = np.concatenate([np.zeros(dur.shape[:2] + (1,)), np.cumsum(dur, axis=2)],
+                            axis=2)[:, :, :10]  # (S, dof, 10); the final state at the sum
+    nseg = len(rtrajs)
+    tol = 1e-12 * np.maximum(1.0, totals)
+    # candidate breaks per segment: 0, every phase end, the total; sorted, merged
+    cand = np.concatenate([np.zeros((nseg, 1)), np.cumsum(dur, axis=2).reshape(nseg, -1),
+                           totals[:, None]], axis=1)
+    cand = np.sort(np.minimum(np.maximum(cand, 0.0), totals[:, None]), axis=1)
+    keep = np.concatenate([np.ones((nseg, 1), bool), np.diff(cand, axis=1) > tol[:, None]],
+                          axis=1)
+    seg = np.broadcast_to(np.arange(nseg)[:, None], cand.shape)[keep]
+    local = cand[keep]
+    last = np.flatnonzero(np.append(seg[1:] != seg[:-1], True))  # each segment's last break
+    local[last] = totals[seg[last]]
+    # pieces: consecutive breaks of one segment; a zero-length segment is one hold piece
+    starts_i = np.setdiff1d(np.arange(len(local)), last)
+    zero = totals <= 0.0
+    piece_seg = np.concatenate([seg[starts_i], np.flatnonzero(zero)])
+    piece_t0 = np.concatenate([local[starts_i], np.zeros(int(zero.sum()))])
+    piece_t1 = np.concatenate([local[starts_i + 1], np.zeros(int(zero.sum()))])
+    order = np.lexsort((piece_t0, piece_seg))
+    piece_seg, piece_t0, piece_t1 = piece_seg[order], piece_t0[order], piece_t1[order]
+
+    def at(t: np.ndarray, segs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """State (m, 3, dof) and jerk (m, dof) at local times t (m,) of segments segs."""
+        st = starts[segs]  # (m, dof, 10)
+        k = np.sum(st <= t[:, None, None], axis=2) - 1  # last phase starting by t
+        k = np.clip(k, 0, 9)
+        m_i, d_i = np.meshgrid(np.arange(len(t)), np.arange(dof), indexing="ij")
+        dt = np.maximum(t[:, None] - st[m_i, d_i, k], 0.0)
+        x0 = state[segs[:, None], d_i, k]  # (m, dof, 3)
+        j = jerk[segs[:, None], d_i, k]
+        p = x0[..., 0] + dt * (x0[..., 1] + dt * (x0[..., 2] / 2.0 + dt * j / 6.0))
+        v = x0[..., 1] + dt * (x0[..., 2] + dt * j / 2.0)
+        acc = x0[..., 2] + dt * j
+        return np.stack([p, v, acc], axis=1), j
+
+    begin, _ = at(piece_t0, piece_seg)
+    _, jk = at(0.5 * (piece_t0 + piece_t1), piece_seg)
+    finish, _ = at(piece_t1, piece_seg)
+    h = (piece_t1 - piece_t0)[:, None]
+    jk = np.where(h > 0.0, jk, 0.0)
+    poly = np.stack([begin[:, 0], begin[:, 1], 0.5 * begin[:, 2], jk / 6.0], axis=1)
+    offsets = np.concatenate([[0.0], np.cumsum(totals)])
+    breaks = np.append(offsets[piece_seg] + piece_t0, offsets[-1])
     end_p = poly[:, 0] + h * (poly[:, 1] + h * (poly[:, 2] + h * poly[:, 3]))
-    want = states[1:, 0]
+    want = finish[:, 0]
+    ruckig_end = np.array([rt.at_time(float(T))[0] for rt, T in zip(rtrajs, totals,
+                                                                       strict=True)])
+    seg_last = np.append(piece_seg[1:] != piece_seg[:-1], True)
+    err = max(float(np.max(np.abs(end_p - want))),
+              float(np.max(np.abs(want[seg_last] - ruckig_end[piece_seg[seg_last]]))))
     scale = max(1.0, float(np.max(np.abs(want))))
-    if np.max(np.abs(end_p - want)) > 1e-8 * scale:
-        raise SolverError("NUMERICAL_ERROR", "the cubic pieces built from the Ruckig profile "
-                          f"do not match its evaluation (error {np.max(np.abs(end_p - want)):.3g})")
-    return traj
+    if err > 1e-8 * scale:
+        raise SolverError(Reason.NUMERICAL_ERROR, "the cubic pieces built from the Ruckig "
+                          f"profile do not match its evaluation (error {err:.3g})")
+    return Trajectory(breaks, poly)
 
 
 def piece_extrema(traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact peak |v|, |a|, |j| per joint of a piecewise cubic. Shapes (dof,) x3."""
-    c = traj.poly
-    h = np.diff(traj.breaks)[:, None]
-    v0, a0, j = c[:, 1], 2.0 * c[:, 2], 6.0 * c[:, 3]
-    v1 = v0 + a0 * h + 0.5 * j * h * h
-    a1 = a0 + j * h
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ts = np.where(j != 0.0, -a0 / j, -1.0)
-    inside = (ts > 0.0) & (ts < h)
-    vs = np.where(inside, np.abs(v0 + a0 * ts + 0.5 * j * ts * ts), 0.0)
-    vpk = np.max(np.maximum(np.maximum(np.abs(v0), np.abs(v1)), vs), axis=0)
-    apk = np.max(np.maximum(np.abs(a0), np.abs(a1)), axis=0)
-    jpk = np.max(np.abs(j), axis=0)
-    return vpk, apk, jpk
+    """Exact peak |v|, |a|, |j| per joint (:mod:`solvers.peaks`). Shapes (dof,) x3."""
+    return tuple(peaks.joint_peaks(traj, d)[0] for d in (1, 2, 3))
 
 
 def heuristic_velocities(problem: Problem, points: np.ndarray,
                          times: np.ndarray | None = None) -> np.ndarray:
-    """The lecture's heuristic pass-through velocities, clipped to the limits. (m, dof).
-
-    ``times`` (m,): the waypoint times; default: the limits' eq.-13 times.
-    """
+    """The lecture's heuristic pass-through velocities (the sign rule,
+    :func:`solvers.interpolants.cubic_heuristic.heuristic_velocities`), clipped to the
+    limits, ends 0. (m, dof). ``times`` (m,): the waypoint times; default: the limits'
+    eq.-13 times."""
     vmax = problem.limits.max_velocity
     if times is None:
         h = timing.segment_durations(points, vmax, problem.limits.max_acceleration)
-    else:
-        h = np.diff(np.asarray(times, dtype=float))
-    slopes = np.diff(points, axis=0) / np.maximum(h, 1e-300)[:, None]
-    v = np.zeros_like(points)
-    left, right = slopes[:-1], slopes[1:]
-    same = np.sign(left) == np.sign(right)
-    v[1:-1] = np.where(same, 0.5 * (left + right), 0.0)
+        times = np.concatenate([[0.0], np.cumsum(h)])
+    zero = np.zeros(points.shape[1])
+    v = sign_rule_velocities(np.asarray(times, dtype=float), points, zero, zero)
     return np.clip(v, -vmax, vmax)
 
 
 def spline_states(points: np.ndarray, times: np.ndarray, v_start: np.ndarray,
                   v_end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Velocities and accelerations at the waypoints of the C2 cubic spline through them at
-    ``times``, clamped to the end velocities (lecture eq. 12); end accelerations 0.
+    ``times``, clamped to the end velocities (lecture eq. 11-12,
+    :func:`solvers.interpolants.cubic_spline.spline_velocities`); end accelerations 0.
     Shapes (m, dof) x2."""
-    from scipy.interpolate import CubicSpline
-
-    cs = CubicSpline(times, points, bc_type=((1, v_start), (1, v_end)))
-    acc = cs(times, 2)
-    acc[0] = acc[-1] = 0.0
-    return cs(times, 1), acc
+    t = np.asarray(times, dtype=float)
+    vel = spline_velocities(t, points, v_start, v_end)
+    h = np.diff(t)[:, None]
+    acc = np.zeros_like(vel)  # 2 c2 of the eq.-10 cubic leaving each interior waypoint
+    acc[1:-1] = (2.0 * (3.0 * np.diff(points, axis=0) / h - 2.0 * vel[:-1] - vel[1:]) / h)[1:]
+    return vel, acc
 
 
 def valid_accelerations(acc: np.ndarray, vel: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
@@ -245,19 +279,12 @@ def _toppra_states(problem: Problem, points: np.ndarray):
     traj, wt = sol.trajectory, sol.waypoint_times
     v = traj.evaluate(wt, 1)
     a = np.zeros_like(v)
-    for i in range(1, len(wt) - 1):
-        a[i] = 0.5 * (traj.one_sided(wt[i], 2, "left") + traj.one_sided(wt[i], 2, "right"))
+    if len(wt) > 2:  # both one-sided limits at the interior waypoints (every one a break)
+        b = traj.breaks
+        right = np.clip(np.searchsorted(b, wt[1:-1], side="right") - 1, 1, traj.pieces - 1)
+        a[1:-1] = 0.5 * (traj.piece_values(right - 1, b[right] - b[right - 1], 2)
+                         + traj.piece_values(right, np.zeros(len(right)), 2))
     return np.clip(v, -problem.limits.max_velocity, problem.limits.max_velocity), a
-
-
-def _dedupe(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    q = problem.positions
-    keep, index = [0], [0]
-    for i in range(1, len(q)):
-        if np.linalg.norm(q[i] - q[keep[-1]]) > DUPLICATE_TOL:
-            keep.append(i)
-        index.append(len(keep) - 1)
-    return np.asarray(keep), np.asarray(index)
 
 
 def _chain(problem, points, vel, vmax, amax, jmax, min_durations=None, acc=None):
@@ -268,6 +295,7 @@ def _chain(problem, points, vel, vmax, amax, jmax, min_durations=None, acc=None)
     Raises SolverError when a segment fails.
     """
     parts, times, ends = [], [], [0.0]
+    rtrajs = []  # the segments of a synchronised chain, built at once by exact_chain
     counted = 0  # parts whose durations are in ends[-1]
     dof = problem.dof
     for i in range(len(points) - 1):
@@ -297,16 +325,20 @@ def _chain(problem, points, vel, vmax, amax, jmax, min_durations=None, acc=None)
                                          None if acc is None else acc[i],
                                          None if acc is None else acc[i + 1])
             except ruckig.RuckigError as err:
-                raise SolverError("INFEASIBLE", f"Ruckig rejected segment {i}: "
+                raise SolverError(Reason.INFEASIBLE, f"Ruckig rejected segment {i}: "
                                   f"{str(err).strip().splitlines()[0]}") from err
             times.append(time.perf_counter() - start)
             _raise_if_error(res, i, None)
-            parts.append(exact_trajectory(rt, dof))
+            rtrajs.append(rt)
+            ends.append(ends[-1] + float(rt.duration))
+            continue
         t_end = ends[-1]
         for p in parts[counted:]:  # same order of additions as Trajectory.concatenate
             t_end += p.duration
         ends.append(t_end)
         counted = len(parts)
+    if rtrajs:
+        parts.append(exact_chain(rtrajs, dof))
     if not parts:
         parts.append(hold(points[0], 0.0))
     return parts, times, np.array(ends)
@@ -315,33 +347,42 @@ def _chain(problem, points, vel, vmax, amax, jmax, min_durations=None, acc=None)
 def _raise_if_error(res, segment: int, joint) -> None:
     if res not in (ruckig.Result.Working, ruckig.Result.Finished):
         who = "" if joint is None else f", joint {joint}"
-        raise SolverError("INFEASIBLE", f"Ruckig failed on segment {segment}{who}: {res.name}")
+        raise SolverError(Reason.INFEASIBLE, f"Ruckig failed on segment {segment}{who}: {res.name}")
 
 
 def _deviation(traj: Trajectory, seg_times: np.ndarray, points: np.ndarray, path) -> tuple:
-    """Max distance (rad) from the polyline and from the spline path, and where."""
-    worst_line = (0.0, 0.0)
+    """Max distance (rad) from the polyline and from the spline path, and where; every
+    segment at once (the first segment attaining a maximum wins)."""
+    m = len(points) - 1
+    if m < 1:
+        return (0.0, 0.0), (0.0, 0.0)
+    per = int(np.clip(DEVIATION_BUDGET // max(m, 1), 16, DEVIATION_SAMPLES))
+    frac = np.linspace(0.0, 1.0, per)
+    t = seg_times[:-1, None] + (seg_times[1:] - seg_times[:-1])[:, None] * frac  # (m, per)
+    t[:, -1] = seg_times[1:]
+    q = traj.evaluate(t.ravel()).reshape(m, per, -1)
+    a, ab = points[:-1, None, :], (points[1:] - points[:-1])[:, None, :]
+    w = np.clip(np.sum((q - a) * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=2), 1e-300),
+                0.0, 1.0)
+    d_line = np.linalg.norm(q - (a + w[..., None] * ab), axis=2)
+    k = int(np.argmax(d_line))
+    worst_line = (float(d_line.flat[k]), float(t.flat[k])) if d_line.flat[k] > 0 else (0.0, 0.0)
     worst_spline = (0.0, 0.0)
-    per = int(np.clip(DEVIATION_BUDGET // max(len(points) - 1, 1), 16, DEVIATION_SAMPLES))
-    for i in range(len(points) - 1):
-        t = np.linspace(seg_times[i], seg_times[i + 1], per)
-        q = traj.evaluate(t)
-        a, b = points[i], points[i + 1]
-        ab = b - a
-        w = np.clip((q - a) @ ab / max(float(ab @ ab), 1e-300), 0.0, 1.0)
-        d_line = np.linalg.norm(q - (a + w[:, None] * ab), axis=1)
-        k = int(np.argmax(d_line))
-        if d_line[k] > worst_line[0]:
-            worst_line = (float(d_line[k]), float(t[k]))
-        if path is not None and path.spline is not None:
-            s = np.linspace(path.knots[i], path.knots[i + 1], 2 * per)
-            curve = path(s)
-            d2 = (np.sum(q * q, axis=1)[:, None] + np.sum(curve * curve, axis=1)[None, :]
-                  - 2.0 * q @ curve.T)
-            d_sp = np.sqrt(np.maximum(np.min(d2, axis=1), 0.0))
-            k = int(np.argmax(d_sp))
-            if d_sp[k] > worst_spline[0]:
-                worst_spline = (float(d_sp[k]), float(t[k]))
+    if path is not None and path.spline is not None:
+        sfrac = np.linspace(0.0, 1.0, 2 * per)
+        s = path.knots[:-1, None] + (path.knots[1:] - path.knots[:-1])[:, None] * sfrac
+        s[:, -1] = path.knots[1:]
+        curve = path(s.ravel()).reshape(m, 2 * per, -1)
+        d_sp = np.empty((m, per))
+        step = max(1, 1_000_000 // (2 * per * per))  # segments per block of distances
+        for i in range(0, m, step):
+            qb, cb = q[i:i + step], curve[i:i + step]
+            d2 = (np.sum(qb * qb, axis=2)[:, :, None] + np.sum(cb * cb, axis=2)[:, None, :]
+                  - 2.0 * np.einsum("spd,scd->spc", qb, cb))
+            d_sp[i:i + step] = np.sqrt(np.maximum(np.min(d2, axis=2), 0.0))
+        k = int(np.argmax(d_sp))
+        if d_sp.flat[k] > 0:
+            worst_spline = (float(d_sp.flat[k]), float(t.flat[k]))
     return worst_line, worst_spline
 
 
@@ -352,19 +393,17 @@ def solve(problem: Problem) -> Solution:
     jmax = np.asarray(lim.max_jerk, dtype=float)
     if np.any(np.isinf(jmax)):
         j = int(np.argmax(np.isinf(jmax)))
-        raise SolverError("NOT_APPLICABLE", f"Ruckig needs a jerk limit for every joint (joint "
+        raise SolverError(Reason.NOT_APPLICABLE,
+                          f"Ruckig needs a jerk limit for every joint (joint "
                           f"{j} has none): give max_jerk", not_applicable=True)
     validate_limits(lim, ("max_velocity", "max_acceleration", "max_jerk"))
-    for name, v in (("start", problem.start_velocity), ("end", problem.end_velocity)):
-        if np.any(np.abs(v) > vmax * (1 + 1e-12)):
-            j = int(np.argmax(np.abs(v) > vmax))
-            raise SolverError("INFEASIBLE", f"the requested {name} velocity of joint {j} "
-                              f"({v[j]:.6g} rad/s) exceeds its limit {vmax[j]:.6g} rad/s")
-    keep, index = _dedupe(problem)
+    check_end_velocities(problem.start_velocity, problem.end_velocity, vmax)
+    keep, index = distinct_waypoints(problem.positions)
     points = problem.positions[keep]
     moving = problem.motion == MotionType.COORDINATED
     if not moving and (np.any(problem.start_velocity) or np.any(problem.end_velocity)):
-        raise SolverError("NOT_APPLICABLE", f"{problem.motion.value} motion starts and ends at "
+        raise SolverError(Reason.NOT_APPLICABLE,
+                          f"{problem.motion.value} motion starts and ends at "
                           "rest here: non-zero start / end velocities need coordinated motion",
                           not_applicable=True)
     if len(points) == 1 and not (np.any(problem.start_velocity) or np.any(problem.end_velocity)):
@@ -392,7 +431,8 @@ def solve(problem: Problem) -> Solution:
             base[1:-1] = np.asarray(given, dtype=float)[keep][1:-1]
             rule_text = "caller-given pass-through velocities"
             if np.any(np.abs(base) > vmax * (1 + 1e-12)):
-                raise SolverError("INFEASIBLE", "a given pass-through velocity exceeds its limit")
+                raise SolverError(Reason.INFEASIBLE,
+                                  "a given pass-through velocity exceeds its limit")
         elif rule == 0 and t_given is None:
             states = _toppra_states(problem, points)
             if states is not None:
@@ -442,7 +482,7 @@ def solve(problem: Problem) -> Solution:
         tol = 1.0 + OVERSHOOT_RTOL
         if np.all(pv <= vmax * tol) and np.all(pa <= amax * tol) and np.all(pj <= jmax * tol):
             break
-        last_err = SolverError("INFEASIBLE", "a Ruckig segment exceeds a limit "
+        last_err = SolverError(Reason.INFEASIBLE, "a Ruckig segment exceeds a limit "
                                f"(peaks v {pv}, a {pa}, j {pj})")
     else:
         raise last_err
@@ -509,4 +549,5 @@ METHOD = Method(
         Option("use_times", "", 1, "1 = requested waypoint times are each segment's minimum "
                "duration (coordinated motion), 0 = ignore them (time-optimal)"),
     ),
+    reuses_knots_of="toppra",  # through the knots, with TOPPRA's velocities
 )
