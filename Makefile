@@ -41,7 +41,7 @@ $(TOOLS)/bin/helm:
 	GOBIN=$(TOOLS)/bin go install helm.sh/helm/v4/cmd/helm@v4.3.2
 $(TOOLS)/bin/ghz:
 	mkdir -p $(TOOLS)/bin
-	GOBIN=$(TOOLS)/bin go install github.com/bojand/ghz/cmd/ghz@v0.93.0
+	GOBIN=$(TOOLS)/bin go install github.com/bojand/ghz/cmd/ghz@v0.120.0
 deploy-tools: $(TOOLS)/bin/helm $(TOOLS)/bin/ghz
 	@command -v nginx >/dev/null || command -v /usr/sbin/nginx >/dev/null || \
 	  { apt-get update -qq && apt-get install -y -qq --no-install-recommends nginx; }

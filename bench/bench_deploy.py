@@ -1,33 +1,40 @@
 """Multi-replica deployment: three replicas behind nginx (L7, per call) against client-side
 round_robin, with one replica killed (SIGKILL) and one drained (SIGTERM) under load.
 
-Run: ``python -m bench.bench_deploy`` (``--load-s``, ``--concurrency``). Results go to
-``bench/results/deploy.json``; ``tests/deploy/test_multi_replica.py`` runs the same and checks
-the goals. Loopback only. The replicas are processes (``python -m service.server``), not
-containers: the Helm chart runs the same command and flags in its pods.
+Run: ``python -m bench.bench_deploy`` (``--runs``, ``--load-s``, ``--concurrency``). Results go
+to ``bench/results/deploy.json``; ``tests/deploy/test_multi_replica.py`` runs ``nginx`` and
+``client`` and checks the goals. Loopback only. The replicas are processes
+(``python -m service.server``), not containers: the Helm chart runs the same command and
+flags in its pods.
 
-Two runs, each on three fresh replicas:
+Runs, each on three fresh replicas:
 
 - **nginx**: Debian's nginx with ``deploy/nginx/isochron.conf`` (its upstream pointed at the
-  replicas), load from ghz through it (one client connection; nginx spreads the calls).
+  replicas), load from ghz through it (one client connection; nginx spreads the calls). The
+  drained replica first leaves the upstream (a reload) and gets ``--pre-stop`` s, then
+  SIGTERM: what Kubernetes does (the endpoint goes, the chart's preStop sleep waits).
+- **nginx_no_prestop**: the same, SIGTERM while nginx still sends the replica calls (nginx
+  has no health checks of its own); the bench only reports what that loses.
 - **client**: the Python client (:class:`isochron_client.IsochronClient`) with a
   ``round_robin`` service config over ``ipv4:127.0.0.1:p1,127.0.0.1:p2,127.0.0.1:p3``, a
-  retry policy for UNAVAILABLE and client-side health checking, load from threads.
+  retry policy for UNAVAILABLE and client-side health checking, load from threads; SIGTERM
+  straight away (the replica's NOT_SERVING takes it out of the rotation).
 
-During each run: at ``kill_at`` replica 0 gets SIGKILL, at ``drain_at`` replica 1 gets SIGTERM
-(it drains: NOT_SERVING for ``--drain-delay``, then ``--grace`` for calls in flight). Counted:
-calls per replica from each replica's Prometheus ``/metrics`` (the killed one's scraped just
-before the kill, the drained one's until it exits) and from its JSON log (one line per
-answered call, with the request id), failed calls with their codes and messages, and which of
-them had started before the kill (nginx's access log gives each call's upstreams and times;
-the client records its own). Goals: no call fails that had not started on the killed replica;
-the drained replica loses none (it exits 0, every failure is explained by the kill).
+At ``--kill-at`` s replica 0 gets SIGKILL; at ``--drain-at`` s replica 1 is drained (NOT_SERVING
+for ``--drain-delay``, then ``--grace`` for calls in flight). Counted: calls per replica from
+each replica's Prometheus ``/metrics`` (the killed one's scraped just before the kill, the
+drained one's until it exits) and from its JSON log (one line per answered call, with the
+request id), failed calls with their codes and messages, and which of them had started before
+the killed replica was gone (nginx's access log gives each call's upstreams and times; the
+client records its own). Goals: no call fails that had not started on the killed replica;
+the drained replica, under load until its drain began, loses none and exits 0.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import json
 import os
 import platform
@@ -193,15 +200,20 @@ def start_replicas(workdir: Path, n: int, **kwargs) -> list[Replica]:
 
 
 class Faults(threading.Thread):
-    """At ``kill_at`` s: scrape every replica, SIGKILL replica 0. At ``drain_at`` s: scrape,
-    SIGTERM replica 1, then scrape it until it exits."""
+    """At ``kill_at`` s: scrape every replica, SIGKILL replica 0. At ``drain_at`` s: run
+    ``pre_stop`` (take replica 1 out of the balancer, then wait, as Kubernetes' endpoint
+    removal and the chart's preStop sleep do), scrape, SIGTERM replica 1, then scrape it until
+    it exits."""
 
-    def __init__(self, replicas: list[Replica], kill_at: float, drain_at: float) -> None:
+    def __init__(self, replicas: list[Replica], kill_at: float, drain_at: float,
+                 pre_stop=None) -> None:
         super().__init__(daemon=True)
         self.replicas, self.kill_at, self.drain_at = replicas, kill_at, drain_at
+        self.pre_stop = pre_stop
         self.at_kill: list[dict | None] = []
         self.at_drain: list[dict | None] = []
         self.kill_time = self.dead_time = self.drain_time = self.drain_s = None
+        self.drain_begin = None
         self.t0 = time.monotonic()
 
     def _sleep_until(self, t: float) -> None:
@@ -216,6 +228,9 @@ class Faults(threading.Thread):
         killed.proc.wait()  # gone: its sockets are closed, nothing reaches it any more
         self.dead_time = time.time()
         self._sleep_until(self.drain_at)
+        self.drain_begin = time.time()  # it leaves the balancer, or gets SIGTERM, from now
+        if self.pre_stop is not None:
+            self.pre_stop(drained)
         self.at_drain = [r.scrape() for r in self.replicas]
         drained.signal(signal.SIGTERM)
         self.drain_time = drained.signalled_at
@@ -232,9 +247,11 @@ def replica_report(replicas: list[Replica], faults: Faults, failed_ids: set[str]
     for r, role in zip(replicas, roles, strict=True):
         calls = r.logged_calls()
         codes = Counter(c["code"] for c in calls)
-        after_term = 0
+        after_term = before_drain = 0
         if r.signalled_at is not None and r.index == 1:
             after_term = sum(1 for c in calls if _ts(c["ts"]) >= r.signalled_at)
+            before_drain = sum(1 for c in calls
+                               if faults.drain_begin - 0.5 <= _ts(c["ts"]) < faults.drain_begin)
         out.append({
             "replica": r.index, "role": role, "address": r.address,
             "exit_code": exit_codes[r.index],
@@ -245,6 +262,7 @@ def replica_report(replicas: list[Replica], faults: Faults, failed_ids: set[str]
             "in_flight_at_kill": (faults.at_kill[r.index] or {}).get("in_flight"),
             "in_flight_at_sigterm": (faults.at_drain[r.index] or {}).get("in_flight"),
             "answered_after_sigterm": after_term if r.index == 1 else None,
+            "answered_in_the_last_0.5_s_before_its_drain": before_drain if r.index == 1 else None,
             "sigterm_to_exit_s": faults.drain_s if r.index == 1 else None,
             "failed_call_ids_in_its_log": sorted(failed_ids & {c.get("request_id")
                                                                for c in calls}),
@@ -316,7 +334,10 @@ def parse_access_log(path: Path) -> list[dict]:
     return calls
 
 
-def run_nginx(workdir: Path, args) -> dict:
+def run_nginx(workdir: Path, args, *, pre_stop: bool = True) -> dict:
+    """``pre_stop``: before its SIGTERM, the drained replica leaves nginx's upstream (a
+    reload) and gets ``args.pre_stop`` s for the calls nginx had sent it; without it, nginx
+    keeps sending calls until the replica refuses connections."""
     nginx, ghz = tool("nginx"), tool("ghz")
     if nginx is None or ghz is None:
         raise RuntimeError("needs nginx and ghz (make deploy-tools installs them)")
@@ -337,7 +358,13 @@ def run_nginx(workdir: Path, args) -> dict:
                "-c", str(args.concurrency), "--connections", "1", "-z", f"{args.load_s}s",
                "--duration-stop", "wait", "-t", "30s", "--cpus", "1",
                "-O", "json", "-o", str(ghz_out), f"127.0.0.1:{listen}"]
-        faults = Faults(replicas, args.kill_at, args.drain_at)
+        def leave_upstream(drained: Replica) -> None:
+            nginx_config(workdir, listen, [r.address for r in replicas if r is not drained])
+            proxy.send_signal(signal.SIGHUP)  # reload: new workers, old ones finish their calls
+            time.sleep(args.pre_stop)
+
+        faults = Faults(replicas, args.kill_at, args.drain_at,
+                        leave_upstream if pre_stop else None)
         load = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         faults.start()
         _, ghz_err = load.communicate(timeout=args.load_s + 60)
@@ -367,6 +394,9 @@ def run_nginx(workdir: Path, args) -> dict:
     return {
         "balancer": "nginx " + _nginx_version(nginx) + " (deploy/nginx/isochron.conf), "
                     "load from ghz over one connection",
+        "drain": (f"the drained replica left the upstream (nginx reload) {args.pre_stop} s "
+                  "before its SIGTERM" if pre_stop else
+                  "SIGTERM while nginx still sent calls to the replica"),
         "replicas_are": "processes (python -m service.server), not containers",
         "ghz": {"calls": summary.get("count"), "status": status_dist,
                 "errors": summary.get("errorDistribution", {}),
@@ -489,8 +519,9 @@ def goals(run: dict) -> dict:
             run["failed"] == run["failed_explained_by_kill"],
         "failures_at_most_the_concurrency": run["failed"] <= run["concurrency"],
         "drained_replica_exits_0": run["exit_codes"][1] == 0,
-        "drained_replica_served_during_drain": (drained["answered_after_sigterm"] or 0) > 0
-                                               or (drained["in_flight_at_sigterm"] or 0) > 0,
+        # it was under load when its drain began (so losing none means something)
+        "drained_replica_was_under_load":
+            drained["answered_in_the_last_0.5_s_before_its_drain"] > 0,
         "drained_replica_loses_none": not any(
             c.get("upstreams", [""])[-1:] == [drained["address"]]
             for c in run["failed_calls"]) and run["failed"] == run["failed_explained_by_kill"],
@@ -501,14 +532,18 @@ def goals(run: dict) -> dict:
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--load-s", type=float, default=9.0, help="load duration per run, s")
-    parser.add_argument("--kill-at", type=float, default=2.5, help="SIGKILL replica 0 at, s")
-    parser.add_argument("--drain-at", type=float, default=5.0, help="SIGTERM replica 1 at, s")
+    parser.add_argument("--load-s", type=float, default=7.0, help="load duration per run, s")
+    parser.add_argument("--kill-at", type=float, default=2.0, help="SIGKILL replica 0 at, s")
+    parser.add_argument("--drain-at", type=float, default=4.0,
+                        help="drain replica 1 (pre-stop, then SIGTERM) at, s")
+    parser.add_argument("--pre-stop", type=float, default=0.5,
+                        help="s between leaving nginx's upstream and SIGTERM")
     parser.add_argument("--concurrency", type=int, default=6)
     parser.add_argument("--workers", type=int, default=4, help="threads per replica")
     parser.add_argument("--grace", type=float, default=3.0)
     parser.add_argument("--drain-delay", type=float, default=1.0)
-    parser.add_argument("--only", choices=["nginx", "client"], help="run one of the two")
+    parser.add_argument("--runs", default="nginx,nginx_no_prestop,client",
+                        help="comma-separated: nginx, nginx_no_prestop, client")
     parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--workdir", type=Path, help="keep logs and configs here")
     args = parser.parse_args(argv)
@@ -525,8 +560,11 @@ def main(argv: list[str] | None = None) -> dict:
     with tempfile.TemporaryDirectory(prefix="isochron-deploy-") as tmp:
         if args.workdir:
             tmp = args.workdir
-        for name, fn in (("nginx", run_nginx), ("client", run_client)):
-            if args.only and name != args.only:
+        runs = (("nginx", run_nginx),
+                ("nginx_no_prestop", functools.partial(run_nginx, pre_stop=False)),
+                ("client", run_client))
+        for name, fn in runs:
+            if name not in args.runs.split(","):
                 continue
             workdir = Path(tmp) / name
             workdir.mkdir(parents=True)

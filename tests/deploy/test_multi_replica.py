@@ -22,7 +22,7 @@ def runs(tmp_path_factory, request):
     if missing:
         pytest.skip(f"{' and '.join(missing)} not installed (make deploy-tools installs them)")
     out = tmp_path_factory.mktemp("deploy") / "deploy.json"
-    result = bench_deploy.main(["--out", str(out)])
+    result = bench_deploy.main(["--out", str(out), "--runs", "nginx,client"])
     capman = request.config.pluginmanager.getplugin("capturemanager")
     with capman.global_and_fixture_disabled():
         for name, run in result["runs"].items():
@@ -51,8 +51,8 @@ def test_the_drained_replica_loses_none(runs, name):
     drained = run["replicas"][1]
     assert run["goals"]["drained_replica_loses_none"], run["failed_calls"]
     assert drained["exit_code"] == 0
-    # it really was under load when SIGTERM came: calls in flight, or answered after it
-    assert run["goals"]["drained_replica_served_during_drain"], drained
+    # it really was under load when its drain began
+    assert run["goals"]["drained_replica_was_under_load"], drained
     # and it left within its drain delay + grace (+ the time to exit)
     settings = run["settings"]
     assert drained["sigterm_to_exit_s"] <= settings["drain_delay"] + settings["grace"] + 3.0
