@@ -44,7 +44,7 @@ $(TOOLS)/bin/ghz:
 	GOBIN=$(TOOLS)/bin go install github.com/bojand/ghz/cmd/ghz@v0.120.0
 deploy-tools: $(TOOLS)/bin/helm $(TOOLS)/bin/ghz
 	@command -v nginx >/dev/null || command -v /usr/sbin/nginx >/dev/null || \
-	  { apt-get update -qq && apt-get install -y -qq --no-install-recommends nginx; }
+	  { apt-get update -qq && RUNLEVEL=1 apt-get install -y -qq --no-install-recommends nginx; }
 
 setup: $(VENV)/.installed
 
