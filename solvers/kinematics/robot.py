@@ -43,7 +43,9 @@ import numpy as np
 import pinocchio as pin
 
 from solvers.kinematics.batched import BatchedKinematics, ConfigurationMap
-from solvers.kinematics.errors import FrameError, PlanningGroupError, UrdfError
+from solvers.kinematics.branches import BranchIndicator, branch_signs, group_indicators
+from solvers.kinematics.errors import FrameError, UrdfError
+from solvers.kinematics.groups import HeldJoint, held_joints, resolve_group
 
 TASK_AXES: tuple[str, ...] = ("x", "y", "z", "rx", "ry", "rz")
 _GROUP_CACHE_SIZE = 16
@@ -71,34 +73,6 @@ class MimicInfo:
     kind: str = "revolute"  # "revolute" | "prismatic"
 
 
-@dataclass(frozen=True)
-class HeldJoint:
-    """A joint that does not move in a planning group, at ``position`` (rad or m).
-
-    ``leader``: for a mimic joint, the joint it follows ("" otherwise)."""
-
-    name: str
-    position: float
-    leader: str = ""
-
-
-@dataclass(frozen=True)
-class BranchIndicator:
-    """One sign that distinguishes IK branches (elbow, shoulder, wrist).
-
-    ``kind == "sin"``: sign of sin(q[joint]). ``kind == "position"``: sign of coordinate
-    ``axis`` (0..2) of the origin of frame ``frame`` expressed in frame ``in_frame``.
-    ``kind == "det"``: sign of det of the square task Jacobian (fallback for URDFs).
-    """
-
-    name: str
-    kind: str
-    joint: int = -1
-    frame: str = ""
-    in_frame: str = ""
-    axis: int = 0
-
-
 def _validate_q(q, dof: int) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape != (dof,):
@@ -106,11 +80,6 @@ def _validate_q(q, dof: int) -> np.ndarray:
     if not np.all(np.isfinite(q)):
         raise ValueError("joint vector contains NaN or inf")
     return q
-
-
-def neutral_position(joint: JointInfo) -> float:
-    """0 moved inside the joint's limits (rad or m)."""
-    return float(min(max(0.0, joint.lower), joint.upper))
 
 
 class RobotModel:
@@ -373,48 +342,8 @@ class RobotModel:
         ``held_positions``).
         """
         root = self._root
-        index = {j.name: k for k, j in enumerate(root.model_joints)}
-        mimic = {m.name: m for m in root.mimic_joints}
-        cols = []
-        for name in joints:
-            if name in mimic:
-                raise PlanningGroupError(
-                    f"joint {name!r} is a mimic joint: it follows {mimic[name].leader!r} and "
-                    "is never planned on its own; plan its leader", name, "planning_joints",
-                    "mimic")
-            if name not in index:
-                raise PlanningGroupError(
-                    f"robot {root.name!r} has no joint {name!r} (its joints: "
-                    f"{', '.join(index)})", name, "planning_joints", "unknown")
-            if index[name] in cols:
-                raise PlanningGroupError(f"joint {name!r} is listed twice", name,
-                                         "planning_joints", "duplicate")
-            cols.append(index[name])
-        if not cols:
-            raise PlanningGroupError("a planning group needs at least one joint", "",
-                                     "planning_joints", "empty")
-        cols.sort()
-        held = dict(held or {})
-        base = np.array([neutral_position(j) for j in root.model_joints])
-        for name, value in sorted(held.items()):
-            if name in mimic:
-                raise PlanningGroupError(
-                    f"joint {name!r} is a mimic joint: it follows {mimic[name].leader!r}; give "
-                    "the leader's position instead", name, "held_positions", "mimic")
-            k = index.get(name)
-            if k is None:
-                raise PlanningGroupError(f"robot {root.name!r} has no joint {name!r}", name,
-                                         "held_positions", "unknown")
-            if k in cols:
-                raise PlanningGroupError(f"joint {name!r} is planned, so it cannot be held",
-                                         name, "held_positions", "planned")
-            j = root.model_joints[k]
-            v = float(value)
-            if not math.isfinite(v) or not j.lower - 1e-12 <= v <= j.upper + 1e-12:
-                raise PlanningGroupError(
-                    f"held position {v!r} of joint {name!r} is outside its range "
-                    f"[{j.lower!r}, {j.upper!r}]", name, "held_positions", "range")
-            base[k] = v
+        cols, base = resolve_group(root.name, root.model_joints, root.mimic_joints, joints,
+                                   held)
         frame = root.tool_frame if tool_frame is None else tool_frame
         root.frame_id(frame)  # FrameError when unknown
         if len(cols) == len(base) and frame == root.tool_frame:
@@ -443,16 +372,8 @@ class RobotModel:
         if whole:  # only the tool frame differs
             group.branch_indicators = self.branch_indicators
             return group
-        indicators = []
-        for ind in self.branch_indicators:
-            if ind.kind == "sin":
-                if ind.joint in cols:
-                    indicators.append(BranchIndicator(ind.name, "sin",
-                                                      joint=cols.index(ind.joint)))
-            elif ind.kind == "position":
-                indicators.append(ind)
-        if len(group.task_mask) == group.dof and not indicators:
-            indicators.append(BranchIndicator("det", "det"))
+        indicators = group_indicators(self.branch_indicators, cols,
+                                      len(group.task_mask) == group.dof)
         group.branch_indicators = tuple(indicators)
         return group
 
@@ -461,16 +382,8 @@ class RobotModel:
         mimic joints held with their leader last. Empty for the whole robot."""
         if self._whole:
             return ()
-        planned = set(self._cols.tolist())
-        out = [HeldJoint(j.name, float(self._base[k]))
-               for k, j in enumerate(self.model_joints) if k not in planned]
-        index = {j.name: k for k, j in enumerate(self.model_joints)}
-        for m in self.mimic_joints:
-            k = index[m.leader]
-            if k not in planned:
-                out.append(HeldJoint(m.name, m.multiplier * float(self._base[k]) + m.offset,
-                                     m.leader))
-        return tuple(out)
+        return held_joints(self.model_joints, self.mimic_joints, self._cols.tolist(),
+                           self._base)
 
     # ------------------------------------------------------------------ kinematics
     def fk(self, q: np.ndarray, frame: str | None = None):
@@ -610,26 +523,16 @@ class RobotModel:
     def branch_signs(self, q: np.ndarray, eps: float = 1e-9) -> tuple[int, ...]:
         """The sign (+1, -1, or 0 on the singular surface) of each branch indicator."""
         q = _validate_q(q, self.dof)
-        out = []
         data = None
-        for ind in self.branch_indicators:
-            if ind.kind == "sin":
-                v = math.sin(q[ind.joint])
-            elif ind.kind == "position":
-                if data is None:
-                    data = self._model.createData()
-                    pin.framesForwardKinematics(self._model, data, self._pin_q(q))
-                a = data.oMf[self._frame_ids[ind.in_frame]]
-                b = data.oMf[self._frame_ids[ind.frame]]
-                v = float((a.rotation.T @ (b.translation - a.translation))[ind.axis])
-            elif ind.kind == "det":
-                jac = self.task_jacobian(q)
-                scale = float(np.prod(np.linalg.norm(jac, axis=1)) or 1.0)
-                v = float(np.linalg.det(jac)) / scale
-            else:  # pragma: no cover - validated at construction
-                raise ValueError(ind.kind)
-            out.append(0 if abs(v) <= eps else (1 if v > 0 else -1))
-        return tuple(out)
+
+        def frame_pose(name):
+            nonlocal data
+            if data is None:
+                data = self._model.createData()
+                pin.framesForwardKinematics(self._model, data, self._pin_q(q))
+            return data.oMf[self._frame_ids[name]]
+
+        return branch_signs(self.branch_indicators, q, frame_pose, self.task_jacobian, eps)
 
     def branch_label(self, q: np.ndarray) -> str:
         """Human-readable branch label, e.g. ``"shoulder+,elbow-,wrist+"`` ("" if none).
