@@ -8,7 +8,10 @@ configurations in the joint box):
 - ``fk_jacobian``: ``RobotModel.fk_jacobians`` (pose and LOCAL_WORLD_ALIGNED Jacobian in one
   pass) against the per-sample loop ``pin.computeJointJacobians`` + ``updateFramePlacement`` +
   ``getFrameJacobian``;
-- ``jacobian``: ``RobotModel.jacobians`` against a loop of ``pin.computeFrameJacobian``.
+- ``jacobian``: ``RobotModel.jacobians`` against a loop of ``pin.computeFrameJacobian``;
+- ``dls``: ``solvers.kinematics.dls.refine_many`` (Cartesian knots solved together) against
+  a loop of ``dls.refine`` (one pose at a time, as the knot solver does), UR5, seeds 0.05 rad
+  from the solutions.
 
 Both sides run interleaved in the same process; best and median of the repeats are written
 (the machine is shared, the best run is the steadier figure). The headline is UR5, m = 1000.
@@ -29,7 +32,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from solvers.kinematics.model import builtin_robots
+from solvers.kinematics import dls
+from solvers.kinematics.builtin import builtin_robots
 
 RESULTS = Path(__file__).parent / "results" / "kinematics.json"
 
@@ -107,6 +111,31 @@ def bench_robot(name: str, m: int, repeats: int) -> list[dict]:
     return rows
 
 
+def bench_dls(m: int, repeats: int) -> dict:
+    robot = builtin_robots()["ur5"]
+    rng = np.random.default_rng(1)
+    q_true = robot.home + rng.uniform(-0.5, 0.5, (m, 6))
+    p_t, r_t = robot.fk_many(q_true)
+    seeds = q_true + rng.uniform(-0.05, 0.05, q_true.shape)
+
+    def loop():
+        return [dls.refine(robot, s, (p, r)) for s, p, r in zip(seeds, p_t, r_t, strict=True)]
+
+    ok_many = dls.refine_many(robot, seeds, p_t, r_t)[3]
+    assert ok_many.all() and all(s.converged for s in loop())
+    t = interleaved({"batched": lambda: dls.refine_many(robot, seeds, p_t, r_t),
+                     "loop": loop}, repeats)
+    best_b, best_l = min(t["batched"]), min(t["loop"])
+    med_b, med_l = statistics.median(t["batched"]), statistics.median(t["loop"])
+    print(f"{'ur5':12s} m={m:6d} {'dls':12s} batched {best_b * 1e3:8.3f} ms  "
+          f"one-pose loop  {best_l * 1e3:8.3f} ms  speed-up x{best_l / best_b:5.2f} "
+          f"(median x{med_l / med_b:5.2f})", flush=True)
+    return {"robot": "ur5", "samples": m, "what": "dls", "repeats": repeats,
+            "batched_best_s": best_b, "loop_best_s": best_l, "batched_median_s": med_b,
+            "loop_median_s": med_l, "speedup_best": best_l / best_b,
+            "speedup_median": med_l / med_b}
+
+
 def main(argv: list[str] | None = None) -> dict:
     argv = sys.argv[1:] if argv is None else argv
     quick = "--quick" in argv
@@ -116,12 +145,15 @@ def main(argv: list[str] | None = None) -> dict:
     rows = []
     for name, m in cases:
         rows += bench_robot(name, m, repeats if m <= 1000 else max(3, repeats // 5))
+    for m in ((50,) if quick else (50, 200)):
+        rows.append(bench_dls(m, max(3, repeats // 3)))
     out = {
         "python": platform.python_version(), "machine": platform.machine(),
         "pinocchio": pin.__version__,
         "note": "batched = RobotModel.fk_many / fk_jacobians / jacobians; loop = one Pinocchio "
-                "call per sample (the implementation they replaced); interleaved in one run, "
-                "best and median wall time; shared 2-core machine",
+                "call per sample (the implementation they replaced); dls: refine_many vs a "
+                "loop of dls.refine; interleaved in one run, best and median wall time; "
+                "shared 2-core machine",
         "results": rows,
     }
     if not quick:

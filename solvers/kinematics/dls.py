@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from solvers.kinematics.so3 import jlog3_many, log3_many
+
 POSITION_TOL = 1e-10  # m
 ORIENTATION_TOL = 1e-10  # rad
 
@@ -122,7 +124,6 @@ class DlsSolver:
         return IkSolution(q, name, pos, rot, converged, it)
 
 
-
 def refine(robot, q, pose, frame: str | None = None, mask=None, iterations: int = 60,
            damping: float = 1e-9, tol: float = POSITION_TOL) -> IkSolution:
     """A few damped steps on the task error from ``q`` (no multi-start, no branch label).
@@ -133,3 +134,76 @@ def refine(robot, q, pose, frame: str | None = None, mask=None, iterations: int 
     solver = DlsSolver(robot, frame, tol, tol, mask)
     return solver.solve(np.asarray(q, dtype=float), pose, max_iter=iterations, damping=damping,
                         label=False)
+
+
+# ====================================================================== many poses at once
+def _errors_many(robot, q, p_t, r_t, frame, mask, pos_rows, rot_rows):
+    """Masked errors (k, r), position / orientation norms (k,), masked Jacobians (k, r, dof)."""
+    p, rot, jac = robot.fk_jacobians(q, frame)
+    e = np.empty((len(q), 6))
+    e[:, :3] = p_t - p
+    err_rot = r_t @ np.transpose(rot, (0, 2, 1))
+    e[:, 3:] = log3_many(err_rot)
+    if rot_rows.size:
+        jac[:, 3:] = jlog3_many(e[:, 3:]) @ jac[:, 3:]
+    pos = np.linalg.norm(e[:, pos_rows], axis=1) if pos_rows.size else np.zeros(len(q))
+    ang = np.linalg.norm(e[:, rot_rows], axis=1) if rot_rows.size else np.zeros(len(q))
+    return e[:, mask], pos, ang, jac[:, mask]
+
+
+def refine_many(robot, q0, positions, rotations, frame: str | None = None, mask=None,
+                iterations: int = 60, damping: float = 1e-9, tol: float = POSITION_TOL,
+                max_step: float = 0.5):
+    """:func:`refine` for m poses at once, vectorised over the samples.
+
+    Row i is solved from ``q0[i]`` towards (``positions[i]``, ``rotations[i]``) by the same
+    iteration as :meth:`DlsSolver.solve` (Sugihara damping, step clipped to ``max_step`` rad or
+    m, projection on the limits, up to 8 halvings while the cost does not decrease), with
+    :meth:`RobotModel.fk_jacobians` for the kinematics; a row stops when it converges or
+    stalls.
+
+    Returns
+    -------
+    q (m, dof), position errors (m,) in m, orientation errors (m,) in rad, converged (m,) bool
+    """
+    q = np.clip(np.array(q0, dtype=float, ndmin=2), robot.lower, robot.upper)
+    p_t = np.asarray(positions, dtype=float).reshape(-1, 3)
+    r_t = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
+    if not len(q) == len(p_t) == len(r_t):
+        raise ValueError(f"{len(q)} seeds for {len(p_t)} positions and {len(r_t)} rotations")
+    mask = np.array(robot.task_mask if mask is None else mask, dtype=int)
+    pos_rows, rot_rows = mask[mask < 3], mask[mask >= 3]
+    eye = np.eye(robot.dof)
+    e, pos, ang, jac = _errors_many(robot, q, p_t, r_t, frame, mask, pos_rows, rot_rows)
+    active = ~((pos <= tol) & (ang <= tol))
+    for _ in range(iterations):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        ei, ji = e[idx], jac[idx]
+        cost = np.einsum("ki,ki->k", ei, ei)
+        jt = np.transpose(ji, (0, 2, 1))
+        lhs = jt @ ji + (0.5 * cost + damping)[:, None, None] * eye
+        dq = np.linalg.solve(lhs, (jt @ ei[:, :, None]))[:, :, 0]
+        big = np.max(np.abs(dq), axis=1)
+        dq *= np.where(big > max_step, max_step / np.maximum(big, 1e-300), 1.0)[:, None]
+        pending = np.arange(idx.size)
+        for _ in range(8):  # backtracking on the cost, for the rows not yet accepted
+            rows = idx[pending]
+            q_new = np.clip(q[rows] + dq[pending], robot.lower, robot.upper)
+            e_n, pos_n, ang_n, jac_n = _errors_many(robot, q_new, p_t[rows], r_t[rows], frame,
+                                                    mask, pos_rows, rot_rows)
+            ok = (np.einsum("ki,ki->k", e_n, e_n) < cost[pending]) | ((pos_n <= tol)
+                                                                      & (ang_n <= tol))
+            acc = rows[ok]
+            step = np.max(np.abs(q_new[ok] - q[acc]), axis=1) if acc.size else np.zeros(0)
+            q[acc], e[acc], pos[acc], ang[acc], jac[acc] = (q_new[ok], e_n[ok], pos_n[ok],
+                                                            ang_n[ok], jac_n[ok])
+            active[acc[step < 1e-15]] = False  # no progress left
+            pending = pending[~ok]
+            if pending.size == 0:
+                break
+            dq[pending] *= 0.5
+        active[idx[pending]] = False  # stationary: a local minimum or a joint limit
+        active &= ~((pos <= tol) & (ang <= tol))
+    return q, pos, ang, (pos <= tol) & (ang <= tol)
