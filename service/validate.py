@@ -368,7 +368,9 @@ def _planning_group(bad: _Collector, spec: pb.RobotSpec, robot, names: list[str]
         planning = list(names)
     else:
         chain = set(robot.chain_joints(tool_frame))
-        planning = given or [n for n in robot.joint_names if n in chain]
+        # default: the tool frame's chain, less the joints the request holds
+        planning = given or [n for n in robot.joint_names
+                             if n in chain and n not in spec.held_positions]
         if not planning:
             bad.add(errors.INVALID_VALUE, f"{path}.tool_frame",
                     f"no movable joint moves tool frame {tool_frame!r} of robot "

@@ -82,7 +82,7 @@ def cartesian_request(case, methods=("cubic_spline",)) -> tuple[pb.PlanRequest, 
                                 time_from_start=dur(t), shape=pb.SEGMENT_SHAPE_LINE)
               for p, t in ((p0, 0.0), (p1, 3.0))]
     spec = pb.RobotSpec(urdf=text, tool_frame=frame, held_positions=held)
-    if case in ("two_arm", "gantry_rail_held"):
+    if case == "two_arm":  # (gantry_rail_held: the default group less the held rail)
         spec.planning_joints.extend(names)
     req = pb.PlanRequest(
         robot=spec, methods=list(methods),
@@ -217,7 +217,8 @@ def test_a_joint_with_no_velocity_limit_anywhere_names_the_joint_and_field(isoch
      'robot.held_positions["finger_joint2"]'),
     (lambda r: r.robot.held_positions.update({"finger_joint1": 0.5}), "POSITION_OUT_OF_RANGE",
      'robot.held_positions["finger_joint1"]'),
-    (lambda r: r.robot.held_positions.update({"arm_joint3": 0.1}), "INVALID_VALUE",
+    (lambda r: (r.robot.planning_joints.extend(rs.ARM7_JOINTS),
+                r.robot.held_positions.update({"arm_joint3": 0.1})), "INVALID_VALUE",
      'robot.held_positions["arm_joint3"]'),
     (lambda r: r.robot.planning_joints.extend(["arm_joint1", "wrist"]), "UNKNOWN_JOINT",
      "robot.planning_joints[1]"),
