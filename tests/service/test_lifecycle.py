@@ -126,7 +126,7 @@ def test_reflection_describes_the_service_well_enough_to_call_it(isochron_channe
     pool = descriptor_pool.DescriptorPool(db)
     service = pool.FindServiceByName(SERVICE)
     assert {m.name for m in service.methods} == {"Plan", "Sample", "ListRobots",
-                                                  "ListMethods"}
+                                                  "ListMethods", "DescribeRobot"}
     # call ListMethods with message classes built only from the reflected descriptors
     method = service.FindMethodByName("ListMethods")
     request_cls = message_factory.GetMessageClass(method.input_type)
