@@ -400,3 +400,24 @@ def test_path_singular_on_the_seed_branch_uses_another_branch_unless_strict():
     assert {robot.branch_label(q) for q in res.q} == {res.branch}
     assert np.max(np.abs(np.diff(res.q, axis=0))) < 0.25
     assert res.max_residual < 1e-9 and res.max_orientation_residual < 1e-9
+
+
+def test_multi_start_seeds_are_the_halton_sequence_after_zero():
+    """scipy.stats.qmc.Halton (unscrambled) against the radical inverse written here."""
+    from solvers.kinematics.ik import halton
+
+    primes = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71]
+
+    def radical_inverse(i, base):
+        f, r = 1.0, 0.0
+        while i > 0:
+            f /= base
+            r += f * (i % base)
+            i //= base
+        return r
+
+    for d in (1, 2, 6, 7, 20):
+        got = halton(50, d)
+        want = np.array([[radical_inverse(i, primes[k]) for k in range(d)]
+                         for i in range(1, 51)])
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
