@@ -5,7 +5,8 @@ The request is checked completely before any solver runs; the result is a
 turns into a :class:`solvers.problem.Problem`. Each violation names the field path
 (``joint_waypoints.points[3].positions[2]``) and the bad value; they become one
 ``BadRequest`` (see :mod:`service.errors`). Checks: presence of the motion, finite numbers
-(no NaN/inf), joint counts, unknown / duplicate / missing joint names, strictly increasing
+(no NaN/inf), joint counts, unknown / duplicate / mimic joint names, the planning group and
+held positions (the robot's joints a request does not plan are held), strictly increasing
 waypoint times starting at 0, finite positive limits (a needed limit missing everywhere is
 MISSING_LIMIT naming ``limits[...]``), robot name / URDF / tool frame, method and option
 names, and the size caps of :class:`service.config.ServerConfig`.
