@@ -5,7 +5,8 @@ The request is checked completely before any solver runs; the result is a
 turns into a :class:`solvers.problem.Problem`. Each violation names the field path
 (``joint_waypoints.points[3].positions[2]``) and the bad value; they become one
 ``BadRequest`` (see :mod:`service.errors`). Checks: presence of the motion, finite numbers
-(no NaN/inf), joint counts, unknown / duplicate / missing joint names, strictly increasing
+(no NaN/inf), joint counts, unknown / duplicate / mimic joint names, the planning group and
+held positions (the robot's joints a request does not plan are held), strictly increasing
 waypoint times starting at 0, finite positive limits (a needed limit missing everywhere is
 MISSING_LIMIT naming ``limits[...]``), robot name / URDF / tool frame, method and option
 names, and the size caps of :class:`service.config.ServerConfig`.
@@ -368,7 +369,9 @@ def _planning_group(bad: _Collector, spec: pb.RobotSpec, robot, names: list[str]
         planning = list(names)
     else:
         chain = set(robot.chain_joints(tool_frame))
-        planning = given or [n for n in robot.joint_names if n in chain]
+        # default: the tool frame's chain, less the joints the request holds
+        planning = given or [n for n in robot.joint_names
+                             if n in chain and n not in spec.held_positions]
         if not planning:
             bad.add(errors.INVALID_VALUE, f"{path}.tool_frame",
                     f"no movable joint moves tool frame {tool_frame!r} of robot "
