@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from solvers.cartesian.orientation import rotation_vector
 from solvers.kinematics import dls
 from solvers.kinematics.ik import PathTrackingError, UnreachablePoseError, ik, ik_path
 from solvers.problem import SolverError
@@ -23,15 +22,6 @@ from solvers.problem import SolverError
 RESIDUAL_TOL = 1e-10
 #: a pose whose residual stays above this is unreachable (m / rad)
 UNREACHABLE_TOL = 1e-6
-
-
-def dls_refine(robot, frame, q: np.ndarray, p_target: np.ndarray, rot_target: np.ndarray,
-               mask, iterations: int = 60, damping: float = 1e-6) -> tuple[np.ndarray, float]:
-    """Damped least squares on the task error from ``q`` (:func:`solvers.kinematics.dls.refine`,
-    the project's one DLS solver); returns (q, residual norm in m|rad)."""
-    sol = dls.refine(robot, q, (p_target, rot_target), frame, mask, iterations, damping,
-                     RESIDUAL_TOL)
-    return sol.q, sol.residual
 
 
 def solve_path(robot, frame, positions, rotations, seed, point_of_sample):
@@ -99,29 +89,6 @@ def _on_path(err: SolverError, point_of_sample, positions, what: str) -> SolverE
     return out
 
 
-def newton_knots(robot, frame, seeds: np.ndarray, p_target: np.ndarray,
-                 rot_target: np.ndarray, iterations: int = 6) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss-Newton steps on the masked task error of every knot at once (batched kinematics),
-    from seeds on the same branch close to the solution (the dense IK grid): (q (m, dof),
-    residual norm (m,), m|rad). Knots that do not converge are left to :func:`dls_refine`.
-    """
-    mask = list(robot.task_mask)
-    q = np.array(seeds, dtype=float)
-    res = np.full(len(q), np.inf)
-    for _ in range(iterations + 1):
-        p, rot, jac = robot.fk_jacobians(q, frame)
-        err = np.concatenate([p_target - p, rotation_vector(
-            rot_target @ np.transpose(rot, (0, 2, 1)))], axis=1)[:, mask]
-        res = np.linalg.norm(err, axis=1)
-        if np.all(res <= RESIDUAL_TOL):
-            break
-        j = jac[:, mask, :]
-        jt = np.transpose(j, (0, 2, 1))
-        step = np.linalg.solve(jt @ j + 1e-9 * np.eye(q.shape[1]), (jt @ err[:, :, None]))
-        q = np.clip(q + step[:, :, 0], robot.lower, robot.upper)
-    return q, res
-
-
 class KnotSolver:
     """IK at arbitrary path parameters, seeded from the nearest solved one, cached."""
 
@@ -154,12 +121,11 @@ class KnotSolver:
             # seed: linear blend of the two bracketing grid solutions (same branch)
             f = ((sm - left) / np.maximum(right - left, 1e-300))[:, None]
             seeds = (1 - f) * self.q_sorted[idx - 1] + f * self.q_sorted[idx]
-            q_new, res_new = newton_knots(self.robot, self.frame, seeds, p_req, rot_req)
+            # every new knot at once, by the project's one DLS solver
+            q_new, pos, ang, _ = dls.refine_many(self.robot, seeds, p_req, rot_req,
+                                                 self.frame, tol=RESIDUAL_TOL)
             for j, i in enumerate(missing):
-                q, res = q_new[j], res_new[j]
-                if not res <= RESIDUAL_TOL:  # not converged together: on its own
-                    q, res = dls_refine(self.robot, self.frame, seeds[j], p_req[j],
-                                        rot_req[j], self.robot.task_mask)
+                q, res = q_new[j], float(np.hypot(pos[j], ang[j]))
                 self.solves += 1
                 if res > UNREACHABLE_TOL:
                     k = int(np.clip(np.searchsorted(self.path.boundaries, sm[j]), 0,

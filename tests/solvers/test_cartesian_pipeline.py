@@ -448,9 +448,8 @@ def test_a_knot_the_ik_cannot_reach_names_the_point_of_its_segment(monkeypatch, 
     np.testing.assert_allclose(path.boundaries, [0.0, 0.75, 1.0])
     robot = get_robot("planar_2dof")
     solver = path_ik.KnotSolver(robot, None, path, np.array([0.0, 1.0]), np.zeros((2, 2)))
-    monkeypatch.setattr(path_ik, "dls_refine", lambda robot, frame, q, *a, **k: (q, 1.0))
-    monkeypatch.setattr(path_ik, "newton_knots",
-                        lambda robot, frame, seeds, *a, **k: (seeds, np.ones(len(seeds))))
+    monkeypatch.setattr(path_ik.dls, "refine_many", lambda robot, seeds, *a, **k: (
+        seeds, np.ones(len(seeds)), np.zeros(len(seeds)), np.zeros(len(seeds), bool)))
     with pytest.raises(SolverError) as err:
         solver(np.array([s]))
     assert err.value.reason == "UNREACHABLE_POSE" and err.value.index == point
@@ -551,8 +550,8 @@ def test_rotation_vector_of_the_yaw_error_matches_the_rotation_it_was_built_from
 
 @pytest.mark.parametrize("case", ["scara", "ur5"])
 def test_knot_ik_solved_together_reaches_the_requested_poses(case):
-    """The batched Gauss-Newton IK of the knots: forward kinematics by Pinocchio straight from
-    the URDF at the returned joints equals the requested pose (eq. 3 line, SLERP) to 1e-9."""
+    """The knots' IK, solved together: forward kinematics by Pinocchio straight from the URDF
+    at the returned joints equals the requested pose (eq. 3 line, SLERP) to 1e-9."""
     robot, points, (a, b) = (_scara_line if case == "scara" else _ur5_line)()
     req = CartesianRequest(tuple(points), position_tolerance=1e-3, orientation_tolerance=1e-2)
     problem, _ = prepare(robot, req, robot.default_limits(), MotionType.COORDINATED,
