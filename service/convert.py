@@ -100,10 +100,12 @@ def _cartesian_field(err: SolverError) -> str:
 
 
 def select_methods(inp: PlanInput, problem: Problem) -> list[str]:
-    """The methods to run: those asked for, else every registered one that applies."""
+    """The methods to run: those asked for, else every registered one that applies and is
+    not run only on request."""
     if inp.methods:
         return list(inp.methods)
-    return [name for name, m in METHODS.items() if solver_plan.applicable(m, problem) is None]
+    return [name for name, m in METHODS.items()
+            if not m.on_request and solver_plan.applicable(m, problem) is None]
 
 
 # --------------------------------------------------------------------------- results
@@ -266,7 +268,8 @@ def encode_method(method: Method) -> pb.MethodInfo:
     return pb.MethodInfo(
         name=method.name, description=method.description, source=method.source,
         options=[pb.MethodOption(name=o.name, unit=o.unit, default_value=float(o.default),
-                                 description=o.description) for o in method.options])
+                                 description=o.description) for o in method.options],
+        on_request=method.on_request)
 
 
 # --------------------------------------------------------------------------- samples

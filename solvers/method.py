@@ -40,6 +40,8 @@ class Method:
     ``local_support``: how many knots on each side of an interval its shape depends on (0:
     its two ends alone, as joint-linear interpolation or a Hermite cubic with given end
     velocities); the Cartesian step search checks an interval on a window that wide.
+    ``on_request``: run only when the request names it (its solve costs far more than the
+    others'); a Plan without a method list runs every other method that applies.
     """
 
     name: str
@@ -52,6 +54,7 @@ class Method:
     cartesian_knots: str = "search"
     reuses_knots_of: str | None = None
     local_support: int = 1
+    on_request: bool = False
 
     def option_defaults(self) -> dict[str, float]:
         return {o.name: o.default for o in self.options}

@@ -95,8 +95,9 @@ def _waypoints(problem: Problem) -> np.ndarray:
 
 def plan(problem: Problem, methods: Sequence[str] = (),
          options: Mapping[str, Mapping[str, Any]] | None = None) -> list[MethodResult]:
-    """Run ``methods`` (default: all registered) on ``problem``, in registry order."""
-    names = list(methods) or list(METHODS)
+    """Run ``methods`` (default: every registered one not run only on request) on
+    ``problem``, in registry order."""
+    names = list(methods) or [name for name, m in METHODS.items() if not m.on_request]
     options = options or {}
     results = []
     for name in names:

@@ -460,4 +460,5 @@ METHOD = Method(
         Option("time_cap", "s", 2.0, "wall-time cap of each IPOPT solve"),
     ),
     reuses_knots_of="cubic_spline",
+    on_request=True,  # an IPOPT solve per plan: run when asked for by name
 )

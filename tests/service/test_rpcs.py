@@ -310,3 +310,22 @@ def test_plan_with_inline_urdf_takes_its_velocity_limits_and_request_acceleratio
     # velocity="2.0" in the URDF: eq. 8-9 segment time max |dq| / V
     assert seconds(result.duration) == pytest.approx(1.0 / 2.0, abs=1e-9)
     assert [c.velocity.limit for c in result.joint_checks] == [2.0, 2.0]
+
+
+def test_a_method_run_on_request_only_is_listed_so_and_runs_when_named(isochron_stub):
+    """ListMethods marks the on-request methods (the registry's flag); a Plan without a method
+    list leaves them out, a Plan naming one runs it."""
+    listed = {m.name: m.on_request for m in isochron_stub.ListMethods(
+        pb.ListMethodsRequest(), timeout=30).methods}
+    assert listed == {name: m.on_request for name, m in METHODS.items()}
+    on_request = [name for name, flag in listed.items() if flag]
+    assert "topp_jerk" in on_request
+    request = pb.PlanRequest(
+        robot=pb.RobotSpec(name="planar_2dof"),
+        joint_waypoints=pb.JointWaypoints(joint_names=["joint1", "joint2"], points=[
+            pb.JointPoint(positions=[0.0, 0.0]), pb.JointPoint(positions=[0.5, -0.3])]))
+    default = [r.method for r in isochron_stub.Plan(request, timeout=120).results]
+    assert not set(on_request) & set(default)
+    request.methods.append("topp_jerk")
+    (named,) = isochron_stub.Plan(request, timeout=120).results
+    assert named.method == "topp_jerk" and named.status == pb.METHOD_STATUS_OK, named.message
