@@ -313,3 +313,19 @@ def test_a_huge_path_answers_cleanly_with_bounded_grids():
         assert res.reason == "INFEASIBLE"
         tried = [int(n) for n in re.findall(r"(\d+) grid points, seidel", res.message)]
         assert tried and max(tried) <= 4 * MAX_AUTO_GRID_POINTS * 1.05
+
+
+def test_doubled_grid_is_skipped_where_the_exact_check_shows_the_limits_hold():
+    problem = _random(4, n=5)
+    result = _run(problem)
+    assert result.limits_ok  # the central exact check: every peak within its limit
+    assert not any(d.name == "doubled_grid_duration" for d in result.diagnostics)
+    forced = _run(problem, doubling_check=2)
+    assert _diag(forced, "doubled_grid_duration").values[0] > 0
+    assert forced.trajectory.duration == result.trajectory.duration
+
+
+def test_toppra_options_are_listed_with_the_certificate_off_by_default():
+    options = {o.name: o for o in METHODS["toppra"].options}
+    assert options["certificate"].default == 0
+    assert options["doubling_check"].default == 1
