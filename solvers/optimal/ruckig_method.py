@@ -377,9 +377,10 @@ def _deviation(traj: Trajectory, seg_times: np.ndarray, points: np.ndarray, path
         step = max(1, 1_000_000 // (2 * per * per))  # segments per block of distances
         for i in range(0, m, step):
             qb, cb = q[i:i + step], curve[i:i + step]
-            d2 = (np.sum(qb * qb, axis=2)[:, :, None] + np.sum(cb * cb, axis=2)[:, None, :]
-                  - 2.0 * np.einsum("spd,scd->spc", qb, cb))
-            d_sp[i:i + step] = np.sqrt(np.maximum(np.min(d2, axis=2), 0.0))
+            cross = np.matmul(qb, np.swapaxes(-2.0 * cb, 1, 2))  # -2 q.c
+            cross += np.sum(cb * cb, axis=2)[:, None, :]
+            d2 = np.sum(qb * qb, axis=2) + np.min(cross, axis=2)  # min over c of |q - c|^2
+            d_sp[i:i + step] = np.sqrt(np.maximum(d2, 0.0))
         k = int(np.argmax(d_sp))
         if d_sp.flat[k] > 0:
             worst_spline = (float(d_sp.flat[k]), float(t.flat[k]))
