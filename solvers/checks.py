@@ -81,6 +81,7 @@ class Measured:
         self.traj = traj
         self._peaks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._jumps: dict[int, np.ndarray] = {}
+        self._position_scale: np.ndarray | None = None
 
     def peaks(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
         if derivative not in self._peaks:
@@ -96,11 +97,13 @@ class Measured:
         """Per joint, the size of a derivative: its exact peak (positions: the largest
         value at a piece end, enough for a tolerance)."""
         if derivative == 0:
-            idx = np.arange(self.traj.pieces)
-            ends = np.abs(np.concatenate([
-                self.traj.piece_values(idx, np.zeros(len(idx))),
-                self.traj.piece_values(idx, np.diff(self.traj.breaks))]))
-            return ends.max(axis=0)
+            if self._position_scale is None:
+                idx = np.arange(self.traj.pieces)
+                ends = np.abs(np.concatenate([
+                    self.traj.piece_values(idx, np.zeros(len(idx))),
+                    self.traj.piece_values(idx, np.diff(self.traj.breaks))]))
+                self._position_scale = ends.max(axis=0)
+            return self._position_scale
         return self.peaks(derivative)[0]
 
 
