@@ -14,7 +14,8 @@
   6 joints x 8 waypoints (median of 15, each on other seeded waypoints) and x 512 waypoints
   (median of 3), beside one direct toppra call on the same 8 waypoints and default grid,
   for this tree and for a baseline commit (``git archive`` of it into a temporary
-  directory, each in a fresh subprocess, alternating), so the ratios come from one run.
+  directory, each in a fresh subprocess, alternating for three rounds), so the ratios come
+  from one run.
 
 Every measurement is cold: the toppra timing memo (:data:`toppra_method._TIMED`, which
 lets ruckig reuse toppra's timing within one Plan) is cleared before each repetition.
@@ -184,11 +185,14 @@ for seed in range(15):
     out["plan_8"].append(t)
     for r in results:
         out["methods_8"].setdefault(r.method, []).append(r.solve_time)
+each_512 = []
 for seed in range(3):
     p = problem(512, seed)
     t, results = timed(lambda: plan(p))
     out["plan_512"].append(t)
+    each_512.append({"plan_s": t, **{r.method: r.solve_time for r in results}})
 summary = {k: statistics.median(v) for k, v in out.items() if k != "methods_8"}
+summary["plan_512_each_seed"] = each_512
 summary["methods_8_median_solve_s"] = {m: statistics.median(v)
                                         for m, v in out["methods_8"].items()}
 summary["statuses_512"] = {r.method: r.status for r in results}
@@ -204,23 +208,38 @@ def _time_plan(root: Path) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def plan_time(baseline: str | None = BASELINE) -> dict:
-    """Whole-Plan times of this tree and of ``baseline`` (alternating, one run each)."""
-    out: dict = {"baseline_commit": baseline}
+def plan_time(baseline: str | None = BASELINE, rounds: int = 3) -> dict:
+    """Whole-Plan times of this tree and of ``baseline``, alternating (before, after) for
+    ``rounds`` rounds; each figure is the median over the rounds of the per-round medians,
+    and each ratio the median of the per-round ratios (the machine's load changes)."""
+    out: dict = {"baseline_commit": baseline, "rounds": rounds, "per_round": []}
     with tempfile.TemporaryDirectory() as tmp:
         if baseline:
             archive = subprocess.run(["git", "-C", str(REPO), "archive", baseline],
                                      capture_output=True, check=True).stdout
             subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-            out["before"] = _time_plan(Path(tmp))
-        out["after"] = _time_plan(REPO)
-    after = out["after"]
-    out["after_plan_8_over_direct_toppra"] = after["plan_8"] / after["direct_toppra_8"]
-    if "before" in out:
-        before = out["before"]
-        out["before_plan_8_over_direct_toppra"] = before["plan_8"] / before["direct_toppra_8"]
-        out["after_over_before_plan_8"] = after["plan_8"] / before["plan_8"]
-        out["after_over_before_plan_512"] = after["plan_512"] / before["plan_512"]
+        for _ in range(rounds):
+            row = {}
+            if baseline:
+                row["before"] = _time_plan(Path(tmp))
+            row["after"] = _time_plan(REPO)
+            out["per_round"].append(row)
+    sides = ["before", "after"] if baseline else ["after"]
+    for side in sides:
+        runs = [r[side] for r in out["per_round"]]
+        out[side] = {k: statistics.median(r[k] for r in runs)
+                     for k in ("plan_8", "direct_toppra_8", "plan_512")}
+        out[side]["methods_8_median_solve_s"] = {
+            m: statistics.median(r["methods_8_median_solve_s"][m] for r in runs)
+            for m in runs[0]["methods_8_median_solve_s"]}
+        out[side]["statuses_512"] = runs[-1]["statuses_512"]
+        out[side]["plan_512_each_seed_last_round"] = runs[-1].get("plan_512_each_seed")
+        out[f"{side}_plan_8_over_direct_toppra"] = statistics.median(
+            r["plan_8"] / r["direct_toppra_8"] for r in runs)
+    if baseline:
+        for key in ("plan_8", "plan_512"):
+            out[f"after_over_before_{key}"] = statistics.median(
+                r["after"][key] / r["before"][key] for r in out["per_round"])
     return out
 
 
@@ -289,7 +308,7 @@ def main(argv: list[str] | None = None) -> dict:
     for side in ("before", "after"):
         if side in pt:
             r = pt[side]
-            ratio = r["plan_8"] / r["direct_toppra_8"]
+            ratio = pt[f"{side}_plan_8_over_direct_toppra"]
             print(f"Plan ({side}): 6x8 every method {1e3 * r['plan_8']:.1f} ms median, direct "
                   f"toppra {1e3 * r['direct_toppra_8']:.2f} ms (x{ratio:.1f}); "
                   f"6x512 {1e3 * r['plan_512']:.0f} ms")
