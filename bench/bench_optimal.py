@@ -17,7 +17,7 @@
   directory, each in a fresh subprocess, alternating for three rounds), so the ratios come
   from one run.
 
-Every measurement is cold: the toppra timing memo (:data:`toppra_method._TIMED`, which
+Every measurement is cold: the toppra timing memo (:func:`toppra_timing.time_path`, which
 lets ruckig reuse toppra's timing within one Plan) is cleared before each repetition.
 
 Run: ``python -m bench.bench_optimal [--baseline COMMIT]`` (default :data:`BASELINE`, ``''``
@@ -51,10 +51,10 @@ BASELINE = "85cebad"
 
 
 def _cold() -> None:
-    """Forget toppra's remembered timings (absent in older trees)."""
-    memo = getattr(toppra_method, "_TIMED", None)
-    if memo is not None:
-        memo.clear()
+    """Forget toppra's remembered timings."""
+    from solvers.optimal.toppra_timing import forget_timings
+
+    forget_timings()
 
 
 def make_problem(seed: int = 0) -> Problem:
@@ -154,10 +154,11 @@ from solvers.optimal.path import build_path, make_grid
 from solvers.plan import plan
 from solvers.problem import Limits, Problem
 
-def cold():
-    memo = getattr(toppra_method, "_TIMED", None)
-    if memo is not None:
-        memo.clear()
+try:  # the timing memo (absent in older trees)
+    from solvers.optimal.toppra_timing import forget_timings as cold
+except ImportError:
+    def cold():
+        pass
 
 LIM = Limits(np.array([2.0, 2.0, 2.5, 3.0, 3.0, 3.5]), np.array([4.0, 4.0, 5.0, 8.0, 8.0, 10.0]),
              np.array([20.0, 20.0, 25.0, 40.0, 40.0, 50.0]))
