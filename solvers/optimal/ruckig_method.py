@@ -45,8 +45,9 @@ joint at a time, each rest to rest, the others holding.
 
 Exact output: inside a Ruckig phase the jerk is constant, so each joint is a cubic. The
 trajectory's pieces are the union of every joint's phase boundaries; each piece's cubic is
-[p, v, a/2, j/6] from ``at_time`` at its start and the phase's jerk, and each piece's end is
-verified against ``at_time`` at the next boundary.
+[p, v, a/2, j/6] at its start, integrated from the joint's phase start with the phase's jerk,
+every piece end checked, each segment's end against ``at_time``
+(:mod:`solvers.optimal.ruckig_pieces`, all segments at once).
 
 Ruckig leaves the geometric path between the waypoints; the diagnostics give the largest
 joint-space (Euclidean, rad) distance of the trajectory from the polyline through the
@@ -73,6 +74,11 @@ from solvers.optimal.path import (
     distinct_waypoints,
     validate_limits,
 )
+from solvers.optimal.ruckig_pieces import (  # noqa: F401  (re-exported for direct callers)
+    exact_chain,
+    exact_trajectory,
+    ruckig_segment,
+)
 from solvers.problem import Diagnostic, MotionType, Problem, Reason, Solution, SolverError
 from solvers.trajectory import Trajectory, hold
 
@@ -88,131 +94,6 @@ _SCALES = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)
 def _sync(motion: MotionType):
     return ruckig.Synchronization.Time if motion == MotionType.COORDINATED \
         else ruckig.Synchronization.No
-
-
-def ruckig_segment(p0, v0, p1, v1, vmax, amax, jmax,
-                   synchronization=ruckig.Synchronization.Time, minimum_duration=None,
-                   a0=None, a1=None):
-    """One direct Ruckig solve. Returns (trajectory, result).
-
-    ``minimum_duration`` (s): Ruckig's own option; the segment lasts at least that long.
-    ``a0``, ``a1``: start / target accelerations (default 0).
-    """
-    dof = len(p0)
-    otg = ruckig.Ruckig(dof)
-    inp = ruckig.InputParameter(dof)
-    inp.current_position = list(map(float, p0))
-    inp.current_velocity = list(map(float, v0))
-    inp.current_acceleration = [0.0] * dof if a0 is None else list(map(float, a0))
-    inp.target_position = list(map(float, p1))
-    inp.target_velocity = list(map(float, v1))
-    inp.target_acceleration = [0.0] * dof if a1 is None else list(map(float, a1))
-    inp.max_velocity = list(map(float, vmax))
-    inp.max_acceleration = list(map(float, amax))
-    inp.max_jerk = list(map(float, jmax))
-    inp.synchronization = synchronization
-    if minimum_duration is not None and minimum_duration > 0.0:
-        inp.minimum_duration = float(minimum_duration)
-    out = ruckig.Trajectory(dof)
-    result = otg.calculate(inp, out)
-    return out, result
-
-
-def exact_trajectory(rtraj, dof: int) -> Trajectory:
-    """The Ruckig trajectory as exact cubic pieces (see module doc)."""
-    return exact_chain([rtraj], dof)
-
-
-def _profile_arrays(rtrajs, dof: int):
-    """Every segment's and joint's phases (2 brake + 7 profile + the final state held with
-    zero jerk): durations (S, dof, 10), start states (S, dof, 10, 3), jerks (S, dof, 10)."""
-    dur, state, jerk = [], [], []
-    for rt in rtrajs:
-        for d in range(dof):
-            prof = rt.profiles[0][d]
-            if prof.accel.duration > 0.0:
-                raise SolverError(Reason.NUMERICAL_ERROR, "unsupported Ruckig profile with a "
-                                  "final acceleration phase")
-            brake = prof.brake
-            dur.append([*brake.t, *prof.t, 0.0])
-            state.append([[*brake.p, *prof.p[:7], prof.pf], [*brake.v, *prof.v[:7], prof.vf],
-                          [*brake.a, *prof.a[:7], prof.af]])
-            jerk.append([*brake.j, *prof.j, 0.0])
-    s = len(rtrajs)
-    return (np.asarray(dur, dtype=float).reshape(s, dof, 10),
-            np.transpose(np.asarray(state, dtype=float).reshape(s, dof, 3, 10), (0, 1, 3, 2)),
-            np.asarray(jerk, dtype=float).reshape(s, dof, 10))
-
-
-def exact_chain(rtrajs, dof: int) -> Trajectory:
-    """Ruckig segments one after the other as one trajectory of exact cubic pieces, all
-    segments at once (the same pieces as concatenating :func:`exact_trajectory` of each).
-
-    Per segment the pieces are the union of every joint's phase boundaries (closer than
-    1e-12 of the segment merged); each piece's cubic is [p, v, a/2, j/6] from its start
-    state, integrated from the joint's own phase start with the phase's jerk (Ruckig's own
-    arithmetic). Every piece end is checked against the state there, and each segment's end
-    against Ruckig's ``at_time``.
-    """
-    totals = np.array([float(rt.duration) for rt in rtrajs])
-    dur, state, jerk = _profile_arrays(rtrajs, dof)
-    starts = np.concatenate([np.zeros(dur.shape[:2] + (1,)), np.cumsum(dur, axis=2)],
-                            axis=2)[:, :, :10]  # (S, dof, 10); the final state at the sum
-    nseg = len(rtrajs)
-    tol = 1e-12 * np.maximum(1.0, totals)
-    # candidate breaks per segment: 0, every phase end, the total; sorted, merged
-    cand = np.concatenate([np.zeros((nseg, 1)), np.cumsum(dur, axis=2).reshape(nseg, -1),
-                           totals[:, None]], axis=1)
-    cand = np.sort(np.minimum(np.maximum(cand, 0.0), totals[:, None]), axis=1)
-    keep = np.concatenate([np.ones((nseg, 1), bool), np.diff(cand, axis=1) > tol[:, None]],
-                          axis=1)
-    seg = np.broadcast_to(np.arange(nseg)[:, None], cand.shape)[keep]
-    local = cand[keep]
-    last = np.flatnonzero(np.append(seg[1:] != seg[:-1], True))  # each segment's last break
-    local[last] = totals[seg[last]]
-    # pieces: consecutive breaks of one segment; a zero-length segment is one hold piece
-    starts_i = np.setdiff1d(np.arange(len(local)), last)
-    zero = totals <= 0.0
-    piece_seg = np.concatenate([seg[starts_i], np.flatnonzero(zero)])
-    piece_t0 = np.concatenate([local[starts_i], np.zeros(int(zero.sum()))])
-    piece_t1 = np.concatenate([local[starts_i + 1], np.zeros(int(zero.sum()))])
-    order = np.lexsort((piece_t0, piece_seg))
-    piece_seg, piece_t0, piece_t1 = piece_seg[order], piece_t0[order], piece_t1[order]
-
-    def at(t: np.ndarray, segs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """State (m, 3, dof) and jerk (m, dof) at local times t (m,) of segments segs."""
-        st = starts[segs]  # (m, dof, 10)
-        k = np.sum(st <= t[:, None, None], axis=2) - 1  # last phase starting by t
-        k = np.clip(k, 0, 9)
-        m_i, d_i = np.meshgrid(np.arange(len(t)), np.arange(dof), indexing="ij")
-        dt = np.maximum(t[:, None] - st[m_i, d_i, k], 0.0)
-        x0 = state[segs[:, None], d_i, k]  # (m, dof, 3)
-        j = jerk[segs[:, None], d_i, k]
-        p = x0[..., 0] + dt * (x0[..., 1] + dt * (x0[..., 2] / 2.0 + dt * j / 6.0))
-        v = x0[..., 1] + dt * (x0[..., 2] + dt * j / 2.0)
-        acc = x0[..., 2] + dt * j
-        return np.stack([p, v, acc], axis=1), j
-
-    begin, _ = at(piece_t0, piece_seg)
-    _, jk = at(0.5 * (piece_t0 + piece_t1), piece_seg)
-    finish, _ = at(piece_t1, piece_seg)
-    h = (piece_t1 - piece_t0)[:, None]
-    jk = np.where(h > 0.0, jk, 0.0)
-    poly = np.stack([begin[:, 0], begin[:, 1], 0.5 * begin[:, 2], jk / 6.0], axis=1)
-    offsets = np.concatenate([[0.0], np.cumsum(totals)])
-    breaks = np.append(offsets[piece_seg] + piece_t0, offsets[-1])
-    end_p = poly[:, 0] + h * (poly[:, 1] + h * (poly[:, 2] + h * poly[:, 3]))
-    want = finish[:, 0]
-    ruckig_end = np.array([rt.at_time(float(T))[0] for rt, T in zip(rtrajs, totals,
-                                                                       strict=True)])
-    seg_last = np.append(piece_seg[1:] != piece_seg[:-1], True)
-    err = max(float(np.max(np.abs(end_p - want))),
-              float(np.max(np.abs(want[seg_last] - ruckig_end[piece_seg[seg_last]]))))
-    scale = max(1.0, float(np.max(np.abs(want))))
-    if err > 1e-8 * scale:
-        raise SolverError(Reason.NUMERICAL_ERROR, "the cubic pieces built from the Ruckig "
-                          f"profile do not match its evaluation (error {err:.3g})")
-    return Trajectory(breaks, poly)
 
 
 def piece_extrema(traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
