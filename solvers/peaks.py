@@ -183,44 +183,52 @@ def _harmonic_peaks(f: np.ndarray, harm: np.ndarray) -> tuple[np.ndarray, np.nda
         return _horner(poly[rows], x) + theta[rows, None] * (
             s[rows, None] * np.cos(th) - c[rows, None] * np.sin(th))
 
-    cand = [np.zeros((m, 1)), np.ones((m, 1))]
+    def best(rows: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The largest |value| of cells ``rows`` over their candidates x (and both ends)."""
+        x = np.concatenate([np.zeros((len(rows), 1)), np.ones((len(rows), 1)), x], axis=1)
+        inside = np.isfinite(x) & (x >= 0.0) & (x <= 1.0)
+        x = np.where(inside, x, 0.0)
+        return _best(np.where(inside, np.abs(part(rows, x, f, 1.0)), -1.0), x)
+
+    peak, at = np.zeros(m), np.zeros(m)
     pure = ~np.any(df != 0.0, axis=1)
-    if pure.any():
-        phi = np.arctan2(s[pure], c[pure])
+    rows = np.flatnonzero(pure)
+    if len(rows):
+        phi = np.arctan2(s[rows], c[rows])
         j0 = np.ceil(-phi / np.pi)
-        count = max(int(np.max(np.floor((theta[pure] - phi) / np.pi) - j0)) + 1, 0)
-        xs = np.full((m, count), np.nan)
-        if count:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                xs[pure] = (phi[:, None] + (j0[:, None] + np.arange(count)) * np.pi) \
-                    / theta[pure, None]
-        cand.append(xs)
+        count = max(int(np.max(np.floor((theta[rows] - phi) / np.pi) - j0)) + 1, 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xs = (phi[:, None] + (j0[:, None] + np.arange(count)) * np.pi) / theta[rows, None]
+        peak[rows], at[rows] = best(rows, xs)
     rows = np.flatnonzero(~pure)
     if len(rows):
         n = int(min(4096, _HARMONIC_SAMPLES * max(k, int(np.ceil(np.max(theta[rows]) / np.pi)))))
-        grid = np.broadcast_to(np.linspace(0.0, 1.0, n + 1), (len(rows), n + 1))
-        g = part(rows, grid, df, -1.0)
-        ri, ci = np.nonzero(np.sign(g[:, :-1]) * np.sign(g[:, 1:]) < 0)
-        lo, hi, glo = grid[ri, ci], grid[ri, ci + 1], g[ri, ci]
-        who = rows[ri]
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            gm = part(who, mid[:, None], df, -1.0)[:, 0]
-            same = np.sign(gm) == np.sign(glo)
-            lo, glo, hi = np.where(same, mid, lo), np.where(same, gm, glo), \
-                np.where(same, hi, mid)
-        xs = np.full((m, n + 1), np.nan)
-        xs[rows] = grid  # the samples themselves (lower bounds, never above the peak)
-        width = int(np.bincount(who, minlength=m).max(initial=0))
-        roots = np.full((m, width), np.nan)
-        if width:
-            rank = np.arange(len(who)) - np.searchsorted(who, who)  # who is sorted
-            roots[who, rank] = 0.5 * (lo + hi)
-        cand += [xs, roots]
-    x = np.concatenate(cand, axis=1)
-    inside = np.isfinite(x) & (x >= 0.0) & (x <= 1.0)
-    x = np.where(inside, x, 0.0)
-    return _best(np.where(inside, np.abs(part(np.arange(m), x, f, 1.0)), -1.0), x)
+        block = max(1, 1_000_000 // (n + 1))  # cells per block of samples
+        for i in range(0, len(rows), block):
+            peak[rows[i:i + block]], at[rows[i:i + block]] = _bracketed(
+                rows[i:i + block], n, part, df, best)
+    return peak, at
+
+
+def _bracketed(rows: np.ndarray, n: int, part, df: np.ndarray, best):
+    """Critical points of cells ``rows`` by sign changes of the derivative on n + 1 uniform
+    samples, each bisected to rounding; the samples themselves are candidates too."""
+    grid = np.broadcast_to(np.linspace(0.0, 1.0, n + 1), (len(rows), n + 1))
+    g = part(rows, grid, df, -1.0)
+    ri, ci = np.nonzero(np.sign(g[:, :-1]) * np.sign(g[:, 1:]) < 0)
+    lo, hi, glo = grid[ri, ci], grid[ri, ci + 1], g[ri, ci]
+    who = rows[ri]
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        gm = part(who, mid[:, None], df, -1.0)[:, 0]
+        same = np.sign(gm) == np.sign(glo)
+        lo, glo, hi = np.where(same, mid, lo), np.where(same, gm, glo), np.where(same, hi, mid)
+    width = int(np.bincount(ri, minlength=len(rows)).max(initial=0))
+    roots = np.full((len(rows), width), np.nan)
+    if width:
+        rank = np.arange(len(ri)) - np.searchsorted(ri, ri)  # ri is sorted
+        roots[ri, rank] = 0.5 * (lo + hi)
+    return best(rows, np.concatenate([grid, roots], axis=1))
 
 
 def _cell_peaks(traj: Trajectory, derivative: int, per_joint: bool
