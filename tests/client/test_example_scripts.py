@@ -28,7 +28,8 @@ def _run(script: str, address: str, *args: str) -> str:
 def test_plan_from_yaml_script_lists_every_method(isochron_address, client):
     out = _run("01_plan_from_yaml.py", isochron_address)
     for m in client.methods():
-        assert re.search(rf"^{re.escape(m.name)}\s", out, re.M), m.name
+        if not m.on_request:  # the default plan: every method but those run on request
+            assert re.search(rf"^{re.escape(m.name)}\s", out, re.M), m.name
 
 
 def test_point_to_point_script_reaches_the_goal_for_each_motion_type(isochron_address):

@@ -97,7 +97,7 @@ def test_plan_linear_duration_is_the_lecture_segment_time(isochron_stub):
 
 def test_plan_default_runs_every_method_that_applies_without_robot(isochron_stub):
     response = isochron_stub.Plan(joint_request(random_walk(5, 3)), timeout=60)
-    expected = [name for name, m in METHODS.items() if not m.needs_robot]
+    expected = [name for name, m in METHODS.items() if not m.needs_robot and not m.on_request]
     assert [r.method for r in response.results] == expected
     assert list(response.joint_names) == ["j0", "j1", "j2"]
 

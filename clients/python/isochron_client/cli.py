@@ -426,7 +426,8 @@ def methods(address: Address = DEFAULT_ADDRESS, timeout: Timeout = 120.0) -> Non
     for m in listed:
         options = "\n".join(f"{o.name} = {o.default_value:g} {o.unit}".rstrip()
                             for o in m.options)
-        table.add_row(m.name, m.description, m.source, options)
+        name = m.name + ("\n[dim](on request)[/dim]" if m.on_request else "")
+        table.add_row(name, m.description, m.source, options)
     _console().print(table)
 
 

@@ -289,6 +289,7 @@ class MethodInfo:
     description: str
     source: str
     options: tuple[MethodOption, ...]
+    on_request: bool = False  # Plan runs it only when the request names it
 
 
 @dataclass(frozen=True)
@@ -522,7 +523,7 @@ class IsochronClient:
         return [
             MethodInfo(m.name, m.description, m.source,
                        tuple(MethodOption(o.name, o.unit, o.default_value, o.description)
-                             for o in m.options))
+                             for o in m.options), m.on_request)
             for m in reply.methods
         ]
 
