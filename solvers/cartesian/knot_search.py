@@ -173,7 +173,7 @@ class _KnotSearch(KnotTrials):
             elif tr.mode == "time_law":
                 return None  # the error falls with the count: no fewer knots pass
             else:  # a method that leaves the path: its error need not fall with the count,
-                m = 1  # so the counts under the limit are searched from the start
+                m = max(1, m // 2)  # so counts down to half of it are searched as well
         while hi is None and self._budget_left():
             s = self.uniform_knots(m)
             if len(s) > limit:

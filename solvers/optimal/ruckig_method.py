@@ -373,7 +373,18 @@ def solve(problem: Problem) -> Solution:
     waypoint_times = seg_end[index]
     path = (build_path(points, problem.start_velocity, problem.end_velocity)
             if m > 1 and np.ptp(points, axis=0).any() else None)
-    (dl, tl), (dsp, tsp) = _deviation(traj, seg_end, points, path)
+    if problem.knots is None:
+        (dl, tl), (dsp, tsp) = _deviation(traj, seg_end, points, path)
+        deviation = [
+            Diagnostic("deviation_from_polyline", [dl], "rad",
+                       "max Euclidean joint-space distance from the straight segments between "
+                       f"the waypoints (at t = {tl:.6g} s)"),
+            Diagnostic("deviation_from_spline_path", [dsp], "rad",
+                       "max Euclidean joint-space distance from the clamped spline path TOPPRA "
+                       f"uses (nearest point of the same segment's arc; at t = {tsp:.6g} s)")]
+    else:  # on Cartesian knots the tool's own deviation from the path is measured instead
+        deviation = [Diagnostic("deviation_from_spline_path", text="on Cartesian knots: see "
+                                "cartesian_deviation (the tool's distance from the path)")]
     diags = [
         Diagnostic("pass_through_rule", text=rule_text + "; " + acc_text),
         Diagnostic("pass_through_accelerations",
@@ -389,12 +400,7 @@ def solve(problem: Problem) -> Solution:
                                             MotionType.AXIS_BY_AXIS: "one joint at a time"}
                    [problem.motion]),
         Diagnostic("segment_durations", np.diff(seg_end).tolist(), "s"),
-        Diagnostic("deviation_from_polyline", [dl], "rad",
-                   "max Euclidean joint-space distance from the straight segments between "
-                   f"the waypoints (at t = {tl:.6g} s)"),
-        Diagnostic("deviation_from_spline_path", [dsp], "rad",
-                   "max Euclidean joint-space distance from the clamped spline path TOPPRA "
-                   f"uses (nearest point of the same segment's arc; at t = {tsp:.6g} s)"),
+        *deviation,
         Diagnostic("ruckig_solve_time_per_segment", seg_times, "s"),
         Diagnostic("ruckig_chain_time", [chain_time], "s"),
         Diagnostic("peaks", [pv.tolist(), pa.tolist(), pj.tolist()], "",
