@@ -8,7 +8,7 @@ BUF := $(TOOLS)/node_modules/.bin/buf
 GEN := gen/python/isochron/v1/isochron_pb2.py
 export PATH := $(TOOLS)/bin:$(PATH)
 
-.PHONY: setup run test pytest lint docker-smoke bench fmt clean
+.PHONY: setup run test pytest lint docker-smoke bench fmt clean cpp cpp-deps cpp-test deploy-tools
 
 $(VENV)/.deps: requirements.txt requirements-dev.txt
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -35,17 +35,30 @@ $(TOOLS)/.installed:
 	npm install --silent --no-audit --no-fund --prefix $(TOOLS) @bufbuild/buf@1.75.0
 	touch $@
 
+# The Helm chart's linter and renderer, the load generator and the L7 balancer of the
+# multi-replica test (tests/deploy, bench/bench_deploy.py).
+$(TOOLS)/bin/helm:
+	mkdir -p $(TOOLS)/bin
+	GOBIN=$(TOOLS)/bin go install helm.sh/helm/v4/cmd/helm@v4.3.2
+$(TOOLS)/bin/ghz:
+	mkdir -p $(TOOLS)/bin
+	GOBIN=$(TOOLS)/bin go install github.com/bojand/ghz/cmd/ghz@v0.120.0
+deploy-tools: $(TOOLS)/bin/helm $(TOOLS)/bin/ghz
+	@command -v nginx >/dev/null || command -v /usr/sbin/nginx >/dev/null || \
+	  { apt-get update -qq && RUNLEVEL=1 apt-get install -y -qq --no-install-recommends nginx; }
+
 setup: $(VENV)/.installed
 
 run: setup
 	$(PY) -m service.server $(ARGS)
 
-lint: setup $(TOOLS)/.installed
+lint: setup $(TOOLS)/.installed deploy-tools
 	$(VENV)/bin/ruff check .
 	cd proto && $(BUF) lint
 	$(VENV)/bin/hadolint Dockerfile
+	$(TOOLS)/bin/helm lint --strict deploy/helm/isochron
 
-pytest: setup $(TOOLS)/.installed
+pytest: setup $(TOOLS)/.installed deploy-tools
 	$(PY) -m pytest -q $(PYTEST_ARGS)
 
 # On this project's registry-less CI, with-docker provides the daemon and a local base image;
@@ -56,7 +69,7 @@ docker-smoke: setup
 	elif docker info >/dev/null 2>&1; then scripts/docker-smoke; \
 	else echo "docker-smoke: needs Docker (or $(WITH_DOCKER))" >&2; exit 1; fi
 
-test: lint pytest docker-smoke
+test: lint pytest cpp-test docker-smoke
 
 bench: setup
 	$(PY) -m bench.run_all
@@ -64,5 +77,32 @@ bench: setup
 fmt: setup
 	$(VENV)/bin/ruff check --fix .
 
+# The C++ client (clients/cpp): Debian's gRPC, protobuf and GoogleTest, installed where missing.
+CPP_DEBS := cmake g++ pkg-config protobuf-compiler libprotobuf-dev protobuf-compiler-grpc \
+  libgrpc++-dev libgtest-dev
+CPP_BUILD := clients/cpp/build
+SUDO := $(if $(filter 0,$(shell id -u)),,sudo)
+
+cpp-deps:
+	@missing=$$(for p in $(CPP_DEBS); do \
+	  dpkg-query -W -f='$${Status}\n' "$$p" 2>/dev/null | grep -q 'ok installed' || echo "$$p"; \
+	done); \
+	if [ -n "$$missing" ]; then \
+	  echo "apt-get install" $$missing; log=$$(mktemp); \
+	  { $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install \
+	    -y -qq --no-install-recommends $$missing; } >"$$log" 2>&1 || { cat "$$log"; exit 1; }; \
+	  rm -f "$$log"; \
+	fi
+
+# The google/rpc protos (status, error details) come from the pinned googleapis-common-protos.
+cpp: cpp-deps setup
+	cmake -S clients/cpp -B $(CPP_BUILD) -DCMAKE_BUILD_TYPE=Release \
+	  -DISOCHRON_GOOGLEAPIS_PROTOS="$$($(PY) -c 'import pathlib, google.rpc.status_pb2 as m; \
+	    print(pathlib.Path(m.__file__).parents[2])')" >/dev/null
+	cmake --build $(CPP_BUILD) -j2
+
+cpp-test: cpp
+	cd $(CPP_BUILD) && ctest --output-on-failure
+
 clean:
-	rm -rf $(VENV) gen $(TOOLS)
+	rm -rf $(VENV) gen $(TOOLS) $(CPP_BUILD)

@@ -9,15 +9,29 @@
 - Ruckig per segment (one ``calculate``) and per chain (the ``ruckig`` method, with the
   stop-at-waypoints rule so that no TOPPRA solve is included, and with the default TOPPRA
   pass-through velocities and accelerations);
-- the durations of every registered method side by side (``solvers.plan.plan``).
+- the durations of every registered method side by side (``solvers.plan.plan``);
+- ``plan_time``: the whole in-process Plan (every registered method, default options) at
+  6 joints x 8 waypoints (median of 15, each on other seeded waypoints) and x 512 waypoints
+  (median of 3), beside one direct toppra call on the same 8 waypoints and default grid,
+  for this tree and for a baseline commit (``git archive`` of it into a temporary
+  directory, each in a fresh subprocess, alternating for three rounds), so the ratios come
+  from one run.
 
-Run: ``python -m bench.bench_optimal``; writes ``bench/results/optimal.json``.
+Every measurement is cold: the toppra timing memo (:func:`toppra_timing.time_path`, which
+lets ruckig reuse toppra's timing within one Plan) is cleared before each repetition.
+
+Run: ``python -m bench.bench_optimal [--baseline COMMIT]`` (default :data:`BASELINE`, ``''``
+for none); writes ``bench/results/optimal.json``.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -31,6 +45,16 @@ from solvers.plan import plan
 from solvers.problem import Limits, Problem
 
 RESULTS = Path(__file__).parent / "results" / "optimal.json"
+REPO = Path(__file__).resolve().parent.parent
+#: the commit before the exact checks and the on-request certificate
+BASELINE = "85cebad"
+
+
+def _cold() -> None:
+    """Forget toppra's remembered timings."""
+    from solvers.optimal.toppra_timing import forget_timings
+
+    forget_timings()
 
 
 def make_problem(seed: int = 0) -> Problem:
@@ -62,7 +86,7 @@ def bench_toppra(problem: Problem) -> list[dict]:
         t_direct, _ = _median_time(lambda g=grid: toppra_method.run_toppra(
             tpath, g, lim.max_velocity, lim.max_acceleration, 0.0, 0.0), repeats)
         sub = problem.with_options({"grid_points": n, "certificate": 0, "doubling_check": 0})
-        t_method, sol = _median_time(lambda s=sub: toppra_method.solve(s), repeats)
+        t_method, sol = _median_time(lambda s=sub: (_cold(), toppra_method.solve(s))[1], repeats)
         scale = next(d for d in sol.diagnostics if d.name == "limit_scale").array()
         t_cert, cert = _median_time(lambda g=grid, s=scale: solve_certificate(
             path, g, lim.max_velocity * s[0], lim.max_acceleration * s[1]), 3 if n <= 200 else 1)
@@ -99,9 +123,10 @@ def bench_ruckig(problem: Problem) -> dict:
                                          lim.max_velocity, lim.max_acceleration, lim.max_jerk)
             seg_times.append(time.perf_counter() - start)
     stop = problem.with_options({"pass_through": 2})
-    t_stop, sol_stop = _median_time(lambda: ruckig_method.solve(stop), 10)
+    t_stop, sol_stop = _median_time(lambda: (_cold(), ruckig_method.solve(stop))[1], 10)
     default = problem.with_options({"pass_through": 0})
-    t_default, sol_default = _median_time(lambda: ruckig_method.solve(default), 10)
+    t_default, sol_default = _median_time(lambda: (_cold(), ruckig_method.solve(default))[1],
+                                          10)
 
     def diag(sol, name):
         return next(d for d in sol.diagnostics if d.name == name).values
@@ -120,8 +145,108 @@ def bench_ruckig(problem: Problem) -> dict:
     }
 
 
+#: run in a fresh interpreter with the tree under test first on sys.path; prints one JSON line
+_TIME_PLAN = r"""
+import json, statistics, sys, time
+import numpy as np
+from solvers.optimal import toppra_method
+from solvers.optimal.path import build_path, make_grid
+from solvers.plan import plan
+from solvers.problem import Limits, Problem
+
+try:  # the timing memo (absent in older trees)
+    from solvers.optimal.toppra_timing import forget_timings as cold
+except ImportError:
+    def cold():
+        pass
+
+LIM = Limits(np.array([2.0, 2.0, 2.5, 3.0, 3.0, 3.5]), np.array([4.0, 4.0, 5.0, 8.0, 8.0, 10.0]),
+             np.array([20.0, 20.0, 25.0, 40.0, 40.0, 50.0]))
+
+def problem(n, seed):
+    q = np.random.default_rng(seed).uniform(-1.5, 1.5, (n, 6))
+    return Problem(tuple(f"j{i}" for i in range(6)), q, LIM)
+
+def timed(fn):
+    cold()
+    start = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - start, out
+
+plan(problem(8, 99))  # imports, first calls
+out = {"plan_8": [], "direct_toppra_8": [], "plan_512": [], "methods_8": {}}
+for seed in range(15):
+    p = problem(8, seed)
+    path = build_path(p.positions)
+    grid = make_grid(path, max_error=5e-3, max_step=0.2, min_points=100)
+    tpath = toppra_method.toppra_path(path)
+    out["direct_toppra_8"].append(timed(lambda: toppra_method.run_toppra(
+        tpath, grid, LIM.max_velocity, LIM.max_acceleration, 0.0, 0.0))[0])
+    t, results = timed(lambda: plan(p))
+    out["plan_8"].append(t)
+    for r in results:
+        out["methods_8"].setdefault(r.method, []).append(r.solve_time)
+each_512 = []
+for seed in range(3):
+    p = problem(512, seed)
+    t, results = timed(lambda: plan(p))
+    out["plan_512"].append(t)
+    each_512.append({"plan_s": t, **{r.method: r.solve_time for r in results}})
+summary = {k: statistics.median(v) for k, v in out.items() if k != "methods_8"}
+summary["plan_512_each_seed"] = each_512
+summary["methods_8_median_solve_s"] = {m: statistics.median(v)
+                                        for m, v in out["methods_8"].items()}
+summary["statuses_512"] = {r.method: r.status for r in results}
+print(json.dumps(summary))
+"""
+
+
+def _time_plan(root: Path) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")])
+    out = subprocess.run([sys.executable, "-c", _TIME_PLAN], env=env, cwd=str(root),
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def plan_time(baseline: str | None = BASELINE, rounds: int = 3) -> dict:
+    """Whole-Plan times of this tree and of ``baseline``, alternating (before, after) for
+    ``rounds`` rounds; each figure is the median over the rounds of the per-round medians,
+    and each ratio the median of the per-round ratios (the machine's load changes)."""
+    out: dict = {"baseline_commit": baseline, "rounds": rounds, "per_round": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        if baseline:
+            archive = subprocess.run(["git", "-C", str(REPO), "archive", baseline],
+                                     capture_output=True, check=True).stdout
+            subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        for _ in range(rounds):
+            row = {}
+            if baseline:
+                row["before"] = _time_plan(Path(tmp))
+            row["after"] = _time_plan(REPO)
+            out["per_round"].append(row)
+    sides = ["before", "after"] if baseline else ["after"]
+    for side in sides:
+        runs = [r[side] for r in out["per_round"]]
+        out[side] = {k: statistics.median(r[k] for r in runs)
+                     for k in ("plan_8", "direct_toppra_8", "plan_512")}
+        out[side]["methods_8_median_solve_s"] = {
+            m: statistics.median(r["methods_8_median_solve_s"][m] for r in runs)
+            for m in runs[0]["methods_8_median_solve_s"]}
+        out[side]["statuses_512"] = runs[-1]["statuses_512"]
+        out[side]["plan_512_each_seed_last_round"] = runs[-1].get("plan_512_each_seed")
+        out[f"{side}_plan_8_over_direct_toppra"] = statistics.median(
+            r["plan_8"] / r["direct_toppra_8"] for r in runs)
+    if baseline:
+        for key in ("plan_8", "plan_512"):
+            out[f"after_over_before_{key}"] = statistics.median(
+                r["after"][key] / r["before"][key] for r in out["per_round"])
+    return out
+
+
 def bench_plan(problem: Problem) -> list[dict]:
     rows = []
+    _cold()
     for r in plan(problem, list(METHODS)):
         rows.append({
             "method": r.method,
@@ -139,9 +264,105 @@ def bench_plan(problem: Problem) -> list[dict]:
     return rows
 
 
-def main() -> dict:
+def bench_topp_jerk(seeds: int = 50, reference_seeds: int = 10) -> dict:
+    """topp_jerk next to toppra on ``seeds`` seeded problems (same run, alternating): the dense
+    check, the distance of its samples from toppra's path (projection onto a toppra
+    SplineInterpolator built from the waypoints), the duration over toppra's, the solve times;
+    on the first ``reference_seeds`` also a reference solve on a 4x finer grid."""
+    import toppra  # noqa: PLC0415 (only this benchmark part needs it directly)
+    from scipy.spatial import cKDTree  # noqa: PLC0415
+
+    from solvers.plan import run_method  # noqa: PLC0415
+
+    jerk, tp = METHODS["topp_jerk"], METHODS["toppra"]
+    tp_opts = {**tp.option_defaults(), "certificate": 0, "doubling_check": 0}
+    rows = []
+    for seed in range(seeds):
+        problem = make_problem(seed)
+        r_tp = run_method(tp, problem.with_options(tp_opts))
+        r_j = run_method(jerk, problem.with_options(jerk.option_defaults()))
+        row = {"seed": seed, "status": r_j.status, "reason": r_j.reason,
+               "toppra_solve_s": r_tp.solve_time, "topp_jerk_solve_s": r_j.solve_time,
+               "toppra_duration_s": r_tp.trajectory.duration}
+        if r_j.ok:
+            diag = {d.name: d for d in r_j.diagnostics}
+            q = problem.positions
+            ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+            path = toppra.SplineInterpolator(ss, q, bc_type="clamped")
+            traj = r_j.trajectory
+            pts = traj.evaluate(np.linspace(0.0, traj.duration, 4000))
+            s_tab = np.linspace(0.0, ss[-1], 40001)
+            _, idx = cKDTree(path(s_tab)).query(pts)
+            s = s_tab[idx]
+            for _ in range(8):  # Newton on (q(s) - p) . q'(s) = 0
+                d = path(s) - pts
+                f = np.sum(d * path(s, 1), axis=1)
+                df = np.sum(path(s, 1) ** 2, axis=1) + np.sum(d * path(s, 2), axis=1)
+                s = np.clip(s - f / np.where(df != 0.0, df, 1.0), 0.0, ss[-1])
+            row.update({
+                "topp_jerk_duration_s": traj.duration,
+                "duration_over_toppra": traj.duration / r_tp.trajectory.duration,
+                "limits_ok": r_j.limits_ok,
+                "limits_exceeded": sorted({kind for c in r_j.joint_checks
+                                           for kind in ("velocity", "acceleration", "jerk")
+                                           if not getattr(c, kind).ok}),
+                "continuity": r_j.continuity,
+                "max_distance_from_toppra_path_rad": float(np.max(np.linalg.norm(
+                    path(s) - pts, axis=1))),
+                "grid_points": int(diag["grid_point_count"].values[0]),
+                "ipopt_iterations": int(diag["ipopt_iterations"].values[0]),
+                "jerk_binding_fraction": float(diag["jerk_binding_fraction"].values[0]),
+            })
+            if seed < reference_seeds:
+                ref = run_method(jerk, problem.with_options(
+                    {**jerk.option_defaults(), "grid_points": 4 * row["grid_points"],
+                     "time_cap": 60.0}))
+                row["reference_4x_duration_s"] = ref.trajectory.duration if ref.ok else None
+                row["duration_over_4x_reference"] = (traj.duration / ref.trajectory.duration
+                                                     if ref.ok else None)
+                row["reference_4x_solve_s"] = ref.solve_time
+        rows.append(row)
+    ok = [r for r in rows if r["status"] == "OK"]
+    refs = [r["duration_over_4x_reference"] for r in ok
+            if r.get("duration_over_4x_reference") is not None]
+    t_j = [r["topp_jerk_solve_s"] for r in rows]
+    t_tp = [r["toppra_solve_s"] for r in rows]
+    summary = {
+        "seeds": seeds, "ok": len(ok),
+        "limit_violations": sum(1 for r in ok if not r["limits_ok"]),
+        "max_distance_from_toppra_path_rad": max(r["max_distance_from_toppra_path_rad"]
+                                                 for r in ok) if ok else None,
+        "min_duration_over_toppra": min(r["duration_over_toppra"] for r in ok) if ok else None,
+        "median_duration_over_toppra": statistics.median(r["duration_over_toppra"] for r in ok)
+        if ok else None,
+        "max_duration_over_4x_reference": max(refs) if refs else None,
+        "reference_seeds": len(refs),
+        "topp_jerk_solve_median_s": statistics.median(t_j),
+        "topp_jerk_solve_max_s": max(t_j),
+        "toppra_solve_median_s": statistics.median(t_tp),
+        "solve_time_ratio_of_medians": statistics.median(t_j) / statistics.median(t_tp),
+    }
+    print(f"topp_jerk over {seeds} seeds: {len(ok)} OK, {summary['limit_violations']} with a "
+          f"limit exceeded on the dense check; max distance from toppra's path "
+          f"{summary['max_distance_from_toppra_path_rad']:.2e} rad; duration / toppra "
+          f"min {summary['min_duration_over_toppra']:.4f}, median "
+          f"{summary['median_duration_over_toppra']:.4f}; duration / 4x-finer reference max "
+          f"{summary['max_duration_over_4x_reference']:.4f} ({len(refs)} seeds); solve median "
+          f"{1e3 * summary['topp_jerk_solve_median_s']:.0f} ms (max "
+          f"{1e3 * summary['topp_jerk_solve_max_s']:.0f} ms) vs toppra "
+          f"{1e3 * summary['toppra_solve_median_s']:.1f} ms, ratio "
+          f"{summary['solve_time_ratio_of_medians']:.0f}x")
+    return {"summary": summary, "per_seed": rows}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    argv = sys.argv[1:] if argv is None else argv
+    baseline = BASELINE
+    if "--baseline" in argv:
+        baseline = argv[argv.index("--baseline") + 1] or None
     problem = make_problem()
     out = {
+        "plan_time": plan_time(baseline),
         "problem": {"dof": 6, "waypoints": 8, "seed": 0,
                     "max_velocity": problem.limits.max_velocity.tolist(),
                     "max_acceleration": problem.limits.max_acceleration.tolist(),
@@ -149,6 +370,7 @@ def main() -> dict:
         "toppra": bench_toppra(problem),
         "ruckig": bench_ruckig(problem),
         "plan": bench_plan(problem),
+        "topp_jerk": bench_topp_jerk(),
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(out, indent=2))
@@ -175,6 +397,17 @@ def main() -> dict:
         print(f"  {row['method']:24s} {row['status']:15s} {dur:>12s} {row['continuity']:3s} "
               f"{1e3 * row['solve_time_s']:7.1f} ms  exceeded: "
               f"{','.join(row['limits_exceeded']) or '-'}")
+    pt = out["plan_time"]
+    for side in ("before", "after"):
+        if side in pt:
+            r = pt[side]
+            ratio = pt[f"{side}_plan_8_over_direct_toppra"]
+            print(f"Plan ({side}): 6x8 every method {1e3 * r['plan_8']:.1f} ms median, direct "
+                  f"toppra {1e3 * r['direct_toppra_8']:.2f} ms (x{ratio:.1f}); "
+                  f"6x512 {1e3 * r['plan_512']:.0f} ms")
+    if "after_over_before_plan_8" in pt:
+        print(f"after / before: 6x8 {pt['after_over_before_plan_8']:.3f}, 6x512 "
+              f"{pt['after_over_before_plan_512']:.3f}")
     print(f"written to {RESULTS}")
     return out
 

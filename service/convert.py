@@ -25,7 +25,7 @@ from service import errors
 from service.errors import ServiceError, Violation
 from service.validate import PlanInput
 from solvers import plan as solver_plan
-from solvers.cartesian import request as cartesian_request
+from solvers.cartesian import reference as cartesian_reference
 from solvers.methods import METHODS, Method
 from solvers.problem import Deadline, Diagnostic, Problem, SolverError
 from solvers.trajectory import Trajectory
@@ -53,15 +53,16 @@ def duration(seconds: float) -> duration_pb2.Duration:
 # --------------------------------------------------------------------------- Problem
 def build_problem(inp: PlanInput, deadline: Deadline) -> tuple[Problem, list[Diagnostic]]:
     """The Problem of a validated request, and the request's shared diagnostics."""
+    held = held_diagnostics(inp.robot)
     if inp.cartesian is None:
         problem = Problem(
             joint_names=inp.joint_names, positions=inp.positions, limits=inp.limits,
             times=inp.times, velocities=inp.velocities,
             pass_through_given=inp.pass_through_given, motion=inp.motion, robot=inp.robot,
             deadline=deadline)
-        return problem, []
+        return problem, held
     try:
-        problem, shared = cartesian_request.prepare(inp.robot, inp.cartesian, inp.limits,
+        problem, shared = cartesian_reference.prepare(inp.robot, inp.cartesian, inp.limits,
                                                     inp.motion, deadline)
     except SolverError as err:
         raise ServiceError(grpc.StatusCode.FAILED_PRECONDITION, err.reason, err.message,
@@ -70,20 +71,30 @@ def build_problem(inp: PlanInput, deadline: Deadline) -> tuple[Problem, list[Dia
     except NotImplementedError as err:
         raise ServiceError(grpc.StatusCode.UNIMPLEMENTED, errors.UNAVAILABLE_FEATURE,
                            "Cartesian planning is not available in this build") from err
-    return problem, list(shared)
+    return problem, list(shared) + held
+
+
+def held_diagnostics(robot) -> list[Diagnostic]:
+    """One ``held_joint`` diagnostic per joint outside the planning group: text = the joint's
+    name, values = [its position] in rad (or m); mimic joints held with their leader too."""
+    out = []
+    for h in getattr(robot, "held_joints", lambda: ())():
+        kind = next((j.kind for j in robot.model_joints if j.name == h.name), "")
+        if not kind:
+            kind = next((m.kind for m in robot.mimic_joints if m.name == h.name), "")
+        out.append(Diagnostic("held_joint", [h.position], "m" if kind == "prismatic" else "rad",
+                              h.name))
+    return out
 
 
 def _cartesian_field(err: SolverError, request=None) -> str:
     """Field path of a Cartesian SolverError: its ``field``, else the requested point its
-    ``index`` attribute names (``UnreachablePoseError``, ``PathTrackingError`` and the path
-    IK's re-addressed errors carry one), else the arc whose geometry the path builder
-    refuses (found by building each arc segment alone), else the whole point list. The
-    message text is never parsed: inner messages number dense path samples, not requested
-    points."""
-    path = getattr(err, "field", None)
-    if path:
-        return str(path)
-    index = getattr(err, "index", None)
+    ``index`` names, else the arc whose geometry the path builder refuses (found by
+    building each arc segment alone), else the whole point list. The message text is never
+    parsed: inner messages number dense path samples, not requested points."""
+    if err.field:
+        return str(err.field)
+    index = err.index
     base = "cartesian_waypoints.points"
     if not isinstance(index, int | np.integer) or index < 0:
         index = _arc_at_fault(request) if request is not None else None
@@ -111,10 +122,12 @@ def _arc_at_fault(request) -> int | None:
 
 
 def select_methods(inp: PlanInput, problem: Problem) -> list[str]:
-    """The methods to run: those asked for, else every registered one that applies."""
+    """The methods to run: those asked for, else every registered one that applies and is
+    not run only on request."""
     if inp.methods:
         return list(inp.methods)
-    return [name for name, m in METHODS.items() if solver_plan.applicable(m, problem) is None]
+    return [name for name, m in METHODS.items()
+            if not m.on_request and solver_plan.applicable(m, problem) is None]
 
 
 # --------------------------------------------------------------------------- results
@@ -244,7 +257,10 @@ def encode_result(result: solver_plan.MethodResult, joint_names, *,
                 max_position_error=float(dev.max_position_error),
                 max_orientation_error=float(dev.max_orientation_error),
                 within_tolerance=bool(dev.within_tolerance), knot_count=int(dev.knot_count),
-                path_parameter_of_max=float(dev.path_parameter_of_max)))
+                path_parameter_of_max=float(dev.path_parameter_of_max),
+                max_timing_position_error=float(dev.timing_position_error),
+                max_timing_orientation_error=float(dev.timing_orientation_error),
+                max_speed_deviation=float(dev.speed_deviation)))
         out.diagnostics.extend(encode_diagnostic(d) for d in result.diagnostics)
         if sample_period is not None:
             count = len(traj.sample_times(sample_period)) if traj.duration / sample_period \
@@ -274,7 +290,8 @@ def encode_method(method: Method) -> pb.MethodInfo:
     return pb.MethodInfo(
         name=method.name, description=method.description, source=method.source,
         options=[pb.MethodOption(name=o.name, unit=o.unit, default_value=float(o.default),
-                                 description=o.description) for o in method.options])
+                                 description=o.description) for o in method.options],
+        on_request=method.on_request)
 
 
 # --------------------------------------------------------------------------- samples
@@ -360,3 +377,49 @@ def encode_sample_points(times_ns, q: np.ndarray, v: np.ndarray, a: np.ndarray) 
     out[at[has_n]] = 0x10  # Duration.nanos
     _put(out, at[has_n] + 1, ns_b[has_n], ns_l[has_n])
     return out.tobytes()
+
+
+def encode_description(inp) -> pb.DescribeRobotResponse:
+    """DescribeRobotResponse of a validated :class:`service.validate.DescribeInput`."""
+    robot, group = inp.robot, inp.group
+    urdf_joints = getattr(robot, "urdf_joints", {}) or {}
+    mimic = {m.name: m for m in robot.mimic_joints}
+    out = pb.DescribeRobotResponse(
+        name=robot.name, description=robot.description or "",
+        root_link=getattr(robot, "root_link", "") or "", default_tool_frame=robot.tool_frame,
+        tool_frame=inp.tool_frame, planning_joints=list(group.joint_names),
+        task_axes=list(group.task_axes), frames=list(robot.frames))
+    model = {j.name: j for j in robot.model_joints}
+    for name in robot.joint_order:
+        uj = urdf_joints.get(name)
+        jd = out.joints.add(name=name, parent_link=getattr(uj, "parent", ""),
+                            child_link=getattr(uj, "child", ""))
+        j = model.get(name)
+        if j is None:  # a mimic joint: its own kind, no limits of its own in the model
+            m = mimic[name]
+            jd.type = m.kind
+            jd.mimic_leader, jd.mimic_multiplier, jd.mimic_offset = (m.leader, m.multiplier,
+                                                                     m.offset)
+            continue
+        jd.type = j.kind
+        jd.position_limited = bool(np.isfinite(j.lower) and np.isfinite(j.upper))
+        if jd.position_limited:
+            jd.lower, jd.upper = float(j.lower), float(j.upper)
+        for attr in ("max_velocity", "max_acceleration", "max_jerk"):
+            v = float(getattr(j, attr))
+            if np.isfinite(v) and v > 0:
+                setattr(jd, attr, v)
+    for leaf in robot.leaf_links:
+        chain = robot.chain_joints(leaf)
+        on_chain = [m.name for m in robot.mimic_joints if m.name in robot.joints_above(leaf)]
+        out.chains.add(tool_frame=leaf, joints=list(chain), mimic_joints=on_chain)
+    for h in group.held_joints():
+        out.held_joints.add(name=h.name, position=float(h.position), mimic_leader=h.leader)
+    out.warnings.extend(robot.warnings)
+    for j in group.joints:
+        for attr, what in (("max_velocity", "the URDF has no velocity limit"),
+                           ("max_acceleration", "a URDF cannot hold acceleration limits")):
+            if not np.isfinite(getattr(j, attr)):
+                out.warnings.append(f"joint {j.name!r} has no {attr} ({what}): give "
+                                    f"limits[].{attr} in the PlanRequest")
+    return out

@@ -32,10 +32,16 @@ class Method:
     ``cartesian``: whether the method can be run on Cartesian requests (through the IK
     knots, see solvers.cartesian); ``needs_robot``: whether it needs a kinematic model.
     ``cartesian_knots``: on Cartesian requests, ``"search"`` (the knot count and placement
-    are chosen for this method until its deviation meets the tolerance) or ``"integrate"``
-    (the method follows the path itself, e.g. resolved-rate; only its step count is
-    searched). ``reuses_knots_of``: a method whose geometric path this one re-times (TOPPRA
-    re-times the spline): its knots are tried first, since the bound carries over.
+    are chosen for this method until its deviation meets the tolerance, see
+    :mod:`solvers.cartesian.knot_search`) or ``"integrate"`` (the method follows the path
+    itself, e.g. resolved-rate; only its step count is searched). ``reuses_knots_of``: a
+    method whose geometric path this one follows (the stop-at-every-knot interpolants follow
+    linear's joint path, TOPPRA re-times the spline): its knots are tried first.
+    ``local_support``: how many knots on each side of an interval its shape depends on (0:
+    its two ends alone, as joint-linear interpolation or a Hermite cubic with given end
+    velocities); the Cartesian step search checks an interval on a window that wide.
+    ``on_request``: run only when the request names it (its solve costs far more than the
+    others'); a Plan without a method list runs every other method that applies.
     """
 
     name: str
@@ -47,6 +53,8 @@ class Method:
     needs_robot: bool = False
     cartesian_knots: str = "search"
     reuses_knots_of: str | None = None
+    local_support: int = 1
+    on_request: bool = False
 
     def option_defaults(self) -> dict[str, float]:
         return {o.name: o.default for o in self.options}

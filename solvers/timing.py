@@ -2,10 +2,11 @@
 
 Per segment, every joint's own minimum rest-to-rest time for the move is taken from a
 profile under its velocity and acceleration limits: by default the three-segment
-(trapezoidal) profile of eq. 13 (triangular when the distance is too short to reach V); the
-segment lasts as long as the slowest joint (coordinated motion), so every interpolant has a
-defined duration. The rest-to-rest methods use their own profile's minimum time
-(:data:`PROFILE_TIMES`: linear ``|d|/V``, trapezoid eq. 13, cycloid eq. 16).
+(trapezoidal) profile of eq. 13 (:func:`solvers.interpolants.trapezoid.trapezoid_time`,
+triangular when the distance is too short to reach V); the segment lasts as long as the
+slowest joint (coordinated motion), so every interpolant has a defined duration. The
+rest-to-rest methods use their own profile's minimum time (:mod:`solvers.motion`; eq. 8, 13
+and 16 each live in their interpolant's module).
 
 :func:`fit_times` lengthens the segments of a set of times until a method's trajectory
 respects the velocity and acceleration limits (an explicit, reported option of the cubic and blend
@@ -18,124 +19,55 @@ from collections.abc import Callable
 
 import numpy as np
 
+from solvers import peaks
+from solvers.interpolants.trapezoid import trapezoid_time
 from solvers.problem import Deadline, Limits, Problem
 from solvers.trajectory import Trajectory
 
 
-def trapezoid_time(distance: np.ndarray, max_velocity: np.ndarray,
-                   max_acceleration: np.ndarray, max_jerk: object = None) -> np.ndarray:
-    """Minimum rest-to-rest time of eq. 13 for |distance| under V and a (elementwise).
-
-    T = |d|/V + V/a when a|d| >= V^2, else the triangular 2 sqrt(|d|/a); 0 for d = 0.
-    ``max_jerk`` is ignored: the profile's acceleration steps, its jerk is unbounded.
-    """
-    d = np.abs(np.asarray(distance, dtype=float))
-    v = np.asarray(max_velocity, dtype=float)
-    a = np.asarray(max_acceleration, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        full = d / v + v / a
-        triangular = 2.0 * np.sqrt(d / a)
-    return np.where(d == 0.0, 0.0, np.where(a * d >= v * v, full, triangular))
-
-
-def cycloid_time(distance: np.ndarray, max_velocity: np.ndarray,
-                 max_acceleration: np.ndarray, max_jerk: np.ndarray | float = np.inf
-                 ) -> np.ndarray:
-    """Minimum time of the cycloid of eq. 16 (peak speed 2|d|/T, peak acceleration
-    2 pi |d|/T^2, peak jerk 4 pi^2 |d|/T^3).
-
-    T = max(2|d|/V, sqrt(2 pi |d| / a), cbrt(4 pi^2 |d| / J)); 0 for d = 0.
-    """
-    d = np.abs(np.asarray(distance, dtype=float))
-    v = np.asarray(max_velocity, dtype=float)
-    a = np.asarray(max_acceleration, dtype=float)
-    j = np.asarray(max_jerk, dtype=float)
-    return np.maximum(np.maximum(2.0 * d / v, np.sqrt(2.0 * np.pi * d / a)),
-                      np.cbrt(4.0 * np.pi**2 * d / j))
-
-
-def linear_time(distance: np.ndarray, max_velocity: np.ndarray,
-                max_acceleration: np.ndarray, max_jerk: object = None) -> np.ndarray:
-    """Time of the constant-speed move of eq. 8 at the velocity limit, |d|/V (a unused)."""
-    d = np.abs(np.asarray(distance, dtype=float))
-    return d / np.asarray(max_velocity, dtype=float) + 0.0 * np.asarray(max_acceleration)
-
-
-#: profile name -> per-joint minimum rest-to-rest time (distance, V, a, J) -> T, elementwise
-PROFILE_TIMES: dict[str, Callable[..., np.ndarray]] = {
-    "trapezoid": trapezoid_time,
-    "cycloid": cycloid_time,
-    "linear": linear_time,
-}
-
-
-def joint_segment_times(positions: np.ndarray, limits: Limits,
-                        profile: str = "trapezoid") -> np.ndarray:
-    """Each joint's own minimum time per segment under its velocity, acceleration (and, for
-    the cycloid, jerk) limits. positions (n, dof); returns (n - 1, dof), s."""
+def joint_segment_times(positions: np.ndarray, limits: Limits) -> np.ndarray:
+    """Each joint's own minimum rest-to-rest time per segment under its velocity and
+    acceleration limits (eq. 13). positions (n, dof); returns (n - 1, dof), s."""
     dq = np.diff(np.asarray(positions, dtype=float), axis=0)
-    return PROFILE_TIMES[profile](dq, limits.max_velocity[None, :],
-                                  limits.max_acceleration[None, :], limits.max_jerk[None, :])
+    return trapezoid_time(dq, limits.max_velocity[None, :], limits.max_acceleration[None, :])
 
 
 def segment_durations(positions: np.ndarray, max_velocity: np.ndarray,
-                      max_acceleration: np.ndarray, profile: str = "trapezoid") -> np.ndarray:
+                      max_acceleration: np.ndarray) -> np.ndarray:
     """Per segment, the slowest joint's minimum time (eq. 13 by default). Shape (n - 1,)."""
     v = np.asarray(max_velocity, dtype=float)
     lim = Limits(v, np.asarray(max_acceleration, dtype=float), np.full(v.shape, np.inf))
-    times = joint_segment_times(positions, lim, profile)
+    times = joint_segment_times(positions, lim)
     return np.max(times, axis=1) if times.shape[0] else np.zeros(0)
 
 
-def waypoint_times(problem: Problem, profile: str = "trapezoid") -> np.ndarray:
+def waypoint_times(problem: Problem) -> np.ndarray:
     """The caller's times, or times derived from the limits. Shape (n,), first 0."""
     if problem.times is not None:
         return np.asarray(problem.times, dtype=float)
     h = segment_durations(problem.positions, problem.limits.max_velocity,
-                          problem.limits.max_acceleration, profile)
+                          problem.limits.max_acceleration)
     return np.concatenate([[0.0], np.cumsum(h)])
 
 
 def limit_ratio(traj: Trajectory, limits: Limits) -> float:
     """max over joints of peak|v|/V and sqrt(peak|a|/A) (1 = exactly at a limit).
 
-    Exact for piecewise cubics without harmonic terms (peaks at the piece ends or at the
-    velocity's vertex); otherwise sampled densely.
+    Exact (:mod:`solvers.peaks`).
     """
     v_peak, a_peak = peak_velocity_acceleration(traj)
     return float(_ratio(v_peak, a_peak, limits))
 
 
-def piece_peaks(traj: Trajectory) -> tuple[np.ndarray, np.ndarray] | None:
-    """Exact per-piece peak |velocity| and |acceleration| of a piecewise cubic (no harmonic
-    term), shapes (pieces, dof); None for other trajectories."""
-    if traj.harmonic is not None or traj.poly.shape[1] > 4:
-        return None
-    c = traj.with_order(4).poly  # (n, 4, dof)
-    h = np.diff(traj.breaks)[:, None]
-    c1, c2, c3 = c[:, 1], c[:, 2], c[:, 3]
-    v0 = np.abs(c1)
-    v1 = np.abs(c1 + 2 * c2 * h + 3 * c3 * h * h)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tv = np.where(c3 != 0, -c2 / np.where(c3 != 0, 3 * c3, 1.0), -1.0)
-    inside = (tv > 0) & (tv < h)
-    tv = np.where(inside, tv, 0.0)
-    vv = np.where(inside, np.abs(c1 + 2 * c2 * tv + 3 * c3 * tv * tv), 0.0)
-    a0 = np.abs(2 * c2)
-    a1 = np.abs(2 * c2 + 6 * c3 * h)
-    return np.maximum(np.maximum(v0, v1), vv), np.maximum(a0, a1)
+def piece_peaks(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Exact per-piece peak |velocity| and |acceleration| (:mod:`solvers.peaks`), shapes
+    (pieces, dof) each."""
+    return peaks.piece_peaks(traj, 1)[0], peaks.piece_peaks(traj, 2)[0]
 
 
 def peak_velocity_acceleration(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """Per joint peak |velocity| and |acceleration|, shapes (dof,)."""
-    pieces = piece_peaks(traj)
-    if pieces is None:
-        from solvers.checks import dense_times
-
-        t = dense_times(traj)
-        return (np.max(np.abs(traj.evaluate(t, 1)), axis=0),
-                np.max(np.abs(traj.evaluate(t, 2)), axis=0))
-    return np.max(pieces[0], axis=0), np.max(pieces[1], axis=0)
+    """Per joint exact peak |velocity| and |acceleration|, shapes (dof,)."""
+    return peaks.joint_peaks(traj, 1)[0], peaks.joint_peaks(traj, 2)[0]
 
 
 def _ratio(v_peak: np.ndarray, a_peak: np.ndarray, limits: Limits) -> np.ndarray:
@@ -165,15 +97,18 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
     """
     times = np.asarray(times, dtype=float).copy()
     traj = build(times)
-    r = limit_ratio(traj, limits)
+
+    def measure(tr: Trajectory) -> tuple[float, np.ndarray]:  # limit_ratio, per piece
+        per = _ratio(*piece_peaks(tr), limits)
+        return float(np.max(per, initial=0.0)), per
+
+    r, per_piece = measure(traj)
     if len(times) > 2:
         for _ in range(iterations):
             if deadline is not None:
                 deadline.check()
-            peaks = piece_peaks(traj)
-            if peaks is None or r <= 1.0 + 1e-9:
+            if r <= 1.0 + 1e-9:
                 break
-            per_piece = _ratio(peaks[0], peaks[1], limits)
             mids = 0.5 * (traj.breaks[:-1] + traj.breaks[1:]) + times[0]
             seg = np.clip(np.searchsorted(times, mids, side="right") - 1, 0, len(times) - 2)
             r_seg = np.zeros(len(times) - 1)
@@ -181,10 +116,10 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
             grow = np.where(r_seg > 1.0 + 1e-9, r_seg, 1.0)
             new_times = times[0] + np.concatenate([[0.0], np.cumsum(np.diff(times) * grow)])
             new_traj = build(new_times)
-            r_new = limit_ratio(new_traj, limits)
+            r_new, per_new = measure(new_traj)
             if not (r_new - 1.0 < 0.9 * (r - 1.0) or r_new <= 1.0 + 1e-9):
                 break
-            times, traj, r = new_times, new_traj, r_new
+            times, traj, r, per_piece = new_times, new_traj, r_new, per_new
     k = 1.0
     for _ in range(iterations):
         if deadline is not None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from solvers.kinematics import dls
 from solvers.kinematics.ik import PathTrackingError, UnreachablePoseError, ik, ik_path
 from solvers.problem import SolverError
 
@@ -21,27 +22,6 @@ from solvers.problem import SolverError
 RESIDUAL_TOL = 1e-10
 #: a pose whose residual stays above this is unreachable (m / rad)
 UNREACHABLE_TOL = 1e-6
-
-
-def dls_refine(robot, frame, q: np.ndarray, p_target: np.ndarray, rot_target: np.ndarray,
-               mask, iterations: int = 60, damping: float = 1e-6) -> tuple[np.ndarray, float]:
-    """Damped Newton on the task error from ``q``; returns (q, residual norm)."""
-    q = np.array(q, dtype=float)
-    mask = list(mask)
-    res = np.inf
-    for _ in range(iterations):
-        p, rot, jac = robot.fk_jacobian(q, frame)
-        err = robot.pose_error_vector(p, rot, p_target, rot_target)[mask]
-        res = float(np.linalg.norm(err))
-        if res < RESIDUAL_TOL:
-            break
-        jm = jac[mask]
-        step = jm.T @ np.linalg.solve(jm @ jm.T + damping * np.eye(len(mask)), err)
-        norm = float(np.linalg.norm(step))
-        if norm > 0.5:  # trust region: stay near the seed's branch
-            step *= 0.5 / norm
-        q = q + step
-    return q, res
 
 
 def solve_path(robot, frame, positions, rotations, seed, point_of_sample):
@@ -141,9 +121,11 @@ class KnotSolver:
             # seed: linear blend of the two bracketing grid solutions (same branch)
             f = ((sm - left) / np.maximum(right - left, 1e-300))[:, None]
             seeds = (1 - f) * self.q_sorted[idx - 1] + f * self.q_sorted[idx]
+            # every new knot at once, by the project's one DLS solver
+            q_new, pos, ang, _ = dls.refine_many(self.robot, seeds, p_req, rot_req,
+                                                 self.frame, tol=RESIDUAL_TOL)
             for j, i in enumerate(missing):
-                q, res = dls_refine(self.robot, self.frame, seeds[j], p_req[j], rot_req[j],
-                                    self.robot.task_mask)
+                q, res = q_new[j], float(np.hypot(pos[j], ang[j]))
                 self.solves += 1
                 if res > UNREACHABLE_TOL:
                     k = int(np.clip(np.searchsorted(self.path.boundaries, sm[j]), 0,

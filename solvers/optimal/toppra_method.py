@@ -20,6 +20,8 @@ constraint binds at the next grid point, so tightening converges slowly), the gr
 still exceeding a limit by more than ``REFINE_ABOVE`` are split in two (the excess shrinks
 about 4x per split; not done when the grid point count was requested). The returned
 trajectory is within the limits it was given, never clipped; the final grid is reported.
+The solve, the composition, the interval peaks and the remedies are in
+:mod:`solvers.optimal.toppra_timing`; this module is the method around them.
 
 The geometric path is the spline itself, whatever the timing: a Cartesian deviation measured
 for this path carries over unchanged (only the timing differs).
@@ -27,10 +29,13 @@ for this path carries over unchanged (only the timing differs).
 Grid (:func:`solvers.optimal.path.make_grid`): every knot, uniform cuts per knot interval
 bounding toppra's error estimate, denser at ends at rest; option ``grid_points`` fixes the
 count. Reported: the grid, sd at every grid point, the limit scales and the solver attempts,
-so a direct toppra call reproduces the result. Also reported: the duration on the grid split
-in two (``doubled_grid_duration``, the order of what the discretisation costs) and the CasADi
-certificate (:mod:`solvers.optimal.certificate`: the same discrete problem solved
-independently, ``certificate_duration`` and ``toppra_to_certificate_ratio``).
+so a direct toppra call reproduces the result. On request (option ``certificate`` = 1), the
+CasADi certificate (:mod:`solvers.optimal.certificate`: the same discrete problem solved
+independently, ``certificate_duration`` and ``toppra_to_certificate_ratio``) on the final
+grid, whatever its size, within what the deadline leaves (or a note saying why it did not
+run or finish). The duration on the grid split in two (``doubled_grid_duration``, the order
+of what the discretisation costs) is solved only where the exact peaks cannot show that the
+limits hold between grid points (the remedies stopped short), or on request.
 
 Failures: the remedies tried in order are the proposed grid, then a grid twice and four times
 as dense (toppra #226 / #14 / #16 / #183). Only the ``seidel`` solver wrapper is used:
@@ -38,17 +43,12 @@ toppra 0.6.10 switches its ECOS wrapper off in its own source ("ecos solver is c
 failing"), qpOASES has no package on the index, and the cvxpy wrapper (tried with cvxpy
 1.9.3) returned no solution on a 6-DOF problem that seidel solves, so "another wrapper" is
 not a remedy here; the failure message says so.
-Then ``SolverError("INFEASIBLE")`` says at which grid point and which joint limits bind.
+Then ``SolverError(Reason.INFEASIBLE)`` says at which grid point and which joint limits bind.
 """
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
-import toppra
-import toppra.algorithm as talgo
-import toppra.constraint as tconstraint
 
 from solvers.method import Method, Option
 from solvers.optimal.certificate import constant_accel_duration, solve_certificate
@@ -56,163 +56,37 @@ from solvers.optimal.path import (
     MAX_AUTO_GRID_POINTS,
     SplinePath,
     build_path,
+    check_end_velocities,
     make_grid,
     validate_limits,
 )
-from solvers.problem import Diagnostic, MotionType, Problem, Solution, SolverError
-from solvers.trajectory import Trajectory, hold
+from solvers.optimal.toppra_timing import (  # noqa: F401  (re-exported for direct callers)
+    compose,
+    interval_peaks,
+    peaks,
+    refine,
+    run_toppra,
+    time_path,
+    toppra_path,
+)
+from solvers.problem import Diagnostic, MotionType, Problem, Reason, Solution, SolverError
+from solvers.trajectory import hold
 
-toppra.setup_logging("CRITICAL")
-
-#: the remedies stop when every peak is below limit * (1 - LIMIT_MARGIN), or after MAX_REMEDIES
-LIMIT_MARGIN = 1e-7
-MAX_REMEDIES = 16
-#: after TIGHTEN_FIRST tightening rounds, grid intervals whose peak still exceeds a limit by
-#: more than REFINE_ABOVE (relative) are split in two
-TIGHTEN_FIRST = 2
-REFINE_ABOVE = 1e-4
-#: the certificate runs by default up to this many grid points (option certificate = 1)
-CERTIFICATE_AUTO_POINTS = 300
-
-
-def toppra_path(path: SplinePath) -> toppra.SplineInterpolator:
-    """The same spline as a toppra geometric path (identical inputs to scipy's CubicSpline)."""
-    return toppra.SplineInterpolator(path.knots, path.points, bc_type=path.bc_type)
-
-
-def run_toppra(tpath, grid: np.ndarray, max_velocity: np.ndarray, max_acceleration: np.ndarray,
-               sd_start: float, sd_end: float, solver_wrapper: str = "seidel"):
-    """One direct toppra solve. Returns ``(sd (N+1,) or None, instance)``."""
-    pc_vel = tconstraint.JointVelocityConstraint(np.asarray(max_velocity, dtype=float))
-    pc_acc = tconstraint.JointAccelerationConstraint(np.asarray(max_acceleration, dtype=float))
-    instance = talgo.TOPPRA([pc_vel, pc_acc], tpath, gridpoints=np.asarray(grid),
-                            solver_wrapper=solver_wrapper, parametrizer="ParametrizeConstAccel")
-    _, sd, _, K = instance.compute_parameterization(sd_start, sd_end, return_data=True)
-    if sd is None or not np.all(np.isfinite(sd)):
-        return None, K
-    return np.maximum(np.asarray(sd, dtype=float), 0.0), K
-
-
-def compose(path: SplinePath, grid: np.ndarray, sd: np.ndarray) -> Trajectory:
-    """The exact trajectory q(s(t)): degree-6 polynomial per grid interval. See module doc."""
-    ds = np.diff(grid)
-    den = sd[:-1] + sd[1:]
-    if np.any(den <= 0.0):
-        i = int(np.argmax(den <= 0.0))
-        raise SolverError("INFEASIBLE", f"the path velocity is zero on grid interval {i} "
-                          f"(s = {grid[i]:.6g} .. {grid[i + 1]:.6g} rad): the motion stops there")
-    dt = 2.0 * ds / den
-    u = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
-    knots = path.knots
-    coef = path.spline.c  # (4, m, dof), highest power first, in s - knot
-    piece = np.clip(np.searchsorted(knots, grid[:-1], side="right") - 1, 0, len(knots) - 2)
-    n = len(ds)
-    sig = np.stack([grid[:-1] - knots[piece], sd[:-1], 0.5 * u], axis=1)  # (n, 3)
-    powers = np.zeros((n, 4, 7))
-    powers[:, 0, 0] = 1.0
-    for p in range(1, 4):
-        prev = powers[:, p - 1, :]
-        for a in range(3):
-            powers[:, p, a:] += sig[:, a:a + 1] * prev[:, : 7 - a]
-    c = np.transpose(coef[::-1][:, piece, :], (1, 0, 2))  # (n, 4, dof), lowest power first
-    poly = np.einsum("npk,npd->nkd", powers, c)
-    breaks = np.concatenate([[0.0], np.cumsum(dt)])
-    return Trajectory(breaks, poly)
-
-
-def peaks(path: SplinePath, grid: np.ndarray, sd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact peak |q_dot|, |q_ddot| per joint over the whole path. Shapes (dof,), (dof,)."""
-    vpk, apk = interval_peaks(path, grid, sd)
-    return vpk.max(axis=0), apk.max(axis=0)
-
-
-def interval_peaks(path: SplinePath, grid: np.ndarray,
-                   sd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact peak |q_dot|, |q_ddot| per grid interval and joint. Shapes (N, dof), (N, dof).
-
-    On grid interval i, in the spline's local tau = s - knot, x = sd^2 = alpha + 2 u tau is
-    linear and the joint acceleration q'(s) u + q''(s) x is a quadratic A0 + A1 tau + A2 tau^2
-    (A0 = u c1 + 2 c2 alpha, A1 = 6 u c2 + 6 c3 alpha, A2 = 15 u c3 with q = sum c_p tau^p).
-    Its extremum is at the vertex; the velocity's extrema (d/ds of q'^2 x is 2 q' q_ddot) are
-    at the quadratic's roots. Both are evaluated with the interval ends.
-    """
-    ds = np.diff(grid)
-    x = sd**2
-    u = ((x[1:] - x[:-1]) / (2.0 * ds))[:, None]
-    knots = path.knots
-    piece = np.clip(np.searchsorted(knots, grid[:-1], side="right") - 1, 0, len(knots) - 2)
-    c = path.spline.c[::-1][:, piece, :]  # (4, n, dof), c[p] multiplies tau^p
-    lo = (grid[:-1] - knots[piece])[:, None]
-    hi = lo + ds[:, None]
-    alpha = x[:-1, None] - 2.0 * u * lo
-    a0 = u * c[1] + 2.0 * c[2] * alpha
-    a1 = 6.0 * u * c[2] + 6.0 * c[3] * alpha
-    a2 = 15.0 * u * c[3] * np.ones_like(alpha)
-    cands = [np.broadcast_to(lo, a0.shape), np.broadcast_to(hi, a0.shape)]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = np.where(a2 != 0.0, -a1 / (2.0 * a2), np.nan)
-        # roots without cancellation (a2 is often tiny: u ~ 0 on cruise intervals)
-        disc = np.sqrt(np.maximum(a1 * a1 - 4.0 * a2 * a0, 0.0))
-        half = -0.5 * (a1 + np.copysign(disc, a1))
-        r1 = half / a2
-        r2 = a0 / half
-    cands += [vertex, r1, r2]
-    vpk = np.zeros(a0.shape)
-    apk = np.zeros(a0.shape)
-    for tau in cands:
-        inside = np.isfinite(tau) & (tau >= lo) & (tau <= hi)
-        t = np.where(inside, tau, lo)
-        d1 = c[1] + 2.0 * c[2] * t + 3.0 * c[3] * t * t
-        xs = np.maximum(alpha + 2.0 * u * t, 0.0)
-        vel = np.abs(d1) * np.sqrt(xs)
-        acc = np.abs(a0 + a1 * t + a2 * t * t)
-        vpk = np.maximum(vpk, np.where(inside, vel, 0.0))
-        apk = np.maximum(apk, np.where(inside, acc, 0.0))
-    return vpk, apk
-
-
-def _explain_failure(path: SplinePath, grid: np.ndarray, K, vmax, amax) -> str:
-    """Which grid point fails and which joint limits bind there."""
-    where = 0
-    if K is not None:
-        bad = ~np.all(np.isfinite(K), axis=1) | (K[:, 1] < K[:, 0] - 1e-12)
-        if bad.any():
-            where = int(np.max(np.nonzero(bad)[0]))
-    s = grid[where]
-    d1, d2 = path(np.array([s]), 1)[0], path(np.array([s]), 2)[0]
-    with np.errstate(divide="ignore"):
-        xv = vmax**2 / d1**2
-        xa = amax / np.abs(d2)
-    jv, ja = int(np.argmin(xv)), int(np.argmin(xa))
-    return (f"no feasible path velocity from grid point {where} of {len(grid) - 1} "
-            f"(s = {s:.6g} of {path.length:.6g} rad); binding there: velocity limit of joint "
-            f"{jv} (sd^2 <= {xv[jv]:.4g}) and acceleration limit of joint {ja} "
-            f"(sd^2 <= {xa[ja]:.4g} at zero path acceleration); requested end path velocities "
-            f"sd^2 = {path.sd_start**2:.4g} (start), {path.sd_end**2:.4g} (end)"
-            + ("; a non-zero start / end velocity fixes the path's tangent and speed there, "
-               "and the limits cannot follow the path's curvature at that speed (or stop / "
-               "reach it in time): lower it" if path.sd_start > 0 or path.sd_end > 0 else ""))
-
-
-def _check_endpoints(problem: Problem) -> None:
-    v = problem.limits.max_velocity
-    for name, vel in (("start", problem.start_velocity), ("end", problem.end_velocity)):
-        over = np.abs(vel) > v * (1 + 1e-12)
-        if over.any():
-            j = int(np.argmax(over))
-            raise SolverError("INFEASIBLE", f"the requested {name} velocity of joint {j} "
-                              f"({vel[j]:.6g} rad/s) exceeds its limit {v[j]:.6g} rad/s")
+#: the certificate is not started when the deadline leaves less than this (s); IPOPT gets
+#: CERTIFICATE_SHARE of what is left, so the Plan can still answer
+CERTIFICATE_MIN_TIME = 0.05
+CERTIFICATE_SHARE = 0.8
 
 
 def solve(problem: Problem) -> Solution:
     if problem.motion != MotionType.COORDINATED:
-        raise SolverError("NOT_APPLICABLE", "TOPPRA times one geometric path for all joints "
+        raise SolverError(Reason.NOT_APPLICABLE, "TOPPRA times one geometric path for all joints "
                           "together: it applies to coordinated motion only", not_applicable=True)
     lim = problem.limits
     validate_limits(lim)
     vmax = np.asarray(lim.max_velocity, dtype=float)
     amax = np.asarray(lim.max_acceleration, dtype=float)
-    _check_endpoints(problem)
+    check_end_velocities(problem.start_velocity, problem.end_velocity, vmax)
     path = build_path(problem.positions, problem.start_velocity, problem.end_velocity)
     notes = _notes(problem)
     if path.spline is None:
@@ -227,71 +101,11 @@ def solve(problem: Problem) -> Solution:
         notes.append(Diagnostic("note", text=f"the automatic grid stopped at its grid cap of "
                                 f"{MAX_AUTO_GRID_POINTS} points: the discretisation error "
                                 "bound (max_error) is not met on this long path"))
-    tpath = toppra_path(path)
-    start = time.perf_counter()
-    attempts = []
-    sd, K = None, None
-    base = grid
-    for factor in (1, 2, 4):
-        problem.deadline.check()
-        grid = base if factor == 1 else _refine(base, factor)
-        sd, K = run_toppra(tpath, grid, vmax, amax, path.sd_start, path.sd_end)
-        attempts.append(f"{len(grid)} grid points, seidel: "
-                        f"{'ok' if sd is not None else 'failed'}")
-        if sd is not None:
-            break
-    if sd is None:
-        raise SolverError("INFEASIBLE", _explain_failure(path, grid, K, vmax, amax)
-                          + "; tried " + "; ".join(attempts)
-                          + " (no other toppra solver wrapper is installed)")
-    first_duration = constant_accel_duration(grid, sd**2)
-    initial = grid
-    # Between grid points the limits can be exceeded slightly. Remedy, re-solving each time:
-    # tighten the offending joint's limit by the ratio; after TIGHTEN_FIRST rounds, split the
-    # grid intervals still exceeding by more than REFINE_ABOVE (the excess shrinks ~4x).
-    v_used, a_used = vmax.copy(), amax.copy()
-    v_floor = np.maximum(np.abs(problem.start_velocity), np.abs(problem.end_velocity))
-    tighten_note = ""
-    refined = 0
-    max_points = 4 * len(grid) + 16
-    may_split = int(problem.option("grid_points", 0)) <= 0  # a requested count is kept
-    for it in range(MAX_REMEDIES):
-        pv_i, pa_i = interval_peaks(path, grid, sd)
-        pv, pa = pv_i.max(axis=0), pa_i.max(axis=0)
-        over_v = pv > vmax * (1.0 - LIMIT_MARGIN)
-        over_a = pa > amax * (1.0 - LIMIT_MARGIN)
-        if not (over_v.any() or over_a.any()):
-            break
-        problem.deadline.check()
-        excess_i = np.maximum(np.max(pv_i / vmax, axis=1), np.max(pa_i / amax, axis=1)) - 1.0
-        bad = excess_i > REFINE_ABOVE
-        new_grid, new_v, new_a = grid, v_used, a_used
-        split = (may_split and it >= TIGHTEN_FIRST and bad.any()
-                 and len(grid) + int(bad.sum()) <= max_points)
-        if split:
-            new_grid = _split(grid, bad)
-        else:
-            ratio_v = vmax / np.where(over_v, pv, 1.0) * (1 - 2 * LIMIT_MARGIN)
-            ratio_a = amax / np.where(over_a, pa, 1.0) * (1 - 2 * LIMIT_MARGIN)
-            new_v = np.where(over_v, np.maximum(v_used * ratio_v, v_floor), v_used)
-            new_a = np.where(over_a, a_used * ratio_a, a_used)
-        sd_new, K = run_toppra(tpath, new_grid, new_v, new_a, path.sd_start, path.sd_end)
-        if sd_new is None:  # keep the last solution (and its grid and limits)
-            tighten_note = ("the limit remedies stopped: toppra failed on the refined grid / "
-                            "tightened limits; the last solution is returned (it may exceed "
-                            "the limits slightly between grid points, see the limit check)")
-            break
-        sd, grid, v_used, a_used = sd_new, new_grid, new_v, new_a
-        refined += int(bad.sum()) if split else 0
-    else:
-        pv, pa = peaks(path, grid, sd)
-        if np.any(pv > vmax) or np.any(pa > amax):
-            tighten_note = (f"the limit remedies stopped after {MAX_REMEDIES} re-solves; the "
-                            "result may exceed the limits slightly between grid points")
-    attempts.append(f"{refined} grid intervals split to keep within the limits between grid "
-                    "points")
-    toppra_time = time.perf_counter() - start
-    traj = compose(path, grid, sd)
+    timed = time_path(problem, path, grid, vmax, amax)
+    tpath, grid, sd, traj = timed.tpath, timed.grid, timed.sd, timed.traj
+    v_used, a_used, initial = timed.v_used, timed.a_used, timed.initial
+    first_duration, toppra_time = timed.first_duration, timed.toppra_time
+    attempts, tighten_note = list(timed.attempts), timed.tighten_note
     times = traj.breaks
     at_knot = np.searchsorted(grid, path.knots)
     waypoint_times = times[at_knot][path.index]
@@ -325,27 +139,41 @@ def solve(problem: Problem) -> Solution:
     ]
     if tighten_note:
         diags.append(Diagnostic("note", text=tighten_note))
-    diags += _doubling_check(problem, tpath, initial, vmax, amax, path, first_duration)
+    pv, pa = peaks(path, grid, sd)
+    holds = bool(np.all(pv <= vmax) and np.all(pa <= amax))
+    diags += _doubling_check(problem, tpath, initial, vmax, amax, path, first_duration, holds)
     diags += _certificate(problem, path, grid, v_used, a_used, duration)
     return Solution(traj, diags + notes, waypoint_times=waypoint_times)
 
 
+def _mode(problem: Problem, name: str, default: int, allowed: tuple[int, ...]) -> int:
+    value = problem.option(name, default)
+    if value not in allowed:
+        raise SolverError(Reason.INVALID_OPTION,
+                          f"{name} must be one of {list(allowed)}, got {value}")
+    return int(value)
+
+
 def _certificate(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.ndarray,
                  amax: np.ndarray, duration: float) -> list[Diagnostic]:
-    mode = int(problem.option("certificate", 1))
-    if mode == 1 and problem.cartesian is not None:
-        return [Diagnostic("certificate", text="not run in a Cartesian request's knot search "
-                           "(the method is solved many times there); certificate = 2 forces it")]
-    if mode == 0 or (mode == 1 and len(grid) > CERTIFICATE_AUTO_POINTS):
-        return [Diagnostic("certificate", text=f"not run (option certificate = {mode}, "
-                           f"{len(grid)} grid points; auto runs up to "
-                           f"{CERTIFICATE_AUTO_POINTS})")]
+    """The CasADi certificate on the final grid when asked for (any grid size), within the
+    deadline: IPOPT gets CERTIFICATE_SHARE of the time left; not started below
+    CERTIFICATE_MIN_TIME (the note says so)."""
+    if _mode(problem, "certificate", 0, (0, 1, 2)) == 0:
+        return []
     problem.deadline.check()
+    left = problem.deadline.remaining()
+    if left is not None and left < CERTIFICATE_MIN_TIME:
+        return [Diagnostic("certificate", text=f"not run: the deadline leaves {left:.3g} s, "
+                           f"less than the {CERTIFICATE_MIN_TIME} s the certificate needs at "
+                           f"least ({len(grid)} grid points)")]
     cert = solve_certificate(path, grid, vmax, amax, path.sd_start, path.sd_end,
-                             max_wall_time=problem.deadline.remaining())
-    text = (f"CasADi/IPOPT on the same path, grid and limits as the final toppra call "
-            f"(limit_scale times the given ones); status "
-            f"{cert.status}, max relative constraint violation {cert.max_violation:.2e}")
+                             max_wall_time=None if left is None else CERTIFICATE_SHARE * left)
+    text = (f"CasADi/IPOPT on the same path, grid ({len(grid)} points) and limits as the final "
+            f"toppra call (limit_scale times the given ones); status {cert.status}, max "
+            f"relative constraint violation {cert.max_violation:.2e}")
+    if cert.status == "Maximum_WallTime_Exceeded":
+        text += "; stopped at the deadline's share, so not a certificate"
     out = [Diagnostic("certificate_duration", [cert.duration], "s", text),
            Diagnostic("certificate_solve_time", [cert.solve_time], "s")]
     if cert.success and cert.duration > 0:
@@ -353,21 +181,16 @@ def _certificate(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.
     return out
 
 
-def _split(grid: np.ndarray, which: np.ndarray) -> np.ndarray:
-    """The grid with the intervals flagged in ``which`` (N,) split at their midpoints."""
-    mids = 0.5 * (grid[:-1] + grid[1:])[which]
-    return np.sort(np.concatenate([grid, mids]))
-
-
 def _doubling_check(problem: Problem, tpath, grid: np.ndarray, vmax: np.ndarray,
-                    amax: np.ndarray, path: SplinePath,
-                    first_duration: float) -> list[Diagnostic]:
-    """The untightened duration on the grid split in two: what a denser grid would gain."""
-    mode = int(problem.option("doubling_check", 1))
-    if mode == 0 or (mode == 1 and problem.cartesian is not None):
+                    amax: np.ndarray, path: SplinePath, first_duration: float,
+                    holds: bool) -> list[Diagnostic]:
+    """The untightened duration on the grid split in two: what a denser grid would gain.
+    Mode 1 solves it only where the exact peaks do not show the limits hold (``holds``)."""
+    mode = _mode(problem, "doubling_check", 1, (0, 1, 2))
+    if mode == 0 or (mode == 1 and (holds or problem.cartesian is not None)):
         return []
     problem.deadline.check()
-    fine = _refine(grid, 2)
+    fine = refine(grid, 2)
     sd, _ = run_toppra(tpath, fine, vmax, amax, path.sd_start, path.sd_end)
     if sd is None:
         return [Diagnostic("doubled_grid_duration", text="toppra failed on the doubled grid")]
@@ -377,13 +200,6 @@ def _doubling_check(problem: Problem, tpath, grid: np.ndarray, vmax: np.ndarray,
                        f"({len(fine)} points); the untightened duration on the initial grid "
                        f"is {first_duration / doubled - 1.0:.3%} longer: the order of what "
                        "the discretisation costs (denser grids gain less each time)")]
-
-
-def _refine(grid: np.ndarray, factor: int) -> np.ndarray:
-    """Each grid interval cut into ``factor`` equal parts (keeps every point, so every knot)."""
-    frac = np.arange(factor) / factor
-    inner = grid[:-1, None] + np.diff(grid)[:, None] * frac[None, :]
-    return np.concatenate([inner.ravel(), grid[-1:]])
 
 
 def _notes(problem: Problem) -> list[Diagnostic]:
@@ -410,10 +226,13 @@ METHOD = Method(
         Option("max_step", "rad", 0.2, "largest grid step in s"),
         Option("min_grid_points", "", 100, "at least this many grid points"),
         Option("doubling_check", "", 1, "1 = also solve on the doubled grid and report the "
-               "duration there (the discretisation effect; not in Cartesian knot searches), "
+               "duration there (the discretisation effect) when the exact peaks do not show "
+               "the limits hold between grid points (not in Cartesian knot searches), "
                "2 = always, 0 = off"),
-        Option("certificate", "", 1, "0 = off, 1 = when the grid has <= 300 points (not in "
-               "Cartesian knot searches), 2 = always"),
+        Option("certificate", "", 0, "1 = also solve the minimum-time problem on the final "
+               "grid with CasADi/IPOPT (any grid size, within the deadline; in a Cartesian "
+               "request every knot-search solve runs it) and report its duration and "
+               "toppra's ratio to it; 0 = off"),
     ),
     reuses_knots_of="cubic_spline",
 )
