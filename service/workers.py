@@ -145,6 +145,12 @@ class _Worker:
                                  name=f"isochron-worker-{index}", daemon=True)
         self.proc.start()
         child.close()
+        # opened once here, read with pread during calls: no file is opened on a request's
+        # behalf
+        try:
+            self._statm = os.open(f"/proc/{self.proc.pid}/statm", os.O_RDONLY)
+        except OSError:
+            self._statm = -1
 
     def wait_ready(self, timeout: float) -> bool:
         try:
@@ -156,15 +162,21 @@ class _Worker:
 
     def rss(self) -> int:
         try:
-            with open(f"/proc/{self.proc.pid}/statm") as f:
-                return int(f.read().split()[1]) * _PAGE
+            return int(os.pread(self._statm, 128, 0).split()[1]) * _PAGE
         except (OSError, ValueError, IndexError):
             return 0
+
+    def _close_statm(self) -> None:
+        if self._statm >= 0:
+            with contextlib.suppress(OSError):
+                os.close(self._statm)
+            self._statm = -1
 
     def kill(self) -> None:
         with contextlib.suppress(Exception):
             self.proc.kill()
         self.proc.join(5)
+        self._close_statm()
         with contextlib.suppress(Exception):
             self.conn.close()
 
@@ -174,6 +186,7 @@ class _Worker:
         self.proc.join(1)
         if self.proc.is_alive():
             self.kill()
+        self._close_statm()
         with contextlib.suppress(Exception):
             self.conn.close()
 

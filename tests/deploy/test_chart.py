@@ -166,17 +166,18 @@ def test_prometheus_annotations_name_the_metrics_port(default):
 
 
 def test_resources_from_the_benchmark(default):
-    """One server process is one core of solver work (bench/results/service.json: the
-    throughput of two processes is well over that of one), so a pod requests one core per
-    process and may not be limited below it."""
+    """One solver worker is one core of solver work (bench/results/service.json: a worker
+    per core plans well over one worker's throughput), so a pod requests one core per
+    worker and may not be limited below it."""
     import json
 
     bench = json.loads((ROOT / "bench" / "results" / "service.json").read_text())
-    assert bench["throughput"]["speedup_2_over_1"] > 1.3
+    assert bench["throughput"]["ratio_workers_per_core_over_1_worker"] > 1.3
     c = container(one(default, "Deployment"))
     res = c["resources"]
-    processes = server_config(c).processes
-    assert cores(res["requests"]["cpu"]) == processes
+    workers = server_config(c).workers
+    assert workers >= 1  # explicit: the server's default counts the node's cores
+    assert cores(res["requests"]["cpu"]) == workers
     assert cores(res["limits"]["cpu"]) >= cores(res["requests"]["cpu"])
     assert mebibytes(res["limits"]["memory"]) >= mebibytes(res["requests"]["memory"]) >= 256
 
@@ -236,7 +237,7 @@ def non_default(value):
 def test_every_server_flag_is_settable(tmp_path):
     base = ServerConfig()
     want = {f.name: non_default(getattr(base, f.name)) for f in dataclasses.fields(base)}
-    want.update(processes=2, port=50061, metrics_port=9191)  # valid ports
+    want.update(port=50061, metrics_port=9191)  # valid ports
     values = {"server": {flag_key(k): v for k, v in want.items()}}
     objects = render(tmp_path, values)
     c = container(one(objects, "Deployment"))

@@ -71,18 +71,25 @@ from service.config import ServerConfig
 from service.server import create_server
 from test_no_file_opened import _requests
 
-server, port = create_server("127.0.0.1:0", ServerConfig())
-stub = pbg.TrajectoryServiceStub(grpc.insecure_channel(f"127.0.0.1:{{port}}"))
-_requests(stub)
-for marker in ("/isochron-trace-begin", None, "/isochron-trace-end"):
-    if marker is None:
-        _requests(stub)
-        continue
-    try:
-        open(marker)
-    except OSError:
-        pass
-server.stop(0)
+
+
+def main():  # guarded: the solver workers are spawned and import this module again
+    server, port = create_server("127.0.0.1:0", ServerConfig())
+    stub = pbg.TrajectoryServiceStub(grpc.insecure_channel(f"127.0.0.1:{{port}}"))
+    _requests(stub)
+    for marker in ("/isochron-trace-begin", None, "/isochron-trace-end"):
+        if marker is None:
+            _requests(stub)
+            continue
+        try:
+            open(marker)
+        except OSError:
+            pass
+    server.stop(0).wait(30)
+
+
+if __name__ == "__main__":
+    main()
 """
 
 

@@ -21,12 +21,22 @@ server:
   host: "[::]"
   port: 50051
   metricsPort: 9090
-  # threads per process (8 = the server's default)
-  workers: 8
-  # one process per pod: scale by pods, one core of solver work each (Python's GIL)
-  processes: 1
-  # RPCs in flight per process before RESOURCE_EXHAUSTED (server default 32)
+  # solver worker processes: one per core of the CPU request (the server's default, one per
+  # core it can see, would count the node's cores, not the pod's)
+  workers: 1
+  # solver calls in flight (running or queued for a worker) before RESOURCE_EXHAUSTED
+  # OVERLOADED with a retry hint (server default 32); health never counts
   maxConcurrentRpcs: 32
+  # the server's own cap on one solver call, s (server default 60)
+  maxRequest: ~
+  # resident MiB a worker may reach before it is replaced (below the pod's memory limit, so
+  # one huge request fails alone instead of the kubelet killing the pod)
+  workerMemoryMb: 1536
+  # TLS: PEM paths inside the container (mount a Secret with extraVolumes); with
+  # tlsClientCa, mutual TLS. Empty: plaintext.
+  tlsCert: ~
+  tlsKey: ~
+  tlsClientCa: ~
   # request caps (server defaults: 10000 waypoints, 64 joints, 2e6 samples per stream,
   # 100000 grid points, |q| <= 1e4 rad or m, 10000 points per chunk, 16 MiB requests,
   # 64 MiB Plan responses)
@@ -61,13 +71,13 @@ preStopSleepSeconds: 5
 terminationGracePeriodSeconds: ~
 terminationMarginSeconds: 5
 
-# Sized from bench/results/service.json: one process answers 2.0 plans/s (6 joints,
-# 8 waypoints, every method; 0.39 s median) on one core; a fresh server holds about 220 MB
-# resident, and a request at the 10000-waypoint cap needs about 0.5 GB more while it runs.
+# Sized from bench/results/service.json: one worker is one core of solver work; the front
+# end and one worker hold about 420 MB resident (each further worker about 200 MB), and a
+# request at the 10000-waypoint cap needs about 0.5 GB more in its worker while it runs.
 resources:
   requests:
     cpu: "1"
-    memory: 512Mi
+    memory: 768Mi
   limits:
     cpu: "2"
     memory: 2Gi
@@ -76,7 +86,7 @@ autoscaling:
   enabled: true
   minReplicas: 2
   maxReplicas: 10
-  # % of the CPU request (1 core = one process's solver capacity)
+  # % of the CPU request (1 core = one worker's solver capacity)
   targetCPUUtilizationPercentage: 70
   # wait before removing replicas after a burst, s
   scaleDownStabilizationSeconds: 300
