@@ -26,12 +26,11 @@ $(VENV)/.installed: $(GEN) pyproject.toml
 	$(VENV)/bin/pip install -q --disable-pip-version-check --no-deps -e .
 	touch $@
 
-# Real gRPC clients the tests drive the server with (grpcurl, grpc-health-probe, ghz) and buf.
+# Real gRPC clients the tests drive the server with (grpcurl, grpc-health-probe) and buf.
 $(TOOLS)/.installed:
 	mkdir -p $(TOOLS)/bin
 	GOBIN=$(TOOLS)/bin go install github.com/fullstorydev/grpcurl/cmd/grpcurl@v1.9.3
 	GOBIN=$(TOOLS)/bin go install github.com/grpc-ecosystem/grpc-health-probe@v0.4.63
-	GOBIN=$(TOOLS)/bin go install github.com/bojand/ghz/cmd/ghz@v0.120.0
 	npm install --silent --no-audit --no-fund --prefix $(TOOLS) @bufbuild/buf@1.75.0
 	touch $@
 
