@@ -179,3 +179,19 @@ def test_a_yaml_path_is_a_request(client):
     by_message = client.plan(load_request(EXAMPLES / "point_to_point.yaml"),
                              methods=["trapezoid"])
     assert by_path.proto.results[0].trajectory == by_message.proto.results[0].trajectory
+
+
+def test_sampling_a_planned_trajectory_again_needs_no_solve_and_gives_the_same_samples(client):
+    request = load_request(EXAMPLES / "ur5_joint.yaml")
+    plan = client.plan(request, methods=["cubic_spline"])
+    result = plan["cubic_spline"]
+    again = client.sample_trajectory(result, plan.joint_names, period=0.004, chunk_size=200)
+    resolved = client.sample(request, method="cubic_spline", period=0.004, chunk_size=200)
+    assert again.result is None and resolved.result is not None
+    np.testing.assert_array_equal(again.times, resolved.times)
+    for attr in ("positions", "velocities", "accelerations"):
+        np.testing.assert_allclose(getattr(again, attr), getattr(resolved, attr), rtol=1e-12,
+                                   atol=1e-12)
+    # the client's own local evaluation of the planned pieces agrees too
+    np.testing.assert_allclose(again.positions, result.trajectory.positions(again.times),
+                               rtol=1e-9, atol=1e-9)

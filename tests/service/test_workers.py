@@ -364,3 +364,19 @@ def test_many_fast_calls_beside_solves_all_answer(local_server, slow):
                                 range(200)))
     assert min(answers) > 0
     assert all(f.result().results for f in solving)
+
+
+def test_every_deadline_expiry_is_counted_as_deadline_exceeded(local_server, slow):
+    """Running or queued, a call whose deadline passes is DEADLINE_EXCEEDED, never CANCELLED."""
+    request, full = slow
+    server, stub, _ = local_server(workers=1)
+    labels = {code: counter("isochron_rpc_total", rpc="Plan", code=code)
+              for code in ("DEADLINE_EXCEEDED", "CANCELLED")}
+    calls = [stub.Plan.future(request, timeout=0.1 * full + 0.05 * i) for i in range(6)]
+    for c in calls:
+        with pytest.raises(grpc.RpcError) as info:
+            c.result()
+        assert info.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
+    assert wait_until(lambda: counter("isochron_rpc_total", rpc="Plan",
+                                      code="DEADLINE_EXCEEDED") == labels["DEADLINE_EXCEEDED"] + 6)
+    assert counter("isochron_rpc_total", rpc="Plan", code="CANCELLED") == labels["CANCELLED"]

@@ -459,6 +459,11 @@ class IsochronClient:
         (``timeout``, s) covers the whole stream.
         """
         message = pb.SampleRequest(plan=_request(request, fields), method=method)
+        yield from self._sample_stream(message, period, chunk_size, timeout, request_id)
+
+    def _sample_stream(self, message: pb.SampleRequest, period: float,
+                       chunk_size: int | None, timeout: float | None,
+                       request_id: str | None) -> Iterator[SampleChunk]:
         set_duration(message.sample_period, float(period), "period")
         if chunk_size:
             message.chunk_size = int(chunk_size)
@@ -481,33 +486,26 @@ class IsochronClient:
 
         ``progress(done, total)`` is called after each chunk.
         """
-        chunks: list[SampleChunk] = []
-        done = 0
-        for chunk in self.sample_chunks(request, method=method, period=period,
-                                        chunk_size=chunk_size, timeout=timeout,
-                                        request_id=request_id, **fields):
-            chunks.append(chunk)
-            done += len(chunk.times)
-            if progress is not None:
-                progress(done, chunks[0].total_points)
-        if not chunks:
-            raise IsochronError(grpc.StatusCode.INTERNAL, "the Sample stream was empty")
-        first = chunks[0]
-        dof = len(first.joint_names)
-        samples = SampledTrajectory(
-            joint_names=first.joint_names,
-            times=np.concatenate([c.times for c in chunks]),
-            positions=np.concatenate([c.positions for c in chunks]).reshape(-1, dof),
-            velocities=np.concatenate([c.velocities for c in chunks]).reshape(-1, dof),
-            accelerations=np.concatenate([c.accelerations for c in chunks]).reshape(-1, dof),
-            result=first.result,
-            total_points=first.total_points,
-        )
-        if len(samples) != first.total_points:
-            raise IsochronError(grpc.StatusCode.DATA_LOSS,
-                                f"stream announced {first.total_points} samples, "
-                                f"{len(samples)} arrived")
-        return samples
+        return _collect(self.sample_chunks(request, method=method, period=period,
+                                           chunk_size=chunk_size, timeout=timeout,
+                                           request_id=request_id, **fields), progress)
+
+    def sample_trajectory(self, trajectory: MethodResult | pb.PiecewiseTrajectory,
+                          joint_names: Sequence[str], *, period: float,
+                          chunk_size: int | None = None, timeout: float | None = None,
+                          request_id: str | None = None,
+                          progress: Callable[[int, int], None] | None = None
+                          ) -> SampledTrajectory:
+        """Sample a trajectory this client already has -- a plan's ``MethodResult`` (or its
+        ``PiecewiseTrajectory``) with the plan's ``joint_names`` -- without solving again:
+        the same samples as :meth:`sample` of that plan and method, from the first chunk on.
+        The collected result carries no MethodResult (``result`` is None)."""
+        proto = trajectory.proto.trajectory if isinstance(trajectory, MethodResult) \
+            else trajectory
+        message = pb.SampleRequest(trajectory=pb.GivenTrajectory(
+            joint_names=list(joint_names), trajectory=proto))
+        return _collect(self._sample_stream(message, period, chunk_size, timeout,
+                                            request_id), progress)
 
     def robots(self, timeout: float | None = None) -> list[Robot]:
         """The built-in robots with their joints and default limits."""
@@ -565,6 +563,37 @@ def _request(request, fields: Mapping[str, Any]) -> pb.PlanRequest:
     if isinstance(request, str | os.PathLike):
         request = load_request(request)
     return build_plan_request(request, **fields)
+
+
+
+def _collect(chunks_iter: Iterator[SampleChunk],
+             progress: Callable[[int, int], None] | None) -> SampledTrajectory:
+    """A whole Sample stream in numpy arrays; ``progress(done, total)`` after each chunk."""
+    chunks: list[SampleChunk] = []
+    done = 0
+    for chunk in chunks_iter:
+        chunks.append(chunk)
+        done += len(chunk.times)
+        if progress is not None:
+            progress(done, chunks[0].total_points)
+    if not chunks:
+        raise IsochronError(grpc.StatusCode.INTERNAL, "the Sample stream was empty")
+    first = chunks[0]
+    dof = len(first.joint_names)
+    samples = SampledTrajectory(
+        joint_names=first.joint_names,
+        times=np.concatenate([c.times for c in chunks]),
+        positions=np.concatenate([c.positions for c in chunks]).reshape(-1, dof),
+        velocities=np.concatenate([c.velocities for c in chunks]).reshape(-1, dof),
+        accelerations=np.concatenate([c.accelerations for c in chunks]).reshape(-1, dof),
+        result=first.result,
+        total_points=first.total_points,
+    )
+    if len(samples) != first.total_points:
+        raise IsochronError(grpc.StatusCode.DATA_LOSS,
+                            f"stream announced {first.total_points} samples, "
+                            f"{len(samples)} arrived")
+    return samples
 
 
 def _metadata(request_id: str | None) -> tuple[tuple[str, str], ...] | None:
