@@ -7,6 +7,7 @@ Precedence: command-line flag > environment variable > default. Every setting ha
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
@@ -20,7 +21,8 @@ class ServerConfig:
     ----------
     host : bind address (``[::]`` = every interface, IPv4 and IPv6)
     port : gRPC port; 0 picks a free one (printed on stdout at start)
-    workers : solver worker processes behind the front end (0 = one per core available)
+    workers : solver worker processes behind the front end (0 = one per core available:
+        the process's CPU affinity, capped by a cgroup v2 CPU quota)
     max_concurrent_rpcs : solver calls (Plan, Sample) in flight per process, running in a
         worker or queued for one; more are answered RESOURCE_EXHAUSTED (reason OVERLOADED,
         with a retry hint). Health, reflection, ListRobots, ListMethods and bad input never
@@ -78,13 +80,18 @@ class ServerConfig:
 
     @property
     def solver_workers(self) -> int:
-        """Worker processes to start: ``workers``, or one per core available."""
+        """Worker processes to start: ``workers``, or one per core available (the cores
+        this process may run on, fewer when a cgroup CPU quota allows less)."""
         if self.workers > 0:
             return self.workers
         try:
-            return max(1, len(os.sched_getaffinity(0)))
+            cores = len(os.sched_getaffinity(0))
         except AttributeError:  # pragma: no cover - not Linux
-            return max(1, os.cpu_count() or 1)
+            cores = os.cpu_count() or 1
+        quota = cgroup_cpu_quota()
+        if quota is not None:
+            cores = min(cores, math.ceil(quota))
+        return max(1, cores)
 
     @property
     def tls(self) -> bool:
@@ -92,6 +99,22 @@ class ServerConfig:
 
     def with_(self, **changes) -> ServerConfig:
         return replace(self, **changes)
+
+
+def cgroup_cpu_quota(path: str = "/sys/fs/cgroup/cpu.max") -> float | None:
+    """CPUs a cgroup v2 quota grants this process (``cpu.max``: "quota period"), or None
+    when there is no quota (or no cgroup v2)."""
+    try:
+        with open(path) as f:
+            quota, period = f.read().split()[:2]
+    except (OSError, ValueError):
+        return None
+    if quota == "max":
+        return None
+    try:
+        return max(float(quota) / float(period), 0.0)
+    except (ValueError, ZeroDivisionError):
+        return None
 
 
 _HELP = {

@@ -445,3 +445,19 @@ def test_a_second_server_on_a_port_in_use_fails_instead_of_sharing_it(isochron_a
     port = int(isochron_address.rsplit(":", 1)[1])
     with pytest.raises(RuntimeError):
         create_server(f"127.0.0.1:{port}")
+
+
+def test_one_worker_per_core_follows_affinity_and_a_cgroup_quota(tmp_path):
+    from service.config import ServerConfig, cgroup_cpu_quota
+
+    cores = len(os.sched_getaffinity(0))
+    quota = cgroup_cpu_quota()
+    expected = cores if quota is None else min(cores, max(1, int(np.ceil(quota))))
+    assert ServerConfig(workers=0).solver_workers == max(1, expected)
+    assert ServerConfig(workers=3).solver_workers == 3
+    cpu_max = tmp_path / "cpu.max"
+    cpu_max.write_text("150000 100000\n")
+    assert cgroup_cpu_quota(str(cpu_max)) == 1.5
+    cpu_max.write_text("max 100000\n")
+    assert cgroup_cpu_quota(str(cpu_max)) is None
+    assert cgroup_cpu_quota(str(tmp_path / "absent")) is None
