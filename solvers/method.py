@@ -39,7 +39,9 @@ class Method:
     linear's joint path, TOPPRA re-times the spline): its knots are tried first.
     ``local_support``: how many knots on each side of an interval its shape depends on (0:
     its two ends alone, as joint-linear interpolation or a Hermite cubic with given end
-    velocities); the Cartesian step search checks an interval on a window that wide.
+    velocities; None: global, every knot shapes every interval, as the C2 spline); the
+    Cartesian step search checks an interval on a window that wide (a global method's knots
+    are re-placed from whole trials instead).
     ``on_request``: run only when the request names it (its solve costs far more than the
     others'); a Plan without a method list runs every other method that applies.
     """
@@ -53,7 +55,7 @@ class Method:
     needs_robot: bool = False
     cartesian_knots: str = "search"
     reuses_knots_of: str | None = None
-    local_support: int = 1
+    local_support: int | None = 1
     on_request: bool = False
 
     def option_defaults(self) -> dict[str, float]:

@@ -12,7 +12,9 @@ the result with :mod:`solvers.cartesian.deviation`:
   step length driven by the error model score ~ C h^p, p re-estimated from each good/bad
   bracket; each step checked with the method run on a local window of knots), then a dense
   global re-check that bisects any interval still out of tolerance (Taylor's bounded
-  deviation); a uniform count below the adaptive one is tried, so adaptive never needs more.
+  deviation); for a global interpolant (``Method.local_support = None``: the C2 spline) the
+  knots are re-placed from whole trials by the error model instead; a uniform count below the
+  adaptive one is tried, so adaptive never needs more.
 
 A method that follows another's path (``Method.reuses_knots_of``: the stop-at-every-knot
 interpolants follow linear's joint path, TOPPRA re-times the spline, Ruckig passes TOPPRA's
@@ -46,6 +48,7 @@ from solvers.cartesian.knot_trials import (
 )
 from solvers.cartesian.reference import REPORT_SAMPLES, CartesianReference
 from solvers.method import Method
+from solvers.methods import METHODS
 from solvers.problem import Diagnostic, Problem, Solution, SolverError
 from solvers.result import CartesianDeviation
 
@@ -353,6 +356,24 @@ class _KnotSearch(KnotTrials):
             knots.append(float(b))
         return np.unique(np.array(knots))
 
+    def equidistributed(self, first: Trial, order: float = 4.0) -> Trial:
+        """For a global interpolant (every knot shapes every interval: the C2 spline, whose
+        path error shrinks like h^4) local windows only approximate: the knots are instead
+        re-placed from each whole trial's interval scores (:meth:`equidistribute`) until the
+        count stops falling, then bisected where an interval still misses."""
+        tr, best = first, None
+        for _ in range(8):
+            if not (self._budget_left()
+                    and np.all(np.isfinite(tr.measure.interval_scores(self.tol)))):
+                break
+            s = self.equidistribute(tr, order)
+            if best is not None and len(s) >= len(best.s):
+                break  # no fewer knots to be had
+            tr = self.trial(s)
+            if tr.score <= 1.0 and (best is None or len(tr.s) < len(best.s)):
+                best = tr
+        return best if best is not None else self.refine(tr.s)
+
     # -------------------------------------------------------------- entry
     def run(self, placement: str, reuse: np.ndarray | None = None):
         """(Solution, CartesianDeviation, knots) of the method on the knots it needs."""
@@ -366,7 +387,9 @@ class _KnotSearch(KnotTrials):
                 label = placement + f" (from the count of {self.method.reuses_knots_of})"
             elif tr.score > 1.0 and tr.mode != "refused" and np.all(
                     np.isfinite(tr.measure.interval_scores(self.tol))):
-                tr = self.refine(self.equidistribute(tr))
+                followed = METHODS.get(self.method.reuses_knots_of)
+                order = 4.0 if followed is not None and followed.local_support is None else 2.0
+                tr = self.refine(self.equidistribute(tr, order))
             if chosen is not None:
                 pass
             elif tr.score <= 1.0:
@@ -406,7 +429,8 @@ class _KnotSearch(KnotTrials):
         if placement == "uniform":
             return self.uniform()
         if first.mode == "time_law":
-            chosen = self.refine(self.greedy())
+            chosen = (self.refine(self.greedy()) if self.method.local_support is not None
+                      else self.equidistributed(first))
             if chosen.score > 1.0 and self._budget_left():
                 even = self.uniform()
                 if even is not None and better(even, chosen):

@@ -65,4 +65,5 @@ METHOD = Method(
     source="lecture eq. 10-12",
     solve=solve,
     options=FIT_OPTIONS,
+    local_support=None,  # global: every knot shapes every interval
 )
