@@ -66,7 +66,7 @@ def build_problem(inp: PlanInput, deadline: Deadline) -> tuple[Problem, list[Dia
                                                     inp.motion, deadline)
     except SolverError as err:
         raise ServiceError(grpc.StatusCode.FAILED_PRECONDITION, err.reason, err.message,
-                           [Violation(_cartesian_field(err, inp.cartesian), err.message,
+                           [Violation(_cartesian_field(err), err.message,
                                       err.reason)]) from err
     except NotImplementedError as err:
         raise ServiceError(grpc.StatusCode.UNIMPLEMENTED, errors.UNAVAILABLE_FEATURE,
@@ -87,38 +87,17 @@ def held_diagnostics(robot) -> list[Diagnostic]:
     return out
 
 
-def _cartesian_field(err: SolverError, request=None) -> str:
+def _cartesian_field(err: SolverError) -> str:
     """Field path of a Cartesian SolverError: its ``field``, else the requested point its
-    ``index`` names, else the arc whose geometry the path builder refuses (found by
-    building each arc segment alone), else the whole point list. The message text is never
-    parsed: inner messages number dense path samples, not requested points."""
+    ``index`` names (the path builder, the path IK and the knot IK set it), else the whole
+    point list. The message text is never parsed: inner messages number dense path samples,
+    not requested points."""
     if err.field:
         return str(err.field)
-    index = err.index
     base = "cartesian_waypoints.points"
-    if not isinstance(index, int | np.integer) or index < 0:
-        index = _arc_at_fault(request) if request is not None else None
-    if index is not None:
-        return f"{base}[{int(index)}]"
+    if isinstance(err.index, int | np.integer) and err.index >= 0:
+        return f"{base}[{int(err.index)}]"
     return base
-
-
-def _arc_at_fault(request) -> int | None:
-    """The first requested point whose arc segment (from the point before) the path
-    builder refuses on its own, or None."""
-    from solvers.cartesian.paths import ArcSegment
-
-    points = request.points
-    for i in range(1, len(points)):
-        p, p0 = points[i], np.asarray(points[i - 1].position, float)
-        try:
-            if p.shape == "arc_through" and p.arc_via is not None:
-                ArcSegment.through(p0, np.asarray(p.arc_via, float), p.position, i)
-            elif p.shape == "arc_center" and p.arc_center is not None:
-                ArcSegment.about(p0, np.asarray(p.arc_center, float), p.position, i)
-        except SolverError:
-            return i
-    return None
 
 
 def select_methods(inp: PlanInput, problem: Problem) -> list[str]:

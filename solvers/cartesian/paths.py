@@ -80,12 +80,14 @@ class ArcSegment:
         """The arc from p0 through ``via`` to p1 (index: the point the segment leads to)."""
         p0, via, p1 = (np.asarray(p, dtype=float) for p in (p0, via, p1))
         if not np.all(np.isfinite(via)):
-            raise SolverError("INVALID_PATH", f"point {index}: arc_via is missing or not finite")
+            raise SolverError("INVALID_PATH", f"point {index}: arc_via is missing or not finite",
+                              index=index)
         for name, a, b in (("start and via", p0, via), ("via and end", via, p1),
                            ("start and end", p0, p1)):
             if np.linalg.norm(a - b) <= POINT_TOL:
                 raise SolverError("INVALID_PATH",
-                                  f"point {index}: arc {name} points coincide ({a.tolist()})")
+                                  f"point {index}: arc {name} points coincide ({a.tolist()})",
+                                  index=index)
         a, b = p0 - via, p1 - via
         axb = np.cross(a, b)
         n2 = float(axb @ axb)
@@ -93,7 +95,7 @@ class ArcSegment:
         if n2 <= (1e-9 * scale) ** 2:
             raise SolverError("SINGULAR_PATH", f"point {index}: the three arc points "
                               f"{p0.tolist()}, {via.tolist()}, {p1.tolist()} are collinear: "
-                              "no circle passes through them")
+                              "no circle passes through them", index=index)
         center = via + np.cross(float(a @ a) * b - float(b @ b) * a, axb) / (2.0 * n2)
         radius = float(np.linalg.norm(p0 - center))
         # travel p0 -> via -> p1 counter-clockwise about n = (via - p0) x (p1 - p0)
@@ -111,16 +113,19 @@ class ArcSegment:
         p0, center, p1 = (np.asarray(p, dtype=float) for p in (p0, center, p1))
         if not np.all(np.isfinite(center)):
             raise SolverError("INVALID_PATH",
-                              f"point {index}: arc_center is missing or not finite")
+                              f"point {index}: arc_center is missing or not finite", index=index)
         r0, r1 = float(np.linalg.norm(p0 - center)), float(np.linalg.norm(p1 - center))
         if min(r0, r1) <= POINT_TOL:
-            raise SolverError("INVALID_PATH", f"point {index}: arc centre coincides with an end")
+            raise SolverError("INVALID_PATH", f"point {index}: arc centre coincides with an end",
+                              index=index)
         if abs(r0 - r1) > RADIUS_RTOL * max(r0, r1) + POINT_TOL:
             raise SolverError("INVALID_PATH", f"point {index}: arc centre {center.tolist()} is "
-                              f"not equidistant from the ends (radii {r0:.9g} m and {r1:.9g} m)")
+                              f"not equidistant from the ends (radii {r0:.9g} m and {r1:.9g} m)",
+                              index=index)
         if np.linalg.norm(p1 - p0) <= POINT_TOL:
             raise SolverError("INVALID_PATH", f"point {index}: arc about a centre with "
-                              "coincident ends (a full circle is ambiguous: use arc_via)")
+                              "coincident ends (a full circle is ambiguous: use arc_via)",
+                              index=index)
         e1 = (p0 - center) / r0
         d = (p1 - center) / r1
         cross = np.cross(e1, d)
@@ -129,7 +134,7 @@ class ArcSegment:
         if s <= 1e-9 and c < 0:
             raise SolverError("SINGULAR_PATH", f"point {index}: the ends are diametrically "
                               "opposite about the centre: the arc's plane is undefined "
-                              "(use arc_via)")
+                              "(use arc_via)", index=index)
         normal = cross / s
         e2 = np.cross(normal, e1)
         sweep = float(np.arctan2(s, c))  # in (0, pi): the short way
@@ -178,7 +183,8 @@ class Path:
         qs = [ori.normalize_quaternion(p.quaternion, i) for i, p in enumerate(points)]
         for i, p in enumerate(points):
             if np.shape(p.position) != (3,) or not np.all(np.isfinite(p.position)):
-                raise SolverError("INVALID_PATH", f"point {i}: position is not 3 finite numbers")
+                raise SolverError("INVALID_PATH", f"point {i}: position is not 3 finite numbers",
+                                  index=i)
         self.segments, self.rotations = [], []
         extents = []
         for i in range(1, len(points)):
@@ -194,12 +200,13 @@ class Path:
                 c = points[i].arc_center
                 seg = ArcSegment.about(p0, np.full(3, np.nan) if c is None else c, p1, i)
             else:
-                raise SolverError("INVALID_PATH", f"point {i}: unknown segment shape {shape!r}")
+                raise SolverError("INVALID_PATH", f"point {i}: unknown segment shape {shape!r}",
+                                  index=i)
             rot = ori.make(orientation, qs[i - 1], qs[i])
             extent = max(seg.length, ROTATION_LENGTH * rot.total_angle())
             if extent <= POINT_TOL:
                 raise SolverError("INVALID_PATH", f"point {i} repeats point {i - 1} (same "
-                                  "position and orientation): a zero-length segment")
+                                  "position and orientation): a zero-length segment", index=i)
             self.segments.append(seg)
             self.rotations.append(rot)
             extents.append(extent)
