@@ -2,7 +2,8 @@
 
 - ``isochron_rpc_total{rpc, code}``: every RPC answered, by method (Plan, Sample, ...) and
   final gRPC status code name -- admission refusals, undecodable requests and unknown
-  methods (``rpc="unknown"``, UNIMPLEMENTED) included;
+  methods (``rpc="unknown"``, UNIMPLEMENTED) included, and the health service's ``Check`` and
+  reflection's ``ServerReflectionInfo`` (:func:`counted`);
 - ``isochron_rpc_latency_seconds{rpc, code}``: wall time of each RPC, in s;
 - ``isochron_rpc_in_flight{rpc}``: RPCs being served now;
 - ``isochron_method_results_total{method, status, reason}``: solver method outcomes;
@@ -17,6 +18,10 @@ Served on the metrics port by :func:`start` (plain HTTP ``/metrics``).
 """
 
 from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from prometheus_client import Counter, Gauge, Histogram, start_http_server
 
@@ -41,6 +46,18 @@ WORKER_RESTARTS = Counter("isochron_worker_restarts", "Solver workers replaced, 
 def observe_rpc(rpc: str, code: str, seconds: float) -> None:
     RPCS.labels(rpc, code).inc()
     RPC_LATENCY.labels(rpc, code).observe(seconds)
+
+
+@contextmanager
+def counted(rpc: str, context) -> Iterator[None]:
+    """Count an RPC served by a stock servicer (health, reflection) with the code it ended
+    with: the one its context was given, OK when none."""
+    start = time.perf_counter()
+    try:
+        yield
+    finally:
+        code = context.code()
+        observe_rpc(rpc, "OK" if code is None else code.name, time.perf_counter() - start)
 
 
 def observe_method(method: str, status: str, reason: str, seconds: float) -> None:

@@ -12,8 +12,14 @@ from __future__ import annotations
 
 from grpc_reflection.v1alpha import _base, reflection
 
+from service import metrics
+
 
 class ReflectionServicer(reflection.ReflectionServicer):
+    def ServerReflectionInfo(self, request_iterator, context):  # noqa: N802 - gRPC's name
+        with metrics.counted("ServerReflectionInfo", context):
+            yield from super().ServerReflectionInfo(request_iterator, context)
+
     def _file_containing_symbol(self, request, fully_qualified_name):
         response = super()._file_containing_symbol(request, fully_qualified_name)
         if not response.HasField("error_response") or "." not in fully_qualified_name:

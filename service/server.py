@@ -213,7 +213,12 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
 
 # --------------------------------------------------------------------------- server
 class _Health(health.HealthServicer):
-    """The standard health service, plus ending every open Watch stream at shutdown."""
+    """The standard health service, plus ending every open Watch stream at shutdown; every
+    Check counted in the metrics."""
+
+    def Check(self, request, context):  # noqa: N802 - the gRPC method name
+        with metrics.counted("Check", context):
+            return super().Check(request, context)
 
     def end_watches(self) -> None:
         with self._lock:  # the parent's registry of open Watch streams

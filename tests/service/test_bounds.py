@@ -193,3 +193,29 @@ def test_a_stub_over_reflection_descriptors_can_call_plan(isochron_channel):
                                         response_deserializer=response_cls.FromString)
     assert call(request, timeout=30).results[0].status == pb.METHOD_STATUS_OK
     assert pb_grpc  # the generated stubs are not needed for this
+
+
+def test_health_checks_and_reflection_are_counted_with_their_final_code(isochron_channel):
+    """The stock health and reflection servicers' calls land in the same counter: a Check of
+    the server (OK), of an unknown service (NOT_FOUND), and a reflection stream."""
+    from grpc_health.v1 import health_pb2, health_pb2_grpc
+    from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
+
+    ok = counter("isochron_rpc_total", rpc="Check", code="OK")
+    missing = counter("isochron_rpc_total", rpc="Check", code="NOT_FOUND")
+    listed = counter("isochron_rpc_total", rpc="ServerReflectionInfo", code="OK")
+    health = health_pb2_grpc.HealthStub(isochron_channel)
+    assert health.Check(health_pb2.HealthCheckRequest(service=""), timeout=5).status == \
+        health_pb2.HealthCheckResponse.SERVING
+    with pytest.raises(grpc.RpcError) as info:
+        health.Check(health_pb2.HealthCheckRequest(service="no.such.Service"), timeout=5)
+    assert info.value.code() == grpc.StatusCode.NOT_FOUND
+    stub = reflection_pb2_grpc.ServerReflectionStub(isochron_channel)
+    replies = list(stub.ServerReflectionInfo(
+        iter([reflection_pb2.ServerReflectionRequest(list_services="")]), timeout=5))
+    assert replies and replies[0].HasField("list_services_response")
+    assert wait_until(lambda: counter("isochron_rpc_total", rpc="Check", code="OK") == ok + 1)
+    assert wait_until(lambda: counter("isochron_rpc_total", rpc="Check",
+                                      code="NOT_FOUND") == missing + 1)
+    assert wait_until(lambda: counter("isochron_rpc_total", rpc="ServerReflectionInfo",
+                                      code="OK") == listed + 1)
