@@ -99,25 +99,6 @@ class TimeLaw:
             t[hit] = self.exact_t[k[hit]]
         return t
 
-    def time_of_bisection(self, s: np.ndarray, iterations: int = 64) -> np.ndarray:
-        """The plain vectorised bisection of the whole law (reference for ``time_of``)."""
-        s = np.atleast_1d(np.asarray(s, dtype=float))
-        lo = np.zeros_like(s)
-        hi = np.full_like(s, self.duration)
-        for _ in range(iterations):
-            mid = 0.5 * (lo + hi)
-            below = self.pp(mid) < s
-            lo = np.where(below, mid, lo)
-            hi = np.where(below, hi, mid)
-        t = 0.5 * (lo + hi)
-        t[s <= 0.0] = 0.0
-        t[s >= 1.0] = self.duration
-        if self.exact_s.size:
-            j = np.clip(np.searchsorted(self.exact_s, s), 0, self.exact_s.size - 1)
-            hit = self.exact_s[j] == s
-            t[hit] = self.exact_t[j[hit]]
-        return t
-
 
 def from_point_times(times: np.ndarray, boundaries: np.ndarray, stops: np.ndarray) -> TimeLaw:
     """The law through the caller's point times.
