@@ -10,7 +10,8 @@ and the speed deviation, whether the tolerance is met, and the method's time.
 
 ``plan_time``: the whole server-side Cartesian Plan (validate, build the problem, every method)
 of ``examples/planar_2dof_line.yaml`` and ``examples/scara_arc.yaml`` at 1 mm and of the UR5
-line at 0.1 mm and 0.01 mm, each in a fresh subprocess, for this tree and for a baseline commit
+line at 0.1 mm and 0.01 mm, each in a fresh subprocess (the second Plan of the process, as a
+running server sees it; the first, cold, is recorded too), for this tree and for a baseline commit
 (``git archive`` of it into a temporary directory, run the same way), alternating, so the ratios
 come from one run on one machine; wall and CPU time, knot counts per method for both.
 
@@ -147,11 +148,14 @@ from solvers.plan import plan
 from solvers.problem import Deadline
 
 inp = validate_plan(isochron_client.load_request(sys.argv[1]), ServerConfig())
-start, cpu = time.perf_counter(), time.process_time()
-problem, _ = build_problem(inp, Deadline.none())
-results = plan(problem, select_methods(inp, problem), inp.options)
-total = time.perf_counter() - start
-out = {"plan_time_s": total, "plan_cpu_s": time.process_time() - cpu, "methods": {}}
+times = []
+for _ in range(2):  # the first Plan in a process (cold), then one as a running server sees
+    start, cpu = time.perf_counter(), time.process_time()
+    problem, _ = build_problem(inp, Deadline.none())
+    results = plan(problem, select_methods(inp, problem), inp.options)
+    times.append((time.perf_counter() - start, time.process_time() - cpu))
+out = {"plan_time_s": times[1][0], "plan_cpu_s": times[1][1], "cold_plan_time_s": times[0][0],
+       "cold_plan_cpu_s": times[0][1], "methods": {}}
 for r in results:
     d = r.cartesian_deviation
     out["methods"][r.method] = {
