@@ -337,11 +337,12 @@ class _KnotSearch(KnotTrials):
     def equidistribute(self, tr: Trial, order: float = 2.0) -> np.ndarray:
         """Knots re-placed from a trial's interval scores by the error model score ~ C h^p:
         interval i of width h_i and score e_i wants steps h_i (STEP_TARGET / e_i)^(1/p) (at
-        most twice h_i, the model is not trusted further); the knot density is integrated
-        over each stretch between requested points and the fewest equal shares taken."""
+        most twice h_i and at least an eighth of it: the model is not trusted further); the
+        knot density is integrated over each stretch between requested points and the fewest
+        equal shares taken."""
         s, e = tr.s, np.maximum(tr.measure.interval_scores(self.tol), 1e-12)
         h = np.diff(s)
-        want = h * np.minimum((STEP_TARGET / e) ** (1.0 / order), 2.0)
+        want = h * np.clip((STEP_TARGET / e) ** (1.0 / order), 0.125, 2.0)
         density = 1.0 / want  # intervals per unit path parameter, piecewise constant
         knots = [0.0]
         for a, b in zip(self.point_s[:-1], self.point_s[1:], strict=True):
@@ -362,16 +363,22 @@ class _KnotSearch(KnotTrials):
         re-placed from each whole trial's interval scores (:meth:`equidistribute`) until the
         count stops falling, then bisected where an interval still misses."""
         tr, best = first, None
+        lowest, stale = tr.score, 0
         for _ in range(8):
             if not (self._budget_left()
                     and np.all(np.isfinite(tr.measure.interval_scores(self.tol)))):
                 break
             s = self.equidistribute(tr, order)
-            if best is not None and len(s) >= len(best.s):
-                break  # no fewer knots to be had
+            if (best is not None and len(s) >= len(best.s)) or len(s) > MAX_KNOTS:
+                break  # no fewer knots to be had, or too many
             tr = self.trial(s)
             if tr.score <= 1.0 and (best is None or len(tr.s) < len(best.s)):
                 best = tr
+            stale = 0 if tr.score < STALL_FACTOR * lowest else stale + 1
+            lowest = min(lowest, tr.score)
+            if best is None and stale >= STALL_ROUNDS:
+                self.stalled = f"re-placing stopped helping at {len(tr.s)} knots"
+                break
         return best if best is not None else self.refine(tr.s)
 
     # -------------------------------------------------------------- entry
@@ -429,8 +436,16 @@ class _KnotSearch(KnotTrials):
         if placement == "uniform":
             return self.uniform()
         if first.mode == "time_law":
-            chosen = (self.refine(self.greedy()) if self.method.local_support is not None
-                      else self.equidistributed(first))
+            if self.method.local_support is None:
+                chosen = self.equidistributed(first)
+            else:
+                chosen = self.trial(self.greedy())
+                if chosen.score > 1.0 and self.method.local_support > 0:
+                    # the windows guessed the neighbours: where the whole set misses, re-place
+                    # it from its own interval scores rather than halving intervals
+                    chosen = self.equidistributed(chosen, order=3.0)
+                else:
+                    chosen = self.refine(chosen.s)
             if chosen.score > 1.0 and self._budget_left():
                 even = self.uniform()
                 if even is not None and better(even, chosen):
