@@ -316,9 +316,10 @@ class _KnotSearch(KnotTrials):
         return np.unique(np.array(knots))
 
     def refine(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
-               final: bool = False) -> Trial:
-        """Dense global re-check; bisect every interval still out of tolerance (Taylor)."""
-        tr = self.trial(s, per_interval, final)
+               final: bool = False, checked: Trial | None = None) -> Trial:
+        """Dense global re-check; bisect every interval still out of tolerance (Taylor).
+        ``checked``: the trial of ``s`` when it was already run."""
+        tr = checked if checked is not None else self.trial(s, per_interval, final)
         best, stale = tr.score, 0
         while (tr.score > 1.0 and tr.mode != "refused" and len(tr.s) < MAX_KNOTS
                and self._budget_left()):
@@ -384,28 +385,9 @@ class _KnotSearch(KnotTrials):
     # -------------------------------------------------------------- entry
     def run(self, placement: str, reuse: np.ndarray | None = None):
         """(Solution, CartesianDeviation, knots) of the method on the knots it needs."""
-        chosen = None
-        label = placement
-        if reuse is not None:  # the knots of the method whose path this one follows:
-            # where its path bends off them a little, bisect the intervals that miss
-            tr = self.trial(reuse)
-            if placement == "uniform":  # equidistant knots stay equidistant
-                chosen = tr if tr.score <= 1.0 else self.uniform(start=len(reuse) - 1)
-                label = placement + f" (from the count of {self.method.reuses_knots_of})"
-            elif tr.score > 1.0 and tr.mode != "refused" and np.all(
-                    np.isfinite(tr.measure.interval_scores(self.tol))):
-                followed = METHODS.get(self.method.reuses_knots_of)
-                order = 4.0 if followed is not None and followed.local_support is None else 2.0
-                tr = self.refine(self.equidistribute(tr, order))
-            if chosen is not None:
-                pass
-            elif tr.score <= 1.0:
-                chosen, label = tr, placement + f" (from the knots of " \
-                                                f"{self.method.reuses_knots_of})"
-            elif tr.mode != "time_law" and self._budget_left():
-                # it leaves the path: bisection did not get there, uniform counts may
-                even = self.uniform()
-                chosen = even if even is not None and better(even, tr) else tr
+        chosen, label = None, placement
+        if reuse is not None:
+            chosen, label = self._from_followed(placement, reuse)
         if chosen is None:
             chosen = self._search(placement)
         if (placement == "adaptive" and chosen.score <= 1.0 and len(chosen.s) > 2
@@ -423,6 +405,28 @@ class _KnotSearch(KnotTrials):
         if final.score > 1.0 and chosen.score <= 1.0 and self._budget_left():
             final = self.refine(chosen.s, REPORT_SAMPLES, final=True)
         return (*self._result(final, label), final.s)
+
+    def _from_followed(self, placement: str, reuse: np.ndarray) -> tuple[Trial | None, str]:
+        """(trial, label) from the knots of the method whose path this one follows, or
+        (None, placement) when they lead nowhere: uniform counts grow from that method's;
+        adaptive knots are re-placed by the error model where its path bends off them."""
+        followed = self.method.reuses_knots_of
+        tr = self.trial(reuse)
+        if placement == "uniform":  # equidistant knots stay equidistant
+            chosen = tr if tr.score <= 1.0 else self.uniform(start=len(reuse) - 1)
+            return chosen, f"{placement} (from the count of {followed})"
+        if tr.score > 1.0 and tr.mode != "refused" and np.all(
+                np.isfinite(tr.measure.interval_scores(self.tol))):
+            method = METHODS.get(followed)
+            order = 4.0 if method is not None and method.local_support is None else 2.0
+            tr = self.refine(self.equidistribute(tr, order))
+        if tr.score <= 1.0:
+            return tr, f"{placement} (from the knots of {followed})"
+        if tr.mode != "time_law" and self._budget_left():
+            # it leaves the path: bisection did not get there, uniform counts may
+            even = self.uniform()
+            return (even if even is not None and better(even, tr) else tr), placement
+        return None, placement
 
     def _search(self, placement: str) -> Trial:
         first = self.trial(self.point_s)
@@ -445,7 +449,7 @@ class _KnotSearch(KnotTrials):
                     # it from its own interval scores rather than halving intervals
                     chosen = self.equidistributed(chosen, order=3.0)
                 else:
-                    chosen = self.refine(chosen.s)
+                    chosen = self.refine(chosen.s, checked=chosen)
             if chosen.score > 1.0 and self._budget_left():
                 even = self.uniform()
                 if even is not None and better(even, chosen):
