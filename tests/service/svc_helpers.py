@@ -15,6 +15,8 @@ from google.protobuf import duration_pb2
 from google.rpc import error_details_pb2
 from grpc_status import rpc_status
 from isochron.v1 import isochron_pb2 as pb
+from isochron.v1 import isochron_pb2_grpc as pb_grpc
+from prometheus_client import REGISTRY
 
 JOINTS6 = tuple(f"j{i}" for i in range(6))
 
@@ -134,3 +136,31 @@ def wait_until(predicate, timeout: float = 10.0, interval: float = 0.02) -> bool
             return True
         time.sleep(interval)
     return False
+
+
+#: large requests (1000+ waypoints, every method) answer more than gRPC's default 4 MiB
+BIG = [("grpc.max_receive_message_length", 64 * 1024 * 1024)]
+
+
+def counter(name: str, **labels) -> float:
+    """A metric of the in-process test server (0 when never set)."""
+    return REGISTRY.get_sample_value(name, labels) or 0.0
+
+
+def slow_plan_request(address: str, seconds: float) -> tuple[pb.PlanRequest, float]:
+    """A real all-methods 6-joint request whose plan takes at least ``seconds`` on the server
+    at ``address``, and that time: waypoints grow from 64 (at most 4096) until it does."""
+    channel = grpc.insecure_channel(address, options=BIG)
+    stub = pb_grpc.TrajectoryServiceStub(channel)
+    n = 64
+    try:
+        while True:
+            req = joint_request(random_walk(n, 6, seed=11))
+            start = time.perf_counter()
+            stub.Plan(req, timeout=300)
+            elapsed = time.perf_counter() - start
+            if elapsed >= seconds or n >= 4096:
+                return req, elapsed
+            n = min(4096, int(n * max(2.0, min(8.0, (seconds + 0.2) / max(elapsed, 1e-3)))))
+    finally:
+        channel.close()

@@ -20,8 +20,7 @@ import pytest
 from isochron.v1 import isochron_pb2 as pb
 from isochron.v1 import isochron_pb2_grpc as pb_grpc
 from isochron_client import IsochronClient, IsochronError
-from prometheus_client import REGISTRY
-from svc_helpers import call_error, joint_request, random_walk, rich_error, wait_until
+from svc_helpers import call_error, counter, joint_request, random_walk, rich_error, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 SERVICE = "isochron.v1.TrajectoryService"
@@ -32,10 +31,6 @@ METADATA_LIMIT = 8 * 1024
 def tool(name: str) -> str | None:
     local = ROOT / ".tools" / "bin" / name
     return str(local) if local.exists() else shutil.which(name)
-
-
-def counter(name: str, **labels) -> float:
-    return REGISTRY.get_sample_value(name, labels) or 0.0
 
 
 def trailer_bytes(err: grpc.RpcError) -> int:

@@ -37,8 +37,15 @@ from grpc_reflection.v1alpha.proto_reflection_descriptor_database import (
 )
 from isochron.v1 import isochron_pb2 as pb
 from isochron.v1 import isochron_pb2_grpc as pb_grpc
-from prometheus_client import REGISTRY
-from svc_helpers import call_error, joint_request, random_walk, wait_until
+from svc_helpers import (
+    BIG,
+    call_error,
+    counter,
+    joint_request,
+    random_walk,
+    slow_plan_request,
+    wait_until,
+)
 
 from service import metrics
 
@@ -51,14 +58,6 @@ def tool(name: str) -> str | None:
     return str(local) if local.exists() else shutil.which(name)
 
 
-def counter(name: str, **labels) -> float:
-    return REGISTRY.get_sample_value(name, labels) or 0.0
-
-
-#: large requests (1000+ waypoints, every method) answer more than gRPC's default 4 MiB
-BIG = [("grpc.max_receive_message_length", 64 * 1024 * 1024)]
-
-
 def stub_for(address: str):
     channel = grpc.insecure_channel(address, options=BIG)
     return channel, pb_grpc.TrajectoryServiceStub(channel)
@@ -67,22 +66,8 @@ def stub_for(address: str):
 # --------------------------------------------------------------------------- slow request
 @pytest.fixture(scope="session")
 def slow_request(isochron_address):
-    """A real all-methods 6-joint request whose plan takes >= 2 s here, and that time.
-
-    Waypoints double from 64 until the measured service time is long enough.
-    """
-    channel, stub = stub_for(isochron_address)
-    n = 64
-    while True:
-        req = joint_request(random_walk(n, 6, seed=11))
-        start = time.perf_counter()
-        stub.Plan(req, timeout=300)
-        elapsed = time.perf_counter() - start
-        if elapsed >= 2.0 or n >= 4096:
-            channel.close()
-            return req, elapsed
-        n = int(n * max(2.0, min(8.0, 2.2 / max(elapsed, 1e-3))))
-        n = min(n, 4096)
+    """A real all-methods 6-joint request whose plan takes >= 2 s here, and that time."""
+    return slow_plan_request(isochron_address, 2.0)
 
 
 def solve_time(stub, request) -> float:

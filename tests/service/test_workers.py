@@ -27,21 +27,21 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 from grpc_status import rpc_status
 from isochron.v1 import isochron_pb2 as pb
 from isochron.v1 import isochron_pb2_grpc as pb_grpc
-from prometheus_client import REGISTRY
-from svc_helpers import call_error, joint_request, random_walk, wait_until
+from svc_helpers import (
+    BIG,
+    call_error,
+    counter,
+    joint_request,
+    random_walk,
+    slow_plan_request,
+    wait_until,
+)
 
 from service import metrics
 from service.config import ServerConfig
 from service.server import create_server, graceful_stop
 
 ROOT = Path(__file__).resolve().parents[2]
-BIG = [("grpc.max_receive_message_length", 64 * 1024 * 1024)]
-
-
-def counter(name: str, **labels) -> float:
-    return REGISTRY.get_sample_value(name, labels) or 0.0
-
-
 def alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -54,18 +54,7 @@ def alive(pid: int) -> bool:
 @pytest.fixture(scope="module")
 def slow(isochron_address):
     """A request every method of which together takes >= 1.5 s to plan here, and that time."""
-    channel = grpc.insecure_channel(isochron_address, options=BIG)
-    stub = pb_grpc.TrajectoryServiceStub(channel)
-    n = 64
-    while True:
-        req = joint_request(random_walk(n, 6, seed=11))
-        start = time.perf_counter()
-        stub.Plan(req, timeout=300)
-        elapsed = time.perf_counter() - start
-        if elapsed >= 1.5 or n >= 4096:
-            channel.close()
-            return req, elapsed
-        n = min(4096, int(n * max(2.0, min(8.0, 1.7 / max(elapsed, 1e-3)))))
+    return slow_plan_request(isochron_address, 1.5)
 
 
 @pytest.fixture
