@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from solvers.method import Option
 from solvers.problem import Reason, SolverError
 
 #: consecutive waypoints closer than this (rad, Euclidean in joint space) are one waypoint
@@ -204,6 +205,17 @@ def make_grid(path: SplinePath, max_error: float = 1e-3, max_step: float = 0.1,
         extra = (grid[:-1, None] + np.diff(grid)[:, None] * frac[None, :])[split].ravel()
         grid = np.sort(np.concatenate([grid, extra]))
     return grid
+
+
+def grid_options(max_error: float, max_step: float) -> tuple[Option, ...]:
+    """The options of :func:`make_grid` as a method lists them, with that method's defaults
+    (``max_error`` rad, ``max_step`` in s)."""
+    return (
+        Option("grid_points", "", 0, "number of grid points; 0 = chosen from max_error"),
+        Option("max_error", "rad", max_error, "bound on 0.5 max|q''| ds^2 per grid interval"),
+        Option("max_step", "rad", max_step, "largest grid step in s"),
+        Option("min_grid_points", "", 100, "at least this many grid points"),
+    )
 
 
 def _share(need: np.ndarray, total: int) -> np.ndarray:

@@ -54,6 +54,7 @@ from solvers.optimal.path import (
     SplinePath,
     build_path,
     check_end_velocities,
+    grid_options,
     make_grid,
     validate_limits,
 )
@@ -451,10 +452,7 @@ METHOD = Method(
     source="textbook §6; TOPP3 (Pham & Pham 2017); casadi 3.8.2 / IPOPT",
     solve=solve,
     options=(
-        Option("grid_points", "", 0, "number of grid points; 0 = chosen from max_error"),
-        Option("max_error", "rad", 2e-2, "bound on 0.5 max|q''| ds^2 per grid interval"),
-        Option("max_step", "rad", 0.5, "largest grid step in s"),
-        Option("min_grid_points", "", 100, "at least this many grid points"),
+        *grid_options(max_error=2e-2, max_step=0.5),
         Option("joints_per_point", "", 3, "joints whose limits are rows of the problem at each "
                "grid point and interval (the nearest to their limits, re-chosen from all)"),
         Option("time_cap", "s", 2.0, "wall-time cap of each IPOPT solve"),

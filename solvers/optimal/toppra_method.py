@@ -57,6 +57,7 @@ from solvers.optimal.path import (
     SplinePath,
     build_path,
     check_end_velocities,
+    grid_options,
     make_grid,
     validate_limits,
 )
@@ -221,10 +222,7 @@ METHOD = Method(
     source="textbook §6; toppra 0.6.10 (Pham & Pham 2018); certificate by CasADi/IPOPT",
     solve=solve,
     options=(
-        Option("grid_points", "", 0, "number of grid points; 0 = chosen from max_error"),
-        Option("max_error", "rad", 5e-3, "bound on 0.5 max|q''| ds^2 per grid interval"),
-        Option("max_step", "rad", 0.2, "largest grid step in s"),
-        Option("min_grid_points", "", 100, "at least this many grid points"),
+        *grid_options(max_error=5e-3, max_step=0.2),
         Option("doubling_check", "", 1, "1 = also solve on the doubled grid and report the "
                "duration there (the discretisation effect) when the exact peaks do not show "
                "the limits hold between grid points (not in Cartesian knot searches), "
