@@ -157,8 +157,8 @@ class Checker:
         w = NEIGHBOURHOOD * best_d / self.extent
         lo = np.maximum(np.minimum(lo, sig - w), 0.0)
         hi = np.minimum(np.maximum(hi, sig + w), 1.0)
+        tangent = path.tangents(sig)[:, axes]
         for _ in range(NEAREST_STEPS):
-            tangent = path.tangents(sig)[:, axes]
             tt = (tangent * tangent).sum(axis=1)
             delta = (diff * tangent).sum(axis=1) / np.maximum(tt, 1e-300)
             delta[tt <= 1e-24] = 0.0  # a pure re-orientation: the position does not move
@@ -166,7 +166,9 @@ class Checker:
             if np.all(np.abs(new - sig) <= 1e-15):
                 break
             sig = new
-            diff = xa - path.positions(sig)[:, axes]
+            pos, tangent = path.position_tangent(sig)
+            pos, tangent = pos[:, axes], tangent[:, axes]
+            diff = xa - pos
             d = np.sqrt((diff * diff).sum(axis=1))
             better = d < best_d  # strictly: a tie keeps the point nearer the guess
             best_s = np.where(better, sig, best_s)

@@ -13,6 +13,7 @@ parameter.
 from __future__ import annotations
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from solvers.kinematics import dls
 from solvers.kinematics.ik import PathTrackingError, UnreachablePoseError, ik, ik_path
@@ -89,6 +90,30 @@ def _on_path(err: SolverError, point_of_sample, positions, what: str) -> SolverE
     return out
 
 
+class _SeedSpline:
+    """The dense IK branch as a cubic of s: a not-a-knot cubic spline per path segment (over
+    the samples bracketing it), none across a boundary (the joint path may kink at a
+    corner)."""
+
+    def __init__(self, boundaries: np.ndarray, s_grid: np.ndarray, q_grid: np.ndarray):
+        self.boundaries = boundaries
+        self.parts = []
+        for a, b in zip(boundaries[:-1], boundaries[1:], strict=True):
+            lo = max(int(np.searchsorted(s_grid, a, side="right")) - 1, 0)
+            hi = min(int(np.searchsorted(s_grid, b, side="left")), len(s_grid) - 1)
+            self.parts.append(CubicSpline(s_grid[lo:hi + 1], q_grid[lo:hi + 1]))
+
+    def __call__(self, s: np.ndarray) -> np.ndarray:
+        seg = np.clip(np.searchsorted(self.boundaries, s, side="right") - 1, 0,
+                      len(self.parts) - 1)
+        if seg.min() == seg.max():
+            return self.parts[int(seg[0])](s)
+        out = np.empty((len(s), self.parts[0].c.shape[-1]))
+        for k in np.unique(seg):
+            out[seg == k] = self.parts[k](s[seg == k])
+        return out
+
+
 class KnotSolver:
     """IK at arbitrary path parameters, seeded from the nearest solved one, cached."""
 
@@ -97,8 +122,8 @@ class KnotSolver:
         self._s = list(map(float, s_grid))
         self._cache: dict[float, np.ndarray] = {float(s): q for s, q in zip(s_grid, q_grid,
                                                                             strict=True)}
-        self.s_sorted = np.array(sorted(self._cache))
-        self.q_sorted = np.array([self._cache[s] for s in self.s_sorted])
+        self._seed = _SeedSpline(path.boundaries, np.asarray(s_grid, float),
+                                  np.asarray(q_grid, float))
         self.max_residual = 0.0
         self.solves = 0
 
@@ -115,12 +140,10 @@ class KnotSolver:
         if missing:
             sm = s[missing]
             p_req, rot_req = self.path.poses(sm)
-            idx = np.clip(np.searchsorted(self.s_sorted, sm), 1, len(self.s_sorted) - 1)
-            left = self.s_sorted[idx - 1]
-            right = self.s_sorted[idx]
-            # seed: linear blend of the two bracketing grid solutions (same branch)
-            f = ((sm - left) / np.maximum(right - left, 1e-300))[:, None]
-            seeds = (1 - f) * self.q_sorted[idx - 1] + f * self.q_sorted[idx]
+            # seed: the dense branch's cubic through its samples, segment by segment (the
+            # joint path may kink at a corner), so the new knots stay on the branch and a
+            # Newton step or two reaches them
+            seeds = self._seed(sm)
             # every new knot at once, by the project's one DLS solver
             q_new, pos, ang, _ = dls.refine_many(self.robot, seeds, p_req, rot_req,
                                                  self.frame, tol=RESIDUAL_TOL)

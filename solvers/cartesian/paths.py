@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from solvers.cartesian import orientation as ori
+from solvers.cartesian.path_table import PathTable
 from solvers.problem import SolverError
 
 #: m of path extent counted per rad of rotation, for segments that mostly re-orient the tool
@@ -213,6 +214,8 @@ class Path:
         self.extents = np.array(extents)
         self.boundaries = np.concatenate([[0.0], np.cumsum(self.extents)]) / self.extents.sum()
         self.boundaries[-1] = 1.0
+        self._widths = np.diff(self.boundaries)
+        self.table = PathTable(self.segments, self.rotations, orientation)
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -231,64 +234,48 @@ class Path:
         s = np.minimum(np.maximum(np.atleast_1d(np.asarray(s, dtype=float)), 0.0), 1.0)
         idx = np.minimum(np.maximum(np.searchsorted(self.boundaries, s, side="right") - 1, 0),
                          self.n_segments - 1)
-        if not hasattr(self, "_widths"):
-            self._widths = np.diff(self.boundaries)
         u = np.minimum(np.maximum((s - self.boundaries[idx]) / self._widths[idx], 0.0), 1.0)
         return idx, u
 
     # ------------------------------------------------------------------ evaluation
-    def _by_segment(self, s, fn) -> np.ndarray:
-        idx, u = self.locate(s)
-        if idx.size and idx.min() == idx.max():  # one segment: no masks
-            return np.asarray(fn(int(idx[0]), u))
-        out = None
-        for k in np.unique(idx):
-            sel = idx == k
-            val = fn(k, u[sel])
-            if out is None:
-                out = np.empty((idx.shape[0],) + val.shape[1:])
-            out[sel] = val
-        return out
-
+    # (every segment at once: :class:`~solvers.cartesian.path_table.PathTable`)
     def positions(self, s: np.ndarray) -> np.ndarray:
         """Tool positions (m,) -> (m, 3), m."""
-        return self._by_segment(s, lambda k, u: self.segments[k].position(u))
+        return self.table.position(*self.locate(s))
 
     def rotations_at(self, s: np.ndarray) -> np.ndarray:
         """Tool orientations (m,) -> (m, 3, 3) (not rotations for the matrix diagnostic)."""
-        return self._by_segment(s, lambda k, u: self.rotations[k].rotations(u))
+        return self.table.rotation(*self.locate(s))
 
     def poses(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.positions(s), self.rotations_at(s)
+        idx, u = self.locate(s)
+        return self.table.position(idx, u), self.table.rotation(idx, u)
 
     def velocity(self, s: np.ndarray) -> np.ndarray:
         """Task velocity per unit s, (m,) -> (m, 6): (dp/ds, omega/ds), base frame.
 
         At a waypoint (s == S_i) the outgoing segment's value is used, the last point excepted.
         """
-        w = np.diff(self.boundaries)
-
-        def fn(k, u):
-            return np.concatenate([self.segments[k].d1(u),
-                                   self.rotations[k].angular_velocity(u)], axis=1) / w[k]
-
-        return self._by_segment(s, fn)
+        idx, u = self.locate(s)
+        return np.concatenate([self.table.d1(idx, u), self.table.angular_velocity(idx, u)],
+                              axis=1) / self._widths[idx, None]
 
     def tangents(self, s: np.ndarray) -> np.ndarray:
         """dp/ds, the position part of :meth:`velocity` alone, (m,) -> (m, 3), m."""
-        if not hasattr(self, "_widths"):
-            self._widths = np.diff(self.boundaries)
-        return self._by_segment(s, lambda k, u: self.segments[k].d1(u) / self._widths[k])
+        idx, u = self.locate(s)
+        return self.table.d1(idx, u) / self._widths[idx, None]
+
+    def position_tangent(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(positions, dp/ds) at path parameters s: one segment lookup for both."""
+        idx, u = self.locate(s)
+        return self.table.position(idx, u), self.table.d1(idx, u) / self._widths[idx, None]
 
     def acceleration(self, s: np.ndarray) -> np.ndarray:
         """Second derivative per unit s^2, (m,) -> (m, 6): (d2p/ds2, d omega/ds)."""
-        w = np.diff(self.boundaries)
-
-        def fn(k, u):
-            return np.concatenate([self.segments[k].d2(u),
-                                   self.rotations[k].angular_acceleration(u)], axis=1) / w[k]**2
-
-        return self._by_segment(s, fn)
+        idx, u = self.locate(s)
+        return np.concatenate([self.table.d2(idx, u),
+                               self.table.angular_acceleration(idx, u)],
+                              axis=1) / (self._widths[idx, None] ** 2)
 
     def corners(self, rtol: float = 1e-3) -> np.ndarray:
         """Indices of the interior waypoints where d(pose)/ds jumps (tool must stop there).

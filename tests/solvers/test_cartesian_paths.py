@@ -97,3 +97,40 @@ def test_path_parameter_is_normalised_arc_length_across_segments():
     step = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
     np.testing.assert_allclose(step, 0.4 / 400, rtol=1e-9, atol=1e-12)
     np.testing.assert_array_equal(path.corners(), [1])
+
+
+@pytest.mark.parametrize("kind", ["slerp", "euler_zyz", "matrix_diagnostic"])
+def test_vectorised_path_evaluation_matches_each_segment_evaluated_alone(kind):
+    """The path evaluates every segment at once (one set of array operations); the oracle is
+    each segment's and each orientation interpolator's own formula at its own u."""
+    from scipy.spatial.transform import Rotation
+
+    pos = [np.array(p) for p in ([0.5, 0, 0.25], [0.2, 0, 0.25], [0.2, 0, 0.2],
+                                 [0.3, 0.1, 0.3], [0.3, 0.1, 0.3])]
+    quat = [Rotation.from_rotvec(v).as_quat() for v in
+            ([0, 0, 0], [0, 0, 1.0], [0.3, -0.2, 1.0], [0.3, -0.2, 1.0], [1.0, 0.5, 0.2])]
+    shapes = ["line", "arc_through", "line", "arc_center", "line"]
+    pts = [Waypoint(pos[0], quat[0]),
+           Waypoint(pos[1], quat[1], shapes[1], arc_via=np.array([0.35, 0.15, 0.25])),
+           Waypoint(pos[2], quat[2]),
+           Waypoint(np.array([0.4, 0.2, 0.2]), quat[3], shapes[3],
+                    arc_center=np.array([0.4, 0.0, 0.2])),
+           Waypoint(np.array([0.4, 0.2, 0.2]), quat[4])]  # a pure re-orientation
+    path = Path(pts, kind)
+    rng = np.random.default_rng(3)
+    s = np.concatenate([rng.uniform(0.0, 1.0, 400), path.boundaries])
+    got_p, got_r = path.poses(s)
+    got_t = path.tangents(s)
+    for i, si in enumerate(s):
+        k = min(int(np.searchsorted(path.boundaries, si, side="right")) - 1,
+                path.n_segments - 1)
+        w = path.boundaries[k + 1] - path.boundaries[k]
+        u = np.array([(si - path.boundaries[k]) / w])
+        seg = path.segments[k]
+        rot = path.rotations[k]  # the interpolator's own formula
+        np.testing.assert_allclose(got_p[i], seg.position(u)[0], atol=1e-14)
+        np.testing.assert_allclose(got_t[i], seg.d1(u)[0] / w, atol=1e-13)
+        np.testing.assert_allclose(got_r[i], rot.rotations(u)[0], atol=1e-14)
+        if kind != "matrix_diagnostic":
+            v = path.velocity(np.array([si]))[0]
+            np.testing.assert_allclose(v[3:], rot.angular_velocity(u)[0] / w, atol=1e-13)

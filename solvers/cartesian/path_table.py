@@ -1,0 +1,132 @@
+"""Every segment of a :class:`~solvers.cartesian.paths.Path` evaluated at once, vectorised.
+
+The segments and orientation interpolators of :mod:`solvers.cartesian.paths` and
+:mod:`solvers.cartesian.orientation` each map their own parameter u; a path evaluated at
+many path parameters spans several segments. This table holds their coefficients as arrays
+indexed by segment, so positions, tangents and orientations of any mix of segments come from
+one set of array operations, with no loop over segments (the knot search and the deviation
+measure call them thousands of times per Plan).
+
+Positions: ``p(u) = base + lin u + cosv cos(phi u) + sinv sin(phi u)``: a line has
+``base = p0, lin = p1 - p0`` and no harmonic part; an arc ``base = c``, ``cosv = r e1``,
+``sinv = r e2``, ``phi`` its sweep (the formulas of ``LineSegment`` and ``ArcSegment``).
+Orientations: SLERP ``R0 Rot(k, u theta)`` (Rodrigues), Z-Y-Z Euler angles interpolated
+linearly, or the element-wise matrix blend of the diagnostic, as the interpolators define.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from solvers.cartesian import orientation as ori
+from solvers.problem import SolverError
+
+
+class PathTable:
+    """Segment coefficients of a path as arrays; all methods take (segment index, u) arrays."""
+
+    def __init__(self, segments, rotations, kind: str) -> None:
+        n = len(segments)
+        self.base, self.lin = np.zeros((n, 3)), np.zeros((n, 3))
+        self.cosv, self.sinv = np.zeros((n, 3)), np.zeros((n, 3))
+        self.phi = np.zeros(n)
+        for k, seg in enumerate(segments):
+            if seg.shape == "line":
+                self.base[k], self.lin[k] = seg.p0, seg.p1 - seg.p0
+            else:
+                self.base[k] = seg.center
+                self.cosv[k], self.sinv[k] = seg.radius * seg.e1, seg.radius * seg.e2
+                self.phi[k] = seg.sweep
+        self.arcs = bool(np.any(self.phi != 0.0))
+        self.kind = kind
+        if kind == "slerp":
+            self.r0 = np.array([r.r0 for r in rotations])
+            self.axis = np.array([r.axis_body for r in rotations])
+            self.angle = np.array([r.angle for r in rotations])
+            self.omega = np.array([r.angle * r.axis_world for r in rotations])
+        elif kind == "euler_zyz":
+            self.a0 = np.array([r.a0 for r in rotations])
+            self.da = np.array([r.a1 - r.a0 for r in rotations])
+        elif kind == "matrix_diagnostic":
+            self.r0 = np.array([r.r0 for r in rotations])
+            self.r1 = np.array([r.r1 for r in rotations])
+        else:  # pragma: no cover - Path only builds the three kinds of orientation.make
+            raise SolverError("INVALID_PATH", f"unknown orientation interpolation {kind!r}")
+
+    # ------------------------------------------------------------------ position
+    def position(self, k: np.ndarray, u: np.ndarray) -> np.ndarray:
+        out = self.base[k] + self.lin[k] * u[:, None]
+        if self.arcs:
+            a = self.phi[k] * u
+            out += self.cosv[k] * np.cos(a)[:, None] + self.sinv[k] * np.sin(a)[:, None]
+        return out
+
+    def d1(self, k: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """dp/du, (m, 3)."""
+        out = self.lin[k].copy()
+        if self.arcs:
+            phi = self.phi[k]
+            a = phi * u
+            out += phi[:, None] * (self.sinv[k] * np.cos(a)[:, None]
+                                   - self.cosv[k] * np.sin(a)[:, None])
+        return out
+
+    def d2(self, k: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """d2p/du2, (m, 3)."""
+        if not self.arcs:
+            return np.zeros((len(u), 3))
+        phi = self.phi[k]
+        a = phi * u
+        return -(phi**2)[:, None] * (self.cosv[k] * np.cos(a)[:, None]
+                                     + self.sinv[k] * np.sin(a)[:, None])
+
+    # ------------------------------------------------------------------ orientation
+    def rotation(self, k: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """(m, 3, 3) orientations (the diagnostic's blended matrices are not rotations)."""
+        if self.kind == "slerp":
+            return self.r0[k] @ _rodrigues(self.axis[k], self.angle[k] * u)
+        if self.kind == "euler_zyz":
+            return ori.zyz_to_matrix(self.a0[k] + self.da[k] * u[:, None])
+        w = u[:, None, None]
+        return (1.0 - w) * self.r0[k] + w * self.r1[k]
+
+    def angular_velocity(self, k: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Base-frame angular velocity per unit u, (m, 3)."""
+        if self.kind == "slerp":
+            return self.omega[k]
+        if self.kind == "euler_zyz":
+            a = self.a0[k] + self.da[k] * u[:, None]
+            d = self.da[k]
+            phi, theta = a[:, 0], a[:, 1]
+            sp, cp, st = np.sin(phi), np.cos(phi), np.sin(theta)
+            y_axis = np.stack([-sp, cp, np.zeros_like(phi)], axis=1)
+            z_axis = np.stack([cp * st, sp * st, np.cos(theta)], axis=1)
+            out = d[:, 1:2] * y_axis + d[:, 2:3] * z_axis
+            out[:, 2] += d[:, 0]
+            return out
+        raise SolverError("NOT_APPLICABLE", "element-wise matrix interpolation has no angular "
+                          "velocity: its matrices are not rotations", not_applicable=True)
+
+    def angular_acceleration(self, k: np.ndarray, u: np.ndarray,
+                             du: float = 1e-6) -> np.ndarray:
+        if self.kind == "slerp":
+            return np.zeros((len(u), 3))
+        return (self.angular_velocity(k, u + du) - self.angular_velocity(k, u - du)) / (2 * du)
+
+
+def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rot(axis, angle) for unit axes (m, 3) and angles (m,): (m, 3, 3)."""
+    c, s = np.cos(angle), np.sin(angle)
+    x, y, z = axis[:, 0], axis[:, 1], axis[:, 2]
+    v = 1.0 - c
+    r = np.empty((len(angle), 3, 3))
+    r[:, 0, 0] = c + x * x * v
+    r[:, 0, 1] = x * y * v - z * s
+    r[:, 0, 2] = x * z * v + y * s
+    r[:, 1, 0] = y * x * v + z * s
+    r[:, 1, 1] = c + y * y * v
+    r[:, 1, 2] = y * z * v - x * s
+    r[:, 2, 0] = z * x * v - y * s
+    r[:, 2, 1] = z * y * v + x * s
+    r[:, 2, 2] = c + z * z * v
+    return r
