@@ -26,6 +26,8 @@ from solvers.trajectory import Trajectory
 MAX_SEARCH_SECONDS = 10.0
 #: dense samples per knot interval during the search (the reported figure: REPORT_SAMPLES)
 SEARCH_SAMPLES = 16
+#: method runs and trials remembered per method (the most recent)
+MEMO = 64
 
 
 def knots_for(ref: CartesianReference, s: np.ndarray, t_abs: np.ndarray) -> CartesianKnots:
@@ -80,6 +82,10 @@ class KnotTrials:
         self.refuses_velocities = False
         self.stalled: str | None = None  # why a search stopped early (error not improving)
         self.stop_s = ref.path.boundaries[ref.path.corners()]
+        # runs and trials already made (a search may come back to a knot set: the final
+        # check of the chosen knots, a count the uniform search tried before)
+        self._runs: dict[tuple, tuple[Solution, np.ndarray]] = {}
+        self._trials: dict[tuple, Trial] = {}
 
     # -------------------------------------------------------------- one trial
     def _budget_left(self) -> bool:
@@ -94,16 +100,25 @@ class KnotTrials:
         ``exact_velocities``: give the requested joint velocities J^+ x_dot at every knot as
         ``problem.velocities`` (local windows: their ends are not at rest).
         """
+        key = (np.asarray(s, float).tobytes(), exact_velocities, self.split_at_stops)
+        done = self._runs.get(key)
+        if done is not None:
+            return done
         ref = self.ref
         q = ref.ik(s)
         t_abs = ref.knot_times(s)  # the requested points keep their exact (given) times
         vel = ref.knot_velocities(q, s, t_abs) if exact_velocities else None
         self.evaluations += 1
         if self.split_at_stops:
-            return self._run_split(s, q, t_abs), t_abs
-        sub = replace(self.problem, positions=q, times=t_abs - t_abs[0], velocities=vel,
-                      knots=knots_for(ref, s, t_abs))
-        return self.method.solve(sub), t_abs
+            sol = self._run_split(s, q, t_abs)
+        else:
+            sub = replace(self.problem, positions=q, times=t_abs - t_abs[0], velocities=vel,
+                          knots=knots_for(ref, s, t_abs))
+            sol = self.method.solve(sub)
+        if len(self._runs) >= MEMO:
+            self._runs.pop(next(iter(self._runs)))
+        self._runs[key] = (sol, t_abs)
+        return sol, t_abs
 
     def _run_split(self, s: np.ndarray, q: np.ndarray, t_abs: np.ndarray) -> Solution:
         """The method run separately on each stretch between stops, chained in time.
@@ -156,6 +171,17 @@ class KnotTrials:
 
     def trial(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
               final: bool = False) -> Trial:
+        key = (np.asarray(s, float).tobytes(), per_interval, final, self.split_at_stops)
+        done = self._trials.get(key)
+        if done is None:
+            done = self._trial(s, per_interval, final)
+            if done.mode != "refused":
+                if len(self._trials) >= MEMO:
+                    self._trials.pop(next(iter(self._trials)))
+                self._trials[key] = done
+        return done
+
+    def _trial(self, s: np.ndarray, per_interval: int, final: bool) -> Trial:
         try:
             sol, t_abs = self._run(s)
         except SolverError as err:
