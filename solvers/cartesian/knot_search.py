@@ -358,9 +358,12 @@ class _KnotSearch(KnotTrials):
         history: dict[float, list[tuple[float, float]]] = {}  # start -> [(step, score)]
         fixed: dict[float, float] = {}  # start -> step found by the single-step search
         accepted = 1  # knots of the trial's prefix that are accepted
-        tr = first
+        tr, last = first, None
         for _ in range(MAX_SWEEPS):
             s, e = tr.s, tr.measure.interval_scores(self.tol)
+            if last is not None:
+                order = _fitted_order(last, (s, e), order)
+            last = (s, e)
             if tr.mode != "time_law" or not np.all(np.isfinite(e)):
                 break
             i = accepted - 1
@@ -425,7 +428,8 @@ class _KnotSearch(KnotTrials):
                 break
         return tr
 
-    def equidistribute(self, tr: Trial, order: float = 2.0) -> np.ndarray:
+    def equidistribute(self, tr: Trial, order: float = 2.0,
+                       target: float = STEP_TARGET) -> np.ndarray:
         """Knots re-placed from a trial's interval scores by the error model score ~ C h^p:
         interval i of width h_i and score e_i wants steps h_i (STEP_TARGET / e_i)^(1/p) (at
         most twice h_i and at least an eighth of it: the model is not trusted further); the
@@ -433,7 +437,7 @@ class _KnotSearch(KnotTrials):
         equal shares taken."""
         s, e = tr.s, np.maximum(tr.measure.interval_scores(self.tol), 1e-12)
         h = np.diff(s)
-        want = h * np.clip((STEP_TARGET / e) ** (1.0 / order), 0.125, 2.0)
+        want = h * np.clip((target / e) ** (1.0 / order), 0.125, 2.0)
         density = 1.0 / want  # intervals per unit path parameter, piecewise constant
         knots = [0.0]
         for a, b in zip(self.point_s[:-1], self.point_s[1:], strict=True):
@@ -455,11 +459,15 @@ class _KnotSearch(KnotTrials):
         count stops falling, then bisected where an interval still misses."""
         tr, best = first, None
         lowest, stale = tr.score, 0
+        safety = 1.0  # the model's target lowered by each miss: the re-placed set's errors
+        # move with its neighbours, so the model alone approaches the tolerance slowly
         for _ in range(8):
             if not (self._budget_left()
                     and np.all(np.isfinite(tr.measure.interval_scores(self.tol)))):
                 break
-            s = self.equidistribute(tr, order)
+            if tr is not first:  # lowered by a miss, raised back by a success
+                safety = float(np.clip(safety * np.sqrt(STEP_TARGET / tr.score), 0.25, 1.0))
+            s = self.equidistribute(tr, order, STEP_TARGET * safety)
             if (best is not None and len(s) >= len(best.s)) or len(s) > MAX_KNOTS:
                 break  # no fewer knots to be had, or too many
             tr = self.trial(s)
@@ -481,10 +489,11 @@ class _KnotSearch(KnotTrials):
         if chosen is None:
             chosen = self._search(placement)
         if (placement == "adaptive" and chosen.score <= 1.0 and len(chosen.s) > 2
-                and self._budget_left()):
+                and chosen.mode == "time_law" and self._budget_left()):
             # the step search is exact for local interpolants; for a global one (the C2
             # spline) or knots taken from another method it is not: no uniform count with
-            # fewer knots may do better
+            # fewer knots may do better (a method that re-times the knots has no error that
+            # falls with the count, so one uniform count below tells nothing)
             even = self.uniform(limit=len(chosen.s) - 1)
             if even is not None and better(even, chosen):
                 chosen = even
@@ -616,6 +625,23 @@ def _model_step(tried: list[tuple[float, float]], target: float,
     if e <= 0.0:
         return 4.0 * h, order
     return h * float(np.clip((target / e) ** (1.0 / order), 0.125, 4.0)), order
+
+
+def _fitted_order(old: tuple[np.ndarray, np.ndarray], new: tuple[np.ndarray, np.ndarray],
+                  order: float) -> float:
+    """The exponent p of score ~ C h^p fitted between two trials: each new interval against
+    the old one holding its middle (where their lengths differ by 10 % or more and both
+    scores are positive), the median of log(e_new / e_old) / log(h_new / h_old), clipped to
+    1..4; ``order`` when no pair qualifies."""
+    (s0, e0), (s1, e1) = old, new
+    j = np.clip(np.searchsorted(s0, 0.5 * (s1[:-1] + s1[1:])) - 1, 0, len(s0) - 2)
+    h0, h1 = np.diff(s0)[j], np.diff(s1)
+    ea, eb = e0[j], e1
+    ok = (np.abs(np.log(h1 / h0)) > 0.1) & (ea > 0.0) & (eb > 0.0) & np.isfinite(ea * eb)
+    if np.count_nonzero(ok) < 3:
+        return order
+    return float(np.clip(np.median(np.log(eb[ok] / ea[ok]) / np.log(h1[ok] / h0[ok])),
+                         1.0, 4.0))
 
 
 def _model_constants(s: np.ndarray, e: np.ndarray, order: float) -> np.ndarray:

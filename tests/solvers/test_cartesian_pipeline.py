@@ -259,9 +259,24 @@ def test_euler_zyz_orientation_is_followed_and_differs_from_slerp():
         if orientation == "euler_zyz":
             a0, a1 = r0.as_euler("ZYZ"), r1.as_euler("ZYZ")
             a1 = a0 + np.arctan2(np.sin(a1 - a0), np.cos(a1 - a0))
-            s = problem.cartesian.timelaw.s(t)
-            wanted = Rotation.from_euler("ZYZ", a0[None] + s[:, None] * (a1 - a0)[None])
-            assert np.max((wanted.inv() * realised[orientation]).magnitude()) <= 1e-3 * 1.02
+
+            def wanted(s):
+                return Rotation.from_euler("ZYZ", a0[None] + s[:, None] * (a1 - a0)[None])
+
+            # path deviation (what the tolerance bounds): the orientation at the nearest
+            # point of the line, its parameter the closed-form projection (s is the
+            # normalised arc length of a line that moves more than it turns)
+            p, _ = raw(res.trajectory.evaluate(t))
+            a, b = points[0].position, points[1].position
+            nearest = np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+            err = (wanted(nearest).inv() * realised[orientation]).magnitude()
+            assert np.max(err) <= 1e-3 * 1.02
+            # timing deviation: at the same path parameter of the time law, never above the
+            # reported figure
+            same = (wanted(problem.cartesian.timelaw.s(t)).inv()
+                    * realised[orientation]).magnitude()
+            reported = res.cartesian_deviation.timing_orientation_error
+            assert np.max(same) <= reported * (1 + 1e-6) + 1e-12
     gap = (realised["slerp"][400].inv() * realised["euler_zyz"][400]).magnitude()
     assert gap > 0.01
 
