@@ -5,7 +5,8 @@ dense deviation check of §5) and its Jacobian J(q) = ∂f/∂q (eq. 1–2, q̇ 
 from Pinocchio (one sample) or :mod:`solvers.kinematics.batched` (arrays of samples).
 
 One immutable :class:`RobotModel` per robot per process (Pinocchio's Model); every
-computation makes its own scratch ``pinocchio.Data``, so there is no shared mutable state and
+computation makes its own scratch ``pinocchio.Data`` (the small batches of
+:meth:`RobotModel.fk_many` re-use one per thread), so there is no shared mutable state and
 models can be used from several threads.
 
 Coordinates
@@ -49,6 +50,10 @@ from solvers.kinematics.groups import HeldJoint, held_joints, resolve_group
 
 TASK_AXES: tuple[str, ...] = ("x", "y", "z", "rx", "ry", "rz")
 _GROUP_CACHE_SIZE = 16
+#: up to this many samples, fk_many / fk_jacobians call Pinocchio once per sample (about
+#: 5 us each) rather than the batched kernels (about 100 us whatever the count, a few numpy
+#: operations per joint): the knot search's IK and window checks pass one to a few samples
+SMALL_BATCH = 8
 
 
 @dataclass(frozen=True)
@@ -162,6 +167,7 @@ class RobotModel:
             self._base = np.asarray(base, dtype=float)
             self._root = root
         self._whole = self._cols.size == self._base.size
+        self._local = threading.local()  # per-thread scratch data (:meth:`_scratch`)
         self._direct = self._whole and self._qmap.identity
         self.joints = tuple(self.model_joints[c] for c in self._cols)
         self._frame_ids: dict[str, int] = {}
@@ -402,6 +408,14 @@ class RobotModel:
         q = _validate_q(q, self.dof)
         return self._fk(self._model.createData(), q, fid)
 
+    def _scratch(self):
+        """This thread's scratch ``pinocchio.Data`` for the small batches (creating one
+        costs more than a sample's kinematics)."""
+        data = getattr(self._local, "data", None)
+        if data is None:
+            data = self._local.data = self._model.createData()
+        return data
+
     def _fk(self, data, q, fid):
         pin.forwardKinematics(self._model, data, self._pin_q(q))
         m = pin.updateFramePlacement(self._model, data, fid)
@@ -428,7 +442,13 @@ class RobotModel:
         rotations : ndarray (m, 3, 3)
         """
         fid = self.frame_id(frame)
-        return self._batched.fk(self._full_many(self._check_samples(qs)), fid)
+        qs = self._check_samples(qs)
+        if len(qs) <= SMALL_BATCH:
+            data = self._scratch()
+            out = [self._fk(data, q, fid) for q in qs]
+            return (np.array([o[0] for o in out]).reshape(-1, 3),
+                    np.array([o[1] for o in out]).reshape(-1, 3, 3))
+        return self._batched.fk(self._full_many(qs), fid)
 
     def fk_jacobians(self, qs: np.ndarray, frame: str | None = None):
         """Poses and Jacobians of all samples in one pass.
@@ -437,7 +457,14 @@ class RobotModel:
         first, LOCAL_WORLD_ALIGNED, as :meth:`jacobian`).
         """
         fid = self.frame_id(frame)
-        pos, rot, jac = self._batched.fk_jacobian(self._full_many(self._check_samples(qs)), fid)
+        qs = self._check_samples(qs)
+        if len(qs) <= SMALL_BATCH:
+            data = self._scratch()
+            out = [self._fk_jac(data, q, fid) for q in qs]
+            return (np.array([o[0] for o in out]).reshape(-1, 3),
+                    np.array([o[1] for o in out]).reshape(-1, 3, 3),
+                    np.array([o[2] for o in out]).reshape(-1, 6, self.dof))
+        pos, rot, jac = self._batched.fk_jacobian(self._full_many(qs), fid)
         if not self._whole:
             jac = np.ascontiguousarray(jac[:, :, self._cols])
         return pos, rot, jac

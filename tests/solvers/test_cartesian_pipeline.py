@@ -260,7 +260,7 @@ def test_euler_zyz_orientation_is_followed_and_differs_from_slerp():
             a0, a1 = r0.as_euler("ZYZ"), r1.as_euler("ZYZ")
             a1 = a0 + np.arctan2(np.sin(a1 - a0), np.cos(a1 - a0))
 
-            def wanted(s):
+            def wanted(s, a0=a0, a1=a1):
                 return Rotation.from_euler("ZYZ", a0[None] + s[:, None] * (a1 - a0)[None])
 
             # path deviation (what the tolerance bounds): the orientation at the nearest

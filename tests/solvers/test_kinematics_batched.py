@@ -205,3 +205,32 @@ def test_robot_model_of_a_random_urdf_matches_pinocchio():
     for frame in robot.frames:
         ref = pin_reference(oracle, qs, oracle.getFrameId(frame))
         assert_matches(robot.fk_jacobians(qs, frame), ref)
+
+
+@pytest.mark.parametrize("count", [1, 2, 8, 9])
+def test_small_batches_match_pinocchio_as_large_ones_do(count):
+    """Up to ``robot.SMALL_BATCH`` samples the model calls Pinocchio per sample, above it the
+    batched kernels: both against Pinocchio on the raw URDF text, on built-in robots and a
+    random chain with continuous and prismatic joints, and on a planning group."""
+    from solvers.kinematics import robot as robot_module
+
+    assert robot_module.SMALL_BATCH == 8  # the parametrisation straddles it
+    rng = np.random.default_rng(count)
+    text = random_urdf(rng, n_joints=7, tree=False, mimic=False)
+    cases = [(builtin_robots()[n], pin.buildModelFromXML((ROBOTS / f"{n}.urdf").read_text()))
+             for n in ("scara", "ur5")] + [(load_urdf(text), pin.buildModelFromXML(text))]
+    for robot, oracle in cases:
+        qs = rng.uniform(-2.5, 2.5, (count, robot.dof))
+        frame = robot.frames[-1]
+        ref = pin_reference(oracle, qs, oracle.getFrameId(frame))
+        assert_matches(robot.fk_jacobians(qs, frame), ref)
+        assert_matches(robot.fk_many(qs, frame), ref[:2])
+    ur5 = builtin_robots()["ur5"]
+    oracle = pin.buildModelFromXML((ROBOTS / "ur5.urdf").read_text())
+    group = ur5.planning_group(ur5.joint_names[:3])
+    held = {h.name: h.position for h in group.held_joints()}
+    qs = rng.uniform(-2.0, 2.0, (count, 3))
+    full = np.array([[*q, *(held[n] for n in ur5.joint_names[3:])] for q in qs])
+    ref = pin_reference(oracle, full, oracle.getFrameId(ur5.frames[-1]))
+    pos, rot, jac = group.fk_jacobians(qs, ur5.frames[-1])
+    assert_matches((pos, rot, jac), (ref[0], ref[1], ref[2][:, :, :3]))
