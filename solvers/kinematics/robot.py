@@ -4,10 +4,9 @@ The lecture's §1 pipeline needs the direct geometric model x = f(q) of the robo
 dense deviation check of §5) and its Jacobian J(q) = ∂f/∂q (eq. 1–2, q̇ = J⁻¹(q) ẋ). Both come
 from Pinocchio (one sample) or :mod:`solvers.kinematics.batched` (arrays of samples).
 
-One immutable :class:`RobotModel` per robot per process (Pinocchio's Model); every
-computation makes its own scratch ``pinocchio.Data`` (the small batches of
-:meth:`RobotModel.fk_many` re-use one per thread), so there is no shared mutable state and
-models can be used from several threads.
+One immutable :class:`RobotModel` per robot per process (Pinocchio's Model); the one-sample
+computations and the small batches use a scratch ``pinocchio.Data`` of their own thread, so
+there is no shared mutable state and models can be used from several threads.
 
 Coordinates
 -----------
@@ -406,11 +405,11 @@ class RobotModel:
         """
         fid = self.frame_id(frame)
         q = _validate_q(q, self.dof)
-        return self._fk(self._model.createData(), q, fid)
+        return self._fk(self._scratch(), q, fid)
 
     def _scratch(self):
-        """This thread's scratch ``pinocchio.Data`` for the small batches (creating one
-        costs more than a sample's kinematics)."""
+        """This thread's scratch ``pinocchio.Data`` (creating one costs more than a
+        sample's kinematics)."""
         data = getattr(self._local, "data", None)
         if data is None:
             data = self._local.data = self._model.createData()
@@ -477,7 +476,7 @@ class RobotModel:
         """
         fid = self.frame_id(frame)
         q = _validate_q(q, self.dof)
-        jac = pin.computeFrameJacobian(self._model, self._model.createData(), self._pin_q(q),
+        jac = pin.computeFrameJacobian(self._model, self._scratch(), self._pin_q(q),
                                        fid, pin.LOCAL_WORLD_ALIGNED)
         return self._columns(jac)
 
@@ -489,7 +488,7 @@ class RobotModel:
         """Pose and Jacobian in one pass: (position (3,), rotation (3, 3), J (6, dof))."""
         fid = self.frame_id(frame)
         q = _validate_q(q, self.dof)
-        return self._fk_jac(self._model.createData(), q, fid)
+        return self._fk_jac(self._scratch(), q, fid)
 
     def _fk_jac(self, data, q, fid):
         """(position, rotation, J (6, dof)) at q with scratch ``data`` (no validation)."""
