@@ -16,13 +16,15 @@ Position errors use the task's position axes, orientation errors the controlled 
 (the rotation angle with all three, the norm of the controlled rotation-vector components
 otherwise: SCARA yaw; 0 for the planar arm).
 
-The nearest point: Gauss-Newton steps ``sigma += (x - P) . P' / |P'|^2`` from the
-same-parameter guess, clipped to the neighbourhood, with the neighbourhood's ends and the
-path's segment boundaries in it as further candidates; every candidate is a point of the path,
-so the distance found is never below the true one. Maxima are **upper bounds**, not samples:
-every local maximum of each error on the dense sample is refined by safeguarded successive
-parabolic interpolation (a golden-section step whenever the parabola's vertex leaves the
-bracket), so a denser sample does not find more than is reported.
+The nearest point: in closed form on the segments of the guess and of the neighbourhood's two
+ends, each clipped to the neighbourhood (a line's projection; an arc's angle about its centre,
+when all three position axes count), with the path's segment boundaries in it as further
+candidates; otherwise (an arc seen through some position axes only) Gauss-Newton steps
+``sigma += (x - P) . P' / |P'|^2`` from the same-parameter guess. Every candidate is a point of
+the path, so the distance found is never below the true one. Maxima are **upper bounds**,
+not samples: every local maximum of each error on the dense sample is refined by safeguarded
+successive parabolic interpolation (a golden-section step whenever the parabola's vertex
+leaves the bracket), so a denser sample does not find more than is reported.
 """
 
 from __future__ import annotations
@@ -131,6 +133,7 @@ class Checker:
         self.extent = max(path.total_extent, 1e-300)
         self._inner = path.boundaries[1:-1]  # interior segment boundaries
         self._inner_pos = path.positions(self._inner)[:, axes] if self._inner.size else None
+        self._closed_form = path.table.closed_form(axes)
         t = np.linspace(0.0, self.duration, 4001)
         self.peak_speed = float(np.max(self.requested_speed(t))) if len(axes) else 0.0
 
@@ -157,6 +160,48 @@ class Checker:
         w = NEIGHBOURHOOD * best_d / self.extent
         lo = np.maximum(np.minimum(lo, sig - w), 0.0)
         hi = np.minimum(np.maximum(hi, sig + w), 1.0)
+        if self._closed_form:
+            best_s, best_d = self._nearest_closed(x, lo, hi, sig, best_s, best_d)
+        else:
+            best_s, best_d = self._nearest_steps(xa, lo, hi, sig, diff, best_s, best_d)
+        if self._inner.size:  # segment boundaries (corners) in the neighbourhood
+            inner = (self._inner[None, :] > lo[:, None]) & (self._inner[None, :] < hi[:, None])
+            if np.any(inner):
+                d = np.linalg.norm(xa[:, None, :] - self._inner_pos[None, :, :], axis=2)
+                d = np.where(inner, d, np.inf)
+                j = np.argmin(d, axis=1)
+                dj = d[np.arange(len(j)), j]
+                better = dj < best_d
+                best_s = np.where(better, self._inner[j], best_s)
+                best_d = np.where(better, dj, best_d)
+        return best_s, best_d
+
+    def _nearest_closed(self, x, lo, hi, sig, best_s, best_d):
+        """Exact nearest point on the segments of the guess and of the neighbourhood's ends
+        (closed forms of :meth:`PathTable.nearest_u`), each clipped to the neighbourhood."""
+        path, axes = self.path, self.errors.pos_axes
+        b, n = path.boundaries, path.n_segments
+        cand = []
+        for s_at in (sig, lo, hi):
+            k = np.minimum(np.maximum(np.searchsorted(b, s_at, side="right") - 1, 0), n - 1)
+            a, width = b[k], b[k + 1] - b[k]
+            u_lo = np.clip((lo - a) / width, 0.0, 1.0)
+            u_hi = np.clip((hi - a) / width, 0.0, 1.0)
+            cand.append(a + width * path.table.nearest_u(k, x, axes, u_lo, u_hi))
+        cand = np.concatenate(cand)
+        m = len(sig)
+        diff = np.tile(x[:, axes], (3, 1)) - path.positions(cand)[:, axes]
+        d = np.sqrt((diff * diff).sum(axis=1)).reshape(3, m)
+        j = np.argmin(d, axis=0)
+        dj = d[j, np.arange(m)]
+        better = dj < best_d  # strictly: a tie keeps the guess
+        return (np.where(better, cand.reshape(3, m)[j, np.arange(m)], best_s),
+                np.where(better, dj, best_d))
+
+    def _nearest_steps(self, xa, lo, hi, sig, diff, best_s, best_d):
+        """Gauss-Newton steps ``sigma += (x - P) . P' / |P'|^2`` from the guess, clipped to
+        the neighbourhood (an arc whose distance counts only some position axes)."""
+        path, axes = self.path, self.errors.pos_axes
         tangent = path.tangents(sig)[:, axes]
         for _ in range(NEAREST_STEPS):
             tt = (tangent * tangent).sum(axis=1)
@@ -173,16 +218,6 @@ class Checker:
             better = d < best_d  # strictly: a tie keeps the point nearer the guess
             best_s = np.where(better, sig, best_s)
             best_d = np.where(better, d, best_d)
-        if self._inner.size:  # segment boundaries (corners) in the neighbourhood
-            inner = (self._inner[None, :] > lo[:, None]) & (self._inner[None, :] < hi[:, None])
-            if np.any(inner):
-                d = np.linalg.norm(xa[:, None, :] - self._inner_pos[None, :, :], axis=2)
-                d = np.where(inner, d, np.inf)
-                j = np.argmin(d, axis=1)
-                dj = d[np.arange(len(j)), j]
-                better = dj < best_d
-                best_s = np.where(better, self._inner[j], best_s)
-                best_d = np.where(better, dj, best_d)
         return best_s, best_d
 
     def errors_at(self, traj, t: np.ndarray, offset: float, sigma0: np.ndarray,

@@ -80,6 +80,44 @@ class PathTable:
         return -(phi**2)[:, None] * (self.cosv[k] * np.cos(a)[:, None]
                                      + self.sinv[k] * np.sin(a)[:, None])
 
+    # ------------------------------------------------------------------ nearest point
+    def closed_form(self, axes) -> bool:
+        """True when :meth:`nearest_u` is exact for distances over ``axes``: lines always
+        (a projected line is a line), arcs when all three position axes count."""
+        return not self.arcs or len(axes) == 3
+
+    def nearest_u(self, k: np.ndarray, x: np.ndarray, axes, u_lo: np.ndarray,
+                  u_hi: np.ndarray) -> np.ndarray:
+        """The segment parameter in [u_lo, u_hi] of segment k nearest to each position x
+        (m, 3), distances over ``axes`` (:meth:`closed_form` must hold).
+
+        A line: the projection ``(x - p0) . d / |d|^2`` clipped to the range (the distance
+        is convex in u); a segment that does not move the tool in ``axes`` keeps u_lo. An
+        arc: the angle of x about the centre in the arc's plane, clipped to the range in
+        both of its 2 pi turns (the distance falls monotonically towards that angle along
+        the circle), the nearer of the two.
+        """
+        d = self.lin[k][:, axes]
+        rel = x[:, axes] - self.base[k][:, axes]
+        dd = (d * d).sum(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.where(dd > 1e-30, (rel * d).sum(axis=1) / dd, u_lo)
+        u = np.minimum(np.maximum(u, u_lo), u_hi)
+        arc = self.phi[k] > 0.0
+        if not np.any(arc):
+            return u
+        ka, xa, lo, hi = k[arc], x[arc], u_lo[arc], u_hi[arc]
+        rel = xa - self.base[ka]
+        ang = np.arctan2((rel * self.sinv[ka]).sum(axis=1), (rel * self.cosv[ka]).sum(axis=1))
+        phi = self.phi[ka]
+        c1 = np.minimum(np.maximum(ang / phi, lo), hi)
+        c2 = np.minimum(np.maximum((ang + 2.0 * np.pi) / phi, lo), hi)
+        p1, p2 = self.position(ka, c1), self.position(ka, c2)
+        d1 = ((p1 - xa) ** 2).sum(axis=1)
+        d2 = ((p2 - xa) ** 2).sum(axis=1)
+        u[arc] = np.where(d2 < d1, c2, c1)
+        return u
+
     # ------------------------------------------------------------------ orientation
     def rotation(self, k: np.ndarray, u: np.ndarray) -> np.ndarray:
         """(m, 3, 3) orientations (the diagnostic's blended matrices are not rotations)."""

@@ -134,3 +134,30 @@ def test_vectorised_path_evaluation_matches_each_segment_evaluated_alone(kind):
         if kind != "matrix_diagnostic":
             v = path.velocity(np.array([si]))[0]
             np.testing.assert_allclose(v[3:], rot.angular_velocity(u)[0] / w, atol=1e-13)
+
+
+@pytest.mark.parametrize("axes", [[0, 1, 2], [0, 1]])
+def test_closed_form_nearest_point_of_a_segment_matches_a_dense_search(axes):
+    """PathTable.nearest_u against a brute-force search over 20001 points of the segment's
+    parameter range: never farther than the densest sample (an exact minimiser), and a point
+    of the segment in the range. Lines with every axis mask, the arc with all three axes."""
+    path = Path([Waypoint(np.array([0.5, 0.0, 0.25]), np.array([0, 0, 0, 1.0])),
+                 Waypoint(np.array([0.2, 0.0, 0.25]), np.array([0, 0, 0, 1.0]),
+                          "arc_through", arc_via=np.array([0.35, 0.15, 0.3])),
+                 Waypoint(np.array([0.2, 0.1, 0.1]), np.array([0, 0, 0, 1.0]))])
+    table = path.table
+    rng = np.random.default_rng(11)
+    segments = [0] if len(axes) < 3 else [0, 1]  # (an arc needs all three axes)
+    for k in segments:
+        x = rng.normal([0.3, 0.05, 0.2], 0.1, (60, 3))
+        lo = rng.uniform(0.0, 0.6, 60)
+        hi = np.minimum(lo + rng.uniform(0.05, 0.6, 60), 1.0)
+        kk = np.full(60, k)
+        u = table.nearest_u(kk, x, axes, lo, hi)
+        assert np.all((u >= lo - 1e-15) & (u <= hi + 1e-15))
+        got = np.linalg.norm((x - table.position(kk, u))[:, axes], axis=1)
+        for i in range(60):
+            grid = np.linspace(lo[i], hi[i], 20001)
+            pts = table.position(np.full(grid.size, k), grid)
+            dense = np.min(np.linalg.norm((pts - x[i])[:, axes], axis=1))
+            assert got[i] <= dense + 1e-12
