@@ -196,7 +196,7 @@ class _KnotSearch(KnotTrials):
                 break
             stale = 0 if tr.score < STALL_FACTOR * best else stale + 1
             best = min(best, tr.score)
-            if stale >= STALL_ROUNDS:
+            if stale >= STALL_ROUNDS - (tr.mode != "time_law"):  # (as in refine)
                 self.stalled = f"more uniform knots stopped helping at {len(s)}"
                 break
             grow = np.sqrt(tr.score / STEP_TARGET) if np.isfinite(tr.score) else 2.0
@@ -273,9 +273,11 @@ class _KnotSearch(KnotTrials):
                     break  # the model says the step is (nearly) as long as it can be
             else:
                 if np.isfinite(e_bad) and e_good > 0.0 and e_bad > e_good:
-                    p = np.log(e_bad / e_good) / np.log(bad / good)
+                    # the bracket's own exponent for the step inside it; the model's order
+                    # for the next knots stays within 1..4
+                    p = float(np.log(e_bad / e_good) / np.log(bad / good))
                     order = float(np.clip(p, 1.0, 4.0))
-                    trial = good * (STEP_TARGET / e_good) ** (1.0 / order)
+                    trial = good * (STEP_TARGET / e_good) ** (1.0 / float(np.clip(p, 0.5, 16)))
                 else:
                     trial = 0.5 * (good + bad)
                 gap = bad - good  # stay inside the bracket, not at its ends
@@ -423,7 +425,9 @@ class _KnotSearch(KnotTrials):
             tr = self.trial(np.unique(np.concatenate([tr.s, mids])), per_interval, final)
             stale = 0 if tr.score < STALL_FACTOR * best else stale + 1
             best = min(best, tr.score)
-            if stale >= STALL_ROUNDS and tr.score > 1.0:
+            # (a method that re-times the knots has no error that must fall with bisection:
+            # it is given one round fewer)
+            if stale >= STALL_ROUNDS - (tr.mode != "time_law") and tr.score > 1.0:
                 self.stalled = f"bisection stopped at {len(tr.s)} knots"
                 break
         return tr
@@ -522,8 +526,9 @@ class _KnotSearch(KnotTrials):
         if tr.score <= 1.0:
             return tr, f"{placement} (from the knots of {followed})"
         if tr.mode != "time_law" and self._budget_left():
-            # it leaves the path: bisection did not get there, uniform counts may
-            even = self.uniform()
+            # it leaves the path: bisection did not get there, uniform counts may (from the
+            # followed method's count, as the uniform placement searches them)
+            even = self.uniform(start=len(reuse) - 1)
             return (even if even is not None and better(even, tr) else tr), placement
         return None, placement
 
