@@ -181,16 +181,17 @@ class Checker:
         (closed forms of :meth:`PathTable.nearest_u`), each clipped to the neighbourhood."""
         path, axes = self.path, self.errors.pos_axes
         b, n = path.boundaries, path.n_segments
-        cand = []
-        for s_at in (sig, lo, hi):
-            k = np.minimum(np.maximum(np.searchsorted(b, s_at, side="right") - 1, 0), n - 1)
-            a, width = b[k], b[k + 1] - b[k]
-            u_lo = np.clip((lo - a) / width, 0.0, 1.0)
-            u_hi = np.clip((hi - a) / width, 0.0, 1.0)
-            cand.append(a + width * path.table.nearest_u(k, x, axes, u_lo, u_hi))
-        cand = np.concatenate(cand)
         m = len(sig)
-        diff = np.tile(x[:, axes], (3, 1)) - path.positions(cand)[:, axes]
+        s_at = np.concatenate([sig, lo, hi])
+        lo3, hi3 = np.tile(lo, 3), np.tile(hi, 3)
+        x3 = np.tile(x, (3, 1))
+        k = np.minimum(np.maximum(np.searchsorted(b, s_at, side="right") - 1, 0), n - 1)
+        a, width = b[k], b[k + 1] - b[k]
+        u_lo = np.minimum(np.maximum((lo3 - a) / width, 0.0), 1.0)
+        u_hi = np.minimum(np.maximum((hi3 - a) / width, 0.0), 1.0)
+        u = path.table.nearest_u(k, x3, axes, u_lo, u_hi)
+        cand = a + width * u
+        diff = (x3 - path.table.position(k, u))[:, axes]
         d = np.sqrt((diff * diff).sum(axis=1)).reshape(3, m)
         j = np.argmin(d, axis=0)
         dj = d[j, np.arange(m)]

@@ -95,7 +95,7 @@ class PathTable:
         is convex in u); a segment that does not move the tool in ``axes`` keeps u_lo. An
         arc: the angle of x about the centre in the arc's plane, clipped to the range in
         both of its 2 pi turns (the distance falls monotonically towards that angle along
-        the circle), the nearer of the two.
+        the circle), the one nearer in angle.
         """
         d = self.lin[k][:, axes]
         rel = x[:, axes] - self.base[k][:, axes]
@@ -112,9 +112,9 @@ class PathTable:
         phi = self.phi[ka]
         c1 = np.minimum(np.maximum(ang / phi, lo), hi)
         c2 = np.minimum(np.maximum((ang + 2.0 * np.pi) / phi, lo), hi)
-        p1, p2 = self.position(ka, c1), self.position(ka, c2)
-        d1 = ((p1 - xa) ** 2).sum(axis=1)
-        d2 = ((p2 - xa) ** 2).sum(axis=1)
+        # the nearer point of the circle is the one nearer in angle (wrapped to [0, pi])
+        d1 = np.abs(np.mod(c1 * phi - ang + np.pi, 2.0 * np.pi) - np.pi)
+        d2 = np.abs(np.mod(c2 * phi - ang + np.pi, 2.0 * np.pi) - np.pi)
         u[arc] = np.where(d2 < d1, c2, c1)
         return u
 

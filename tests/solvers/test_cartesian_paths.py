@@ -140,14 +140,15 @@ def test_vectorised_path_evaluation_matches_each_segment_evaluated_alone(kind):
 def test_closed_form_nearest_point_of_a_segment_matches_a_dense_search(axes):
     """PathTable.nearest_u against a brute-force search over 20001 points of the segment's
     parameter range: never farther than the densest sample (an exact minimiser), and a point
-    of the segment in the range. Lines with every axis mask, the arc with all three axes."""
+    of the segment in the range. The line (segment 1) with either axis set, the arc
+    (segment 0) with all three axes."""
     path = Path([Waypoint(np.array([0.5, 0.0, 0.25]), np.array([0, 0, 0, 1.0])),
                  Waypoint(np.array([0.2, 0.0, 0.25]), np.array([0, 0, 0, 1.0]),
                           "arc_through", arc_via=np.array([0.35, 0.15, 0.3])),
                  Waypoint(np.array([0.2, 0.1, 0.1]), np.array([0, 0, 0, 1.0]))])
     table = path.table
     rng = np.random.default_rng(11)
-    segments = [0] if len(axes) < 3 else [0, 1]  # (an arc needs all three axes)
+    segments = [1] if len(axes) < 3 else [0, 1]  # the line; an arc needs all three axes
     for k in segments:
         x = rng.normal([0.3, 0.05, 0.2], 0.1, (60, 3))
         lo = rng.uniform(0.0, 0.6, 60)
