@@ -12,8 +12,9 @@ and the speed deviation, whether the tolerance is met, and the method's time.
 of ``examples/planar_2dof_line.yaml`` and ``examples/scara_arc.yaml`` at 1 mm and of the UR5
 line at 0.1 mm and 0.01 mm, each in a fresh subprocess (the second Plan of the process, as a
 running server sees it; the first, cold, is recorded too), for this tree and for a baseline commit
-(``git archive`` of it into a temporary directory, run the same way), alternating, so the ratios
-come from one run on one machine; wall and CPU time, knot counts per method for both.
+(``git archive`` of it into a temporary directory, run the same way), alternating, :data:`REPEATS`
+times each, so the ratios come from one run on one machine (the run of median CPU time per side;
+every run's times beside it); wall and CPU time, knot counts per method for both.
 
 ``goals``: the issue's figures next to their goals (per Plan: 150 ms for the two examples at
 1 mm, 300 ms / 1 s for the UR5 line at 0.1 / 0.01 mm; the spline's adaptive / uniform knots at
@@ -133,8 +134,11 @@ def run(tolerances=TOLERANCES) -> dict:
     return {"rows": rows, "summary": summarise(rows)}
 
 
-#: the commit before the path deviation and the new knot search (the "before" of plan_time)
-BASELINE = "85cebad"
+#: the commit the plan times are compared with (the "before" of plan_time): the end of the
+#: previous round of this work
+BASELINE = "e784c2c"
+#: Plans per side and request, alternating; the run of median CPU time is reported
+REPEATS = 5
 EXAMPLES = ("examples/planar_2dof_line.yaml", "examples/scara_arc.yaml")
 REPO = Path(__file__).resolve().parents[1]
 
@@ -177,6 +181,15 @@ def _time_example(root: Path, example: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _median_run(runs: list[dict]) -> dict:
+    """The run of median CPU time, with every run's CPU and wall time beside it."""
+    ordered = sorted(runs, key=lambda r: r["plan_cpu_s"])
+    out = dict(ordered[len(ordered) // 2])
+    out["runs_cpu_s"] = [r["plan_cpu_s"] for r in runs]
+    out["runs_wall_s"] = [r["plan_time_s"] for r in runs]
+    return out
+
+
 def _ur5_line_request(path: Path, tol: float) -> str:
     """Write the request of the UR5 line with every method at ``tol`` (adaptive) to ``path``."""
     import yaml
@@ -208,10 +221,12 @@ def plan_time(baseline: str | None = BASELINE, tolerances=(1e-4, 1e-5)) -> dict:
              _ur5_line_request(Path(req_dir) / f"ur5_line_{tol:g}.yaml", tol))
             for tol in tolerances]
         for name, example in requests:
-            row = {}
-            if base_root is not None:
-                row["before"] = _time_example(base_root, example)
-            row["after"] = _time_example(REPO, example)
+            runs = {"before": [], "after": []}
+            for _ in range(REPEATS):  # alternating, so both sides see the same machine
+                if base_root is not None:
+                    runs["before"].append(_time_example(base_root, example))
+                runs["after"].append(_time_example(REPO, example))
+            row = {side: _median_run(r) for side, r in runs.items() if r}
             if "before" in row:
                 for key in ("plan_time_s", "plan_cpu_s"):
                     if key in row["before"]:
@@ -239,6 +254,7 @@ def goals(result: dict) -> dict:
             out[f"plan time {name}"] = {
                 "goal_s": limits[name], "wall_s": after["plan_time_s"],
                 "cpu_s": after["plan_cpu_s"], "met": after["plan_cpu_s"] <= limits[name],
+                "after_over_before_cpu": row.get("after_over_before_plan_cpu"),
                 "after_over_before_wall": row.get("after_over_before_plan_time")}
     for r in result.get("summary", []):
         if r["case"] == "ur5 0.55 m line" and r["method"] == "cubic_spline" \
