@@ -57,6 +57,8 @@ MAX_KNOTS = 2000
 #: adaptive step search: score aimed at by the error model, relative resolution of the step
 #: length (stop when good and bad steps are this close), most trials after the first success
 STEP_TARGET = 0.97
+#: lower edge of the accepted band of a step checked on a local window (:meth:`greedy`)
+WINDOW_BAND = 0.9
 STEP_RESOLUTION = 0.02
 STEP_TRIALS = 8
 #: a knot-count search stops early when its score has not fallen below STALL_FACTOR x its
@@ -218,23 +220,26 @@ class _KnotSearch(KnotTrials):
     # -------------------------------------------------------------- adaptive
 
     def _longest_step(self, prev: float | None, cur: float, h: float, rest: float,
-                      order: float, min_step: float
+                      order: float, min_step: float, band: float = STEP_TARGET
                       ) -> tuple[float, float | None, float, float]:
         """Longest step from ``cur`` meeting the tolerance: (good, bad or None, order, the
         score of good; inf when no step met it).
 
         Every accepted step was checked (score <= 1). The trial lengths come from the error
         model score(h) ~ C h^p (p = ``order``, re-estimated from each bracket): extrapolated
-        from one checked step, interpolated in log-log between a good and a bad one; the
-        search stops when good and bad are within :data:`STEP_RESOLUTION` of each other, or
-        when the model says the good step cannot grow by more than that.
+        from one checked step, interpolated in log-log between a good and a bad one, aimed
+        at the middle of the band ``[band, 1]``; the search stops at a score in the band,
+        when good and bad are within :data:`STEP_RESOLUTION` of each other, or when the
+        model says the good step cannot grow by more than that.
         """
-        def predict(h0, e0):  # step where the model reaches the target score
+        aim = 0.5 * (band + 1.0) if band < STEP_TARGET else STEP_TARGET
+
+        def predict(h0, e0):  # step where the model reaches the aimed score
             if not np.isfinite(e0):
                 return 0.5 * h0
             if e0 <= 0.0:
                 return 4.0 * h0
-            return h0 * (STEP_TARGET / e0) ** (1.0 / order)
+            return h0 * (aim / e0) ** (1.0 / order)
 
         h = min(h, rest)
         e = self._local_score(prev, cur, cur + h)
@@ -261,8 +266,8 @@ class _KnotSearch(KnotTrials):
                 else:
                     bad, e_bad = trial, e
         for _ in range(STEP_TRIALS):
-            if good >= rest or e_good >= STEP_TARGET:
-                break  # (at the target score the model has nothing left to gain)
+            if good >= rest or e_good >= band:
+                break  # (in the band the model has nothing left to gain)
             if bad is not None and bad <= good * (1.0 + STEP_RESOLUTION):
                 break
             if bad is None:  # far below the tolerance: at least double (the model may be
@@ -277,7 +282,7 @@ class _KnotSearch(KnotTrials):
                     # for the next knots stays within 1..4
                     p = float(np.log(e_bad / e_good) / np.log(bad / good))
                     order = float(np.clip(p, 1.0, 4.0))
-                    trial = good * (STEP_TARGET / e_good) ** (1.0 / float(np.clip(p, 0.5, 16)))
+                    trial = good * (aim / e_good) ** (1.0 / float(np.clip(p, 0.5, 16)))
                 else:
                     trial = 0.5 * (good + bad)
                 gap = bad - good  # stay inside the bracket, not at its ends
@@ -291,13 +296,18 @@ class _KnotSearch(KnotTrials):
         return good, bad, order, e_good
 
     def greedy(self) -> np.ndarray:
-        """From each knot, the longest step meeting the tolerance (:meth:`_longest_step`)."""
+        """From each knot, the longest step meeting the tolerance (:meth:`_longest_step`),
+        each step checked on a local window, for a method whose intervals depend on their
+        neighbours (``Method.local_support = 1``). Their guessed neighbours make the window
+        an estimate that the whole trial afterwards corrects, so a step is accepted with a
+        score in the wider band ``[WINDOW_BAND, 1]``."""
         b = self.point_s
         knots = [0.0]
         prev = None
         h = float(np.min(np.diff(b)))
         min_step = 1.0 / MAX_KNOTS
         order = 2.0
+        aim = 0.5 * (WINDOW_BAND + 1.0)
         h_full = None
         for a_seg, b_seg in zip(b[:-1], b[1:], strict=True):
             cur = a_seg
@@ -307,7 +317,7 @@ class _KnotSearch(KnotTrials):
                     return np.unique(np.concatenate([knots, self.point_s[self.point_s > cur]]))
                 rest = b_seg - cur
                 good, bad, order, e_good = self._longest_step(prev, cur, h, rest, order,
-                                                              min_step)
+                                                              min_step, WINDOW_BAND)
                 if good < rest and rest - good < 0.05 * good:  # a sliver would be left
                     # before the point: reach the point in one step if that checks, else
                     # keep the sliver (a step no longer than the rest already failed: do
@@ -324,11 +334,11 @@ class _KnotSearch(KnotTrials):
                 if good < rest and 0.0 < e_good < np.inf:
                     # the next knot's first trial step: where the error model C h^p, its
                     # constant extrapolated from this step and the previous one, reaches
-                    # the middle of the accepted band [STEP_TARGET, 1]
+                    # the middle of the accepted band
                     c = e_good / good**order
                     trend = 1.0 if last is None else float(
                         np.clip(c / (last[1] / last[0] ** order), 0.5, 2.0))
-                    h = float(np.clip((0.5 * (STEP_TARGET + 1.0) / (c * trend))
+                    h = float(np.clip((aim / (c * trend))
                                       ** (1.0 / order), 0.5 * good, 2.0 * good))
                     last = (good, e_good)
             knots[-1] = b_seg
