@@ -272,7 +272,9 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
     deviation; speed : and the speed deviation (needs Jacobians; the reported figure only).
     decide : when the measure only decides pass or fail against this tolerance (the knot
     search), only the local maxima that can reach it (sampled at 0.8 of it or more) are
-    refined; the others stay sampled figures well below the tolerance.
+    refined; the others stay sampled figures well below the tolerance. Without it (the
+    reported figure) the local maxima below half of their channel's largest sample are not
+    refined either: they cannot decide the maximum, and their intervals keep sampled figures.
     """
     knot_t = np.asarray(knot_t, dtype=float)
     knot_s = np.asarray(knot_s, dtype=float)
@@ -310,7 +312,9 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
     peak = (v3 >= left) & (v3 >= right) & (v3 > 0.0)
     top = v3.max(axis=1, keepdims=True)
     peak &= v3 >= 0.5 * top  # lower local maxima cannot decide the interval's figure
-    if decide is not None:
+    if decide is None:  # nor those below half the channel's largest: the reported figure
+        peak &= v3 >= 0.5 * top.max(axis=0, keepdims=True)
+    else:
         limit = np.array([decide.position, decide.orientation,
                           decide.timing if decide.timing > 0 else np.inf, np.inf, np.inf])
         peak &= v3 >= 0.8 * limit[:n_ch]
