@@ -182,6 +182,12 @@ class Checker:
         path, axes = self.path, self.errors.pos_axes
         b, n = path.boundaries, path.n_segments
         m = len(sig)
+        if n == 1:  # one segment: the guess's is the neighbourhood's
+            u = path.table.nearest_u(np.zeros(m, dtype=int), x, axes, lo, hi)
+            diff = (x - path.table.position(np.zeros(m, dtype=int), u))[:, axes]
+            d = np.sqrt((diff * diff).sum(axis=1))
+            better = d < best_d
+            return np.where(better, u, best_s), np.where(better, d, best_d)
         s_at = np.concatenate([sig, lo, hi])
         lo3, hi3 = np.tile(lo, 3), np.tile(hi, 3)
         x3 = np.tile(x, (3, 1))
