@@ -278,7 +278,8 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
     deviation; speed : and the speed deviation (needs Jacobians; the reported figure only).
     decide : when the measure only decides pass or fail against this tolerance (the knot
     search), only the local maxima that can reach it (sampled at 0.8 of it or more) are
-    refined; the others stay sampled figures well below the tolerance. Without it (the
+    refined, in the intervals whose sample does not already exceed it; the others stay
+    sampled figures (well below the tolerance, or already over it). Without it (the
     reported figure) the local maxima below half of their channel's largest sample are not
     refined either: they cannot decide the maximum, and their intervals keep sampled figures.
     """
@@ -324,6 +325,10 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
         limit = np.array([decide.position, decide.orientation,
                           decide.timing if decide.timing > 0 else np.inf, np.inf, np.inf])
         peak &= v3 >= 0.8 * limit[:n_ch]
+        # an interval whose sample already exceeds the tolerance fails whatever refinement
+        # finds (it only raises values): its figure stays the sampled one
+        failed = np.any(v3 > limit[:n_ch], axis=(1, 2))
+        peak &= ~failed[:, None, None]
     iv, jv, cv = np.nonzero(peak)
     if iv.size and rounds > 0:
         tg = grid  # (len(which), m)
