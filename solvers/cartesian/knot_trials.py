@@ -27,7 +27,7 @@ MAX_SEARCH_SECONDS = 10.0
 #: dense samples per knot interval during the search (the reported figure: REPORT_SAMPLES)
 SEARCH_SAMPLES = 16
 #: method runs and trials remembered per method (the most recent)
-MEMO = 64
+MEMO = 16
 
 
 def knots_for(ref: CartesianReference, s: np.ndarray, t_abs: np.ndarray) -> CartesianKnots:
@@ -94,11 +94,12 @@ class KnotTrials:
             self.out_of_budget = True
         return not self.out_of_budget
 
-    def _run(self, s: np.ndarray, exact_velocities: bool = False):
+    def _run(self, s: np.ndarray, exact_velocities: bool = False, memo: bool = True):
         """Run the method on knots s; returns (solution, absolute knot times).
 
         ``exact_velocities``: give the requested joint velocities J^+ x_dot at every knot as
-        ``problem.velocities`` (local windows: their ends are not at rest).
+        ``problem.velocities`` (local windows: their ends are not at rest). ``memo``: remember
+        the run (whole trials; not the local windows, which are many and never repeat).
         """
         key = (np.asarray(s, float).tobytes(), exact_velocities, self.split_at_stops)
         done = self._runs.get(key)
@@ -115,9 +116,10 @@ class KnotTrials:
             sub = replace(self.problem, positions=q, times=t_abs - t_abs[0], velocities=vel,
                           knots=knots_for(ref, s, t_abs))
             sol = self.method.solve(sub)
-        if len(self._runs) >= MEMO:
-            self._runs.pop(next(iter(self._runs)))
-        self._runs[key] = (sol, t_abs)
+        if memo:
+            if len(self._runs) >= MEMO:
+                self._runs.pop(next(iter(self._runs)))
+            self._runs[key] = (sol, t_abs)
         return sol, t_abs
 
     def _run_split(self, s: np.ndarray, q: np.ndarray, t_abs: np.ndarray) -> Solution:
@@ -217,10 +219,10 @@ class KnotTrials:
         try:
             if self.refuses_velocities:
                 raise SolverError("NOT_APPLICABLE", "refused moving ends before")
-            sol, t_abs = self._run(s, exact_velocities=True)
+            sol, t_abs = self._run(s, exact_velocities=True, memo=False)
         except SolverError as err:  # the method refuses moving ends: try it at rest
             try:
-                sol, t_abs = self._run(s)
+                sol, t_abs = self._run(s, memo=False)
             except SolverError:
                 return np.inf
             # a method that is NOT_APPLICABLE with velocities but runs at rest (the
