@@ -6,7 +6,8 @@ one interval on a local window of knots, the step search's check), and measures 
 :mod:`solvers.cartesian.deviation`. A method that re-times its knots (TOPPRA, Ruckig) is run on
 each corner-free stretch separately and measured against the path with its own times. It
 keeps the best trial, the refusals and the search's time budget; the placement strategies
-built on it are in :mod:`solvers.cartesian.knot_search`.
+built on it are in :mod:`solvers.cartesian.knot_steps` and
+:mod:`solvers.cartesian.knot_counts`, put together by :mod:`solvers.cartesian.knot_search`.
 """
 
 from __future__ import annotations
@@ -28,6 +29,14 @@ MAX_SEARCH_SECONDS = 10.0
 SEARCH_SAMPLES = 16
 #: method runs and trials remembered per method (the most recent)
 MEMO = 16
+#: most knots any method gets (the search stops there and reports the best it found)
+MAX_KNOTS = 2000
+#: the score the error model aims a step or a re-placement at
+STEP_TARGET = 0.97
+#: a knot-count search stops early when its score has not fallen below STALL_FACTOR x its
+#: best for STALL_ROUNDS rounds in a row
+STALL_FACTOR = 0.9
+STALL_ROUNDS = 3
 
 
 def knots_for(ref: CartesianReference, s: np.ndarray, t_abs: np.ndarray) -> CartesianKnots:

@@ -17,7 +17,7 @@ import pytest
 from scipy.interpolate import PPoly
 
 from solvers.cartesian import deviation as dev
-from solvers.cartesian import knot_search
+from solvers.cartesian import knot_search, knot_trials
 from solvers.cartesian.paths import Path, Waypoint
 from solvers.cartesian.reference import prepare
 from solvers.cartesian.request import CartesianPoint, CartesianRequest
@@ -214,7 +214,7 @@ def _offset_method():
 @pytest.mark.parametrize("placement", ["uniform", "adaptive"])
 def test_unmeetable_tolerance_returns_the_best_flagged_and_stops_at_the_knot_cap(
         placement, monkeypatch):
-    monkeypatch.setattr(knot_search, "MAX_KNOTS", 120)
+    monkeypatch.setattr(knot_trials, "MAX_KNOTS", 120)
     problem = _prepare(placement, 1e-4)
     sol, d = knot_search.solve(_offset_method(), replace(problem, options={}))
     assert not d.within_tolerance

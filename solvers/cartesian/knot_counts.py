@@ -1,0 +1,174 @@
+"""Knot counts and re-placement on whole trials (lecture §5).
+
+:meth:`CountSearch.uniform`: the smallest number of equidistant knots that meets the tolerance
+(the count below it fails); :meth:`CountSearch.refine`: bisection of every interval still out
+of tolerance (Taylor's bounded deviation); :meth:`CountSearch.equidistributed`: knots re-placed
+from a whole trial's interval scores by the error model score ~ C h^p, for a method where every
+knot shapes every interval (the C2 spline) or whose local windows only guess.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from solvers.cartesian import knot_trials as trials
+from solvers.cartesian.knot_trials import (
+    SEARCH_SAMPLES,
+    STALL_FACTOR,
+    STALL_ROUNDS,
+    STEP_TARGET,
+    KnotTrials,
+    Trial,
+)
+
+
+class CountSearch(KnotTrials):
+    """Knot-count searches and re-placements on a method's trials."""
+
+    def uniform_knots(self, m: int) -> np.ndarray:
+        """About m equidistant intervals over the path, every requested point a knot."""
+        b = self.point_s
+        parts = []
+        for a, c in zip(b[:-1], b[1:], strict=True):
+            n = max(1, int(np.ceil(m * (c - a) - 1e-9)))
+            parts.append(np.linspace(a, c, n + 1)[:-1])
+        return np.concatenate(parts + [[1.0]])
+
+    def uniform(self, limit: int | None = None, start: int = 1) -> Trial | None:
+        """Smallest uniform count meeting the tolerance, searched up to ``limit`` knots.
+
+        Counts grow by the error model score ~ C m^-2 (at least by one, at most 4-fold)
+        until one passes, then bisection between the last failing and the passing count
+        (from ``start`` intervals: a count known to fail, e.g. that of the method whose path
+        this one follows). None when ``limit < MAX_KNOTS`` (the default) and no count up to it
+        passes.
+        """
+        limit = trials.MAX_KNOTS if limit is None else limit
+        m, lo, hi, hi_trial = max(1, start), 0, None, None
+        best, stale = np.inf, 0
+        if limit < trials.MAX_KNOTS:  # below a count already met: the largest count under it first
+            m = max(1, limit - 1)
+            while m > 1 and len(self.uniform_knots(m)) > limit:
+                m -= 1
+            if len(self.uniform_knots(m)) > limit:
+                return None
+            tr = self.trial(self.uniform_knots(m))
+            if tr.score <= 1.0:
+                hi, hi_trial = m, tr
+                lo = max(0, int(m * 0.7))  # (below it the count is bisected down to a failure)
+                while lo > 0 and self._budget_left():
+                    tr = self.trial(self.uniform_knots(lo))
+                    if tr.score > 1.0:
+                        break
+                    hi, hi_trial, lo = lo, tr, int(lo * 0.7)
+            elif tr.mode == "time_law":
+                return None  # the error falls with the count: no fewer knots pass
+            else:  # a method that leaves the path: its error need not fall with the count,
+                m = max(1, m // 2)  # so counts down to half of it are searched as well
+        while hi is None and self._budget_left():
+            s = self.uniform_knots(m)
+            if len(s) > limit:
+                if limit < trials.MAX_KNOTS:
+                    return None
+                break
+            tr = self.trial(s)
+            if tr.score <= 1.0:
+                hi, hi_trial = m, tr
+                break
+            lo = m
+            if tr.mode == "refused" or len(s) >= trials.MAX_KNOTS:  # more knots will not help
+                break
+            stale = 0 if tr.score < STALL_FACTOR * best else stale + 1
+            best = min(best, tr.score)
+            if stale >= STALL_ROUNDS - (tr.mode != "time_law"):  # (as in refine)
+                self.stalled = f"more uniform knots stopped helping at {len(s)}"
+                break
+            grow = np.sqrt(tr.score / STEP_TARGET) if np.isfinite(tr.score) else 2.0
+            # the model is trusted up to 4-fold, and only 2-fold for a method that left the
+            # requested timing (its error need not follow the knot spacing)
+            m = int(min(max(m + 1, np.ceil(m * min(grow, 4.0 if tr.mode == "time_law"
+                                                   else 2.0))), trials.MAX_KNOTS))
+        if hi is None:
+            return None if limit < trials.MAX_KNOTS else self.best
+        while hi - lo > 1 and self._budget_left():
+            mid = (lo + hi) // 2
+            tr = self.trial(self.uniform_knots(mid))
+            if tr.score <= 1.0:
+                hi, hi_trial = mid, tr
+            else:
+                lo = mid
+        return hi_trial
+
+    def refine(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
+               final: bool = False, checked: Trial | None = None) -> Trial:
+        """Dense global re-check; bisect every interval still out of tolerance (Taylor).
+        ``checked``: the trial of ``s`` when it was already run."""
+        tr = checked if checked is not None else self.trial(s, per_interval, final)
+        best, stale = tr.score, 0
+        while (tr.score > 1.0 and tr.mode != "refused" and len(tr.s) < trials.MAX_KNOTS
+               and self._budget_left()):
+            bad = tr.measure.interval_scores(self.tol) > 1.0
+            if not np.any(bad):
+                break
+            mids = 0.5 * (tr.s[:-1] + tr.s[1:])[bad]
+            tr = self.trial(np.unique(np.concatenate([tr.s, mids])), per_interval, final)
+            stale = 0 if tr.score < STALL_FACTOR * best else stale + 1
+            best = min(best, tr.score)
+            # (a method that re-times the knots has no error that must fall with bisection:
+            # it is given one round fewer)
+            if stale >= STALL_ROUNDS - (tr.mode != "time_law") and tr.score > 1.0:
+                self.stalled = f"bisection stopped at {len(tr.s)} knots"
+                break
+        return tr
+
+    def equidistribute(self, tr: Trial, order: float = 2.0,
+                       target: float = STEP_TARGET) -> np.ndarray:
+        """Knots re-placed from a trial's interval scores by the error model score ~ C h^p:
+        interval i of width h_i and score e_i wants steps h_i (STEP_TARGET / e_i)^(1/p) (at
+        most twice h_i and at least an eighth of it: the model is not trusted further); the
+        knot density is integrated over each stretch between requested points and the fewest
+        equal shares taken."""
+        s, e = tr.s, np.maximum(tr.measure.interval_scores(self.tol), 1e-12)
+        h = np.diff(s)
+        want = h * np.clip((target / e) ** (1.0 / order), 0.125, 2.0)
+        density = 1.0 / want  # intervals per unit path parameter, piecewise constant
+        knots = [0.0]
+        for a, b in zip(self.point_s[:-1], self.point_s[1:], strict=True):
+            sel = (s[:-1] >= a - 1e-12) & (s[1:] <= b + 1e-12)
+            if not np.any(sel):
+                knots.append(float(b))
+                continue
+            cum = np.concatenate([[0.0], np.cumsum(h[sel] * density[sel])])
+            n = max(1, int(np.ceil(cum[-1] - 1e-9)))
+            edges = np.concatenate([[s[:-1][sel][0]], s[1:][sel]])
+            knots.extend(np.interp(np.arange(1, n + 1) * cum[-1] / n, cum, edges)[:-1])
+            knots.append(float(b))
+        return np.unique(np.array(knots))
+
+    def equidistributed(self, first: Trial, order: float = 4.0) -> Trial:
+        """For a global interpolant (every knot shapes every interval: the C2 spline, whose
+        path error shrinks like h^4) local windows only approximate: the knots are instead
+        re-placed from each whole trial's interval scores (:meth:`equidistribute`) until the
+        count stops falling, then bisected where an interval still misses."""
+        tr, best = first, None
+        lowest, stale = tr.score, 0
+        safety = 1.0  # the model's target lowered by each miss: the re-placed set's errors
+        # move with its neighbours, so the model alone approaches the tolerance slowly
+        for _ in range(8):
+            if not (self._budget_left()
+                    and np.all(np.isfinite(tr.measure.interval_scores(self.tol)))):
+                break
+            if tr is not first:  # lowered by a miss, raised back by a success
+                safety = float(np.clip(safety * np.sqrt(STEP_TARGET / tr.score), 0.25, 1.0))
+            s = self.equidistribute(tr, order, STEP_TARGET * safety)
+            if (best is not None and len(s) >= len(best.s)) or len(s) > trials.MAX_KNOTS:
+                break  # no fewer knots to be had, or too many
+            tr = self.trial(s)
+            if tr.score <= 1.0 and (best is None or len(tr.s) < len(best.s)):
+                best = tr
+            stale = 0 if tr.score < STALL_FACTOR * lowest else stale + 1
+            lowest = min(lowest, tr.score)
+            if best is None and stale >= STALL_ROUNDS:
+                self.stalled = f"re-placing stopped helping at {len(tr.s)} knots"
+                break
+        return best if best is not None else self.refine(tr.s)
