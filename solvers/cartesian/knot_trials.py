@@ -41,8 +41,7 @@ STALL_ROUNDS = 3
 
 def knots_for(ref: CartesianReference, s: np.ndarray, t_abs: np.ndarray) -> CartesianKnots:
     """The knots a method is given: path parameters s, times from ``t_abs[0]``."""
-    return CartesianKnots(ref, s, t_abs - t_abs[0], float(t_abs[0]),
-                          ref.task_velocity_at(s, t_abs))
+    return CartesianKnots(ref, s, t_abs - t_abs[0], float(t_abs[0]))
 
 
 @dataclass

@@ -25,6 +25,7 @@ times (the initial knot choice); every method's knots include those points.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -249,12 +250,16 @@ class CartesianKnots:
 
     s : (k,) path parameters of the knots; times : (k,) s, as ``Problem.times``; offset : the
     absolute time of ``times[0]`` on the requested time law; task_velocities : (k, 6) the
-    requested tool velocity at the knots (v m/s, omega rad/s, base frame); reference : the
-    requested motion, for methods that follow the path themselves (resolved rate).
+    requested tool velocity at the knots (v m/s, omega rad/s, base frame; computed when first
+    asked for: few methods use it); reference : the requested motion, for methods that follow
+    the path themselves (resolved rate).
     """
 
     reference: CartesianReference
     s: np.ndarray
     times: np.ndarray
     offset: float
-    task_velocities: np.ndarray
+
+    @cached_property
+    def task_velocities(self) -> np.ndarray:
+        return self.reference.task_velocity_at(self.s, self.times + self.offset)
