@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from solvers.kinematics import dls
 from solvers.kinematics.dls import ORIENTATION_TOL, POSITION_TOL, DlsSolver
 from solvers.kinematics.ik_pose import (
     UnreachablePoseError,
@@ -40,6 +41,7 @@ from solvers.kinematics.ik_pose import (
 from solvers.problem import SolverError
 
 MIN_SUBSTEP = 2.0**-12  # smallest fraction of a sample step tried when following a branch
+FOLLOW_STRIDE = 8  # the fast follow tracks every FOLLOW_STRIDE-th sample one by one
 MAX_START_CANDIDATES = 8  # start configurations tried by ik_path before giving up
 SINGULAR_SIGMA = 1e-3  # smallest task-Jacobian singular value below which a pose is singular
 
@@ -166,7 +168,10 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
     first_error: PathTrackingError | None = None
     for cand in candidates():
         try:
-            qs, substeps = _follow(robot, solver, targets, cand.q, max_joint_step, deadline)
+            fast = _follow_coarse_then_all(robot, solver, targets, cand.q, max_joint_step,
+                                           deadline, frame)
+            qs, substeps = fast if fast is not None else _follow(robot, solver, targets, cand.q,
+                                                                 max_joint_step, deadline)
         except _TrackFailure as fail:
             if fail.reason == "UNREACHABLE":
                 best = best_attempt(robot, targets[fail.index], frame, fail.q, deadline=deadline)
@@ -246,6 +251,52 @@ class _TrackFailure(Exception):
         super().__init__(message)
         self.reason, self.index, self.q, self.message = reason, index, q, message
         self.fraction, self.target = fraction, target
+
+
+def _follow_coarse_then_all(robot, solver: DlsSolver, targets, q0, max_joint_step, deadline,
+                            frame):
+    """The result of :func:`_follow` on a long path, faster, or None to run it.
+
+    Every :data:`FOLLOW_STRIDE`-th sample is followed one by one (:func:`_follow`, subdividing
+    as it does); the samples between are solved together (:func:`dls.refine_many`) from the
+    joint-space interpolation of their two followed neighbours. Kept only if every sample
+    converged, the branch signs along the path stay compatible and no step between two
+    consecutive samples exceeds ``max_joint_step``: what following each sample would have
+    guaranteed. Otherwise (or when the coarse follow fails) None, and the caller follows
+    every sample, which also names where and why a path cannot be followed.
+    """
+    m = len(targets)
+    if m <= 2 * FOLLOW_STRIDE:
+        return None
+    coarse = np.unique(np.concatenate([np.arange(0, m, FOLLOW_STRIDE), [m - 1]]))
+    try:
+        q_coarse, substeps = _follow(robot, solver, [targets[i] for i in coarse], q0,
+                                     max_joint_step, deadline)
+    except _TrackFailure:
+        return None
+    idx = np.arange(m)
+    seeds = np.stack([np.interp(idx, coarse, q_coarse[:, j]) for j in range(robot.dof)],
+                     axis=1)
+    between = np.setdiff1d(idx, coarse)
+    pos = np.array([targets[i][0] for i in between])
+    rot = np.array([targets[i][1] for i in between])
+    q_new, _, _, ok = dls.refine_many(robot, seeds[between], pos, rot, frame,
+                                      tol=min(solver.pos_tol, solver.rot_tol))
+    if not np.all(ok):
+        return None
+    qs = seeds
+    qs[coarse] = q_coarse
+    qs[between] = q_new
+    if np.max(np.abs(np.diff(qs, axis=0))) > max_joint_step:
+        return None
+    if robot.branch_indicators:
+        signs = list(robot.branch_signs(qs[0]))
+        for q in qs[1:]:
+            new = list(robot.branch_signs(q))
+            if not _signs_compatible(signs, new):
+                return None
+            signs = [x if x != 0 else y for x, y in zip(signs, new, strict=True)]
+    return qs, substeps
 
 
 def _follow(robot, solver: DlsSolver, targets, q0, max_joint_step, deadline):

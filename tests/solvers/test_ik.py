@@ -310,6 +310,44 @@ def test_path_through_the_wrist_singularity_is_refused_not_jumped():
     assert err.value.index == int(np.flatnonzero(qs[:, 4] > 0)[0]) == 7
 
 
+def test_long_paths_follow_the_branch_as_sample_by_sample_following_does(monkeypatch):
+    """Past 2 x FOLLOW_STRIDE samples every FOLLOW_STRIDE-th is followed and the rest solved
+    together: on a 201-sample UR5 line the knots equal the analytic solution of the branch,
+    the fast way was taken, and a path through the wrist singularity is still refused where
+    sample-by-sample following refuses it."""
+    from solvers.kinematics import ik_follow
+
+    taken = []
+    original = ik_follow._follow_coarse_then_all
+
+    def spy(*args):
+        out = original(*args)
+        taken.append(out is not None)
+        return out
+
+    monkeypatch.setattr(ik_follow, "_follow_coarse_then_all", spy)
+    robot = robots()["ur5"]
+    q0 = np.array([0.3, -1.2, 1.4, -0.5, 0.9, 0.8])
+    t0 = ur5_fk(q0)
+    poses = [(t0[:3, 3] + s * np.array([0.05, 0.3, 0.1]), t0[:3, :3])
+             for s in np.linspace(0, 1, 201)]
+    label = robot.branch_label(q0)
+    res = ik_path(robot, poses, branch=label)
+    assert taken == [True]
+    for q, (p, rot) in zip(res.q, poses, strict=True):
+        t = np.eye(4)
+        t[:3, :3], t[:3, 3] = rot, p
+        analytic = {robot.branch_label(a): a for a in ur5_analytic_ik(t)}
+        np.testing.assert_allclose(wrap(q - analytic[label]), 0.0, atol=1e-7)
+    assert res.max_residual < 1e-9
+    base = np.array([0.2, -1.3, 1.5, -0.7, 0.0, 0.4])
+    qs = np.array([base + np.array([0, 0, 0, 0, s, 0]) for s in np.linspace(-0.3, 0.3, 61)])
+    with pytest.raises(PathTrackingError) as err:
+        ik_path(robot, [robot.fk(q) for q in qs], branch=robot.branch_label(qs[0]))
+    assert err.value.reason == "SINGULAR_PATH"
+    assert err.value.index == int(np.flatnonzero(qs[:, 4] > 0)[0])
+
+
 def test_unreachable_waypoint_names_its_index_and_the_analytic_distance():
     robot = robots()["planar_2dof"]
     poses = _planar_line(9)
