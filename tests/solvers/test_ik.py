@@ -263,23 +263,33 @@ def test_seeded_path_keeps_the_seed_branch_although_home_is_on_the_other():
     assert {robot.branch_label(q) for q in res.q} == {"elbow-"}
 
 
-def test_ur5_line_keeps_its_branch_and_matches_the_analytic_solution_of_that_branch():
+def _ur5_line(samples: int):
+    """(robot, start joints, poses of a 0.32 m line from there, the start's branch label)."""
     robot = robots()["ur5"]
     q0 = np.array([0.3, -1.2, 1.4, -0.5, 0.9, 0.8])
     t0 = ur5_fk(q0)
     poses = [(t0[:3, 3] + s * np.array([0.05, 0.3, 0.1]), t0[:3, :3])
-             for s in np.linspace(0, 1, 40)]
-    label = robot.branch_label(q0)
+             for s in np.linspace(0, 1, samples)]
+    return robot, q0, poses, robot.branch_label(q0)
+
+
+def _assert_analytic_branch(robot, qs, poses, label):
+    """Every knot on ``label`` and equal to the analytic solution of that branch."""
+    for q, (p, rot) in zip(qs, poses, strict=True):
+        assert robot.branch_label(q) == label
+        t = np.eye(4)
+        t[:3, :3], t[:3, 3] = rot, p
+        analytic = {robot.branch_label(a): a for a in ur5_analytic_ik(t)}
+        # continuous: equal to the analytic solution of that branch up to 2π per joint
+        np.testing.assert_allclose(wrap(q - analytic[label]), 0.0, atol=1e-7)
+
+
+def test_ur5_line_keeps_its_branch_and_matches_the_analytic_solution_of_that_branch():
+    robot, _, poses, label = _ur5_line(40)
     for target_label in {label, "shoulder+,elbow-,wrist-"}:
         res = ik_path(robot, poses, branch=target_label)
         assert res.branch == target_label
-        for q, (p, rot) in zip(res.q, poses, strict=True):
-            assert robot.branch_label(q) == target_label
-            t = np.eye(4)
-            t[:3, :3], t[:3, 3] = rot, p
-            analytic = {robot.branch_label(a): a for a in ur5_analytic_ik(t)}
-            # continuous: equal to the analytic solution of that branch up to 2π per joint
-            np.testing.assert_allclose(wrap(q - analytic[target_label]), 0.0, atol=1e-7)
+        _assert_analytic_branch(robot, res.q, poses, target_label)
         assert np.max(np.abs(np.diff(res.q, axis=0))) < 0.25
 
 
@@ -326,19 +336,10 @@ def test_long_paths_follow_the_branch_as_sample_by_sample_following_does(monkeyp
         return out
 
     monkeypatch.setattr(ik_follow, "_follow_coarse_then_all", spy)
-    robot = robots()["ur5"]
-    q0 = np.array([0.3, -1.2, 1.4, -0.5, 0.9, 0.8])
-    t0 = ur5_fk(q0)
-    poses = [(t0[:3, 3] + s * np.array([0.05, 0.3, 0.1]), t0[:3, :3])
-             for s in np.linspace(0, 1, 201)]
-    label = robot.branch_label(q0)
+    robot, _, poses, label = _ur5_line(201)
     res = ik_path(robot, poses, branch=label)
     assert taken == [True]
-    for q, (p, rot) in zip(res.q, poses, strict=True):
-        t = np.eye(4)
-        t[:3, :3], t[:3, 3] = rot, p
-        analytic = {robot.branch_label(a): a for a in ur5_analytic_ik(t)}
-        np.testing.assert_allclose(wrap(q - analytic[label]), 0.0, atol=1e-7)
+    _assert_analytic_branch(robot, res.q, poses, label)
     assert res.max_residual < 1e-9
     base = np.array([0.2, -1.3, 1.5, -0.7, 0.0, 0.4])
     qs = np.array([base + np.array([0, 0, 0, 0, s, 0]) for s in np.linspace(-0.3, 0.3, 61)])
