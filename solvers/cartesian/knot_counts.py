@@ -79,10 +79,10 @@ class CountSearch(KnotTrials):
             if tr.mode == "refused" or len(s) >= trials.MAX_KNOTS:  # more knots will not help
                 break
             stale = 0 if tr.score < STALL_FACTOR * best else stale + 1
-            best = min(best, tr.score)
-            if stale >= STALL_ROUNDS - (tr.mode != "time_law"):  # (as in refine)
+            if _stalled(tr, best, stale):
                 self.stalled = f"more uniform knots stopped helping at {len(s)}"
                 break
+            best = min(best, tr.score)
             grow = np.sqrt(tr.score / STEP_TARGET) if np.isfinite(tr.score) else 2.0
             # the model is trusted up to 4-fold, and only 2-fold for a method that left the
             # requested timing (its error need not follow the knot spacing)
@@ -100,11 +100,15 @@ class CountSearch(KnotTrials):
         return hi_trial
 
     def refine(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
-               final: bool = False, checked: Trial | None = None) -> Trial:
+               final: bool = False, checked: Trial | None = None,
+               beat: float = np.inf) -> Trial:
         """Dense global re-check; bisect every interval still out of tolerance (Taylor).
-        ``checked``: the trial of ``s`` when it was already run."""
+        ``checked``: the trial of ``s`` when it was already run; ``beat``: the best score
+        of knots tried before (the stall and divergence rules count from it)."""
         tr = checked if checked is not None else self.trial(s, per_interval, final)
-        best, stale = tr.score, 0
+        best, stale = min(beat, tr.score), 0
+        if tr.score > 1.0 and _stalled(tr, best, 0):
+            return tr
         while (tr.score > 1.0 and tr.mode != "refused" and len(tr.s) < trials.MAX_KNOTS
                and self._budget_left()):
             bad = tr.measure.interval_scores(self.tol) > 1.0
@@ -113,12 +117,10 @@ class CountSearch(KnotTrials):
             mids = 0.5 * (tr.s[:-1] + tr.s[1:])[bad]
             tr = self.trial(np.unique(np.concatenate([tr.s, mids])), per_interval, final)
             stale = 0 if tr.score < STALL_FACTOR * best else stale + 1
-            best = min(best, tr.score)
-            # (a method that re-times the knots has no error that must fall with bisection:
-            # it is given one round fewer)
-            if stale >= STALL_ROUNDS - (tr.mode != "time_law") and tr.score > 1.0:
+            if tr.score > 1.0 and _stalled(tr, best, stale):
                 self.stalled = f"bisection stopped at {len(tr.s)} knots"
                 break
+            best = min(best, tr.score)
         return tr
 
     def equidistribute(self, tr: Trial, order: float = 2.0,
@@ -172,3 +174,17 @@ class CountSearch(KnotTrials):
                 self.stalled = f"re-placing stopped helping at {len(tr.s)} knots"
                 break
         return best if best is not None else self.refine(tr.s)
+
+
+#: a method that re-times the knots stops adding knots when a trial's score is this many
+#: times the best so far (more knots made it leave the path further)
+DIVERGE = 4.0
+
+
+def _stalled(tr: Trial, best: float, stale: int) -> bool:
+    """More knots stopped helping: the score has not fallen by STALL_FACTOR in STALL_ROUNDS
+    rounds; for a method that re-times the knots (its error need not fall with the count) one
+    round fewer, or at once when the score rose to DIVERGE times the best."""
+    if tr.mode == "time_law":
+        return stale >= STALL_ROUNDS
+    return stale >= STALL_ROUNDS - 1 or tr.score > DIVERGE * best

@@ -174,7 +174,7 @@ class _KnotSearch(StepSearch, CountSearch):
                 np.isfinite(tr.measure.interval_scores(self.tol))):
             method = METHODS.get(followed)
             order = 4.0 if method is not None and method.local_support is None else 2.0
-            tr = self.refine(self.equidistribute(tr, order))
+            tr = self.refine(self.equidistribute(tr, order), beat=tr.score)
         if tr.score <= 1.0:
             return tr, f"{placement} (from the knots of {followed})"
         if tr.mode != "time_law" and self._budget_left():
