@@ -43,8 +43,9 @@ class StepSearch(KnotTrials):
 
         Every accepted step was checked (score <= 1). The trial lengths come from the error
         model score(h) ~ C h^p (p = ``order``, re-estimated from each bracket): extrapolated
-        from one checked step, interpolated in log-log between a good and a bad one, aimed
-        at the middle of the band ``[band, 1]``; the search stops at a score in the band,
+        from one checked step, interpolated in log-log between a good and a bad one
+        (bisected when that lands on the bad side twice running), aimed at the middle of
+        the band ``[band, 1]``; the search stops at a score in the band,
         when good and bad are within :data:`STEP_RESOLUTION` of each other, or when the
         model says the good step cannot grow by more than that.
         """
@@ -81,6 +82,7 @@ class StepSearch(KnotTrials):
                     good, e_good = trial, e
                 else:
                     bad, e_bad = trial, e
+        bad_streak = 0
         for _ in range(STEP_TRIALS):
             if good >= rest or e_good >= band:
                 break  # (in the band the model has nothing left to gain)
@@ -92,6 +94,9 @@ class StepSearch(KnotTrials):
                 trial = float(np.clip(predict(good, e_good), floor, 4.0 * good))
                 if trial <= good * (1.0 + STEP_RESOLUTION):
                     break  # the model says the step is (nearly) as long as it can be
+            elif bad_streak >= 2:  # the secant keeps landing on the bad side (the error
+                # jumps inside the bracket, as where the sign rule switches): bisect
+                trial = 0.5 * (good + bad)
             else:
                 if np.isfinite(e_bad) and e_good > 0.0 and e_bad > e_good:
                     # the bracket's own exponent for the step inside it; the model's order
@@ -106,9 +111,9 @@ class StepSearch(KnotTrials):
             trial = min(trial, rest)
             e = self._local_score(prev, cur, cur + trial)
             if e <= 1.0:
-                good, e_good = trial, e
+                good, e_good, bad_streak = trial, e, 0
             else:
-                bad, e_bad = trial, e
+                bad, e_bad, bad_streak = trial, e, bad_streak + 1
         return good, bad, order, e_good
 
     def greedy(self) -> np.ndarray:
