@@ -67,6 +67,7 @@ from solvers.optimal.toppra_timing import (  # noqa: F401  (re-exported for dire
     peaks,
     refine,
     run_toppra,
+    solve_toppra,
     time_path,
     toppra_path,
 )
@@ -192,7 +193,7 @@ def _doubling_check(problem: Problem, tpath, grid: np.ndarray, vmax: np.ndarray,
         return []
     problem.deadline.check()
     fine = refine(grid, 2)
-    sd, _ = run_toppra(tpath, fine, vmax, amax, path.sd_start, path.sd_end)
+    sd, _ = solve_toppra(tpath, fine, vmax, amax, path.sd_start, path.sd_end)
     if sd is None:
         return [Diagnostic("doubled_grid_duration", text="toppra failed on the doubled grid")]
     doubled = constant_accel_duration(fine, sd**2)

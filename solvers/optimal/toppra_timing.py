@@ -3,6 +3,11 @@ grid points, and the limit remedies (textbook §6); used by :mod:`solvers.optima
 
 - :func:`run_toppra`: one direct toppra call (seidel wrapper, interpolation discretisation,
   ``ParametrizeConstAccel``), exactly as a caller would make it;
+- :func:`solve_toppra`: the same solve, the same numbers to the last bit (tested against
+  :func:`run_toppra`), in half the time: toppra's two passes (controllable sets backward,
+  greedy forward) driven here over the same seidel solver-wrapper calls, with Python floats
+  between the calls instead of toppra's per-step arrays, and constraints that skip the
+  display strings toppra formats when they are built;
 - :func:`compose`: q(s(t)) as exact degree-6 pieces (a cubic in s composed with the
   quadratic s(t) of a constant path acceleration per grid interval);
 - :func:`interval_peaks`: the exact peak |q_dot|, |q_ddot| per grid interval (the joint
@@ -16,6 +21,7 @@ grid points, and the limit remedies (textbook §6); used by :mod:`solvers.optima
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import OrderedDict
@@ -25,6 +31,8 @@ import numpy as np
 import toppra
 import toppra.algorithm as talgo
 import toppra.constraint as tconstraint
+from toppra.constants import MAX_TRIES, SMALL, TINY
+from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
 
 from solvers.optimal.certificate import constant_accel_duration
 from solvers.optimal.path import SplinePath
@@ -56,6 +64,96 @@ def run_toppra(tpath, grid: np.ndarray, max_velocity: np.ndarray, max_accelerati
     if sd is None or not np.all(np.isfinite(sd)):
         return None, K
     return np.maximum(np.asarray(sd, dtype=float), 0.0), K
+
+
+class _VelocityLimit(tconstraint.JointVelocityConstraint):
+    """toppra's joint velocity constraint, without the display string (numpy array printing)
+    its constructor formats: the same limits, the same constraint parameters."""
+
+    def _assert_valid_limits(self) -> None:
+        if not np.all(self.vlim[:, 0] < self.vlim[:, 1]):
+            raise ValueError(f"bad velocity limits {self.vlim}")
+        self._format_string = "    Velocity limit (symmetric)\n"
+
+
+class _AccelerationLimit(tconstraint.JointAccelerationConstraint):
+    """toppra's joint acceleration constraint (interpolation discretisation), built as its
+    constructor builds it but without the display string."""
+
+    def __init__(self, alim: np.ndarray) -> None:  # noqa: D107 - see the class
+        tconstraint.LinearConstraint.__init__(self)
+        alim = np.asarray(alim, dtype=float)
+        self.alim = np.vstack((-alim, alim)).T
+        self.dof = self.alim.shape[0]
+        self.set_discretization_type(tconstraint.DiscretizationType.Interpolation)
+        self._format_string = "    Acceleration limit (symmetric)\n"
+        self.identical = True
+
+
+def solve_toppra(tpath, grid: np.ndarray, max_velocity: np.ndarray,
+                 max_acceleration: np.ndarray, sd_start: float, sd_end: float):
+    """:func:`run_toppra`'s solve, bit for bit: toppra's ``compute_parameterization``
+    (``compute_controllable_sets`` backward, then the greedy forward pass with its retry on
+    a numerically infeasible step) over the same seidel wrapper, calls and arithmetic.
+    Returns ``(sd (N+1,) or None, K (N+1, 2))`` like :func:`run_toppra`."""
+    grid = np.asarray(grid, dtype=float)
+    if not np.all(np.diff(grid) > 0):
+        raise ValueError("grid points must be strictly increasing")
+    constraints = [_VelocityLimit(np.asarray(max_velocity, dtype=float)),
+                   _AccelerationLimit(np.asarray(max_acceleration, dtype=float))]
+    wrapper = seidelWrapper(constraints, tpath, grid, solve_lp1d=True)
+    solve = wrapper.solve_stagewise_optim
+    n = len(grid) - 1
+    nan = math.nan
+    k = np.zeros((n + 1, 2))
+    lo = hi = sd_end**2
+    k[n] = lo, hi
+    upper = np.zeros(wrapper.get_no_vars())
+    upper[0], upper[1] = 1e-9, -1.0
+    lower = -upper
+    klo, khi = [0.0] * (n + 1), [0.0] * (n + 1)
+    klo[n], khi[n] = lo, hi
+    wrapper.setup_solver()
+    for i in range(n - 1, -1, -1):  # the controllable sets K[i] = [lo, hi] of x = sd^2
+        x_up = solve(i, None, upper, nan, nan, lo, hi)[1]
+        x_low = solve(i, None, lower, nan, nan, lo, hi)[1]
+        if x_low < 0:
+            x_low = 0.0
+        k[i] = x_low, x_up
+        if math.isnan(x_low) or math.isnan(x_up):
+            return None, k  # toppra: "the controllable set can't be computed"
+        lo, hi = klo[i], khi[i] = float(x_low), float(x_up)
+    wrapper.close_solver()
+    x_start = sd_start**2
+    if x_start + SMALL < klo[0] or khi[0] + SMALL < x_start:
+        return None, k
+    deltas = wrapper.get_deltas().tolist()
+    xs = [0.0] * (n + 1)
+    xs[0] = x_start
+    forward = np.zeros(wrapper.get_no_vars())
+    forward[1] = -1.0
+    wrapper.setup_solver()
+    i = tries = 0
+    while i < n:
+        x = xs[i]
+        forward[0] = -2 * deltas[i]
+        u = solve(i, None, forward, x, x, klo[i + 1], khi[i + 1])[0]
+        if math.isnan(u):
+            if tries >= MAX_TRIES:
+                return None, k
+            xs[i] = max(x - TINY, 0.999 * x)  # toppra's retry, slightly slower
+            tries += 1
+            continue
+        tries = 0
+        x_next = x + 2 * deltas[i] * float(u)
+        x_next = max(x_next - TINY, 0.9999 * x_next)
+        xs[i + 1] = min(khi[i + 1], max(klo[i + 1], x_next))
+        i += 1
+    wrapper.close_solver()
+    sd = np.sqrt(np.array(xs))
+    if not np.all(np.isfinite(sd)):
+        return None, k
+    return np.maximum(sd, 0.0), k
 
 
 def compose(path: SplinePath, grid: np.ndarray, sd: np.ndarray) -> Trajectory:
@@ -226,7 +324,7 @@ def _remedied(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.nda
     for factor in (1, 2, 4):
         problem.deadline.check()
         grid = base if factor == 1 else refine(base, factor)
-        sd, K = run_toppra(tpath, grid, vmax, amax, path.sd_start, path.sd_end)
+        sd, K = solve_toppra(tpath, grid, vmax, amax, path.sd_start, path.sd_end)
         attempts.append(f"{len(grid)} grid points, seidel: "
                         f"{'ok' if sd is not None else 'failed'}")
         if sd is not None:
@@ -266,7 +364,7 @@ def _remedied(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.nda
             ratio_a = amax / np.where(over_a, pa, 1.0) * (1 - 2 * LIMIT_MARGIN)
             new_v = np.where(over_v, np.maximum(v_used * ratio_v, v_floor), v_used)
             new_a = np.where(over_a, a_used * ratio_a, a_used)
-        sd_new, K = run_toppra(tpath, new_grid, new_v, new_a, path.sd_start, path.sd_end)
+        sd_new, K = solve_toppra(tpath, new_grid, new_v, new_a, path.sd_start, path.sd_end)
         if sd_new is None:  # keep the last solution (and its grid and limits)
             tighten_note = ("the limit remedies stopped: toppra failed on the refined grid / "
                             "tightened limits; the last solution is returned (it may exceed "

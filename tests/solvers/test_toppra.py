@@ -329,3 +329,29 @@ def test_toppra_options_are_listed_with_the_certificate_off_by_default():
     options = {o.name: o for o in METHODS["toppra"].options}
     assert options["certificate"].default == 0
     assert options["doubling_check"].default == 1
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("ends", [(0.0, 0.0), (0.4, 0.0), (0.0, 0.7), (0.3, 0.5), (0.0, 60.0)])
+def test_own_driver_gives_the_direct_toppra_call_bit_for_bit(seed, ends):
+    """solve_toppra against toppra's own compute_parameterization (same path, grid, limits,
+    end path velocities): sd and the controllable sets identical, failures alike."""
+    from solvers.optimal.path import build_path, make_grid
+    from solvers.optimal.toppra_timing import solve_toppra
+
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-1.5, 1.5, (int(rng.integers(2, 12)), 6))
+    vmax, amax = rng.uniform(1.0, 2.5, 6), rng.uniform(2.0, 6.0, 6)
+    path = build_path(q)
+    grid = make_grid(path, max_error=5e-3, max_step=0.2, min_points=100)
+    tpath = toppra.SplineInterpolator(path.knots, path.points, bc_type=path.bc_type)
+    vel, acc = tc.JointVelocityConstraint(vmax), tc.JointAccelerationConstraint(amax)
+    inst = ta.TOPPRA([vel, acc], tpath, gridpoints=grid, solver_wrapper="seidel",
+                     parametrizer="ParametrizeConstAccel")
+    _, sd_ref, _, k_ref = inst.compute_parameterization(*ends, return_data=True)
+    sd, k = solve_toppra(tpath, grid, vmax, amax, *ends)
+    if sd_ref is None or not np.all(np.isfinite(sd_ref)):
+        assert sd is None
+    else:
+        np.testing.assert_array_equal(sd, np.maximum(sd_ref, 0.0))
+    np.testing.assert_array_equal(k, k_ref)
