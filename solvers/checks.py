@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from solvers.peaks import joint_peaks
+from solvers.peaks import joint_peaks_of
 from solvers.problem import Limits
 from solvers.trajectory import Trajectory
 
@@ -74,23 +74,37 @@ def dense_times(traj: Trajectory, samples: int = DENSE_SAMPLES) -> np.ndarray:
 
 
 class Measured:
-    """The exact joint peaks and the boundary jumps of one trajectory, each computed once
-    and shared by :func:`check_limits` and :func:`continuity`."""
+    """The exact joint peaks, the values at every piece's two ends and the boundary jumps of
+    one trajectory, each computed once and shared by :func:`check_limits` and
+    :func:`continuity`."""
 
     def __init__(self, traj: Trajectory) -> None:
         self.traj = traj
         self._peaks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._ends: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._jumps: dict[int, np.ndarray] = {}
         self._position_scale: np.ndarray | None = None
+        self._end_states: dict[tuple, list] = {}
 
     def peaks(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
         if derivative not in self._peaks:
-            self._peaks[derivative] = joint_peaks(self.traj, derivative)
+            wanted = tuple(sorted({derivative, 1, 2, 3} - set(self._peaks)))
+            for d, found in zip(wanted, joint_peaks_of(self.traj, wanted), strict=True):
+                self._peaks[d] = found
         return self._peaks[derivative]
+
+    def ends(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
+        """A derivative at the start and at the end of every piece, (pieces, dof) each."""
+        if derivative not in self._ends:
+            idx = np.arange(self.traj.pieces)
+            self._ends[derivative] = (
+                self.traj.piece_values(idx, np.zeros(len(idx)), derivative),
+                self.traj.piece_values(idx, np.diff(self.traj.breaks), derivative))
+        return self._ends[derivative]
 
     def jumps(self, derivative: int) -> np.ndarray:
         if derivative not in self._jumps:
-            self._jumps[derivative] = jumps(self.traj, derivative)
+            self._jumps[derivative] = _jumps_of(self.traj, *self.ends(derivative))
         return self._jumps[derivative]
 
     def scale(self, derivative: int) -> np.ndarray:
@@ -98,13 +112,17 @@ class Measured:
         value at a piece end, enough for a tolerance)."""
         if derivative == 0:
             if self._position_scale is None:
-                idx = np.arange(self.traj.pieces)
-                ends = np.abs(np.concatenate([
-                    self.traj.piece_values(idx, np.zeros(len(idx))),
-                    self.traj.piece_values(idx, np.diff(self.traj.breaks))]))
-                self._position_scale = ends.max(axis=0)
+                self._position_scale = np.abs(np.concatenate(self.ends(0))).max(axis=0)
             return self._position_scale
         return self.peaks(derivative)[0]
+
+    def end_states(self, start_velocity, end_velocity) -> list:
+        """:func:`_end_states` of the trajectory, from the piece end values."""
+        key = tuple(None if v is None else np.asarray(v, dtype=float).tobytes()
+                    for v in (start_velocity, end_velocity))
+        if key not in self._end_states:
+            self._end_states[key] = _end_states(self.traj, start_velocity, end_velocity, self)
+        return self._end_states[key]
 
 
 def jumps(traj: Trajectory, derivative: int) -> np.ndarray:
@@ -112,16 +130,17 @@ def jumps(traj: Trajectory, derivative: int) -> np.ndarray:
 
     Shape (pieces - 1, dof). Zero-length pieces are skipped (treated as no jump).
     """
-    b = traj.breaks
+    return Measured(traj).jumps(derivative)
+
+
+def _jumps_of(traj: Trajectory, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """:func:`jumps` from the piece start and end values of the derivative."""
     out = np.zeros((max(traj.pieces - 1, 0), traj.dof))
     if traj.pieces < 2:
         return out
-    h = np.diff(b)
+    h = np.diff(traj.breaks)
     real = (h[:-1] > 0) & (h[1:] > 0)
-    left = traj.piece_values(np.arange(traj.pieces - 1), h[:-1], derivative)
-    right = traj.piece_values(np.arange(1, traj.pieces), np.zeros(traj.pieces - 1),
-                              derivative)
-    out[real] = np.abs(right - left)[real]
+    out[real] = np.abs(starts[1:] - ends[:-1])[real]
     return out
 
 
@@ -130,15 +149,22 @@ def _jump_tol(measured: Measured, derivative: int) -> np.ndarray:
     return 1e-6 * np.maximum(measured.scale(derivative), 1.0) + 1e-9
 
 
-def _end_states(traj: Trajectory, start_velocity, end_velocity):
-    """(time, velocity, acceleration, velocity at rest) at each end with a rest state given."""
+def _end_states(traj: Trajectory, start_velocity, end_velocity,
+                measured: Measured | None = None):
+    """(time, velocity, acceleration, velocity at rest) at each end with a rest state given:
+    the right limit at the start (the last piece starting there) and the left limit at the
+    end (the last piece)."""
     out = []
     if traj.duration <= 0:
         return out
-    for when, side, v_rest in ((traj.breaks[0], "right", start_velocity),
-                               (traj.breaks[-1], "left", end_velocity)):
+    measured = measured or Measured(traj)
+    first = min(max(int(np.searchsorted(traj.breaks, traj.breaks[0], side="right")) - 1, 0),
+                traj.pieces - 1)
+    for when, side, v_rest in ((traj.breaks[0], 0, start_velocity),
+                               (traj.breaks[-1], 1, end_velocity)):
         if v_rest is not None:
-            out.append((when, traj.one_sided(when, 1, side), traj.one_sided(when, 2, side),
+            row = first if side == 0 else traj.pieces - 1
+            out.append((when, measured.ends(1)[side][row], measured.ends(2)[side][row],
                         np.asarray(v_rest, dtype=float)))
     return out
 
@@ -159,7 +185,7 @@ def continuity(traj: Trajectory, start_velocity: np.ndarray | None = None,
             return name
         if d == 1:
             tol = _jump_tol(measured, 1)
-            for _, v, _, v_rest in _end_states(traj, start_velocity, end_velocity):
+            for _, v, _, v_rest in measured.end_states(start_velocity, end_velocity):
                 if np.any(np.abs(v - v_rest) > tol):
                     return name
     return "C2"
@@ -180,7 +206,7 @@ def check_limits(traj: Trajectory, limits: Limits, start_velocity: np.ndarray | 
     times = list(traj.breaks[1:-1])
     jump_v = [measured.jumps(1)]
     jump_a = [measured.jumps(2)]
-    for when, v, a, v_rest in _end_states(traj, start_velocity, end_velocity):
+    for when, v, a, v_rest in measured.end_states(start_velocity, end_velocity):
         jump_v.append(np.abs(v - v_rest)[None, :])
         jump_a.append(np.abs(a)[None, :])
         times.append(when)

@@ -130,19 +130,37 @@ def _poly_peaks(f: np.ndarray, floor: np.ndarray | None) -> tuple[np.ndarray, np
     and the real roots of f' inside. With ``floor`` (M,), a cell whose Bernstein bound (an
     upper bound of |f| on [0, 1]) does not exceed it is not searched (its end value is
     kept)."""
-    k, m = f.shape
-    start, end = np.abs(f[0]), np.abs(f.sum(axis=0))
-    peak = np.maximum(start, end)
-    at = (end > start).astype(float)
-    if k < 3:
-        return peak, at
-    cols = None
-    if floor is not None:
-        bound = np.max(np.abs(_bernstein(k) @ f), axis=0)
-        cols = np.flatnonzero(bound > np.maximum(floor, peak))
-        if not len(cols):
-            return peak, at
-        f = f[:, cols]
+    return _poly_peaks_many([f], [floor])[0]
+
+
+def _poly_peaks_many(fs: list[np.ndarray], floors: list[np.ndarray | None]
+                     ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`_poly_peaks` of several groups of cells (e.g. the velocity, acceleration and
+    jerk of one trajectory) with one root search for all: each group's cells to search are
+    chosen on the group's own degree, then zero-padded to the largest degree (a zero leading
+    coefficient is dropped by :func:`_roots` and adds nothing in Horner's scheme, so every
+    value is the one the group alone gives)."""
+    k = max(f.shape[0] for f in fs)
+    out, chosen, padded = [], [], []
+    for f, floor in zip(fs, floors, strict=True):
+        start, end = np.abs(f[0]), np.abs(f.sum(axis=0))
+        peak = np.maximum(start, end)
+        at = (end > start).astype(float)
+        out.append((peak, at))
+        if f.shape[0] < 3:
+            cols = np.zeros(0, dtype=int)
+        elif floor is None:
+            cols = np.arange(f.shape[1])
+        else:
+            bound = np.max(np.abs(_bernstein(f.shape[0]) @ f), axis=0)
+            cols = np.flatnonzero(bound > np.maximum(floor, peak))
+        chosen.append(cols)
+        block = np.zeros((k, len(cols)))
+        block[:f.shape[0]] = f[:, cols]
+        padded.append(block)
+    f = np.concatenate(padded, axis=1)
+    if k < 3 or f.shape[1] == 0:
+        return out
     x = _roots(f[1:] * np.arange(1, k)[:, None])
     best, where = np.full(f.shape[1], -1.0), np.zeros(f.shape[1])
     for r in x:  # at most k - 2 candidates per cell
@@ -151,12 +169,13 @@ def _poly_peaks(f: np.ndarray, floor: np.ndarray | None) -> tuple[np.ndarray, np
         v = np.where(inside, np.abs(_horner_rows(f, r)), -1.0)
         better = v > best
         best, where = np.where(better, v, best), np.where(better, r, where)
-    if cols is None:
-        better = best > peak
-        return np.where(better, best, peak), np.where(better, where, at)
-    better = best > peak[cols]
-    peak[cols[better]], at[cols[better]] = best[better], where[better]
-    return peak, at
+    at_col = 0
+    for (peak, at), cols in zip(out, chosen, strict=True):
+        b, w = best[at_col:at_col + len(cols)], where[at_col:at_col + len(cols)]
+        at_col += len(cols)
+        better = b > peak[cols]
+        peak[cols[better]], at[cols[better]] = b[better], w[better]
+    return out
 
 
 def _best(values: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -231,50 +250,79 @@ def _bracketed(rows: np.ndarray, n: int, part, df: np.ndarray, best):
     return best(rows, np.concatenate([grid, roots], axis=1))
 
 
-def _cell_peaks(traj: Trajectory, derivative: int, per_joint: bool
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Peak |derivative| per cell (pieces, dof) and its time. ``per_joint``: only the joint
-    maxima need be exact (pieces that cannot reach them keep their end values)."""
-    f, h, harm = _cells(traj, derivative)
+def _floor(f: np.ndarray, harm: np.ndarray | None, has_h: np.ndarray | None, n: int,
+           dof: int) -> np.ndarray:
+    """Per cell, its joint's largest |value| at a piece end (what a piece must exceed to
+    matter for the joint's peak)."""
+    ends = np.maximum(np.abs(f[0]), np.abs(f.sum(axis=0)))
+    if has_h is not None:
+        ends = np.where(has_h, np.maximum(
+            np.abs(f[0] + harm[:, 1]),
+            np.abs(f.sum(axis=0) + harm[:, 0] * np.sin(harm[:, 2])
+                   + harm[:, 1] * np.cos(harm[:, 2]))), ends)
+    return np.tile(ends.reshape(n, dof).max(axis=0), n)
+
+
+def _cell_peaks(traj: Trajectory, derivatives: tuple[int, ...], per_joint: bool
+                ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Peak |derivative| per cell (pieces, dof) and its time, for each of ``derivatives``.
+    ``per_joint``: only the joint maxima need be exact (pieces that cannot reach them keep
+    their end values). Without harmonic terms, one root search serves every derivative."""
     n, dof = traj.pieces, traj.dof
-    if harm is None:
+    cells = [_cells(traj, d) for d in derivatives]
+    h = cells[0][1]
+    found: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(cells)
+    plain_f, plain_floor, plain_at = [], [], []
+    for i, (f, _, harm) in enumerate(cells):
         has_h = None
-    else:
-        has_h = (harm[:, 0] != 0) | (harm[:, 1] != 0)
-        if not has_h.any():
-            has_h = None
-    floor = None
-    if per_joint:
-        ends = np.maximum(np.abs(f[0]), np.abs(f.sum(axis=0)))
-        if has_h is not None:
-            ends = np.where(has_h, np.maximum(
-                np.abs(f[0] + harm[:, 1]),
-                np.abs(f.sum(axis=0) + harm[:, 0] * np.sin(harm[:, 2])
-                       + harm[:, 1] * np.cos(harm[:, 2]))), ends)
-        floor = np.tile(ends.reshape(n, dof).max(axis=0), n)
-    if has_h is None:
-        peak, x = _poly_peaks(f, floor)
-    else:
+        if harm is not None:
+            has_h = (harm[:, 0] != 0) | (harm[:, 1] != 0)
+            if not has_h.any():
+                has_h = None
+        floor = _floor(f, harm, has_h, n, dof) if per_joint else None
+        if has_h is None:
+            plain_f.append(f)
+            plain_floor.append(floor)
+            plain_at.append(i)
+            continue
         peak, x = np.zeros(len(h)), np.zeros(len(h))
         plain = np.flatnonzero(~has_h)
         peak[plain], x[plain] = _poly_peaks(f[:, plain],
                                             None if floor is None else floor[plain])
         peak[has_h], x[has_h] = _harmonic_peaks(np.ascontiguousarray(f[:, has_h].T),
                                                 harm[has_h])
-    times = np.repeat(traj.breaks[:-1], dof) + x * h
-    return peak.reshape(n, dof), times.reshape(n, dof)
+        found[i] = peak, x
+    if plain_f:
+        for i, got in zip(plain_at, _poly_peaks_many(plain_f, plain_floor), strict=True):
+            found[i] = got
+    starts = np.repeat(traj.breaks[:-1], dof)
+    return [(peak.reshape(n, dof), (starts + x * h).reshape(n, dof)) for peak, x in found]
 
 
 def piece_peaks(traj: Trajectory, derivative: int) -> tuple[np.ndarray, np.ndarray]:
     """Exact peak |d^derivative q / dt^derivative| on every piece, per joint, and its time.
     Shapes (pieces, dof) x2."""
-    return _cell_peaks(traj, derivative, per_joint=False)
+    return _cell_peaks(traj, (derivative,), per_joint=False)[0]
+
+
+def piece_peaks_of(traj: Trajectory, derivatives: tuple[int, ...]
+                   ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`piece_peaks` of each of ``derivatives``, found together."""
+    return _cell_peaks(traj, tuple(derivatives), per_joint=False)
 
 
 def joint_peaks(traj: Trajectory, derivative: int) -> tuple[np.ndarray, np.ndarray]:
     """Exact peak |d^derivative q / dt^derivative| per joint over the whole trajectory, and
     its time. Shapes (dof,) x2."""
-    vals, times = _cell_peaks(traj, derivative, per_joint=True)
-    k = np.argmax(vals, axis=0)
+    return joint_peaks_of(traj, (derivative,))[0]
+
+
+def joint_peaks_of(traj: Trajectory, derivatives: tuple[int, ...]
+                   ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`joint_peaks` of each of ``derivatives``, found together."""
     j = np.arange(traj.dof)
-    return vals[k, j], times[k, j]
+    out = []
+    for vals, times in _cell_peaks(traj, tuple(derivatives), per_joint=True):
+        k = np.argmax(vals, axis=0)
+        out.append((vals[k, j], times[k, j]))
+    return out

@@ -62,12 +62,14 @@ def limit_ratio(traj: Trajectory, limits: Limits) -> float:
 def piece_peaks(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     """Exact per-piece peak |velocity| and |acceleration| (:mod:`solvers.peaks`), shapes
     (pieces, dof) each."""
-    return peaks.piece_peaks(traj, 1)[0], peaks.piece_peaks(traj, 2)[0]
+    (v, _), (a, _) = peaks.piece_peaks_of(traj, (1, 2))
+    return v, a
 
 
 def peak_velocity_acceleration(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     """Per joint exact peak |velocity| and |acceleration|, shapes (dof,)."""
-    return peaks.joint_peaks(traj, 1)[0], peaks.joint_peaks(traj, 2)[0]
+    (v, _), (a, _) = peaks.joint_peaks_of(traj, (1, 2))
+    return v, a
 
 
 def _ratio(v_peak: np.ndarray, a_peak: np.ndarray, limits: Limits) -> np.ndarray:

@@ -69,7 +69,6 @@ from solvers.interpolants.cubic_heuristic import heuristic_velocities as sign_ru
 from solvers.interpolants.cubic_spline import spline_velocities
 from solvers.method import Method, Option
 from solvers.optimal.path import (
-    build_path,
     check_end_velocities,
     distinct_waypoints,
     validate_limits,
@@ -98,7 +97,7 @@ def _sync(motion: MotionType):
 
 def piece_extrema(traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact peak |v|, |a|, |j| per joint (:mod:`solvers.peaks`). Shapes (dof,) x3."""
-    return tuple(peaks.joint_peaks(traj, d)[0] for d in (1, 2, 3))
+    return tuple(peak for peak, _ in peaks.joint_peaks_of(traj, (1, 2, 3)))
 
 
 def heuristic_velocities(problem: Problem, points: np.ndarray,
@@ -141,23 +140,18 @@ def valid_accelerations(acc: np.ndarray, vel: np.ndarray, vmax: np.ndarray, amax
     return np.sign(a) * np.minimum(np.abs(a), cap)
 
 
-def _toppra_states(problem: Problem, points: np.ndarray):
+def _toppra_states(problem: Problem):
     """Velocities and accelerations (mean of both sides: TOPPRA's acceleration jumps at grid
-    points) of the TOPPRA solution at the distinct waypoints, ``(v, a)`` each (m, dof), or
-    None if TOPPRA fails."""
+    points) of the TOPPRA solution (default grid options) at the distinct waypoints,
+    ``(v, a)`` each (m, dof), or None if TOPPRA fails."""
     from solvers.optimal import toppra_method
 
-    sub = Problem(problem.joint_names, points, problem.limits,
-                  velocities=None if problem.velocities is None else
-                  np.vstack([problem.start_velocity, np.zeros((len(points) - 2, problem.dof)),
-                             problem.end_velocity]),
-                  motion=MotionType.COORDINATED, options={"certificate": 0, "doubling_check": 0},
-                  deadline=problem.deadline)
     try:
-        sol = toppra_method.solve(sub)
+        path, _, timed = toppra_method.timing(problem)
     except SolverError:
         return None
-    traj, wt = sol.trajectory, sol.waypoint_times
+    traj = timed.traj
+    wt = traj.breaks[np.searchsorted(timed.grid, path.knots)]
     v = traj.evaluate(wt, 1)
     a = np.zeros_like(v)
     if len(wt) > 2:  # both one-sided limits at the interior waypoints (every one a break)
@@ -223,6 +217,15 @@ def _chain(problem, points, vel, vmax, amax, jmax, min_durations=None, acc=None)
     if not parts:
         parts.append(hold(points[0], 0.0))
     return parts, times, np.array(ends)
+
+
+def _spline_path(problem: Problem):
+    """The clamped spline path TOPPRA uses through the waypoints (the same path through the
+    distinct ones), remembered from TOPPRA's solve in the same Plan."""
+    from solvers.optimal import toppra_method
+
+    return toppra_method.prepared(problem.positions, problem.start_velocity,
+                                  problem.end_velocity)[0]
 
 
 def _raise_if_error(res, segment: int, joint) -> None:
@@ -316,7 +319,7 @@ def solve(problem: Problem) -> Solution:
                 raise SolverError(Reason.INFEASIBLE,
                                   "a given pass-through velocity exceeds its limit")
         elif rule == 0 and t_given is None:
-            states = _toppra_states(problem, points)
+            states = _toppra_states(problem)
             if states is not None:
                 (base, acc_toppra), rule_text = states, "TOPPRA's velocity at each waypoint"
             else:
@@ -371,8 +374,7 @@ def solve(problem: Problem) -> Solution:
     chain_time = time.perf_counter() - start
     seg_end[-1] = traj.duration
     waypoint_times = seg_end[index]
-    path = (build_path(points, problem.start_velocity, problem.end_velocity)
-            if m > 1 and np.ptp(points, axis=0).any() else None)
+    path = (_spline_path(problem) if m > 1 and np.ptp(points, axis=0).any() else None)
     if problem.knots is None:
         (dl, tl), (dsp, tsp) = _deviation(traj, seg_end, points, path)
         deviation = [

@@ -48,6 +48,10 @@ Then ``SolverError(Reason.INFEASIBLE)`` says at which grid point and which joint
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
+from collections.abc import Mapping
+
 import numpy as np
 
 from solvers.method import Method, Option
@@ -62,6 +66,7 @@ from solvers.optimal.path import (
     validate_limits,
 )
 from solvers.optimal.toppra_timing import (  # noqa: F401  (re-exported for direct callers)
+    Timed,
     compose,
     interval_peaks,
     peaks,
@@ -80,30 +85,79 @@ CERTIFICATE_MIN_TIME = 0.05
 CERTIFICATE_SHARE = 0.8
 
 
-def solve(problem: Problem) -> Solution:
-    if problem.motion != MotionType.COORDINATED:
-        raise SolverError(Reason.NOT_APPLICABLE, "TOPPRA times one geometric path for all joints "
-                          "together: it applies to coordinated motion only", not_applicable=True)
+#: the last few paths and initial grids, by their inputs: within one Plan, ruckig re-times
+#: the very path toppra just timed and measures its deviation from it
+_PREPARED: OrderedDict[bytes, tuple[SplinePath, np.ndarray | None]] = OrderedDict()
+_PREPARED_SIZE = 4
+_PREPARED_LOCK = threading.Lock()
+
+
+def prepared(positions: np.ndarray, start_velocity: np.ndarray, end_velocity: np.ndarray,
+             options: Mapping[str, float] | None = None) -> tuple[SplinePath, np.ndarray | None]:
+    """The spline path through ``positions`` (:func:`~solvers.optimal.path.build_path`) and
+    its initial grid (:func:`~solvers.optimal.path.make_grid` with the grid ``options``, the
+    defaults where absent; None for a zero-length path), remembered for the last few inputs.
+    Raises what they raise."""
+    options = options or {}
+    grid_args = (float(options.get("max_error", 5e-3)), float(options.get("max_step", 0.2)),
+                 float(int(options.get("min_grid_points", 100))),
+                 float(int(options.get("grid_points", 0))))
+    parts = [np.asarray(positions, dtype=float), np.asarray(start_velocity, dtype=float),
+             np.asarray(end_velocity, dtype=float), np.array(grid_args)]
+    key = repr([p.shape for p in parts]).encode() + b"".join(
+        np.ascontiguousarray(p).tobytes() for p in parts)
+    with _PREPARED_LOCK:
+        hit = _PREPARED.get(key)
+        if hit is not None:
+            _PREPARED.move_to_end(key)
+            return hit
+    path = build_path(positions, start_velocity, end_velocity)
+    grid = None if path.spline is None else make_grid(
+        path, max_error=grid_args[0], max_step=grid_args[1], min_points=int(grid_args[2]),
+        points=int(grid_args[3]))
+    if grid is not None:
+        grid.flags.writeable = False  # shared by every caller of the remembered entry
+    with _PREPARED_LOCK:
+        _PREPARED[key] = path, grid
+        while len(_PREPARED) > _PREPARED_SIZE:
+            _PREPARED.popitem(last=False)
+    return path, grid
+
+
+def timing(problem: Problem, options: Mapping[str, float] | None = None
+           ) -> tuple[SplinePath, np.ndarray | None, Timed | None]:
+    """TOPPRA's timing of the problem's path (after the limit remedies), without the
+    method's diagnostics: ``(path, initial grid, timed)``, the last two None for a
+    zero-length path. ``options``: the grid options (defaults where absent). Raises
+    SolverError like :func:`solve`."""
     lim = problem.limits
     validate_limits(lim)
     vmax = np.asarray(lim.max_velocity, dtype=float)
     amax = np.asarray(lim.max_acceleration, dtype=float)
     check_end_velocities(problem.start_velocity, problem.end_velocity, vmax)
-    path = build_path(problem.positions, problem.start_velocity, problem.end_velocity)
+    path, grid = prepared(problem.positions, problem.start_velocity, problem.end_velocity,
+                          options)
+    if grid is None:
+        return path, None, None
+    return path, grid, time_path(problem, path, grid, vmax, amax)
+
+
+def solve(problem: Problem) -> Solution:
+    if problem.motion != MotionType.COORDINATED:
+        raise SolverError(Reason.NOT_APPLICABLE, "TOPPRA times one geometric path for all joints "
+                          "together: it applies to coordinated motion only", not_applicable=True)
+    vmax = np.asarray(problem.limits.max_velocity, dtype=float)
+    amax = np.asarray(problem.limits.max_acceleration, dtype=float)
+    path, grid, timed = timing(problem, problem.options)
     notes = _notes(problem)
-    if path.spline is None:
+    if timed is None:
         return Solution(hold(path.points[0], 0.0),
                         [Diagnostic("path", text="zero-length path: a zero-duration hold")
                          ] + notes, waypoint_times=np.zeros(len(problem.positions)))
-    grid = make_grid(path, max_error=problem.option("max_error", 5e-3),
-                     max_step=problem.option("max_step", 0.2),
-                     min_points=int(problem.option("min_grid_points", 100)),
-                     points=int(problem.option("grid_points", 0)))
     if int(problem.option("grid_points", 0)) == 0 and len(grid) >= MAX_AUTO_GRID_POINTS:
         notes.append(Diagnostic("note", text=f"the automatic grid stopped at its grid cap of "
                                 f"{MAX_AUTO_GRID_POINTS} points: the discretisation error "
                                 "bound (max_error) is not met on this long path"))
-    timed = time_path(problem, path, grid, vmax, amax)
     tpath, grid, sd, traj = timed.tpath, timed.grid, timed.sd, timed.traj
     v_used, a_used, initial = timed.v_used, timed.a_used, timed.initial
     first_duration, toppra_time = timed.first_duration, timed.toppra_time
@@ -141,8 +195,7 @@ def solve(problem: Problem) -> Solution:
     ]
     if tighten_note:
         diags.append(Diagnostic("note", text=tighten_note))
-    pv, pa = peaks(path, grid, sd)
-    holds = bool(np.all(pv <= vmax) and np.all(pa <= amax))
+    holds = bool(np.all(timed.peak_velocity <= vmax) and np.all(timed.peak_acceleration <= amax))
     diags += _doubling_check(problem, tpath, initial, vmax, amax, path, first_duration, holds)
     diags += _certificate(problem, path, grid, v_used, a_used, duration)
     return Solution(traj, diags + notes, waypoint_times=waypoint_times)

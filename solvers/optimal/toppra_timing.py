@@ -274,6 +274,8 @@ class Timed:
     attempts: tuple[str, ...]
     tighten_note: str
     toppra_time: float
+    peak_velocity: np.ndarray  # exact peak |q_dot|, |q_ddot| per joint of the result
+    peak_acceleration: np.ndarray
 
 
 #: the last few timings, by their inputs: within one Plan, ruckig re-times the very path
@@ -373,7 +375,7 @@ def _remedied(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.nda
         sd, grid, v_used, a_used = sd_new, new_grid, new_v, new_a
         refined += int(bad.sum()) if split else 0
     else:
-        pv, pa = peaks(path, grid, sd)
+        pv, pa = peaks(path, grid, sd)  # of the last solution (the loop re-solved after)
         if np.any(pv > vmax) or np.any(pa > amax):
             tighten_note = (f"the limit remedies stopped after {MAX_REMEDIES} re-solves; the "
                             "result may exceed the limits slightly between grid points")
@@ -382,7 +384,7 @@ def _remedied(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.nda
     toppra_time = time.perf_counter() - start
     traj = compose(path, grid, sd)
     return Timed(tpath, grid, sd, traj, initial, first_duration, v_used, a_used,
-                  tuple(attempts), tighten_note, toppra_time)
+                 tuple(attempts), tighten_note, toppra_time, pv, pa)
 
 
 def split_intervals(grid: np.ndarray, which: np.ndarray) -> np.ndarray:

@@ -60,6 +60,21 @@ def test_piece_peaks_equal_the_ppoly_roots_oracle(seed, order):
         np.testing.assert_allclose(jp, want.max(axis=0), rtol=1e-12, atol=1e-12)
 
 
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(2, 7))
+def test_peaks_of_several_derivatives_at_once_equal_the_ppoly_roots_oracle(seed, order):
+    """One root search for velocity, acceleration and jerk together (mixed degrees) gives
+    each its PPoly-oracle peaks, per piece and per joint."""
+    rng = np.random.default_rng(seed)
+    traj = _random_poly(rng, int(rng.integers(1, 12)), order, int(rng.integers(1, 4)))
+    each_piece = peaks.piece_peaks_of(traj, (1, 2, 3))
+    each_joint = peaks.joint_peaks_of(traj, (1, 2, 3))
+    for d, (found, _), (jp, _) in zip((1, 2, 3), each_piece, each_joint, strict=True):
+        want = _ppoly_peaks(traj, d)
+        np.testing.assert_allclose(found, want, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(jp, want.max(axis=0), rtol=1e-12, atol=1e-12)
+
+
 def _dense_max(traj: Trajectory, derivative: int) -> tuple[np.ndarray, float]:
     """Max |q^(d)| per joint on 10^6 samples spread over the pieces by length, each piece
     sampled on its own from end to end (one-sided at its boundaries); the largest spacing."""
