@@ -96,10 +96,9 @@ class Measured:
     def ends(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
         """A derivative at the start and at the end of every piece, (pieces, dof) each."""
         if derivative not in self._ends:
-            idx = np.arange(self.traj.pieces)
             self._ends[derivative] = (
-                self.traj.piece_values(idx, np.zeros(len(idx)), derivative),
-                self.traj.piece_values(idx, np.diff(self.traj.breaks), derivative))
+                self.traj.piece_values(None, np.zeros(self.traj.pieces), derivative),
+                self.traj.piece_values(None, np.diff(self.traj.breaks), derivative))
         return self._ends[derivative]
 
     def jumps(self, derivative: int) -> np.ndarray:

@@ -70,7 +70,9 @@ def run_method(method: Method, problem: Problem) -> MethodResult:
         return MethodResult(method.name, "FAILED", "NUMERICAL_ERROR",
                             "the method produced non-finite coefficients", solve_time=elapsed)
     problem.deadline.check()
-    measured = checks.Measured(traj)  # exact peaks, computed once for both checks
+    measured = solution.measured  # exact peaks, computed once (the method's, if it did)
+    if not (isinstance(measured, checks.Measured) and measured.traj is traj):
+        measured = checks.Measured(traj)
     result = MethodResult(
         method.name,
         "OK",

@@ -166,8 +166,12 @@ class Solution:
     geometric path through the waypoints, in joint space (rad).
     ``waypoint_times``: when the trajectory is meant to pass through the waypoints, the times
     at which it does (checked by :mod:`solvers.checks`); None if it does not claim to.
+    ``measured``: the method's own :class:`solvers.checks.Measured` of the trajectory.
     """
 
     trajectory: Trajectory
     diagnostics: list[Diagnostic] = field(default_factory=list)
     waypoint_times: np.ndarray | None = None
+    #: the exact peaks of ``trajectory`` when the method measured them already (a
+    #: :class:`solvers.checks.Measured`); the central checks reuse them
+    measured: object | None = None

@@ -106,20 +106,22 @@ class Trajectory:
             out[~inside] = 0.0
         return out[0] if scalar else out
 
-    def piece_values(self, idx: np.ndarray, tau: np.ndarray, derivative: int = 0) -> np.ndarray:
-        """A derivative of piece ``idx[m]`` at its local time ``tau[m]``, shape (m, dof).
+    def piece_values(self, idx: np.ndarray | None, tau: np.ndarray,
+                     derivative: int = 0) -> np.ndarray:
+        """A derivative of piece ``idx[m]`` at its local time ``tau[m]``, shape (m, dof);
+        ``idx`` None: every piece in order (``tau`` one per piece).
 
         No clamping: the one-sided value at a piece's end is ``tau`` = its length. The
         arithmetic of :meth:`evaluate` (Horner on the differentiated coefficients, then the
         harmonic term: d^n/dtau^n sin(w tau) = w^n sin(w tau + n pi/2), likewise cos).
         """
-        coeffs = self.poly[idx]  # (m, k, dof)
+        coeffs = self.poly if idx is None else self.poly[idx]  # (m, k, dof)
         t = np.asarray(tau, dtype=float)[:, None]
-        out = np.zeros((len(idx), self.dof))
+        out = np.zeros((coeffs.shape[0], self.dof))
         for k in range(coeffs.shape[1] - 1, derivative - 1, -1):
             out = out * t + coeffs[:, k, :] * (factorial(k) / factorial(k - derivative))
         if self.harmonic is not None:
-            h = self.harmonic[idx]  # (m, 3, dof)
+            h = self.harmonic if idx is None else self.harmonic[idx]  # (m, 3, dof)
             w = h[:, 2, :]
             phase = w * t + derivative * np.pi / 2.0
             out = out + w**derivative * (h[:, 0, :] * np.sin(phase) + h[:, 1, :] * np.cos(phase))

@@ -64,7 +64,7 @@ import time
 import numpy as np
 import ruckig
 
-from solvers import peaks, timing
+from solvers import checks, timing
 from solvers.interpolants.cubic_heuristic import heuristic_velocities as sign_rule_velocities
 from solvers.interpolants.cubic_spline import spline_velocities
 from solvers.method import Method, Option
@@ -95,9 +95,12 @@ def _sync(motion: MotionType):
         else ruckig.Synchronization.No
 
 
-def piece_extrema(traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact peak |v|, |a|, |j| per joint (:mod:`solvers.peaks`). Shapes (dof,) x3."""
-    return tuple(peak for peak, _ in peaks.joint_peaks_of(traj, (1, 2, 3)))
+def piece_extrema(traj: Trajectory, measured: checks.Measured | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact peak |v|, |a|, |j| per joint (:mod:`solvers.peaks`, through ``measured`` when
+    given: the central checks then reuse them). Shapes (dof,) x3."""
+    measured = measured or checks.Measured(traj)
+    return tuple(measured.peaks(d)[0] for d in (1, 2, 3))
 
 
 def heuristic_velocities(problem: Problem, points: np.ndarray,
@@ -363,7 +366,8 @@ def solve(problem: Problem) -> Solution:
             last_err = err
             continue
         traj = Trajectory.concatenate(parts)
-        pv, pa, pj = piece_extrema(traj)
+        measured = checks.Measured(traj)
+        pv, pa, pj = piece_extrema(traj, measured)
         tol = 1.0 + OVERSHOOT_RTOL
         if np.all(pv <= vmax * tol) and np.all(pa <= amax * tol) and np.all(pj <= jmax * tol):
             break
@@ -420,7 +424,7 @@ def solve(problem: Problem) -> Solution:
         diags.append(Diagnostic("note", text="the requested waypoint times are not used "
                                 "(use_times = 0, or not coordinated motion): Ruckig gives the "
                                 "time-optimal jerk-limited timing"))
-    return Solution(traj, diags, waypoint_times=waypoint_times)
+    return Solution(traj, diags, waypoint_times=waypoint_times, measured=measured)
 
 
 METHOD = Method(

@@ -54,22 +54,37 @@ def exact_trajectory(rtraj, dof: int) -> Trajectory:
 def _profile_arrays(rtrajs, dof: int):
     """Every segment's and joint's phases (2 brake + 7 profile + the final state held with
     zero jerk): durations (S, dof, 10), start states (S, dof, 10, 3), jerks (S, dof, 10)."""
-    dur, state, jerk = [], [], []
+    dur: list[float] = []
+    pos: list[float] = []
+    vel: list[float] = []
+    acc: list[float] = []
+    jerk: list[float] = []
     for rt in rtrajs:
+        profiles = rt.profiles[0]  # one copy of the segment's profiles, not one per joint
         for d in range(dof):
-            prof = rt.profiles[0][d]
+            prof = profiles[d]
             if prof.accel.duration > 0.0:
                 raise SolverError(Reason.NUMERICAL_ERROR, "unsupported Ruckig profile with a "
                                   "final acceleration phase")
             brake = prof.brake
-            dur.append([*brake.t, *prof.t, 0.0])
-            state.append([[*brake.p, *prof.p[:7], prof.pf], [*brake.v, *prof.v[:7], prof.vf],
-                          [*brake.a, *prof.a[:7], prof.af]])
-            jerk.append([*brake.j, *prof.j, 0.0])
+            dur += brake.t
+            dur += prof.t
+            dur.append(0.0)
+            for out, b, p, final in ((pos, brake.p, prof.p, prof.pf),
+                                     (vel, brake.v, prof.v, prof.vf),
+                                     (acc, brake.a, prof.a, prof.af)):
+                out += b
+                out += p[:7]
+                out.append(final)
+            jerk += brake.j
+            jerk += prof.j
+            jerk.append(0.0)
     s = len(rtrajs)
-    return (np.asarray(dur, dtype=float).reshape(s, dof, 10),
-            np.transpose(np.asarray(state, dtype=float).reshape(s, dof, 3, 10), (0, 1, 3, 2)),
-            np.asarray(jerk, dtype=float).reshape(s, dof, 10))
+    shape = (s, dof, 10)
+    return (np.array(dur, dtype=float).reshape(shape),
+            np.stack([np.array(x, dtype=float).reshape(shape) for x in (pos, vel, acc)],
+                     axis=3),
+            np.array(jerk, dtype=float).reshape(shape))
 
 
 def exact_chain(rtrajs, dof: int) -> Trajectory:
@@ -107,23 +122,28 @@ def exact_chain(rtrajs, dof: int) -> Trajectory:
     order = np.lexsort((piece_t0, piece_seg))
     piece_seg, piece_t0, piece_t1 = piece_seg[order], piece_t0[order], piece_t1[order]
 
-    def at(t: np.ndarray, segs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """State (m, 3, dof) and jerk (m, dof) at local times t (m,) of segments segs."""
-        st = starts[segs]  # (m, dof, 10)
-        k = np.sum(st <= t[:, None, None], axis=2) - 1  # last phase starting by t
+    st = starts[piece_seg]  # (m, dof, 10), one gather for the three evaluations
+    flat_state, flat_jerk = state.reshape(-1, 3), jerk.reshape(-1)
+    row = (piece_seg[:, None] * dof + np.arange(dof)) * 10  # (m, dof): phase 0 of each
+
+    def at(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """State (m, 3, dof) and jerk (m, dof) at the pieces' local times t (m,)."""
+        k = np.full(t.shape + (dof,), -1)  # the last phase starting by t
+        for phase in range(10):
+            k += st[:, :, phase] <= t[:, None]
         k = np.clip(k, 0, 9)
-        m_i, d_i = np.meshgrid(np.arange(len(t)), np.arange(dof), indexing="ij")
-        dt = np.maximum(t[:, None] - st[m_i, d_i, k], 0.0)
-        x0 = state[segs[:, None], d_i, k]  # (m, dof, 3)
-        j = jerk[segs[:, None], d_i, k]
+        dt = np.maximum(t[:, None] - np.take_along_axis(st, k[..., None], axis=2)[..., 0],
+                        0.0)
+        x0 = flat_state[row + k]  # (m, dof, 3)
+        j = flat_jerk[row + k]
         p = x0[..., 0] + dt * (x0[..., 1] + dt * (x0[..., 2] / 2.0 + dt * j / 6.0))
         v = x0[..., 1] + dt * (x0[..., 2] + dt * j / 2.0)
         acc = x0[..., 2] + dt * j
         return np.stack([p, v, acc], axis=1), j
 
-    begin, _ = at(piece_t0, piece_seg)
-    _, jk = at(0.5 * (piece_t0 + piece_t1), piece_seg)
-    finish, _ = at(piece_t1, piece_seg)
+    begin, _ = at(piece_t0)
+    _, jk = at(0.5 * (piece_t0 + piece_t1))
+    finish, _ = at(piece_t1)
     h = (piece_t1 - piece_t0)[:, None]
     jk = np.where(h > 0.0, jk, 0.0)
     poly = np.stack([begin[:, 0], begin[:, 1], 0.5 * begin[:, 2], jk / 6.0], axis=1)
