@@ -9,18 +9,27 @@ Measures, in one run, 6 joints, seeded random waypoints:
 - the motion types (axis by axis, simultaneous, coordinated) of ``trapezoid`` at 64 points;
 - Trajectory evaluation throughput (joint-samples/s) at 1 kHz over a 60 s trajectory, for a
   piecewise cubic (cubic_spline) and a harmonic one (sinusoidal): position only, and
-  position + velocity + acceleration.
+  position + velocity + acceleration;
+- ``plan_time``: the whole in-process Plan (every method a default Plan runs) at 6 joints x
+  8 waypoints (15 seeded problems) and x 512 waypoints (3), cold (toppra's memos emptied
+  before each), beside one direct toppra call on the same 8 waypoints and default grid, for
+  this tree and a baseline commit (:data:`BASELINE`, a ``git archive`` of it), each in a
+  fresh subprocess, alternating for three rounds; CPU time (what the shared machine's other
+  load does not inflate; numpy's BLAS limited to one thread in both) and wall time, medians.
 
-Run: ``python -m bench.bench_interpolants`` (``--quick`` for a smoke run); writes
-``bench/results/interpolants.json``.
+Run: ``python -m bench.bench_interpolants`` (``--quick`` for a smoke run, ``--baseline
+COMMIT``); writes ``bench/results/interpolants.json``.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import platform
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -34,6 +43,9 @@ from solvers.problem import Limits, MotionType, Problem
 from solvers.timing import waypoint_times
 
 RESULTS = Path(__file__).parent / "results" / "interpolants.json"
+REPO = Path(__file__).resolve().parent.parent
+#: the tree before the vectorised checks, the own toppra driver and the byte-built responses
+BASELINE = "e784c2c"
 NAMES = ["linear", "cubic_heuristic", "cubic_spline", "cubic_given_velocities", "trapezoid",
          "parabolic_blend", "sinusoidal"]
 
@@ -137,9 +149,103 @@ def bench_evaluation(budget: float) -> list[dict]:
     return rows
 
 
+#: one tree's Plan times, run as ``python -c`` in that tree (it must not import this file)
+_PLAN_TIMES = r"""
+import json, statistics, sys, time
+import numpy as np
+from solvers.optimal import toppra_method
+from solvers.optimal.path import build_path, make_grid
+from solvers.plan import plan
+from solvers.problem import Limits, Problem
+from solvers.optimal.toppra_timing import forget_timings
+
+def cold():
+    forget_timings()
+    getattr(toppra_method, "_PREPARED", {}).clear()
+
+ask = json.loads(sys.argv[1])
+LIM = Limits(*(np.array(v, dtype=float) for v in ask["limits"]))
+names = tuple(f"j{i}" for i in range(len(ask["limits"][0])))
+
+def problem(n, seed):  # the waypoints of bench_optimal's problems, with its limits
+    return Problem(names, np.random.default_rng(seed).uniform(-1.5, 1.5, (n, len(names))), LIM)
+
+def clock(fn):
+    cold()
+    wall, cpu = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - wall, time.process_time() - cpu
+
+seeds_8, seeds_512 = ask["seeds_8"], ask["seeds_512"]
+plan(problem(8, 99))
+runs = {"plan_8": [], "direct_toppra_8": [], "plan_512": []}
+for seed in range(seeds_8):
+    p = problem(8, seed)
+    path = build_path(p.positions)
+    grid = make_grid(path, max_error=5e-3, max_step=0.2, min_points=100)
+    tpath = toppra_method.toppra_path(path)
+    runs["direct_toppra_8"].append(clock(lambda: toppra_method.run_toppra(
+        tpath, grid, LIM.max_velocity, LIM.max_acceleration, 0.0, 0.0)))
+    runs["plan_8"].append(clock(lambda: plan(p)))
+for seed in range(seeds_512):
+    p = problem(512, seed)
+    runs["plan_512"].append(clock(lambda: plan(p)))
+print(json.dumps({k: {"wall_s": statistics.median(w for w, _ in v),
+                      "cpu_s": statistics.median(c for _, c in v)} for k, v in runs.items()}))
+"""
+
+
+def _tree_plan_times(root: Path, seeds_8: int, seeds_512: int) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(root), "OPENBLAS_NUM_THREADS": "1"}
+    ask = {"limits": [[2.0, 2.0, 2.5, 3.0, 3.0, 3.5], [4.0, 4.0, 5.0, 8.0, 8.0, 10.0],
+                      [20.0, 20.0, 25.0, 40.0, 40.0, 50.0]],
+           "seeds_8": seeds_8, "seeds_512": seeds_512}
+    out = subprocess.run([sys.executable, "-c", _PLAN_TIMES, json.dumps(ask)],
+                         cwd=root, env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def bench_plan_time(baseline: str, rounds: int = 3, seeds_8: int = 15,
+                    seeds_512: int = 3) -> dict:
+    """Whole-Plan times of this tree and of ``baseline``, alternating; each figure the
+    median over the rounds of the per-round medians, each ratio the median of the per-round
+    ratios (the machine's load changes between rounds)."""
+    per_round = []
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.run(["git", "-C", str(REPO), "archive", baseline],
+                                 capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        for _ in range(rounds):
+            per_round.append({"baseline": _tree_plan_times(Path(tmp), seeds_8, seeds_512),
+                              "this": _tree_plan_times(REPO, seeds_8, seeds_512)})
+    out: dict = {"baseline_commit": baseline, "rounds": rounds, "per_round": per_round,
+                 "request": "6 joints, every method of a default Plan, cold; 8 waypoints: "
+                            f"{seeds_8} seeded problems, 512: {seeds_512}"}
+    for side in ("this", "baseline"):
+        out[side] = {k: {c: statistics.median(r[side][k][c] for r in per_round)
+                         for c in ("wall_s", "cpu_s")} for k in per_round[0][side]}
+        for c in ("wall_s", "cpu_s"):
+            out[side][f"plan_8_over_direct_toppra_{c[:-2]}"] = statistics.median(
+                r[side]["plan_8"][c] / r[side]["direct_toppra_8"][c] for r in per_round)
+    for key in ("plan_8", "plan_512"):
+        for c in ("wall_s", "cpu_s"):
+            out[f"this_over_baseline_{key}_{c[:-2]}"] = statistics.median(
+                r["this"][key][c] / r["baseline"][key][c] for r in per_round)
+    this = out["this"]
+    print(f"Plan 6x8 every method: {1e3 * this['plan_8']['cpu_s']:.1f} ms CPU "
+          f"({1e3 * this['plan_8']['wall_s']:.1f} wall), x"
+          f"{this['plan_8_over_direct_toppra_cpu']:.2f} the direct toppra call, x"
+          f"{out['this_over_baseline_plan_8_cpu']:.3f} the baseline; 6x512 "
+          f"{1e3 * this['plan_512']['cpu_s']:.0f} ms CPU "
+          f"({1e3 * this['plan_512']['wall_s']:.0f} wall), x"
+          f"{out['this_over_baseline_plan_512_cpu']:.3f} the baseline", flush=True)
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     argv = sys.argv[1:] if argv is None else argv
     quick = "--quick" in argv
+    baseline = argv[argv.index("--baseline") + 1] if "--baseline" in argv else BASELINE
     budget = 0.05 if quick else 0.5
     sizes = (8, 64) if quick else (8, 64, 512)
     out = {
@@ -151,6 +257,8 @@ def main(argv: list[str] | None = None) -> dict:
         "solve": bench_solve(sizes, budget),
         "motion_types": bench_motion_types(64, budget),
         "evaluation": bench_evaluation(budget),
+        "plan_time": bench_plan_time(baseline, 1 if quick else 3, 3 if quick else 15,
+                                     1 if quick else 3),
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     if not quick:

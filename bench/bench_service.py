@@ -1,13 +1,17 @@
 """Service benchmark: the serving layer against a baseline commit and the direct library call.
 
 Run: ``python -m bench.bench_service`` (``--quick`` for a smoke run, ``--baseline COMMIT``,
-default 85cebad: the last commit whose solvers ran in the gRPC threads). Results go to
+default e784c2c: the tree before the vectorised checks and the byte-built responses).
+Results go to
 ``bench/results/service.json``. Loopback only; every server runs as a real subprocess
 (``python -m service.server``), the baseline from a ``git archive`` of its commit with its
 own generated stubs; all runs alternate in one session so they see the same machine load.
 
 1. Plan latency, 6 joints, 8 waypoints, every method, one caller: median and p99 of this
-   tree, of the baseline, and of :func:`solvers.plan.plan` called in this process.
+   tree, of the baseline, and of :func:`solvers.plan.plan` called in this process; beside
+   the wall times, the CPU time of each call (this process's, plus for a served call every
+   thread of the server and its workers, from ``/proc/<pid>/task/*/schedstat``), which the
+   other load on a shared machine does not inflate (the solver workers run at nice 10).
 2. Throughput (Plans/s) with 4 concurrent callers: baseline (1 process), this tree with
    a worker per core, and with one worker (what the pool's parallelism earns). The figures
    that retired ``--processes`` are kept under ``throughput_with_processes_flag``.
@@ -50,7 +54,7 @@ from solvers.problem import Deadline
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "service.json"
-BASELINE = "85cebad"
+BASELINE = "e784c2c"
 
 
 def request_6dof(n: int = 8, seed: int = 0, methods=()) -> pb.PlanRequest:
@@ -116,6 +120,21 @@ class Server:
                 pass
         return total
 
+    def cpu_ns(self) -> int:
+        """CPU time (ns) so far of every thread of the server and the processes below it."""
+        total, todo = 0, [self.proc.pid]
+        while todo:
+            pid = todo.pop()
+            try:
+                for task in os.listdir(f"/proc/{pid}/task"):
+                    with open(f"/proc/{pid}/task/{task}/schedstat") as f:
+                        total += int(f.read().split()[0])
+                with open(f"/proc/{pid}/task/{pid}/children") as f:
+                    todo += [int(c) for c in f.read().split()]
+            except OSError:
+                pass
+        return total
+
     def close(self) -> None:
         self.proc.terminate()
         try:
@@ -137,11 +156,21 @@ def _timed(fn) -> float:
 
 
 # --------------------------------------------------------------------------- 1. latency
+def _cpu_call(fn, server: Server | None = None) -> tuple[float, float]:
+    """(wall s, CPU s) of one call: this process's CPU time, plus the server's if given."""
+    wall, cpu = time.perf_counter(), time.process_time_ns()
+    served = server.cpu_ns() if server else 0
+    fn()
+    served = server.cpu_ns() - served if server else 0
+    return time.perf_counter() - wall, (time.process_time_ns() - cpu + served) * 1e-9
+
+
 def bench_latency(calls: int, base: Path) -> dict:
     request = request_6dof()
     problem, _ = build_problem(validate_plan(request, ServerConfig()), Deadline.none())
     servers = {"this": Server(), "baseline": Server(root=base)}
     samples: dict[str, list[float]] = {"this": [], "baseline": [], "direct": []}
+    cpu: dict[str, list[float]] = {k: [] for k in samples}
     try:
         stubs = {k: pb_grpc.TrajectoryServiceStub(s.channel()) for k, s in servers.items()}
         for _ in range(3):  # warm up every path
@@ -149,13 +178,19 @@ def bench_latency(calls: int, base: Path) -> dict:
             for stub in stubs.values():
                 stub.Plan(request, timeout=120)
         for _ in range(calls):  # interleaved, so all see the same load
-            samples["direct"].append(_timed(lambda: plan(problem)))
+            wall, used = _cpu_call(lambda: plan(problem))
+            samples["direct"].append(wall)
+            cpu["direct"].append(used)
             for k, stub in stubs.items():
-                samples[k].append(_timed(lambda stub=stub: stub.Plan(request, timeout=120)))
+                wall, used = _cpu_call(lambda stub=stub: stub.Plan(request, timeout=120),
+                                       servers[k])
+                samples[k].append(wall)
+                cpu[k].append(used)
     finally:
         for s in servers.values():
             s.close()
-    out = {k: {"median_s": statistics.median(v), "p99_s": percentile(v, 99)}
+    out = {k: {"median_s": statistics.median(v), "p99_s": percentile(v, 99),
+               "cpu_median_s": statistics.median(cpu[k])}
            for k, v in samples.items()}
     return {"request": "6 joints, 8 waypoints, every method (V=1, A=2, J=10)", "calls": calls,
             **out,
@@ -163,7 +198,13 @@ def bench_latency(calls: int, base: Path) -> dict:
             / out["baseline"]["median_s"],
             "median_ratio_this_over_direct": out["this"]["median_s"] / out["direct"]["median_s"],
             "median_ratio_baseline_over_direct": out["baseline"]["median_s"]
-            / out["direct"]["median_s"]}
+            / out["direct"]["median_s"],
+            "cpu_ratio_this_over_direct": out["this"]["cpu_median_s"]
+            / out["direct"]["cpu_median_s"],
+            "cpu_ratio_baseline_over_direct": out["baseline"]["cpu_median_s"]
+            / out["direct"]["cpu_median_s"],
+            "note": "direct = solvers.plan.plan in this process (its CPU time); this / "
+                    "baseline = a Plan through gRPC (client CPU + every server thread's)"}
 
 
 # --------------------------------------------------------------------------- 2. throughput

@@ -23,7 +23,7 @@ from isochron.v1 import isochron_pb2 as pb
 
 from service import errors
 from service.errors import ServiceError, Violation
-from service.validate import PlanInput
+from service.validate import PlanInput, sample_count
 from solvers import plan as solver_plan
 from solvers.cartesian import reference as cartesian_reference
 from solvers.methods import METHODS, Method
@@ -145,28 +145,51 @@ def encode_trajectory_bytes(traj: Trajectory) -> bytes:
         rows = np.concatenate([np.tile(np.frombuffer(piece, dtype=np.uint8), (n, 1)),
                                arr.reshape(n, dof * width)], axis=1)
         return head + rows.tobytes()
-    harm = np.ascontiguousarray(np.transpose(traj.harmonic, (0, 2, 1)), dtype="<f8")
-    raw_c = coeffs.view(np.uint8).reshape(n, dof, 8 * k)
-    parts = [head]
-    for i in range(n):
-        joints = []
-        for j in range(dof):
-            poly = b"\x0a" + clen + raw_c[i, j].tobytes()
-            for tag, value in zip((b"\x11", b"\x19", b"\x21"), harm[i, j], strict=True):
-                if value != 0.0 or np.signbit(value):
-                    poly += tag + value.tobytes()
-            joints.append(b"\x0a" + _varint(len(poly)) + poly)
-        body = b"".join(joints)
-        parts.append(b"\x12" + _varint(len(body)) + body)
-    return b"".join(parts)
+    return head + _harmonic_pieces(coeffs, np.transpose(traj.harmonic, (0, 2, 1)), clen)
 
 
-def _limit_check(check) -> pb.LimitCheck:
-    limit = float(check.limit)
-    return pb.LimitCheck(
-        limit=limit if np.isfinite(limit) else 0.0, peak=float(check.peak), ok=bool(check.ok),
-        worst_excess=float(check.worst_excess), time_of_peak=float(check.time_of_peak),
-        unbounded=bool(check.unbounded))
+def _harmonic_pieces(coeffs: np.ndarray, harm: np.ndarray, clen: bytes) -> bytes:
+    """The ``Piece`` fields of a trajectory with harmonic terms, built with numpy: every
+    Polynomial is its coefficients plus the sine, cosine and angular_frequency fields that
+    are non-zero (or -0.0), so lengths vary; each part is written in a fixed slot of a
+    byte table with a mask of the bytes that are there, and the table read row by row
+    through the mask. coeffs (n, dof, k), harm (n, dof, 3)."""
+    n, dof, k = coeffs.shape
+    harm = np.ascontiguousarray(harm, dtype="<f8")
+    present = (harm != 0.0) | np.signbit(harm)  # (n, dof, 3)
+    fixed = 1 + len(clen) + 8 * k  # Polynomial.coefficients, packed
+    body = fixed + 9 * present.sum(axis=2).ravel()  # (n * dof,)
+    blen_b, blen_l = _varints(body)
+    # one joint: tag, its length (varint slots), coefficients, then three optional doubles
+    width = 1 + 10 + fixed + 27
+    cells = np.zeros((n * dof, width), dtype=np.uint8)
+    mask = np.zeros((n * dof, width), dtype=bool)
+    cells[:, 0] = 0x0A  # Piece.joints
+    cells[:, 1:11] = blen_b
+    mask[:, 0] = True
+    mask[:, 1:11] = np.arange(10) < blen_l[:, None]
+    at = 11
+    cells[:, at] = 0x0A  # Polynomial.coefficients
+    cells[:, at + 1:at + 1 + len(clen)] = np.frombuffer(clen, dtype=np.uint8)
+    cells[:, at + 1 + len(clen):at + fixed] = coeffs.view(np.uint8).reshape(n * dof, 8 * k)
+    mask[:, at:at + fixed] = True
+    at += fixed
+    raw = harm.view(np.uint8).reshape(n * dof, 3, 8)
+    for f, tag in enumerate((0x11, 0x19, 0x21)):  # sine, cosine, angular_frequency
+        cells[:, at] = tag
+        cells[:, at + 1:at + 9] = raw[:, f]
+        mask[:, at:at + 9] = present.reshape(n * dof, 3)[:, f:f + 1]
+        at += 9
+    joint_len = (1 + blen_l + body).reshape(n, dof).sum(axis=1)  # one piece's body
+    plen_b, plen_l = _varints(joint_len)
+    head = np.zeros((n, 11), dtype=np.uint8)
+    head[:, 0] = 0x12  # PiecewiseTrajectory.pieces
+    head[:, 1:] = plen_b
+    head_mask = np.concatenate([np.ones((n, 1), bool), np.arange(10) < plen_l[:, None]],
+                               axis=1)
+    table = np.concatenate([head, cells.reshape(n, dof * width)], axis=1)
+    keep = np.concatenate([head_mask, mask.reshape(n, dof * width)], axis=1)
+    return table[keep].tobytes()
 
 
 def encode_diagnostic(d: Diagnostic) -> pb.Diagnostic:
@@ -214,22 +237,37 @@ def encode_result(result: solver_plan.MethodResult, joint_names, *,
                   include_trajectory: bool = True,
                   sample_period: float | None = None) -> pb.MethodResult:
     """One MethodResult proto; ``sample_period`` adds the ``sample_count`` diagnostic."""
-    out = pb.MethodResult(
+    return pb.MethodResult.FromString(encode_result_bytes(
+        result, joint_names, include_trajectory=include_trajectory,
+        sample_period=sample_period))
+
+
+def encode_result_bytes(result: solver_plan.MethodResult, joint_names, *,
+                        include_trajectory: bool = True,
+                        sample_period: float | None = None) -> bytes:
+    """Wire bytes of :func:`encode_result`'s MethodResult, the bytes the protobuf library
+    writes for it (tested): fields 1-4 and 6-13 from two messages, the trajectory (field 5)
+    from :func:`encode_trajectory_bytes` between them, so no trajectory message is built."""
+    head = pb.MethodResult(
         method=result.method, status=_STATUS.get(result.status, pb.METHOD_STATUS_FAILED),
-        reason=result.reason or "", message=result.message or "",
-        solve_time=duration(result.solve_time))
+        reason=result.reason or "", message=result.message or "")
+    out = pb.MethodResult(solve_time=duration(result.solve_time))
     traj = result.trajectory
+    middle = b""
     if result.ok and traj is not None:
         if include_trajectory:
-            out.trajectory.CopyFrom(encode_trajectory(traj))
+            raw = encode_trajectory_bytes(traj)
+            middle = b"\x2a" + _varint(len(raw)) + raw  # MethodResult.trajectory
         out.duration.CopyFrom(duration(traj.duration))
         out.limits_ok = bool(result.limits_ok)
         out.continuity = _CONTINUITY.get(result.continuity, pb.CONTINUITY_UNSPECIFIED)
         out.passes_through_waypoints = bool(result.passes_through_waypoints)
         for name, check in zip(joint_names, result.joint_checks, strict=True):
-            out.joint_checks.add(joint_name=name, velocity=_limit_check(check.velocity),
-                                 acceleration=_limit_check(check.acceleration),
-                                 jerk=_limit_check(check.jerk))
+            joint = out.joint_checks.add(joint_name=name)
+            for field, limit in ((joint.velocity, check.velocity),
+                                 (joint.acceleration, check.acceleration),
+                                 (joint.jerk, check.jerk)):
+                _fill_limit_check(field, limit)
         dev = result.cartesian_deviation
         if dev is not None:
             out.cartesian_deviation.CopyFrom(pb.CartesianDeviation(
@@ -242,13 +280,46 @@ def encode_result(result: solver_plan.MethodResult, joint_names, *,
                 max_speed_deviation=float(dev.speed_deviation)))
         out.diagnostics.extend(encode_diagnostic(d) for d in result.diagnostics)
         if sample_period is not None:
-            count = len(traj.sample_times(sample_period)) if traj.duration / sample_period \
-                < 1e8 else int(traj.duration / sample_period) + 1
             out.diagnostics.add(
-                name="sample_count", unit="", values=[float(count)],
+                name="sample_count", unit="",
+                values=[float(_sample_count(traj, sample_period))],
                 text=f"samples at the {sample_period * 1e3:g} ms controller period, "
                      "first at t = 0, last at the end")
-    return out
+    return head.SerializeToString() + middle + out.SerializeToString()
+
+
+def _fill_limit_check(out: pb.LimitCheck, check) -> None:
+    """A LimitCheck's fields set in place in its parent (no message built and copied); an
+    unlimited quantity (limit inf) travels as limit 0."""
+    limit = float(check.limit)
+    out.limit = limit if np.isfinite(limit) else 0.0
+    out.peak = float(check.peak)
+    out.ok = bool(check.ok)
+    out.worst_excess = float(check.worst_excess)
+    out.time_of_peak = float(check.time_of_peak)
+    out.unbounded = bool(check.unbounded)
+
+
+def _sample_count(traj: Trajectory, period: float) -> int:
+    """``len(traj.sample_times(period))`` without building the times (the count
+    :func:`service.validate.sample_count` gives, the same arithmetic for a trajectory
+    starting at 0); beyond 1e8 samples, the estimate duration / period + 1."""
+    if not traj.duration / period < 1e8:
+        return int(traj.duration / period) + 1
+    if traj.breaks[0] == 0.0:
+        return sample_count(traj.duration, period)
+    return len(traj.sample_times(period))
+
+
+def encode_plan_response(joint_names, results: list[bytes], request_id: str,
+                         diagnostics) -> bytes:
+    """Wire bytes of a PlanResponse from its MethodResults' wire bytes (the bytes the
+    protobuf library writes for the same message, fields in order)."""
+    head = pb.PlanResponse(joint_names=list(joint_names)).SerializeToString()
+    tail = pb.PlanResponse(request_id=request_id)
+    tail.diagnostics.extend(encode_diagnostic(d) for d in diagnostics)
+    body = b"".join(b"\x12" + _varint(len(r)) + r for r in results)  # PlanResponse.results
+    return head + body + tail.SerializeToString()
 
 
 # --------------------------------------------------------------------------- listings

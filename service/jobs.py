@@ -37,14 +37,13 @@ def plan(deadline: Deadline, request: bytes, config: ServerConfig,
     req = pb.PlanRequest.FromString(request)
     inp = validate.validate_plan(req, config)
     results, shared, stats = _solve(inp, deadline)
-    response = pb.PlanResponse(joint_names=inp.joint_names, request_id=request_id)
-    for r in results:
-        response.results.append(convert.encode_result(
-            r, inp.joint_names, include_trajectory=not req.omit_trajectories,
-            sample_period=inp.sample_period))
-    response.diagnostics.extend(convert.encode_diagnostic(d) for d in shared)
+    response = convert.encode_plan_response(inp.joint_names, [
+        convert.encode_result_bytes(r, inp.joint_names,
+                                    include_trajectory=not req.omit_trajectories,
+                                    sample_period=inp.sample_period) for r in results],
+        request_id, shared)
     deadline.check()
-    size = response.ByteSize()
+    size = len(response)
     if size > config.max_response_bytes:
         raise ServiceError(
             grpc.StatusCode.RESOURCE_EXHAUSTED, errors.RESPONSE_TOO_LARGE,
@@ -52,7 +51,7 @@ def plan(deadline: Deadline, request: bytes, config: ServerConfig,
             f"{config.max_response_bytes}: set omit_trajectories, ask for fewer "
             "methods or waypoints, or stream one method with Sample",
             metadata={"response_bytes": str(size)})
-    return response.SerializeToString(), stats
+    return response, stats
 
 
 def sample_solve(deadline: Deadline, request: bytes, config: ServerConfig):
@@ -70,6 +69,6 @@ def sample_solve(deadline: Deadline, request: bytes, config: ServerConfig):
             f"method {s.method!r} produced no trajectory: {errors.clip(result.message, 300)}",
             metadata={"method": s.method}, retry_after=None)
     traj = result.trajectory
-    encoded = convert.encode_result(result, list(s.plan.joint_names),
-                                    include_trajectory=False).SerializeToString()
+    encoded = convert.encode_result_bytes(result, list(s.plan.joint_names),
+                                          include_trajectory=False)
     return encoded, (traj.breaks, traj.poly, traj.harmonic), stats

@@ -48,7 +48,8 @@ def library_trajectory(traj) -> pb.PiecewiseTrajectory:
 
 @pytest.mark.parametrize(("pieces", "order", "dof", "harmonic"),
                          [(1, 1, 1, False), (7, 4, 6, False), (181, 7, 6, False),
-                          (3, 2, 20, False), (5, 2, 3, True), (4, 3, 2, True)])
+                          (3, 2, 20, False), (5, 2, 3, True), (4, 3, 2, True),
+                          (300, 2, 6, True), (9, 7, 12, True)])
 def test_fast_trajectory_encoding_equals_the_protobuf_library(pieces, order, dof, harmonic):
     from service.convert import encode_trajectory_bytes
     from solvers.trajectory import Trajectory
@@ -62,6 +63,8 @@ def test_fast_trajectory_encoding_equals_the_protobuf_library(pieces, order, dof
         harm = rng.normal(size=(pieces, 3, dof))
         harm[0, 0, :] = 0.0  # a zero sine amplitude is omitted on the wire
         harm[1 % pieces, 1, 0] = 0.0
+        harm[2 % pieces, 2, :] = -0.0  # a negative zero is written (protobuf's rule)
+        harm[3 % pieces, :, 1 % dof] = 0.0  # a polynomial without any harmonic field
     traj = Trajectory(breaks, poly, harm)
     expected = library_trajectory(traj)
     assert encode_trajectory_bytes(traj) == expected.SerializeToString()
@@ -81,3 +84,53 @@ def test_cartesian_error_field_comes_from_the_index_attribute_not_the_message():
     assert _cartesian_field(plain) == "cartesian_waypoints.points"
     plain.index = None  # the path IK's "whole path" case
     assert _cartesian_field(plain) == "cartesian_waypoints.points"
+
+
+def test_plan_response_bytes_equal_the_protobuf_library():
+    """The PlanResponse assembled from per-method wire bytes is the message the protobuf
+    library serializes when built field by field from the same results."""
+    from bench.bench_service import request_6dof
+    from service import convert, validate
+    from service.config import ServerConfig
+    from solvers.plan import plan
+    from solvers.problem import Deadline
+
+    req = request_6dof(n=9, seed=4)
+    inp = validate.validate_plan(req, ServerConfig())
+    problem, shared = convert.build_problem(inp, Deadline.none())
+    results = plan(problem, convert.select_methods(inp, problem), inp.options)
+    raw = convert.encode_plan_response(inp.joint_names, [
+        convert.encode_result_bytes(r, inp.joint_names, sample_period=0.004) for r in results],
+        "rid", shared)
+    expected = pb.PlanResponse(joint_names=inp.joint_names, request_id="rid")
+    for r in results:
+        one = expected.results.add(method=r.method, reason=r.reason or "",
+                                   message=r.message or "")
+        one.status = {"OK": pb.METHOD_STATUS_OK, "FAILED": pb.METHOD_STATUS_FAILED,
+                      "NOT_APPLICABLE": pb.METHOD_STATUS_NOT_APPLICABLE}[r.status]
+        one.solve_time.FromNanoseconds(round(r.solve_time * 1e9))
+        if r.trajectory is None:
+            continue
+        one.trajectory.CopyFrom(library_trajectory(r.trajectory))
+        one.duration.FromNanoseconds(round(r.trajectory.duration * 1e9))
+        one.limits_ok, one.passes_through_waypoints = r.limits_ok, r.passes_through_waypoints
+        one.continuity = pb.Continuity.Value(f"CONTINUITY_{r.continuity}")
+        for name, c in zip(inp.joint_names, r.joint_checks, strict=True):
+            jc = one.joint_checks.add(joint_name=name)
+            for msg, lc in ((jc.velocity, c.velocity), (jc.acceleration, c.acceleration),
+                            (jc.jerk, c.jerk)):
+                msg.limit = lc.limit if np.isfinite(lc.limit) else 0.0
+                msg.peak, msg.ok, msg.worst_excess = lc.peak, lc.ok, lc.worst_excess
+                msg.time_of_peak, msg.unbounded = lc.time_of_peak, lc.unbounded
+        for d in r.diagnostics:
+            values = np.asarray(d.values if d.values is not None else [], dtype=float)
+            one.diagnostics.add(name=d.name, unit=d.unit or "", text=d.text or "",
+                                values=values.ravel().tolist(),
+                                shape=list(values.shape) if values.ndim >= 2 else [])
+        n = len(r.trajectory.sample_times(0.004))
+        one.diagnostics.add(name="sample_count", values=[float(n)],
+                            text="samples at the 4 ms controller period, first at t = 0, "
+                                 "last at the end")
+    expected.diagnostics.extend(convert.encode_diagnostic(d) for d in shared)
+    assert pb.PlanResponse.FromString(raw) == expected
+    assert raw == expected.SerializeToString()
