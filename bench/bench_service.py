@@ -12,6 +12,8 @@ own generated stubs; all runs alternate in one session so they see the same mach
    the wall times, the CPU time of each call (this process's, plus for a served call every
    thread of the server and its workers, from ``/proc/<pid>/task/*/schedstat``), which the
    other load on a shared machine does not inflate (the solver workers run at nice 10).
+   Run it with ``OPENBLAS_NUM_THREADS=1``, the servers' workers' setting, so that the
+   in-process Plan runs numpy as they do (recorded under ``machine``).
 2. Throughput (Plans/s) with 4 concurrent callers: baseline (1 process), this tree with
    a worker per core, and with one worker (what the pool's parallelism earns). The figures
    that retired ``--processes`` are kept under ``throughput_with_processes_flag``.
@@ -427,7 +429,8 @@ def main(argv: list[str] | None = None) -> dict:
         "benchmark": "service", "baseline_commit": args.baseline,
         "when_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                    "load_average_at_start": os.getloadavg()},
+                    "load_average_at_start": os.getloadavg(),
+                    "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS")},
     }
     sections = {
         "plan_latency": lambda: bench_latency(10 if quick else args.calls, base),

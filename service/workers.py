@@ -12,8 +12,9 @@ milliseconds however busy the solvers are, and one request cannot take the serve
   (SIGKILL) and replaced; so is one whose resident memory passes the cap;
 - a worker that dies (a native crash) fails only its call, as :class:`WorkerCrashed`;
 - workers are started with ``spawn`` (no fork of a threaded gRPC process), run at a lower
-  scheduling priority than the front end (nice 10), ignore SIGINT and SIGTERM (the front
-  end drains, then closes them), and exit when the front end dies.
+  scheduling priority than the front end (nice 10) with one BLAS thread each (unless the
+  environment sets one), ignore SIGINT and SIGTERM (the front end drains, then closes
+  them), and exit when the front end dies.
 
 :class:`WorkerPool` is thread safe; :meth:`WorkerPool.run` blocks the calling thread.
 """
@@ -37,6 +38,11 @@ from service import metrics
 log = logging.getLogger("isochron.workers")
 
 _CTX = mp.get_context("spawn")
+#: numpy's BLAS / OpenMP thread counts of a worker: one, unless the environment says
+#: otherwise. A worker is one core of solver work; on the small matrices the solvers use
+#: (batched eigenvalues, short products) extra BLAS threads only spin against the other
+#: workers (a 512-waypoint Plan took 1.7x the CPU time with two threads on two cores)
+WORKER_THREADS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 #: after the deadline or a cancel, the time a worker gets to stop by itself before SIGKILL
 KILL_GRACE_S = 0.25
 #: how often a waiting front-end thread looks at its worker (cancel, memory, time)
@@ -217,6 +223,8 @@ class WorkerPool:
         self._closed = False
         self._jobs = itertools.count(1)
         self._waiting = 0
+        for name in WORKER_THREADS_ENV:  # inherited by the spawned workers
+            os.environ.setdefault(name, "1")
         started = [_Worker(i) for i in range(size)]
         failed = [w for w in started if not w.wait_ready(START_TIMEOUT_S)]
         if failed:

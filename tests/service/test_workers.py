@@ -369,3 +369,20 @@ def test_every_deadline_expiry_is_counted_as_deadline_exceeded(local_server, slo
     assert wait_until(lambda: counter("isochron_rpc_total", rpc="Plan",
                                       code="DEADLINE_EXCEEDED") == labels["DEADLINE_EXCEEDED"] + 6)
     assert counter("isochron_rpc_total", rpc="Plan", code="CANCELLED") == labels["CANCELLED"]
+
+
+def test_workers_run_numpy_with_one_blas_thread_unless_the_environment_says(local_server,
+                                                                             monkeypatch):
+    """Each worker's environment (read from /proc) holds one BLAS / OpenMP thread; a count
+    the operator set is kept."""
+    from service.workers import WORKER_THREADS_ENV
+
+    for name in WORKER_THREADS_ENV:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")
+    server, _, _ = local_server(workers=1)
+    (pid,) = server.pool.pids
+    with open(f"/proc/{pid}/environ", "rb") as f:
+        env = dict(item.split(b"=", 1) for item in f.read().split(b"\0") if b"=" in item)
+    assert env[b"OPENBLAS_NUM_THREADS"] == b"1" and env[b"OMP_NUM_THREADS"] == b"1"
+    assert env[b"MKL_NUM_THREADS"] == b"3"
