@@ -26,25 +26,38 @@ _HARMONIC_SAMPLES = 16
 _QUARTER_TURN = ((1, 0), (0, 1), (-1, 0), (0, -1))  # (cos, sin) of d pi / 2
 
 
-def _cells(traj: Trajectory, derivative: int
+class _Powers:
+    """What every derivative's cells of one trajectory share: the coefficients (k, M) with
+    one contiguous row per power, h (M,) and its powers h^i (k, M), built once."""
+
+    def __init__(self, traj: Trajectory) -> None:
+        n, k, dof = traj.poly.shape
+        self.traj = traj
+        self.h = np.repeat(np.diff(traj.breaks), dof)
+        self.coeffs = np.moveaxis(traj.poly, 1, 0).reshape(k, n * dof)
+        self.h_pow = np.empty((k, n * dof))
+        self.h_pow[0] = 1.0
+        for i in range(1, k):  # h^i by repeated products
+            self.h_pow[i] = self.h_pow[i - 1] * self.h
+
+
+def _cells(traj: Trajectory, derivative: int, powers: _Powers | None = None
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """The ``derivative``-th derivative of every (piece, joint) cell, cell m = piece * dof +
     joint, in the piece's unit time x = tau / h: polynomial coefficients (k', M), lowest
     order first, one contiguous row per power (values unchanged; d/dx = h d/dtau), h (M,),
     and the harmonic term as ``[S, C, theta]`` (M, 3) with f(x) += S sin(theta x) +
     C cos(theta x), theta = w h >= 0 (None when there is none; a zero frequency is folded
-    into the constant)."""
+    into the constant). ``powers``: the trajectory's shared :class:`_Powers`."""
     n, k, dof = traj.poly.shape
-    h = np.repeat(np.diff(traj.breaks), dof)
+    powers = powers or _Powers(traj)
+    h = powers.h
     if derivative >= k:
         f = np.zeros((1, n * dof))
     else:
-        c = np.moveaxis(traj.poly[:, derivative:, :], 1, 0).reshape(k - derivative, n * dof)
-        f = np.empty_like(c)
-        hp = np.ones(n * dof)
-        for i in range(k - derivative):
-            f[i] = c[i] * (factorial(i + derivative) / factorial(i)) * hp
-            hp = hp * h
+        rows = np.arange(k - derivative)
+        scale = np.array([factorial(i + derivative) / factorial(i) for i in rows])
+        f = powers.coeffs[derivative:] * scale[:, None] * powers.h_pow[:k - derivative]
     if traj.harmonic is None:
         return f, h, None
     hm = np.moveaxis(traj.harmonic, 2, 1).reshape(n * dof, 3)
@@ -269,7 +282,8 @@ def _cell_peaks(traj: Trajectory, derivatives: tuple[int, ...], per_joint: bool
     ``per_joint``: only the joint maxima need be exact (pieces that cannot reach them keep
     their end values). Without harmonic terms, one root search serves every derivative."""
     n, dof = traj.pieces, traj.dof
-    cells = [_cells(traj, d) for d in derivatives]
+    powers = _Powers(traj)
+    cells = [_cells(traj, d, powers) for d in derivatives]
     h = cells[0][1]
     found: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(cells)
     plain_f, plain_floor, plain_at = [], [], []
