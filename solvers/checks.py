@@ -202,31 +202,30 @@ def check_limits(traj: Trajectory, limits: Limits, start_velocity: np.ndarray | 
     starts or ends with another velocity or a non-zero acceleration is caught too.
     """
     measured = measured or Measured(traj)
-    times = list(traj.breaks[1:-1])
+    times = [traj.breaks[1:-1]]
     jump_v = [measured.jumps(1)]
     jump_a = [measured.jumps(2)]
     for when, v, a, v_rest in measured.end_states(start_velocity, end_velocity):
         jump_v.append(np.abs(v - v_rest)[None, :])
         jump_a.append(np.abs(a)[None, :])
-        times.append(when)
+        times.append(np.array([when], dtype=float))
     jv = np.concatenate(jump_v) > _jump_tol(measured, 1)
     ja = np.concatenate(jump_a) > _jump_tol(measured, 2)
     impulses = {2: jv, 3: jv | ja}
     caps = (limits.max_velocity, limits.max_acceleration, limits.max_jerk)
-    peaks = [measured.peaks(d) for d in (1, 2, 3)]
-    checks = []
-    for joint in range(traj.dof):
-        per = []
-        for d, cap in enumerate(caps, start=1):
-            peak, at = float(peaks[d - 1][0][joint]), float(peaks[d - 1][1][joint])
-            unbounded = False
-            hits = impulses.get(d)
-            if hits is not None and hits.shape[0] and hits[:, joint].any():
-                unbounded = True
-                at = float(times[int(np.argmax(hits[:, joint]))])
-            per.append(LimitCheck(float(cap[joint]), peak, at, unbounded))
-        checks.append(JointCheck(*per))
-    return checks
+    at_boundary = np.concatenate(times)
+    per_quantity = []  # per derivative: (limit, peak, time, unbounded) of every joint
+    for d, cap in enumerate(caps, start=1):
+        peak, at = measured.peaks(d)
+        unbounded = np.zeros(traj.dof, dtype=bool)
+        hits = impulses.get(d)
+        if hits is not None and hits.shape[0]:
+            unbounded = hits.any(axis=0)
+            at = np.where(unbounded, at_boundary[np.argmax(hits, axis=0)], at)
+        per_quantity.append(list(zip(np.asarray(cap, dtype=float).tolist(), peak.tolist(),
+                                     at.tolist(), unbounded.tolist(), strict=True)))
+    return [JointCheck(*(LimitCheck(*q[joint]) for q in per_quantity))
+            for joint in range(traj.dof)]
 
 
 def passes_through(traj: Trajectory, times: np.ndarray, positions: np.ndarray,

@@ -273,7 +273,7 @@ def _floor(f: np.ndarray, harm: np.ndarray | None, has_h: np.ndarray | None, n: 
             np.abs(f[0] + harm[:, 1]),
             np.abs(f.sum(axis=0) + harm[:, 0] * np.sin(harm[:, 2])
                    + harm[:, 1] * np.cos(harm[:, 2]))), ends)
-    return np.tile(ends.reshape(n, dof).max(axis=0), n)
+    return np.broadcast_to(ends.reshape(n, dof).max(axis=0), (n, dof)).reshape(-1)
 
 
 def _cell_peaks(traj: Trajectory, derivatives: tuple[int, ...], per_joint: bool
