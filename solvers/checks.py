@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from math import factorial
 
 import numpy as np
 
@@ -96,9 +97,16 @@ class Measured:
     def ends(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
         """A derivative at the start and at the end of every piece, (pieces, dof) each."""
         if derivative not in self._ends:
+            traj = self.traj
+            n, k, dof = traj.poly.shape
+            if traj.harmonic is not None:
+                start = traj.piece_values(None, np.zeros(n), derivative)
+            elif derivative < k:  # Horner's scheme at 0: the one term left, up to a zero sign
+                start = traj.poly[:, derivative, :] * (factorial(derivative) / factorial(0))
+            else:
+                start = np.zeros((n, dof))
             self._ends[derivative] = (
-                self.traj.piece_values(None, np.zeros(self.traj.pieces), derivative),
-                self.traj.piece_values(None, np.diff(self.traj.breaks), derivative))
+                start, traj.piece_values(None, np.diff(traj.breaks), derivative))
         return self._ends[derivative]
 
     def jumps(self, derivative: int) -> np.ndarray:
