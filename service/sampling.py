@@ -13,7 +13,7 @@ import grpc
 import numpy as np
 from isochron.v1 import isochron_pb2 as pb
 
-from service import convert, errors, metrics, validate
+from service import errors, metrics, validate, wire
 from service.calls import Call
 from service.config import ServerConfig
 from solvers.problem import Deadline
@@ -61,7 +61,7 @@ def stream(traj: Trajectory, result: pb.MethodResult | None, names: list[str],
 def fill_points(chunk: pb.SampleResponse, t, t0: float, traj) -> None:
     """Append the samples at times ``t`` (s) to ``chunk``: positions, velocities, accels."""
     ns = np.rint((np.asarray(t, dtype=float) - t0) * 1e9).astype(np.int64)
-    chunk.MergeFromString(convert.encode_sample_points(
+    chunk.MergeFromString(wire.encode_sample_points(
         ns, traj.evaluate(t, 0), traj.evaluate(t, 1), traj.evaluate(t, 2)))
 
 

@@ -10,7 +10,7 @@ import pytest
 from google.protobuf import duration_pb2
 from isochron.v1 import isochron_pb2 as pb
 
-from service.convert import encode_sample_points
+from service.wire import encode_sample_points
 
 
 @pytest.mark.parametrize("dof", [1, 6, 16, 64])
@@ -51,7 +51,7 @@ def library_trajectory(traj) -> pb.PiecewiseTrajectory:
                           (3, 2, 20, False), (5, 2, 3, True), (4, 3, 2, True),
                           (300, 2, 6, True), (9, 7, 12, True)])
 def test_fast_trajectory_encoding_equals_the_protobuf_library(pieces, order, dof, harmonic):
-    from service.convert import encode_trajectory_bytes
+    from service.wire import encode_trajectory_bytes
     from solvers.trajectory import Trajectory
 
     rng = np.random.default_rng(pieces * 100 + order)
