@@ -2,10 +2,12 @@
 
 - :func:`build_problem`: a validated :class:`service.validate.PlanInput` -> a
   :class:`solvers.problem.Problem` (Cartesian requests through ``solvers.cartesian.prepare``).
-- :func:`encode_result`: a :class:`solvers.plan.MethodResult` -> ``MethodResult`` proto: the
-  trajectory exactly (piece breakpoints, polynomial coefficients lowest order first, harmonic
-  term), its duration, the dense limit checks, continuity, pass-through, Cartesian deviation,
-  the method's diagnostics (matrices row-major with their shape) and the solve time.
+- :func:`encode_result` / :func:`encode_result_bytes`: a :class:`solvers.plan.MethodResult`
+  -> ``MethodResult`` proto or its wire bytes: the trajectory exactly (piece breakpoints,
+  polynomial coefficients lowest order first, harmonic term; its bytes from
+  :mod:`service.wire`), its duration, the dense limit checks, continuity, pass-through,
+  Cartesian deviation, the method's diagnostics (matrices row-major with their shape) and the
+  solve time; :func:`encode_plan_response` a PlanResponse from those bytes.
 - :func:`encode_robot`, :func:`encode_method`: ListRobots / ListMethods entries.
 
 No checks happen here beyond what validation already did; nothing is clipped or rounded
@@ -23,7 +25,8 @@ from isochron.v1 import isochron_pb2 as pb
 
 from service import errors
 from service.errors import ServiceError, Violation
-from service.validate import PlanInput
+from service.validate import PlanInput, sample_count
+from service.wire import encode_trajectory_bytes, varint
 from solvers import plan as solver_plan
 from solvers.cartesian import reference as cartesian_reference
 from solvers.methods import METHODS, Method
@@ -117,58 +120,6 @@ def encode_trajectory(traj: Trajectory) -> pb.PiecewiseTrajectory:
     return out
 
 
-def encode_trajectory_bytes(traj: Trajectory) -> bytes:
-    """Wire bytes of the PiecewiseTrajectory of ``traj``, built with numpy.
-
-    The same bytes the protobuf library writes for ``breakpoints`` (from 0) and one
-    ``Piece`` per piece with one ``Polynomial`` per joint (coefficients lowest order first;
-    sine, cosine, angular_frequency when non-zero) -- tested -- without building thousands
-    of messages one by one.
-    """
-    breaks = np.ascontiguousarray(traj.breaks - traj.breaks[0], dtype="<f8")
-    n, k, dof = traj.poly.shape
-    head = b"\x0a" + _varint(8 * (n + 1)) + breaks.tobytes()
-    coeffs = np.ascontiguousarray(np.transpose(traj.poly, (0, 2, 1)), dtype="<f8")  # (n,dof,k)
-    clen = _varint(8 * k)
-    if traj.harmonic is None:
-        body = 1 + len(clen) + 8 * k  # one Polynomial: coefficients only
-        plen = _varint(body)
-        width = 1 + len(plen) + body
-        arr = np.empty((n, dof, width), dtype=np.uint8)
-        arr[..., 0] = 0x0A  # Piece.joints
-        arr[..., 1:1 + len(plen)] = np.frombuffer(plen, dtype=np.uint8)
-        at = 1 + len(plen)
-        arr[..., at] = 0x0A  # Polynomial.coefficients (packed)
-        arr[..., at + 1:at + 1 + len(clen)] = np.frombuffer(clen, dtype=np.uint8)
-        arr[..., at + 1 + len(clen):] = coeffs.view(np.uint8).reshape(n, dof, 8 * k)
-        piece = b"\x12" + _varint(dof * width)
-        rows = np.concatenate([np.tile(np.frombuffer(piece, dtype=np.uint8), (n, 1)),
-                               arr.reshape(n, dof * width)], axis=1)
-        return head + rows.tobytes()
-    harm = np.ascontiguousarray(np.transpose(traj.harmonic, (0, 2, 1)), dtype="<f8")
-    raw_c = coeffs.view(np.uint8).reshape(n, dof, 8 * k)
-    parts = [head]
-    for i in range(n):
-        joints = []
-        for j in range(dof):
-            poly = b"\x0a" + clen + raw_c[i, j].tobytes()
-            for tag, value in zip((b"\x11", b"\x19", b"\x21"), harm[i, j], strict=True):
-                if value != 0.0 or np.signbit(value):
-                    poly += tag + value.tobytes()
-            joints.append(b"\x0a" + _varint(len(poly)) + poly)
-        body = b"".join(joints)
-        parts.append(b"\x12" + _varint(len(body)) + body)
-    return b"".join(parts)
-
-
-def _limit_check(check) -> pb.LimitCheck:
-    limit = float(check.limit)
-    return pb.LimitCheck(
-        limit=limit if np.isfinite(limit) else 0.0, peak=float(check.peak), ok=bool(check.ok),
-        worst_excess=float(check.worst_excess), time_of_peak=float(check.time_of_peak),
-        unbounded=bool(check.unbounded))
-
-
 def encode_diagnostic(d: Diagnostic) -> pb.Diagnostic:
     """Values flattened row-major; ``shape`` set for matrices (ndim >= 2)."""
     out = pb.Diagnostic(name=d.name, unit=d.unit or "", text=d.text or "")
@@ -214,22 +165,37 @@ def encode_result(result: solver_plan.MethodResult, joint_names, *,
                   include_trajectory: bool = True,
                   sample_period: float | None = None) -> pb.MethodResult:
     """One MethodResult proto; ``sample_period`` adds the ``sample_count`` diagnostic."""
-    out = pb.MethodResult(
+    return pb.MethodResult.FromString(encode_result_bytes(
+        result, joint_names, include_trajectory=include_trajectory,
+        sample_period=sample_period))
+
+
+def encode_result_bytes(result: solver_plan.MethodResult, joint_names, *,
+                        include_trajectory: bool = True,
+                        sample_period: float | None = None) -> bytes:
+    """Wire bytes of :func:`encode_result`'s MethodResult, the bytes the protobuf library
+    writes for it (tested): fields 1-4 and 6-13 from two messages, the trajectory (field 5)
+    from :func:`encode_trajectory_bytes` between them, so no trajectory message is built."""
+    head = pb.MethodResult(
         method=result.method, status=_STATUS.get(result.status, pb.METHOD_STATUS_FAILED),
-        reason=result.reason or "", message=result.message or "",
-        solve_time=duration(result.solve_time))
+        reason=result.reason or "", message=result.message or "")
+    out = pb.MethodResult(solve_time=duration(result.solve_time))
     traj = result.trajectory
+    middle = b""
     if result.ok and traj is not None:
         if include_trajectory:
-            out.trajectory.CopyFrom(encode_trajectory(traj))
+            raw = encode_trajectory_bytes(traj)
+            middle = b"\x2a" + varint(len(raw)) + raw  # MethodResult.trajectory
         out.duration.CopyFrom(duration(traj.duration))
         out.limits_ok = bool(result.limits_ok)
         out.continuity = _CONTINUITY.get(result.continuity, pb.CONTINUITY_UNSPECIFIED)
         out.passes_through_waypoints = bool(result.passes_through_waypoints)
         for name, check in zip(joint_names, result.joint_checks, strict=True):
-            out.joint_checks.add(joint_name=name, velocity=_limit_check(check.velocity),
-                                 acceleration=_limit_check(check.acceleration),
-                                 jerk=_limit_check(check.jerk))
+            joint = out.joint_checks.add(joint_name=name)
+            for field, limit in ((joint.velocity, check.velocity),
+                                 (joint.acceleration, check.acceleration),
+                                 (joint.jerk, check.jerk)):
+                _fill_limit_check(field, limit)
         dev = result.cartesian_deviation
         if dev is not None:
             out.cartesian_deviation.CopyFrom(pb.CartesianDeviation(
@@ -242,13 +208,46 @@ def encode_result(result: solver_plan.MethodResult, joint_names, *,
                 max_speed_deviation=float(dev.speed_deviation)))
         out.diagnostics.extend(encode_diagnostic(d) for d in result.diagnostics)
         if sample_period is not None:
-            count = len(traj.sample_times(sample_period)) if traj.duration / sample_period \
-                < 1e8 else int(traj.duration / sample_period) + 1
             out.diagnostics.add(
-                name="sample_count", unit="", values=[float(count)],
+                name="sample_count", unit="",
+                values=[float(_sample_count(traj, sample_period))],
                 text=f"samples at the {sample_period * 1e3:g} ms controller period, "
                      "first at t = 0, last at the end")
-    return out
+    return head.SerializeToString() + middle + out.SerializeToString()
+
+
+def _fill_limit_check(out: pb.LimitCheck, check) -> None:
+    """A LimitCheck's fields set in place in its parent (no message built and copied); an
+    unlimited quantity (limit inf) travels as limit 0."""
+    limit = float(check.limit)
+    out.limit = limit if np.isfinite(limit) else 0.0
+    out.peak = float(check.peak)
+    out.ok = bool(check.ok)
+    out.worst_excess = float(check.worst_excess)
+    out.time_of_peak = float(check.time_of_peak)
+    out.unbounded = bool(check.unbounded)
+
+
+def _sample_count(traj: Trajectory, period: float) -> int:
+    """``len(traj.sample_times(period))`` without building the times (the count
+    :func:`service.validate.sample_count` gives, the same arithmetic for a trajectory
+    starting at 0); beyond 1e8 samples, the estimate duration / period + 1."""
+    if not traj.duration / period < 1e8:
+        return int(traj.duration / period) + 1
+    if traj.breaks[0] == 0.0:
+        return sample_count(traj.duration, period)
+    return len(traj.sample_times(period))
+
+
+def encode_plan_response(joint_names, results: list[bytes], request_id: str,
+                         diagnostics) -> bytes:
+    """Wire bytes of a PlanResponse from its MethodResults' wire bytes (the bytes the
+    protobuf library writes for the same message, fields in order)."""
+    head = pb.PlanResponse(joint_names=list(joint_names)).SerializeToString()
+    tail = pb.PlanResponse(request_id=request_id)
+    tail.diagnostics.extend(encode_diagnostic(d) for d in diagnostics)
+    body = b"".join(b"\x12" + varint(len(r)) + r for r in results)  # PlanResponse.results
+    return head + body + tail.SerializeToString()
 
 
 # --------------------------------------------------------------------------- listings
@@ -271,91 +270,6 @@ def encode_method(method: Method) -> pb.MethodInfo:
         options=[pb.MethodOption(name=o.name, unit=o.unit, default_value=float(o.default),
                                  description=o.description) for o in method.options],
         on_request=method.on_request)
-
-
-# --------------------------------------------------------------------------- samples
-def _varint(n: int) -> bytes:
-    out = bytearray()
-    while True:
-        low = n & 0x7F
-        n >>= 7
-        if n:
-            out.append(low | 0x80)
-        else:
-            out.append(low)
-            return bytes(out)
-
-
-def _varints(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Protobuf varints of non-negative ints: bytes (m, 10) uint8 and their lengths (m,)."""
-    v = np.asarray(values, dtype=np.uint64)
-    lengths = np.ones(v.shape[0], dtype=np.int64)
-    rest = v >> np.uint64(7)
-    while np.any(rest):
-        lengths += rest > 0
-        rest = rest >> np.uint64(7)
-    out = np.zeros((v.shape[0], 10), dtype=np.uint8)
-    rest = v.copy()
-    for k in range(int(lengths.max(initial=1))):
-        low = (rest & np.uint64(0x7F)).astype(np.uint8)
-        rest = rest >> np.uint64(7)
-        out[:, k] = low | np.where(k < lengths - 1, 0x80, 0).astype(np.uint8)
-    return out, lengths
-
-
-def _put(out: np.ndarray, at: np.ndarray, data: np.ndarray, lengths: np.ndarray) -> None:
-    """Write ``data[i, :lengths[i]]`` at ``out[at[i]:]`` for every row i."""
-    for k in range(int(lengths.max(initial=0))):
-        sel = lengths > k
-        out[at[sel] + k] = data[sel, k]
-
-
-def encode_sample_points(times_ns, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> bytes:
-    """Wire bytes of ``SampleResponse.points`` (field 2) for m samples, built with numpy.
-
-    The same bytes the protobuf library writes for ``TrajectoryPoint(positions=q[i],
-    velocities=v[i], accelerations=a[i], time_from_start=times_ns[i])`` (tested), without a
-    Python loop over the samples; merge them into a chunk with ``MergeFromString``.
-    Shapes: q, v, a (m, dof); times_ns: m non-negative ints (ns from the start).
-    """
-    m, dof = q.shape
-    if m == 0:
-        return b""
-    length = _varint(8 * dof)
-    h = 1 + len(length)
-    width = h + 8 * dof
-    fixed = np.empty((m, 3 * width), dtype=np.uint8)
-    for k, (tag, values) in enumerate(((0x0A, q), (0x12, v), (0x1A, a))):
-        base = k * width
-        fixed[:, base] = tag
-        fixed[:, base + 1:base + h] = np.frombuffer(length, dtype=np.uint8)
-        fixed[:, base + h:base + width] = np.ascontiguousarray(
-            values, dtype="<f8").view(np.uint8).reshape(m, 8 * dof)
-    ns = np.asarray(times_ns, dtype=np.int64)
-    seconds, nanos = np.divmod(ns, 1_000_000_000)
-    sec_b, sec_l = _varints(seconds)
-    ns_b, ns_l = _varints(nanos)
-    has_s, has_n = seconds > 0, nanos > 0
-    dlen = has_s * (1 + sec_l) + has_n * (1 + ns_l)  # <= 17: a one-byte varint
-    plen = 3 * width + 2 + dlen
-    pl_b, pl_l = _varints(plen)
-    total = 1 + pl_l + plen
-    start = np.concatenate([[0], np.cumsum(total)[:-1]])
-    out = np.empty(int(total.sum()), dtype=np.uint8)
-    out[start] = 0x12  # SampleResponse.points
-    _put(out, start + 1, pl_b, pl_l)
-    body = start + 1 + pl_l
-    out[body[:, None] + np.arange(3 * width)] = fixed
-    at = body + 3 * width
-    out[at] = 0x22  # TrajectoryPoint.time_from_start
-    out[at + 1] = dlen
-    at = at + 2
-    out[at[has_s]] = 0x08  # Duration.seconds
-    _put(out, at[has_s] + 1, sec_b[has_s], sec_l[has_s])
-    at = at + has_s * (1 + sec_l)
-    out[at[has_n]] = 0x10  # Duration.nanos
-    _put(out, at[has_n] + 1, ns_b[has_n], ns_l[has_n])
-    return out.tobytes()
 
 
 def encode_description(inp) -> pb.DescribeRobotResponse:

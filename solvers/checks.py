@@ -14,10 +14,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from math import factorial
 
 import numpy as np
 
-from solvers.peaks import joint_peaks
+from solvers.peaks import joint_peaks_of
 from solvers.problem import Limits
 from solvers.trajectory import Trajectory
 
@@ -74,23 +75,43 @@ def dense_times(traj: Trajectory, samples: int = DENSE_SAMPLES) -> np.ndarray:
 
 
 class Measured:
-    """The exact joint peaks and the boundary jumps of one trajectory, each computed once
-    and shared by :func:`check_limits` and :func:`continuity`."""
+    """The exact joint peaks, the values at every piece's two ends and the boundary jumps of
+    one trajectory, each computed once and shared by :func:`check_limits` and
+    :func:`continuity`."""
 
     def __init__(self, traj: Trajectory) -> None:
         self.traj = traj
         self._peaks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._ends: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._jumps: dict[int, np.ndarray] = {}
         self._position_scale: np.ndarray | None = None
+        self._end_states: dict[tuple, list] = {}
 
     def peaks(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
         if derivative not in self._peaks:
-            self._peaks[derivative] = joint_peaks(self.traj, derivative)
+            wanted = tuple(sorted({derivative, 1, 2, 3} - set(self._peaks)))
+            for d, found in zip(wanted, joint_peaks_of(self.traj, wanted), strict=True):
+                self._peaks[d] = found
         return self._peaks[derivative]
+
+    def ends(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
+        """A derivative at the start and at the end of every piece, (pieces, dof) each."""
+        if derivative not in self._ends:
+            traj = self.traj
+            n, k, dof = traj.poly.shape
+            if traj.harmonic is not None:
+                start = traj.piece_values(None, np.zeros(n), derivative)
+            elif derivative < k:  # Horner's scheme at 0: the one term left, up to a zero sign
+                start = traj.poly[:, derivative, :] * (factorial(derivative) / factorial(0))
+            else:
+                start = np.zeros((n, dof))
+            self._ends[derivative] = (
+                start, traj.piece_values(None, np.diff(traj.breaks), derivative))
+        return self._ends[derivative]
 
     def jumps(self, derivative: int) -> np.ndarray:
         if derivative not in self._jumps:
-            self._jumps[derivative] = jumps(self.traj, derivative)
+            self._jumps[derivative] = _jumps_of(self.traj, *self.ends(derivative))
         return self._jumps[derivative]
 
     def scale(self, derivative: int) -> np.ndarray:
@@ -98,13 +119,17 @@ class Measured:
         value at a piece end, enough for a tolerance)."""
         if derivative == 0:
             if self._position_scale is None:
-                idx = np.arange(self.traj.pieces)
-                ends = np.abs(np.concatenate([
-                    self.traj.piece_values(idx, np.zeros(len(idx))),
-                    self.traj.piece_values(idx, np.diff(self.traj.breaks))]))
-                self._position_scale = ends.max(axis=0)
+                self._position_scale = np.abs(np.concatenate(self.ends(0))).max(axis=0)
             return self._position_scale
         return self.peaks(derivative)[0]
+
+    def end_states(self, start_velocity, end_velocity) -> list:
+        """:func:`_end_states` of the trajectory, from the piece end values."""
+        key = tuple(None if v is None else np.asarray(v, dtype=float).tobytes()
+                    for v in (start_velocity, end_velocity))
+        if key not in self._end_states:
+            self._end_states[key] = _end_states(self.traj, start_velocity, end_velocity, self)
+        return self._end_states[key]
 
 
 def jumps(traj: Trajectory, derivative: int) -> np.ndarray:
@@ -112,16 +137,17 @@ def jumps(traj: Trajectory, derivative: int) -> np.ndarray:
 
     Shape (pieces - 1, dof). Zero-length pieces are skipped (treated as no jump).
     """
-    b = traj.breaks
+    return Measured(traj).jumps(derivative)
+
+
+def _jumps_of(traj: Trajectory, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """:func:`jumps` from the piece start and end values of the derivative."""
     out = np.zeros((max(traj.pieces - 1, 0), traj.dof))
     if traj.pieces < 2:
         return out
-    h = np.diff(b)
+    h = np.diff(traj.breaks)
     real = (h[:-1] > 0) & (h[1:] > 0)
-    left = traj.piece_values(np.arange(traj.pieces - 1), h[:-1], derivative)
-    right = traj.piece_values(np.arange(1, traj.pieces), np.zeros(traj.pieces - 1),
-                              derivative)
-    out[real] = np.abs(right - left)[real]
+    out[real] = np.abs(starts[1:] - ends[:-1])[real]
     return out
 
 
@@ -130,15 +156,22 @@ def _jump_tol(measured: Measured, derivative: int) -> np.ndarray:
     return 1e-6 * np.maximum(measured.scale(derivative), 1.0) + 1e-9
 
 
-def _end_states(traj: Trajectory, start_velocity, end_velocity):
-    """(time, velocity, acceleration, velocity at rest) at each end with a rest state given."""
+def _end_states(traj: Trajectory, start_velocity, end_velocity,
+                measured: Measured | None = None):
+    """(time, velocity, acceleration, velocity at rest) at each end with a rest state given:
+    the right limit at the start (the last piece starting there) and the left limit at the
+    end (the last piece)."""
     out = []
     if traj.duration <= 0:
         return out
-    for when, side, v_rest in ((traj.breaks[0], "right", start_velocity),
-                               (traj.breaks[-1], "left", end_velocity)):
+    measured = measured or Measured(traj)
+    first = min(max(int(np.searchsorted(traj.breaks, traj.breaks[0], side="right")) - 1, 0),
+                traj.pieces - 1)
+    for when, side, v_rest in ((traj.breaks[0], 0, start_velocity),
+                               (traj.breaks[-1], 1, end_velocity)):
         if v_rest is not None:
-            out.append((when, traj.one_sided(when, 1, side), traj.one_sided(when, 2, side),
+            row = first if side == 0 else traj.pieces - 1
+            out.append((when, measured.ends(1)[side][row], measured.ends(2)[side][row],
                         np.asarray(v_rest, dtype=float)))
     return out
 
@@ -159,7 +192,7 @@ def continuity(traj: Trajectory, start_velocity: np.ndarray | None = None,
             return name
         if d == 1:
             tol = _jump_tol(measured, 1)
-            for _, v, _, v_rest in _end_states(traj, start_velocity, end_velocity):
+            for _, v, _, v_rest in measured.end_states(start_velocity, end_velocity):
                 if np.any(np.abs(v - v_rest) > tol):
                     return name
     return "C2"
@@ -177,31 +210,30 @@ def check_limits(traj: Trajectory, limits: Limits, start_velocity: np.ndarray | 
     starts or ends with another velocity or a non-zero acceleration is caught too.
     """
     measured = measured or Measured(traj)
-    times = list(traj.breaks[1:-1])
+    times = [traj.breaks[1:-1]]
     jump_v = [measured.jumps(1)]
     jump_a = [measured.jumps(2)]
-    for when, v, a, v_rest in _end_states(traj, start_velocity, end_velocity):
+    for when, v, a, v_rest in measured.end_states(start_velocity, end_velocity):
         jump_v.append(np.abs(v - v_rest)[None, :])
         jump_a.append(np.abs(a)[None, :])
-        times.append(when)
+        times.append(np.array([when], dtype=float))
     jv = np.concatenate(jump_v) > _jump_tol(measured, 1)
     ja = np.concatenate(jump_a) > _jump_tol(measured, 2)
     impulses = {2: jv, 3: jv | ja}
     caps = (limits.max_velocity, limits.max_acceleration, limits.max_jerk)
-    peaks = [measured.peaks(d) for d in (1, 2, 3)]
-    checks = []
-    for joint in range(traj.dof):
-        per = []
-        for d, cap in enumerate(caps, start=1):
-            peak, at = float(peaks[d - 1][0][joint]), float(peaks[d - 1][1][joint])
-            unbounded = False
-            hits = impulses.get(d)
-            if hits is not None and hits.shape[0] and hits[:, joint].any():
-                unbounded = True
-                at = float(times[int(np.argmax(hits[:, joint]))])
-            per.append(LimitCheck(float(cap[joint]), peak, at, unbounded))
-        checks.append(JointCheck(*per))
-    return checks
+    at_boundary = np.concatenate(times)
+    per_quantity = []  # per derivative: (limit, peak, time, unbounded) of every joint
+    for d, cap in enumerate(caps, start=1):
+        peak, at = measured.peaks(d)
+        unbounded = np.zeros(traj.dof, dtype=bool)
+        hits = impulses.get(d)
+        if hits is not None and hits.shape[0]:
+            unbounded = hits.any(axis=0)
+            at = np.where(unbounded, at_boundary[np.argmax(hits, axis=0)], at)
+        per_quantity.append(list(zip(np.asarray(cap, dtype=float).tolist(), peak.tolist(),
+                                     at.tolist(), unbounded.tolist(), strict=True)))
+    return [JointCheck(*(LimitCheck(*q[joint]) for q in per_quantity))
+            for joint in range(traj.dof)]
 
 
 def passes_through(traj: Trajectory, times: np.ndarray, positions: np.ndarray,
