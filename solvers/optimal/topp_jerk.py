@@ -67,6 +67,7 @@ LIMIT_MARGIN = 1e-6
 #: relative excess of a left-out joint at a constrained point that re-chooses the joints
 SELECT_TOL = 1e-7
 MAX_ROUNDS = 12
+TIGHTEN_WHEN_MISSED = True
 #: intervals whose peak is within NEAR (relative) of a limit have that bound lowered by their
 #: overshoot too, so that the next solve does not push them over
 NEAR = 1e-2
@@ -78,6 +79,9 @@ SCALE_BELOW = 2e-3
 #: the automatic grid has at most this many points (IPOPT's time grows with it); paths with
 #: more than half as many distinct waypoints are not applicable unless grid_points is set
 MAX_AUTO_GRID_POINTS = 400
+#: the automatic grid's point count is rounded up to a multiple of this, so that problems of
+#: one size share the NLP built for that grid size (:func:`topp_jerk_nlp.solver`)
+GRID_BUCKET = 16
 #: a constraint is binding when within this fraction of its bound
 BINDING_RTOL = 1e-3
 _OK_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -86,16 +90,23 @@ _OK_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 class Bounds:
     """Per constrained point and joint, the bound imposed (tightened locally between solves):
     velocity and acceleration at the grid points (N + 1, dof); jerk at interval starts, ends
-    and middles, velocity and acceleration at the middles (N, dof)."""
+    and middles, velocity and acceleration at the middles (N, dof); jerk inside the end
+    intervals (E * len(END_ROW_TAUS), dof, interval-major), unbounded at an end that moves
+    (the rows are for the zero tangent of an end at rest)."""
 
-    def __init__(self, n: int, vmax, amax, jmax) -> None:
+    def __init__(self, n: int, vmax, amax, jmax, at_rest=(True, True)) -> None:
         self.v, self.a = np.tile(vmax, (n + 1, 1)), np.tile(amax, (n + 1, 1))
         self.j0, self.j1, self.jm = (np.tile(jmax, (n, 1)) for _ in range(3))
         self.vm, self.am = np.tile(vmax, (n, 1)), np.tile(amax, (n, 1))
+        self.ends = nlp.end_intervals(n)
+        self.je = np.tile(jmax, (len(self.ends) * len(nlp.END_ROW_TAUS), 1))
+        side = np.repeat(self.ends >= (n + 1) // 2, len(nlp.END_ROW_TAUS)).astype(int)
+        self.je_free = ~np.asarray(at_rest)[side]
+        self.je[self.je_free] = np.inf
 
     def rows(self):
         """In the order of :data:`topp_jerk_nlp.ROW_NAMES`."""
-        return (self.a, self.j0, self.j1, self.jm, self.vm, self.am)
+        return (self.a, self.j0, self.j1, self.jm, self.vm, self.am, self.je)
 
     def nlp(self, n: int, d1: np.ndarray, ends, pt: np.ndarray, iv: np.ndarray):
         """lbx, ubx, lbg, ubg for the joints ``pt`` (grid points) and ``iv`` (intervals)."""
@@ -109,7 +120,7 @@ class Bounds:
             lbx[k] = ubx[k] = ve
             lbx[n + 1 + k] = ubx[n + 1 + k] = ae
         caps = [np.take_along_axis(r, pt if i == 0 else iv, axis=1).ravel("F")
-                for i, r in enumerate(self.rows())]
+                for i, r in enumerate(self.rows()[:-1])] + [self.je.ravel("F")]
         hi = np.concatenate(caps + [np.zeros(n)])
         return lbx, ubx, -hi, hi
 
@@ -120,6 +131,7 @@ class Bounds:
         acceleration, jerk, each (N, dof), absolute; ``limits``: the three (dof,)."""
         factor = 1.0 - 2.0 * margin
         groups = ((self.v, (self.vm,)), (self.a, (self.am,)), (None, (self.j0, self.j1, self.jm)))
+        per_end = len(nlp.END_ROW_TAUS)
         for peak, top, cap, (point, per_interval) in zip(peaks, at_points, limits, groups,
                                                          strict=True):
             near = peak > (1.0 - NEAR) * cap
@@ -131,15 +143,23 @@ class Bounds:
             if point is not None:
                 np.minimum(point[:-1], target, out=point[:-1])
                 np.minimum(point[1:], target, out=point[1:])
+            else:
+                np.minimum(self.je, np.repeat(target[self.ends], per_end, axis=0), out=self.je)
+                self.je[self.je_free] = np.inf
 
 
-def constrained_tops(rows, v, d1):
+def constrained_tops(rows, v, d1, je_free):
     """Per interval and joint, the largest |velocity|, |acceleration|, |jerk| at its
-    constrained points (grid points at both ends, middle), three (N, dof)."""
-    acc, j0, j1, jm, vm, am, _ = (np.abs(r) for r in rows)
+    constrained points (grid points at both ends, middle; inside the end intervals where
+    these rows are bounded, not ``je_free``), three (N, dof)."""
+    acc, j0, j1, jm, vm, am, je, _ = (np.abs(r) for r in rows)
+    je = np.where(je_free[:, None], 0.0, je)
     vel = np.abs(d1) * v[:, None]
+    jerk = np.maximum.reduce([j0, j1, jm])
+    ends = nlp.end_intervals(len(jerk))
+    jerk[ends] = np.maximum(jerk[ends], je.reshape(len(ends), -1, je.shape[1]).max(axis=1))
     return (np.maximum.reduce([vel[:-1], vel[1:], vm]),
-            np.maximum.reduce([acc[:-1], acc[1:], am]), np.maximum.reduce([j0, j1, jm]))
+            np.maximum.reduce([acc[:-1], acc[1:], am]), jerk)
 
 
 def end_accelerations(path: SplinePath) -> tuple[float, float]:
@@ -204,7 +224,7 @@ def warm_start(sd: np.ndarray, a_ends, full: tuple, limits):
     x = np.concatenate([sd, a, h])
     vmax, amax, jmax = limits
     lam = 1.0
-    powers = ((amax, 2), (jmax, 3), (jmax, 3), (jmax, 3), (vmax, 1), (amax, 2))
+    powers = ((amax, 2), (jmax, 3), (jmax, 3), (jmax, 3), (vmax, 1), (amax, 2), (jmax, 3))
     for vals, (cap, power) in zip(nlp.values(x, full, n)[:-1], powers, strict=True):
         with np.errstate(invalid="ignore"):
             ratio = float(np.nanmax(np.abs(vals) / cap))
@@ -221,7 +241,7 @@ def choose(ratios, k: int, peaks=None) -> tuple[np.ndarray, np.ndarray]:
     """The k joints nearest to (or furthest over) their bounds at every grid point (N + 1, k)
     and on every interval (N, k), from every joint's row ratios (and peak ratios)."""
     pt = ratios[0].copy()
-    iv = np.maximum.reduce(ratios[1:])
+    iv = np.maximum.reduce(ratios[1:6])
     if peaks is not None:
         iv = np.maximum.reduce([iv, *peaks])
         pt[:-1] = np.maximum(pt[:-1], peaks[1])
@@ -230,9 +250,11 @@ def choose(ratios, k: int, peaks=None) -> tuple[np.ndarray, np.ndarray]:
     return pick(pt), pick(iv)
 
 
-def _row_joints(pt: np.ndarray, iv: np.ndarray) -> np.ndarray:
+def _row_joints(pt: np.ndarray, iv: np.ndarray, dof: int) -> np.ndarray:
     """The joint of every inequality row of the NLP, in its order (then -1 for residuals)."""
-    parts = [pt.ravel("F")] + [iv.ravel("F")] * 5 + [np.full(iv.shape[0], -1)]
+    per_joint = len(nlp.end_intervals(iv.shape[0])) * len(nlp.END_ROW_TAUS)
+    parts = [pt.ravel("F")] + [iv.ravel("F")] * 5 + [np.repeat(np.arange(dof), per_joint),
+                                                     np.full(iv.shape[0], -1)]
     return np.concatenate(parts)
 
 
@@ -251,11 +273,14 @@ def _slowed(x: np.ndarray, n: int, peaks) -> tuple[float, np.ndarray]:
 def _locate(rows, bounds: Bounds) -> str:
     """The most violated constraint, named by kind, grid point or interval, and joint."""
     best, text = -np.inf, "none"
-    for name, rel in zip(nlp.ROW_NAMES, _ratios(rows, bounds), strict=True):
+    per_end = len(nlp.END_ROW_TAUS)
+    for g, (name, rel) in enumerate(zip(nlp.ROW_NAMES, _ratios(rows, bounds), strict=True)):
         k, j = np.unravel_index(int(np.argmax(rel)), rel.shape)
         if rel[k, j] - 1.0 > best:
             best = float(rel[k, j] - 1.0)
-            text = f"{name} {k}, joint {j} ({rel[k, j]:.4g} x its limit)"
+            where = (f"{bounds.ends[k // per_end]} (at {nlp.END_ROW_TAUS[k % per_end]:g} of its "
+                     "duration)" if g == len(nlp.ROW_NAMES) - 1 else f"{k}")
+            text = f"{name} {where}, joint {j} ({rel[k, j]:.4g} x its limit)"
     return text
 
 
@@ -288,6 +313,8 @@ def _binding(rows, bounds: Bounds, v, d1, ds, length) -> list[float]:
     vel = vel_pt[:-1] | vel_pt[1:] | np.any(r[4] >= tight, axis=1)
     acc = acc_pt[:-1] | acc_pt[1:] | np.any(r[5] >= tight, axis=1)
     jerk = np.any((r[1] >= tight) | (r[2] >= tight) | (r[3] >= tight), axis=1)
+    inside = np.any(r[6] >= tight, axis=1).reshape(len(bounds.ends), -1).any(axis=1)
+    jerk[bounds.ends] |= inside
     return [float(np.sum(ds[m]) / length) for m in (vel, acc, jerk)]
 
 
@@ -314,6 +341,8 @@ def solve(problem: Problem) -> Solution:
                               f"{MAX_AUTO_GRID_POINTS // 2}; option grid_points forces a "
                               "grid)", not_applicable=True)
         grid = make_grid(path, points=MAX_AUTO_GRID_POINTS)
+    elif int(problem.option("grid_points", 0)) <= 0:  # a shape solved before: its NLP is built
+        grid = make_grid(path, points=-(-len(grid) // GRID_BUCKET) * GRID_BUCKET)
     n, dof = len(grid) - 1, path.dof
     k = int(min(max(problem.option("joints_per_point", 2), 1), dof))
     pdata = nlp.PathData.of(path, grid)
@@ -331,7 +360,7 @@ def solve(problem: Problem) -> Solution:
                           "method's message says where)")
     toppra_duration = constant_accel_duration(grid, sd_t**2)
     x, x_ref, slowdown = warm_start(sd_t, a_ends, full, limits)
-    bounds = Bounds(n, vmax, amax, jmax)
+    bounds = Bounds(n, vmax, amax, jmax, (path.sd_start == 0.0, path.sd_end == 0.0))
     pt, iv = choose(_ratios(nlp.values(x_ref, full, n), bounds), k)
     iterations, lam, remains, rounds, reselections, last_missed = 0, None, "", 0, 0, False
     at_rest = path.sd_start == 0.0 and path.sd_end == 0.0
@@ -372,18 +401,19 @@ def solve(problem: Problem) -> Solution:
             break
         remains = (f"after {rounds} solves a limit is still exceeded between the constrained "
                    f"points by {worst - 1.0:.2e} (relative)") if worst > 1.0 or missed else ""
-        if missed:  # a left-out joint exceeds a limit: re-choose, no tightening this round
+        if missed:  # a left-out joint exceeds a limit: re-choose (and tighten)
             reselections += 1
             if last_missed and k < dof:  # the joints compete for the rows: one more per point
                 k += 1
-        else:
-            bounds.tighten(absolute, constrained_tops(rows, v, pdata.d1), limits, LIMIT_MARGIN)
+        if not missed or TIGHTEN_WHEN_MISSED:
+            tops = constrained_tops(rows, v, pdata.d1, bounds.je_free)
+            bounds.tighten(absolute, tops, limits, LIMIT_MARGIN)
         last_missed = missed
         new_pt, new_iv = choose(ratios, k, peaks)
         if new_pt.shape[1] != pt.shape[1]:
             lam = None  # a new problem size: cold start from the current solution
         else:
-            changed = _row_joints(new_pt, new_iv) != _row_joints(pt, iv)
+            changed = _row_joints(new_pt, new_iv, dof) != _row_joints(pt, iv, dof)
             lam = (lam[0], np.where(changed, 0.0, lam[1]))
         pt, iv = new_pt, new_iv
     if remains and at_rest and peaks is not None:
@@ -397,7 +427,8 @@ def solve(problem: Problem) -> Solution:
     fractions = _binding(nlp.values(x, full, n), bounds, v, pdata.d1, pdata.ds, path.length)
     waypoint_times = traj.breaks[np.searchsorted(grid, path.knots)][path.index]
     scale = [np.min(bounds.v / vmax, axis=0), np.min(bounds.a / amax, axis=0),
-             np.min(np.minimum(np.minimum(bounds.j0, bounds.j1), bounds.jm) / jmax, axis=0)]
+             np.minimum(np.min(np.minimum(np.minimum(bounds.j0, bounds.j1), bounds.jm) / jmax,
+                               axis=0), np.min(bounds.je / jmax, axis=0))]
     diags = [
         Diagnostic("path", text="the toppra method's path: clamped cubic spline through the "
                    "distinct waypoints in chord-length s (rad); only the timing differs, so a "

@@ -51,7 +51,8 @@ MIN_STEP_TIME = 1e-7
 #: multipliers)
 _COMMON = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-6,
            "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": 500,
-           "ipopt.mu_strategy": "monotone"}
+           "ipopt.mu_strategy": "monotone", "ipopt.mumps_permuting_scaling": 0,
+           "ipopt.mumps_scaling": 0, "ipopt.min_refinement_steps": 0}
 _COLD = {"ipopt.mu_init": 1e-2}
 _WARM = {"ipopt.mu_init": 1e-5, "ipopt.warm_start_init_point": "yes",
          "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
@@ -60,7 +61,13 @@ _WARM = {"ipopt.mu_init": 1e-5, "ipopt.warm_start_init_point": "yes",
 ROW_NAMES = ("acceleration at grid point", "jerk at the start of grid interval",
              "jerk at the end of grid interval", "jerk in the middle of grid interval",
              "velocity in the middle of grid interval",
-             "acceleration in the middle of grid interval")
+             "acceleration in the middle of grid interval", "jerk inside end grid interval")
+#: the first and last END_ROW_INTERVALS intervals have the jerk of every joint constrained at
+#: the local times END_ROW_TAUS (fractions of the interval) too: at an end at rest q'(s) is
+#: zero, so the joint jerk starts from zero and peaks inside the interval, far above its
+#: values at the start, middle and end
+END_ROW_INTERVALS = 2
+END_ROW_TAUS = np.arange(1, 16) / 16.0
 
 
 @dataclass
@@ -84,16 +91,28 @@ class PathData:
         return cls(np.diff(grid), path(grid, 1), path(grid, 2), grid[:-1] - path.knots[piece],
                    c[2], c[1], c[0])
 
+    @property
+    def ends(self) -> np.ndarray:
+        """The end intervals whose jerk is constrained inside (:data:`END_ROW_INTERVALS`)."""
+        return end_intervals(len(self.ds))
+
     def select(self, pt: np.ndarray | None = None, iv: np.ndarray | None = None) -> tuple:
         """The :func:`constraints` data for the joints ``pt`` (N + 1, K) at the grid points and
-        ``iv`` (N, K) on the intervals (None: every joint)."""
+        ``iv`` (N, K) on the intervals (None: every joint), then the cubic's k1, k2, k3 on the
+        end intervals for every joint."""
         def take(arr, idx):
             return arr if idx is None else np.take_along_axis(arr, idx, axis=1)
         d1s, d2s = self.d1[:-1], self.d2[:-1]
         d1e, d2e = self.d1[1:], self.d2[1:]
         return (self.ds, take(self.d1, pt), take(self.d2, pt), take(d1s, iv), take(d2s, iv),
                 take(d1e, iv), take(d2e, iv), self.off, take(self.k1, iv), take(self.k2, iv),
-                take(self.k3, iv))
+                take(self.k3, iv), self.k1[self.ends], self.k2[self.ends], self.k3[self.ends])
+
+
+def end_intervals(n: int) -> np.ndarray:
+    """Indices of the first and last :data:`END_ROW_INTERVALS` of n intervals."""
+    m = min(END_ROW_INTERVALS, n)
+    return np.unique(np.concatenate([np.arange(m), np.arange(n - m, n)]))
 
 
 def quartic(ds, v, a, h):
@@ -106,15 +125,49 @@ def quartic(ds, v, a, h):
     return c3, c4, ds - 0.5 * h * (v[:-1] + v[1:]) + f * h**2 / 12.0
 
 
-def constraints(data, v, a, h, rep):
-    """The constraint rows, in numpy or CasADi (``rep`` turns an (N,) column into (N, K)).
+def _joint_kinematics(t, v0, a0, c3, c4, off, k1, k2, k3):
+    """Joint velocity, acceleration and jerk at the local time t of intervals starting at
+    v0, a0 with the quartic's c3, c4, on the cubic k1, k2, k3 at offset off (any shapes that
+    broadcast, or CasADi matrices of one shape)."""
+    sig = off + v0 * t + 0.5 * a0 * t**2 + c3 * t**3 + c4 * t**4
+    sd = v0 + a0 * t + 3.0 * c3 * t**2 + 4.0 * c4 * t**3
+    sdd = a0 + 6.0 * c3 * t + 12.0 * c4 * t**2
+    sddd = 6.0 * c3 + 24.0 * c4 * t
+    q1 = k1 + 2.0 * k2 * sig + 3.0 * k3 * sig**2
+    q2 = 2.0 * k2 + 6.0 * k3 * sig
+    return q1 * sd, q2 * sd**2 + q1 * sdd, 6.0 * k3 * sd**3 + 3.0 * q2 * sd * sdd + q1 * sddd
+
+
+def end_spreads(n: int, dof: int, lib):
+    """Two functions for the rows inside the end intervals (E * len(END_ROW_TAUS) rows,
+    interval-major): one takes an (N,) column to those rows (its end intervals' values, each
+    repeated for every local time; times the local time if ``scaled``), the other an (E, dof)
+    matrix (each row repeated); ``lib`` numpy or casadi (then (E * T, dof) matrices)."""
+    ends, taus = end_intervals(n), END_ROW_TAUS
+    pick = np.repeat(ends, len(taus))
+    rows = np.repeat(np.arange(len(ends)), len(taus))
+    scale = np.tile(taus, len(ends))
+    if lib is np:
+        return (lambda col, scaled=False: (col[pick] * (scale if scaled else 1.0))[:, None],
+                lambda mat: mat[rows])
+    pick, rows = pick.tolist(), rows.tolist()
+    return (lambda col, scaled=False: casadi.repmat(
+                col[pick] * casadi.DM(scale) if scaled else col[pick], 1, dof),
+            lambda mat: mat[rows, :])
+
+
+def constraints(data, v, a, h, rep, spreads):
+    """The constraint rows, in numpy or CasADi (``rep`` turns an (N,) column into (N, K);
+    ``spreads``: :func:`end_spreads`).
 
     ``data``: :meth:`PathData.select`. Returns, in the order of :data:`ROW_NAMES`, the joint
     acceleration at the grid points (N + 1, K), the jerk at the start, end and middle (in time)
-    of every interval, the velocity and acceleration at the middle (N, K each), and last the
-    position residual of :func:`quartic` (N,). All exact values of the :func:`compose` result.
+    of every interval, the velocity and acceleration at the middle (N, K each), the jerk of
+    every joint inside the end intervals (E * len(END_ROW_TAUS), dof, interval-major), and last
+    the position residual of :func:`quartic` (N,). All exact values of the :func:`compose`
+    result.
     """
-    ds, d1p, d2p, d1s, d2s, d1e, d2e, off, k1, k2, k3 = data
+    ds, d1p, d2p, d1s, d2s, d1e, d2e, off, k1, k2, k3, ek1, ek2, ek3 = data
     c3, c4, gap = quartic(ds, v, a, h)
     V, A = rep(v), rep(a)
     acc = d2p * V**2 + d1p * A
@@ -122,16 +175,13 @@ def constraints(data, v, a, h, rep):
     v0, v1, a0, a1 = V[:-1, :], V[1:, :], A[:-1, :], A[1:, :]
     jerk0 = d3 * v0**3 + 3.0 * d2s * v0 * a0 + d1s * rep(6.0 * c3)
     jerk1 = d3 * v1**3 + 3.0 * d2e * v1 * a1 + d1e * rep(6.0 * c3 + 24.0 * c4 * h)
-    t = 0.5 * h
-    s_m = v[:-1] * t + 0.5 * a[:-1] * t**2 + c3 * t**3 + c4 * t**4
-    vm = rep(v[:-1] + a[:-1] * t + 3.0 * c3 * t**2 + 4.0 * c4 * t**3)
-    am = rep(a[:-1] + 6.0 * c3 * t + 12.0 * c4 * t**2)
-    jm = rep(6.0 * c3 + 24.0 * c4 * t)
-    sig = rep(off + s_m)
-    q1 = k1 + 2.0 * k2 * sig + 3.0 * k3 * sig**2
-    q2 = 2.0 * k2 + 6.0 * k3 * sig
-    return (acc, jerk0, jerk1, d3 * vm**3 + 3.0 * q2 * vm * am + q1 * jm, q1 * vm,
-            q2 * vm**2 + q1 * am, gap)
+    vm, am, jm = _joint_kinematics(*(rep(col) for col in (0.5 * h, v[:-1], a[:-1], c3, c4, off)),
+                                   k1, k2, k3)
+    spread, spread_rows = spreads
+    *_, je = _joint_kinematics(spread(h, True), *(spread(c) for c in (v[:-1], a[:-1], c3, c4,
+                                                                       off)),
+                               *(spread_rows(k) for k in (ek1, ek2, ek3)))
+    return acc, jerk0, jerk1, jm, vm, am, je, gap
 
 
 def split(x: np.ndarray, n: int):
@@ -142,7 +192,8 @@ def split(x: np.ndarray, n: int):
 def values(x: np.ndarray, data, n: int):
     """:func:`constraints` at x, in numpy."""
     v, a, h = split(x, n)
-    return constraints(data, v, a, h, lambda col: np.asarray(col)[:, None])
+    return constraints(data, v, a, h, lambda col: np.asarray(col)[:, None],
+                       end_spreads(n, data[-1].shape[1], np))
 
 
 class _Stop(casadi.Callback):
@@ -184,8 +235,9 @@ _LOCAL = threading.local()
 _CACHE_SIZE = 8
 
 
-def solver(n: int, k: int, warm: bool = False):
-    """(nlpsol, stop callback) for N = n intervals and k joints per point, cached per thread.
+def solver(n: int, k: int, dof: int, warm: bool = False):
+    """(nlpsol, stop callback) for N = n intervals, k joints per point and dof joints in all,
+    cached per thread.
 
     x = [v (n + 1), a (n + 1), h (n)]; p = the :meth:`PathData.select` arrays, column-major;
     g = the :func:`constraints` rows, column-major, residuals last.
@@ -193,15 +245,17 @@ def solver(n: int, k: int, warm: bool = False):
     cache = getattr(_LOCAL, "cache", None)
     if cache is None:
         cache = _LOCAL.cache = OrderedDict()
-    key = (n, k, warm)
+    key = (n, k, dof, warm)
     if key in cache:
         cache.move_to_end(key)
         return cache[key]
     sym = casadi.MX.sym
     v, a, h = sym("v", n + 1), sym("a", n + 1), sym("h", n)
     shapes = [(n, 1), (n + 1, k), (n + 1, k)] + [(n, k)] * 4 + [(n, 1)] + [(n, k)] * 3
+    shapes += [(len(end_intervals(n)), dof)] * 3
     data = [sym(f"p{i}", *shape) for i, shape in enumerate(shapes)]
-    rows = constraints(data, v, a, h, lambda col: casadi.repmat(col, 1, k))
+    rows = constraints(data, v, a, h, lambda col: casadi.repmat(col, 1, k),
+                       end_spreads(n, dof, casadi))
     g = casadi.vertcat(*[casadi.vec(r) for r in rows])
     p = casadi.vertcat(*[casadi.vec(d) for d in data])
     x = casadi.vertcat(v, a, h)
@@ -217,7 +271,7 @@ def solver(n: int, k: int, warm: bool = False):
 
 def run(n, k, data, x0, lbx, ubx, lbg, ubg, time_cap, deadline, lam=None):
     """One IPOPT solve. Returns (x, stats, (lam_x, lam_g))."""
-    nlp, stop = solver(n, k, lam is not None)
+    nlp, stop = solver(n, k, data[-1].shape[1], lam is not None)
     p = np.concatenate([np.ravel(d, "F") for d in data])
     args = {"x0": np.clip(x0, lbx, ubx), "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
     if lam is not None:
@@ -249,6 +303,23 @@ def compose(path, grid: np.ndarray, v: np.ndarray, a: np.ndarray, h: np.ndarray)
     return Trajectory(np.concatenate([[0.0], np.cumsum(h)]), poly)
 
 
+def _derivative(coef: np.ndarray, order: int) -> np.ndarray:
+    """Coefficients (lowest power first, along axis 1) of the order-th derivative."""
+    k = np.arange(order, coef.shape[1])
+    falling = np.prod([k - i for i in range(order)], axis=0) if order else np.ones(len(k))
+    shape = [1] * coef.ndim
+    shape[1] = len(k)
+    return coef[:, order:] * falling.reshape(shape)
+
+
+def _horner(coef: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """sum_k coef[:, k, ...] tau^k, ``tau`` broadcasting against coef[:, 0, ...]."""
+    out = np.zeros(np.broadcast_shapes(coef[:, 0].shape, tau.shape))
+    for k in range(coef.shape[1] - 1, -1, -1):
+        out = out * tau + coef[:, k]
+    return out
+
+
 def piece_peaks(traj: Trajectory, samples: int = PEAK_SAMPLES) -> list[np.ndarray]:
     """Peak |q_dot|, |q_ddot|, |q_dddot| per piece and joint, three arrays (pieces, dof).
 
@@ -258,22 +329,21 @@ def piece_peaks(traj: Trajectory, samples: int = PEAK_SAMPLES) -> list[np.ndarra
     n, dof = traj.pieces, traj.dof
     h = np.diff(traj.breaks)
     frac = np.linspace(0.0, 1.0, samples)
-    idx = np.repeat(np.arange(n), samples)
-    tau = (h[:, None] * frac[None, :]).ravel()
-    rows = np.repeat(np.arange(n), dof)
-    cols = np.tile(np.arange(dof), n)
+    tau = (h[:, None] * frac[None, :])[:, :, None]  # (n, samples, 1)
+    flat = traj.poly.transpose(0, 2, 1).reshape(n * dof, -1)  # (piece, joint) rows
+    step = np.repeat(h / (samples - 1), dof)
+    h_flat = np.repeat(h, dof)
     out = []
     for d in (1, 2, 3):
-        f = np.abs(traj.piece_values(idx, tau, d)).reshape(n, samples, dof)
+        f = np.abs(_horner(_derivative(traj.poly, d)[:, :, None, :], tau))
         best = f.max(axis=1)
         t = (h[:, None] * frac[f.argmax(axis=1)]).ravel()
-        step = np.repeat(h / (samples - 1), dof)
-        lo, hi = np.maximum(t - step, 0.0), np.minimum(t + step, np.repeat(h, dof))
+        lo, hi = np.maximum(t - step, 0.0), np.minimum(t + step, h_flat)
+        c1, c2 = _derivative(flat, d + 1), _derivative(flat, d + 2)
         for _ in range(4):
-            f1 = traj.piece_values(rows, t, d + 1)[np.arange(len(t)), cols]
-            f2 = traj.piece_values(rows, t, d + 2)[np.arange(len(t)), cols]
+            f1, f2 = _horner(c1, t), _horner(c2, t)
             with np.errstate(divide="ignore", invalid="ignore"):
                 t = np.clip(np.where(f2 != 0.0, t - f1 / f2, t), lo, hi)
-        val = np.abs(traj.piece_values(rows, t, d)[np.arange(len(t)), cols]).reshape(n, dof)
+        val = np.abs(_horner(_derivative(flat, d), t)).reshape(n, dof)
         out.append(np.maximum(best, val))
     return out
