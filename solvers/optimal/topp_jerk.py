@@ -48,6 +48,7 @@ import numpy as np
 
 from solvers.method import Method, Option
 from solvers.optimal import topp_jerk_nlp as nlp
+from solvers.optimal import topp_jerk_rows as rows
 from solvers.optimal import toppra_method
 from solvers.optimal.certificate import constant_accel_duration
 from solvers.optimal.path import (
@@ -68,11 +69,6 @@ LIMIT_MARGIN = 1e-6
 SELECT_TOL = 1e-7
 MAX_ROUNDS = 12
 TIGHTEN_WHEN_MISSED = True
-#: intervals whose peak is within NEAR (relative) of a limit have that bound lowered by their
-#: overshoot too, so that the next solve does not push them over
-NEAR = 1e-2
-#: the overshoot is applied to this power (the peak moves when the bound does)
-OVERCORRECT = 1.0
 #: an excess below this (relative, between the constrained points) is removed by slowing the
 #: whole profile down in time instead of another solve (ends at rest only)
 SCALE_BELOW = 2e-3
@@ -82,84 +78,7 @@ MAX_AUTO_GRID_POINTS = 400
 #: the automatic grid's point count is rounded up to a multiple of this, so that problems of
 #: one size share the NLP built for that grid size (:func:`topp_jerk_nlp.solver`)
 GRID_BUCKET = 16
-#: a constraint is binding when within this fraction of its bound
-BINDING_RTOL = 1e-3
 _OK_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-
-
-class Bounds:
-    """Per constrained point and joint, the bound imposed (tightened locally between solves):
-    velocity and acceleration at the grid points (N + 1, dof); jerk at interval starts, ends
-    and middles, velocity and acceleration at the middles (N, dof); jerk inside the end
-    intervals (E * len(END_ROW_TAUS), dof, interval-major), unbounded at an end that moves
-    (the rows are for the zero tangent of an end at rest)."""
-
-    def __init__(self, n: int, vmax, amax, jmax, at_rest=(True, True)) -> None:
-        self.v, self.a = np.tile(vmax, (n + 1, 1)), np.tile(amax, (n + 1, 1))
-        self.j0, self.j1, self.jm = (np.tile(jmax, (n, 1)) for _ in range(3))
-        self.vm, self.am = np.tile(vmax, (n, 1)), np.tile(amax, (n, 1))
-        self.ends = nlp.end_intervals(n)
-        self.je = np.tile(jmax, (len(self.ends) * len(nlp.END_ROW_TAUS), 1))
-        side = np.repeat(self.ends >= (n + 1) // 2, len(nlp.END_ROW_TAUS)).astype(int)
-        self.je_free = ~np.asarray(at_rest)[side]
-        self.je[self.je_free] = np.inf
-
-    def rows(self):
-        """In the order of :data:`topp_jerk_nlp.ROW_NAMES`."""
-        return (self.a, self.j0, self.j1, self.jm, self.vm, self.am, self.je)
-
-    def nlp(self, n: int, d1: np.ndarray, ends, pt: np.ndarray, iv: np.ndarray):
-        """lbx, ubx, lbg, ubg for the joints ``pt`` (grid points) and ``iv`` (intervals)."""
-        with np.errstate(divide="ignore"):
-            vcap = np.min(self.v / np.abs(d1), axis=1)  # every joint, as bounds on sd
-        inf = np.full(n + 1, np.inf)
-        lbx = np.concatenate([np.zeros(n + 1), -inf, np.full(n, nlp.MIN_STEP_TIME)])
-        ubx = np.concatenate([vcap, inf, np.full(n, np.inf)])
-        (v0, v1), (a0, a1) = ends
-        for k, ve, ae in ((0, v0, a0), (n, v1, a1)):
-            lbx[k] = ubx[k] = ve
-            lbx[n + 1 + k] = ubx[n + 1 + k] = ae
-        caps = [np.take_along_axis(r, pt if i == 0 else iv, axis=1).ravel("F")
-                for i, r in enumerate(self.rows()[:-1])] + [self.je.ravel("F")]
-        hi = np.concatenate(caps + [np.zeros(n)])
-        return lbx, ubx, -hi, hi
-
-    def tighten(self, peaks, at_points, limits, margin: float) -> None:
-        """Lower the bounds of every interval and joint whose peak is within NEAR of its
-        limit, to limit / overshoot (times 1 - 2 margin), the overshoot being the peak over the
-        largest value at the interval's constrained points. ``peaks``, ``at_points``: velocity,
-        acceleration, jerk, each (N, dof), absolute; ``limits``: the three (dof,)."""
-        factor = 1.0 - 2.0 * margin
-        groups = ((self.v, (self.vm,)), (self.a, (self.am,)), (None, (self.j0, self.j1, self.jm)))
-        per_end = len(nlp.END_ROW_TAUS)
-        for peak, top, cap, (point, per_interval) in zip(peaks, at_points, limits, groups,
-                                                         strict=True):
-            near = peak > (1.0 - NEAR) * cap
-            with np.errstate(divide="ignore", invalid="ignore"):
-                target = np.where(near & (top > 0), cap * factor * (top / peak) ** OVERCORRECT,
-                                  np.inf)
-            for arr in per_interval:
-                np.minimum(arr, target, out=arr)
-            if point is not None:
-                np.minimum(point[:-1], target, out=point[:-1])
-                np.minimum(point[1:], target, out=point[1:])
-            else:
-                np.minimum(self.je, np.repeat(target[self.ends], per_end, axis=0), out=self.je)
-                self.je[self.je_free] = np.inf
-
-
-def constrained_tops(rows, v, d1, je_free):
-    """Per interval and joint, the largest |velocity|, |acceleration|, |jerk| at its
-    constrained points (grid points at both ends, middle; inside the end intervals where
-    these rows are bounded, not ``je_free``), three (N, dof)."""
-    acc, j0, j1, jm, vm, am, je, _ = (np.abs(r) for r in rows)
-    je = np.where(je_free[:, None], 0.0, je)
-    vel = np.abs(d1) * v[:, None]
-    jerk = np.maximum.reduce([j0, j1, jm])
-    ends = nlp.end_intervals(len(jerk))
-    jerk[ends] = np.maximum(jerk[ends], je.reshape(len(ends), -1, je.shape[1]).max(axis=1))
-    return (np.maximum.reduce([vel[:-1], vel[1:], vm]),
-            np.maximum.reduce([acc[:-1], acc[1:], am]), jerk)
 
 
 def end_accelerations(path: SplinePath) -> tuple[float, float]:
@@ -217,45 +136,12 @@ def check_ends(path: SplinePath, a_ends, limits) -> None:
 def warm_start(sd: np.ndarray, a_ends, full: tuple, limits):
     """(x0, x at lambda = 1, lambda) from toppra's sd on the grid (module doc)."""
     ds = full[0]
-    n = len(ds)
     u = np.diff(sd**2) / (2.0 * ds)
     a = np.concatenate([[a_ends[0]], 0.5 * (u[:-1] + u[1:]), [a_ends[1]]])
     h = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
     x = np.concatenate([sd, a, h])
-    vmax, amax, jmax = limits
-    lam = 1.0
-    powers = ((amax, 2), (jmax, 3), (jmax, 3), (jmax, 3), (vmax, 1), (amax, 2), (jmax, 3))
-    for vals, (cap, power) in zip(nlp.values(x, full, n)[:-1], powers, strict=True):
-        with np.errstate(invalid="ignore"):
-            ratio = float(np.nanmax(np.abs(vals) / cap))
-        if np.isfinite(ratio):
-            lam = max(lam, ratio ** (1.0 / power))
+    lam = rows.slowdown_to(nlp.values(x, full, len(ds))[:-1], limits)
     return np.concatenate([sd / lam, a / lam**2, h * lam]), x, lam
-
-
-def _ratios(rows, bounds: Bounds) -> list[np.ndarray]:
-    return [np.abs(r) / c for r, c in zip(rows[:-1], bounds.rows(), strict=True)]
-
-
-def choose(ratios, k: int, peaks=None) -> tuple[np.ndarray, np.ndarray]:
-    """The k joints nearest to (or furthest over) their bounds at every grid point (N + 1, k)
-    and on every interval (N, k), from every joint's row ratios (and peak ratios)."""
-    pt = ratios[0].copy()
-    iv = np.maximum.reduce(ratios[1:6])
-    if peaks is not None:
-        iv = np.maximum.reduce([iv, *peaks])
-        pt[:-1] = np.maximum(pt[:-1], peaks[1])
-        pt[1:] = np.maximum(pt[1:], peaks[1])
-    pick = lambda r: np.sort(np.argsort(-r, axis=1, kind="stable")[:, :k], axis=1)  # noqa: E731
-    return pick(pt), pick(iv)
-
-
-def _row_joints(pt: np.ndarray, iv: np.ndarray, dof: int) -> np.ndarray:
-    """The joint of every inequality row of the NLP, in its order (then -1 for residuals)."""
-    per_joint = len(nlp.end_intervals(iv.shape[0])) * len(nlp.END_ROW_TAUS)
-    parts = [pt.ravel("F")] + [iv.ravel("F")] * 5 + [np.repeat(np.arange(dof), per_joint),
-                                                     np.full(iv.shape[0], -1)]
-    return np.concatenate(parts)
 
 
 def _slowed(x: np.ndarray, n: int, peaks) -> tuple[float, np.ndarray]:
@@ -268,20 +154,6 @@ def _slowed(x: np.ndarray, n: int, peaks) -> tuple[float, np.ndarray]:
                      for r, p in zip(peaks, (1, 2, 3), strict=True)))
     v, a, h = nlp.split(x, n)
     return lam, np.concatenate([v / lam, a / lam**2, h * lam])
-
-
-def _locate(rows, bounds: Bounds) -> str:
-    """The most violated constraint, named by kind, grid point or interval, and joint."""
-    best, text = -np.inf, "none"
-    per_end = len(nlp.END_ROW_TAUS)
-    for g, (name, rel) in enumerate(zip(nlp.ROW_NAMES, _ratios(rows, bounds), strict=True)):
-        k, j = np.unravel_index(int(np.argmax(rel)), rel.shape)
-        if rel[k, j] - 1.0 > best:
-            best = float(rel[k, j] - 1.0)
-            where = (f"{bounds.ends[k // per_end]} (at {nlp.END_ROW_TAUS[k % per_end]:g} of its "
-                     "duration)" if g == len(nlp.ROW_NAMES) - 1 else f"{k}")
-            text = f"{name} {where}, joint {j} ({rel[k, j]:.4g} x its limit)"
-    return text
 
 
 def _check_problem(problem: Problem) -> None:
@@ -301,21 +173,6 @@ def _check_problem(problem: Problem) -> None:
                           "this path is toppra's", not_applicable=True)
     check_end_velocities(problem.start_velocity, problem.end_velocity,
                          problem.limits.max_velocity)
-
-
-def _binding(rows, bounds: Bounds, v, d1, ds, length) -> list[float]:
-    """Fraction of the path length whose interval has a velocity / acceleration / jerk bound
-    active (within BINDING_RTOL) at one of its constrained points."""
-    tight = 1.0 - BINDING_RTOL
-    r = _ratios(rows, bounds)
-    vel_pt = np.any(np.abs(d1) * v[:, None] >= tight * bounds.v, axis=1)
-    acc_pt = np.any(r[0] >= tight, axis=1)
-    vel = vel_pt[:-1] | vel_pt[1:] | np.any(r[4] >= tight, axis=1)
-    acc = acc_pt[:-1] | acc_pt[1:] | np.any(r[5] >= tight, axis=1)
-    jerk = np.any((r[1] >= tight) | (r[2] >= tight) | (r[3] >= tight), axis=1)
-    inside = np.any(r[6] >= tight, axis=1).reshape(len(bounds.ends), -1).any(axis=1)
-    jerk[bounds.ends] |= inside
-    return [float(np.sum(ds[m]) / length) for m in (vel, acc, jerk)]
 
 
 def solve(problem: Problem) -> Solution:
@@ -360,8 +217,8 @@ def solve(problem: Problem) -> Solution:
                           "method's message says where)")
     toppra_duration = constant_accel_duration(grid, sd_t**2)
     x, x_ref, slowdown = warm_start(sd_t, a_ends, full, limits)
-    bounds = Bounds(n, vmax, amax, jmax, (path.sd_start == 0.0, path.sd_end == 0.0))
-    pt, iv = choose(_ratios(nlp.values(x_ref, full, n), bounds), k)
+    bounds = rows.Bounds(n, limits, (path.sd_start == 0.0, path.sd_end == 0.0))
+    pt, iv = rows.choose(rows.ratios(nlp.values(x_ref, full, n)[:-1], bounds), k)
     iterations, lam, remains, rounds, reselections, last_missed = 0, None, "", 0, 0, False
     at_rest = path.sd_start == 0.0 and path.sd_end == 0.0
     time_scale, peaks = 1.0, None
@@ -374,7 +231,7 @@ def solve(problem: Problem) -> Solution:
         problem.deadline.check()
         status = str(stats.get("return_status", ""))
         if status not in _OK_STATUS:
-            where = _locate(nlp.values(x_new, full, n), bounds)
+            where = rows.locate(nlp.values(x_new, full, n)[:-1], bounds)
             why = (f"stopped at its time cap of {time_cap:g} s" if stats["stopped"]
                    == "time cap" else f"IPOPT status {status}")
             if rounds == 1:
@@ -384,8 +241,8 @@ def solve(problem: Problem) -> Solution:
                        "solution is returned")
             break
         x, lam = x_new, lam_new
-        rows = nlp.values(x, full, n)
-        ratios = _ratios(rows, bounds)
+        values = nlp.values(x, full, n)[:-1]
+        ratios = rows.ratios(values, bounds)
         missed = max(float(r.max()) for r in ratios) - 1.0 > SELECT_TOL
         v, a, h = nlp.split(x, n)
         traj = nlp.compose(path, grid, v, a, h)
@@ -406,14 +263,14 @@ def solve(problem: Problem) -> Solution:
             if last_missed and k < dof:  # the joints compete for the rows: one more per point
                 k += 1
         if not missed or TIGHTEN_WHEN_MISSED:
-            tops = constrained_tops(rows, v, pdata.d1, bounds.je_free)
-            bounds.tighten(absolute, tops, limits, LIMIT_MARGIN)
+            tops = rows.constrained_tops(values, v, pdata.d1, bounds)
+            bounds.tighten(absolute, tops, LIMIT_MARGIN)
         last_missed = missed
-        new_pt, new_iv = choose(ratios, k, peaks)
+        new_pt, new_iv = rows.choose(ratios, k, peaks)
         if new_pt.shape[1] != pt.shape[1]:
             lam = None  # a new problem size: cold start from the current solution
         else:
-            changed = _row_joints(new_pt, new_iv, dof) != _row_joints(pt, iv, dof)
+            changed = rows.row_joints(new_pt, new_iv, dof) != rows.row_joints(pt, iv, dof)
             lam = (lam[0], np.where(changed, 0.0, lam[1]))
         pt, iv = new_pt, new_iv
     if remains and at_rest and peaks is not None:
@@ -424,11 +281,10 @@ def solve(problem: Problem) -> Solution:
     traj = nlp.compose(path, grid, v, a, h)
     solve_time = time.perf_counter() - start
     duration = traj.duration
-    fractions = _binding(nlp.values(x, full, n), bounds, v, pdata.d1, pdata.ds, path.length)
+    fractions = rows.binding(nlp.values(x, full, n)[:-1], bounds, v, pdata.d1, pdata.ds,
+                             path.length)
     waypoint_times = traj.breaks[np.searchsorted(grid, path.knots)][path.index]
-    scale = [np.min(bounds.v / vmax, axis=0), np.min(bounds.a / amax, axis=0),
-             np.minimum(np.min(np.minimum(np.minimum(bounds.j0, bounds.j1), bounds.jm) / jmax,
-                               axis=0), np.min(bounds.je / jmax, axis=0))]
+    scale = bounds.scale()
     diags = [
         Diagnostic("path", text="the toppra method's path: clamped cubic spline through the "
                    "distinct waypoints in chord-length s (rad); only the timing differs, so a "
@@ -447,8 +303,8 @@ def solve(problem: Problem) -> Solution:
                    f"{toppra_duration:.6g} s"),
         Diagnostic("jerk_binding_fraction", [fractions[2]], "",
                    "fraction of the path length (grid intervals) where a jerk bound is active "
-                   f"(within {BINDING_RTOL:g} of it) at the start, middle or end of the "
-                   "interval"),
+                   f"(within {rows.BINDING_RTOL:g} of it) at one of the interval's "
+                   "constrained times"),
         Diagnostic("acceleration_binding_fraction", [fractions[1]], ""),
         Diagnostic("velocity_binding_fraction", [fractions[0]], ""),
         Diagnostic("final_time_scale", [time_scale], "", "the last solution slowed down in "

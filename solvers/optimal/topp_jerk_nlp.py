@@ -57,11 +57,38 @@ _COLD = {"ipopt.mu_init": 1e-2}
 _WARM = {"ipopt.mu_init": 1e-5, "ipopt.warm_start_init_point": "yes",
          "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
          "ipopt.warm_start_slack_bound_push": 1e-6}
-#: names of the inequality row groups, in the order of :func:`constraints`
-ROW_NAMES = ("acceleration at grid point", "jerk at the start of grid interval",
-             "jerk at the end of grid interval", "jerk in the middle of grid interval",
-             "velocity in the middle of grid interval",
-             "acceleration in the middle of grid interval", "jerk inside end grid interval")
+#: the kinds of limit
+VELOCITY, ACCELERATION, JERK = 0, 1, 2
+KIND_NAMES = ("velocity", "acceleration", "jerk")
+#: inner constrained times of every interval (fractions of its duration) and the kinds
+#: imposed there
+INNER = ((0.25, (JERK, ACCELERATION)), (0.5, (JERK, VELOCITY, ACCELERATION)),
+         (0.75, (JERK, ACCELERATION)))
+
+
+@dataclass(frozen=True)
+class Group:
+    """A group of inequality rows: a kind of limit at ``where``: "point" (every grid point),
+    "start" / "end" (of every interval, one-sided), a fraction of every interval's duration,
+    or "ends" (inside the end intervals, :data:`END_ROW_TAUS`, every joint)."""
+
+    name: str
+    kind: int
+    where: object
+
+    @property
+    def per_interval(self) -> bool:
+        """One row per interval and chosen joint (not per grid point, not "ends")."""
+        return self.where not in ("point", "ends")
+
+
+#: the inequality row groups, in the order of :func:`constraints`
+GROUPS = (Group("acceleration at grid point", ACCELERATION, "point"),
+          Group("jerk at the start of grid interval", JERK, "start"),
+          Group("jerk at the end of grid interval", JERK, "end"),
+          *(Group(f"{KIND_NAMES[kind]} at {tau:g} of the duration of grid interval", kind, tau)
+            for tau, kinds in INNER for kind in kinds),
+          Group("jerk inside end grid interval", JERK, "ends"))
 #: the first and last END_ROW_INTERVALS intervals have the jerk of every joint constrained at
 #: the local times END_ROW_TAUS (fractions of the interval) too: at an end at rest q'(s) is
 #: zero, so the joint jerk starts from zero and peaks inside the interval, far above its
@@ -160,28 +187,29 @@ def constraints(data, v, a, h, rep, spreads):
     """The constraint rows, in numpy or CasADi (``rep`` turns an (N,) column into (N, K);
     ``spreads``: :func:`end_spreads`).
 
-    ``data``: :meth:`PathData.select`. Returns, in the order of :data:`ROW_NAMES`, the joint
-    acceleration at the grid points (N + 1, K), the jerk at the start, end and middle (in time)
-    of every interval, the velocity and acceleration at the middle (N, K each), the jerk of
-    every joint inside the end intervals (E * len(END_ROW_TAUS), dof, interval-major), and last
-    the position residual of :func:`quartic` (N,). All exact values of the :func:`compose`
-    result.
+    ``data``: :meth:`PathData.select`. Returns, in the order of :data:`GROUPS`, the joint
+    acceleration at the grid points (N + 1, K), the jerk at the start and the end of every
+    interval and the limited kinds at its inner times (N, K each), the jerk of every joint
+    inside the end intervals (E * len(END_ROW_TAUS), dof, interval-major), and last the
+    position residual of :func:`quartic` (N,). All exact values of the :func:`compose` result.
     """
     ds, d1p, d2p, d1s, d2s, d1e, d2e, off, k1, k2, k3, ek1, ek2, ek3 = data
     c3, c4, gap = quartic(ds, v, a, h)
     V, A = rep(v), rep(a)
-    acc = d2p * V**2 + d1p * A
     d3 = 6.0 * k3
     v0, v1, a0, a1 = V[:-1, :], V[1:, :], A[:-1, :], A[1:, :]
-    jerk0 = d3 * v0**3 + 3.0 * d2s * v0 * a0 + d1s * rep(6.0 * c3)
-    jerk1 = d3 * v1**3 + 3.0 * d2e * v1 * a1 + d1e * rep(6.0 * c3 + 24.0 * c4 * h)
-    vm, am, jm = _joint_kinematics(*(rep(col) for col in (0.5 * h, v[:-1], a[:-1], c3, c4, off)),
-                                   k1, k2, k3)
+    rows = [d2p * V**2 + d1p * A,
+            d3 * v0**3 + 3.0 * d2s * v0 * a0 + d1s * rep(6.0 * c3),
+            d3 * v1**3 + 3.0 * d2e * v1 * a1 + d1e * rep(6.0 * c3 + 24.0 * c4 * h)]
+    for tau, kinds in INNER:
+        at = _joint_kinematics(*(rep(col) for col in (tau * h, v[:-1], a[:-1], c3, c4, off)),
+                               k1, k2, k3)
+        rows += [at[kind] for kind in kinds]
     spread, spread_rows = spreads
     *_, je = _joint_kinematics(spread(h, True), *(spread(c) for c in (v[:-1], a[:-1], c3, c4,
                                                                        off)),
                                *(spread_rows(k) for k in (ek1, ek2, ek3)))
-    return acc, jerk0, jerk1, jm, vm, am, je, gap
+    return (*rows, je, gap)
 
 
 def split(x: np.ndarray, n: int):
