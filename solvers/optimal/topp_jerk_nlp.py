@@ -49,21 +49,21 @@ PEAK_SAMPLES = 24
 MIN_STEP_TIME = 1e-7
 #: IPOPT options of the first solve and of the re-solves (from the previous solution and its
 #: multipliers)
-_COMMON = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-6,
+_COMMON = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-5,
            "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": 500,
            "ipopt.mu_strategy": "monotone", "ipopt.mumps_permuting_scaling": 0,
            "ipopt.mumps_scaling": 0, "ipopt.min_refinement_steps": 0}
-_COLD = {"ipopt.mu_init": 1e-2}
-_WARM = {"ipopt.mu_init": 1e-5, "ipopt.warm_start_init_point": "yes",
+_COLD = {"ipopt.mu_init": 1e-3}
+_WARM = {"ipopt.mu_init": 1e-6, "ipopt.warm_start_init_point": "yes",
          "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
          "ipopt.warm_start_slack_bound_push": 1e-6}
 #: the kinds of limit
 VELOCITY, ACCELERATION, JERK = 0, 1, 2
 KIND_NAMES = ("velocity", "acceleration", "jerk")
 #: inner constrained times of every interval (fractions of its duration) and the kinds
-#: imposed there
-INNER = ((0.25, (JERK, ACCELERATION)), (0.5, (JERK, VELOCITY, ACCELERATION)),
-         (0.75, (JERK, ACCELERATION)))
+#: imposed there (rows at the quarters too bring the excess between them down, but cost
+#: IPOPT more per iteration than the rounds they save)
+INNER = ((0.5, (JERK, VELOCITY, ACCELERATION)),)
 
 
 @dataclass(frozen=True)
