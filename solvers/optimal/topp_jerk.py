@@ -77,7 +77,7 @@ SCALE_BELOW = 2e-3
 MAX_AUTO_GRID_POINTS = 400
 #: the automatic grid's point count is rounded up to a multiple of this, so that problems of
 #: one size share the NLP built for that grid size (:func:`topp_jerk_nlp.solver`)
-GRID_BUCKET = 16
+GRID_BUCKET = 8
 _OK_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
@@ -267,11 +267,8 @@ def solve(problem: Problem) -> Solution:
             bounds.tighten(absolute, tops, LIMIT_MARGIN)
         last_missed = missed
         new_pt, new_iv = rows.choose(ratios, k, peaks)
-        if new_pt.shape[1] != pt.shape[1]:
-            lam = None  # a new problem size: cold start from the current solution
-        else:
-            changed = rows.row_joints(new_pt, new_iv, dof) != rows.row_joints(pt, iv, dof)
-            lam = (lam[0], np.where(changed, 0.0, lam[1]))
+        lam = (lam[0], rows.carry_multipliers(lam[1], rows.row_keys(pt, iv, dof),
+                                              rows.row_keys(new_pt, new_iv, dof)))
         pt, iv = new_pt, new_iv
     if remains and at_rest and peaks is not None:
         time_scale, x = _slowed(x, n, peaks)

@@ -53,7 +53,7 @@ _COMMON = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipop
            "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": 500,
            "ipopt.mu_strategy": "monotone", "ipopt.mumps_permuting_scaling": 0,
            "ipopt.mumps_scaling": 0, "ipopt.min_refinement_steps": 0}
-_COLD = {"ipopt.mu_init": 1e-3}
+_COLD = {"ipopt.mu_init": 1e-4}
 _WARM = {"ipopt.mu_init": 1e-6, "ipopt.warm_start_init_point": "yes",
          "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
          "ipopt.warm_start_slack_bound_push": 1e-6}
@@ -260,23 +260,25 @@ class _Stop(casadi.Callback):
 
 
 _LOCAL = threading.local()
-_CACHE_SIZE = 8
+_CACHE_SIZE = 12
 
 
-def solver(n: int, k: int, dof: int, warm: bool = False):
-    """(nlpsol, stop callback) for N = n intervals, k joints per point and dof joints in all,
-    cached per thread.
-
-    x = [v (n + 1), a (n + 1), h (n)]; p = the :meth:`PathData.select` arrays, column-major;
-    g = the :func:`constraints` rows, column-major, residuals last.
-    """
+def _cached(key, build):
+    """``build()``, remembered per thread for the last :data:`_CACHE_SIZE` keys."""
     cache = getattr(_LOCAL, "cache", None)
     if cache is None:
         cache = _LOCAL.cache = OrderedDict()
-    key = (n, k, dof, warm)
     if key in cache:
         cache.move_to_end(key)
         return cache[key]
+    cache[key] = build()
+    if len(cache) > _CACHE_SIZE:
+        cache.popitem(last=False)
+    return cache[key]
+
+
+def _problem(n: int, k: int, dof: int) -> dict:
+    """The NLP of :func:`solver` and its derivatives (built once, for both solvers)."""
     sym = casadi.MX.sym
     v, a, h = sym("v", n + 1), sym("a", n + 1), sym("h", n)
     shapes = [(n, 1), (n + 1, k), (n + 1, k)] + [(n, k)] * 4 + [(n, 1)] + [(n, k)] * 3
@@ -287,14 +289,30 @@ def solver(n: int, k: int, dof: int, warm: bool = False):
     g = casadi.vertcat(*[casadi.vec(r) for r in rows])
     p = casadi.vertcat(*[casadi.vec(d) for d in data])
     x = casadi.vertcat(v, a, h)
-    stop = _Stop(x.shape[0], g.shape[0], p.shape[0])
-    opts = {**_COMMON, **(_WARM if warm else _COLD), "iteration_callback": stop}
-    nlp = casadi.nlpsol("topp_jerk", "ipopt", {"x": x, "p": p, "f": casadi.sum1(h), "g": g},
-                        opts)
-    cache[key] = (nlp, stop)
-    if len(cache) > _CACHE_SIZE:
-        cache.popitem(last=False)
-    return cache[key]
+    lam_f, lam_g = sym("lam_f"), sym("lam_g", g.shape[0])
+    hess = casadi.triu(casadi.hessian(casadi.dot(lam_g, g), x)[0])  # the objective is linear
+    return {"x": x, "p": p, "f": casadi.sum1(h), "g": g,
+            "jac_g": casadi.Function("nlp_jac_g", [x, p], [g, casadi.jacobian(g, x)],
+                                     ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": casadi.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hess],
+                                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])}
+
+
+def solver(n: int, k: int, dof: int, warm: bool = False):
+    """(nlpsol, stop callback) for N = n intervals, k joints per point and dof joints in all,
+    cached per thread (with the problem and its derivatives, which the first solve and the
+    re-solves share).
+
+    x = [v (n + 1), a (n + 1), h (n)]; p = the :meth:`PathData.select` arrays, column-major;
+    g = the :func:`constraints` rows, column-major, residuals last.
+    """
+    def build():
+        nlp = _cached((n, k, dof), lambda: _problem(n, k, dof))
+        stop = _Stop(nlp["x"].shape[0], nlp["g"].shape[0], nlp["p"].shape[0])
+        opts = {**_COMMON, **(_WARM if warm else _COLD), "iteration_callback": stop,
+                "jac_g": nlp["jac_g"], "hess_lag": nlp["hess_lag"]}
+        return casadi.nlpsol("topp_jerk", "ipopt", {m: nlp[m] for m in "xpfg"}, opts), stop
+    return _cached((n, k, dof, warm), build)
 
 
 def run(n, k, data, x0, lbx, ubx, lbg, ubg, time_cap, deadline, lam=None):

@@ -149,13 +149,30 @@ def _raise_points(point: np.ndarray, per_interval: np.ndarray) -> None:
     np.maximum(point[1:], per_interval, out=point[1:])
 
 
-def row_joints(pt: np.ndarray, iv: np.ndarray, dof: int) -> np.ndarray:
-    """The joint of every inequality row of the NLP, in its order (then -1 for residuals)."""
+def row_keys(pt: np.ndarray, iv: np.ndarray, dof: int) -> np.ndarray:
+    """One key per row of the NLP, in its order: its group, grid point or interval (or row
+    inside the end intervals) and joint; the residuals' keys are negative. Rows of two
+    choices of joints with one key are the same constraint."""
     n = iv.shape[0]
-    every = np.repeat(np.arange(dof), len(nlp.end_intervals(n)) * _TAUS)
-    parts = [every if g.where == "ends" else (pt if g.where == "point" else iv).ravel("F")
-             for g in nlp.GROUPS]
-    return np.concatenate(parts + [np.full(n, -1)])
+    per_end = len(nlp.end_intervals(n)) * _TAUS
+    keys = []
+    for g, group in enumerate(nlp.GROUPS):
+        if group.where == "ends":
+            index, joint = np.tile(np.arange(per_end), dof), np.repeat(np.arange(dof), per_end)
+        else:
+            sel = pt if group.where == "point" else iv
+            index, joint = np.tile(np.arange(sel.shape[0]), sel.shape[1]), sel.ravel("F")
+        keys.append((g * (n + 1) + index) * dof + joint)
+    return np.concatenate(keys + [-1 - np.arange(n)])
+
+
+def carry_multipliers(lam_g: np.ndarray, old_keys: np.ndarray, new_keys: np.ndarray):
+    """The constraint multipliers of a solve for the next one: a row's own where it is in
+    both (by :func:`row_keys`), zero for a new row."""
+    out = np.zeros(len(new_keys))
+    _, old, new = np.intersect1d(old_keys, new_keys, assume_unique=True, return_indices=True)
+    out[new] = lam_g[old]
+    return out
 
 
 def locate(rows, bounds: Bounds) -> str:
