@@ -243,3 +243,27 @@ def validate_limits(limits, names: tuple[str, ...] = ("max_velocity", "max_accel
             raise SolverError(Reason.INVALID_ARGUMENT,
                               f"{name} of joint {j} is {float(values[j])}: it "
                               "must be finite and positive")
+
+
+def grid_pieces(path: SplinePath, grid: np.ndarray) -> np.ndarray:
+    """The spline piece of every grid interval (N,): grid intervals never straddle a knot."""
+    knots = path.knots
+    return np.clip(np.searchsorted(knots, grid[:-1], side="right") - 1, 0, len(knots) - 2)
+
+
+def compose_cubic(path: SplinePath, grid: np.ndarray, motion: np.ndarray) -> np.ndarray:
+    """Coefficients (N, 3 m + 1, dof), lowest power first in the local time t, of q(s(t)) on
+    every grid interval, the spline's cubic composed with s(t) = s_i + sum_j motion[:, j]
+    t^(j + 1) (``motion`` (N, m)): exact, by powers of the polynomial s(t) - knot."""
+    piece = grid_pieces(path, grid)
+    sig = np.concatenate([(grid[:-1] - path.knots[piece])[:, None], motion], axis=1)
+    n, terms = sig.shape
+    size = 3 * (terms - 1) + 1
+    powers = np.zeros((n, 4, size))
+    powers[:, 0, 0] = 1.0
+    for p in range(1, 4):
+        prev = powers[:, p - 1, :]
+        for c in range(terms):
+            powers[:, p, c:] += sig[:, c:c + 1] * prev[:, : size - c]
+    coef = np.transpose(path.spline.c[::-1][:, piece, :], (1, 0, 2))  # (N, 4, dof)
+    return np.einsum("npk,npd->nkd", powers, coef)

@@ -8,21 +8,27 @@ Problem: the minimum duration of s(t) under the joint velocity, acceleration and
 (q_dot = q' sd, q_ddot = q'' sd^2 + q' sdd, q_dddot = q''' sd^3 + 3 q'' sd sdd + q' sddd),
 with the requested start / end velocities and zero start / end acceleration, discretised on a
 grid of the path as in :mod:`solvers.optimal.topp_jerk_nlp` (a quartic s(t) per grid interval,
-the limits imposed exactly at the grid points and at the middle of every interval) and solved
-by IPOPT. It is non-convex (TOPP3, Pham & Pham 2017); IPOPT returns a local optimum.
+the limits imposed exactly at the grid points, at the middle of every interval and inside the
+end intervals at rest; the rows and their bounds in :mod:`solvers.optimal.topp_jerk_rows`) and
+solved by IPOPT. It is non-convex (TOPP3, Pham & Pham 2017); IPOPT returns a local optimum.
+The automatic grid's point count is rounded up to a multiple of ``GRID_BUCKET``: the NLP and
+its derivatives are built once per grid size, joints per point and joint count (per thread),
+and problems of one size share them.
 
 Start point: toppra's profile (:func:`solvers.optimal.toppra_method.run_toppra`) on the same
 grid, its path acceleration averaged onto the grid points and each interval's time
 2 ds / (sd_i + sd_i+1), slowed down in time (sd / lambda, sdd / lambda^2, h * lambda) until it
 is within every limit at every constrained point (jerk-feasible).
 
-Remedies, each round re-solving from the previous solution and its multipliers:
+Remedies, each round re-solving from the previous solution and its multipliers (carried by
+row: group, grid point or interval, joint):
 
 - the joints carrying the rows at each point (``joints_per_point``) are re-chosen from every
-  joint's exact values when one left out exceeds a limit;
+  joint's exact values when one left out exceeds a limit (one more per point when that
+  happens twice in a row);
 - between the constrained points the trajectory can exceed a limit slightly: its peaks per
   piece are measured (dense samples refined by Newton steps) and the bounds of that interval
-  and joint are tightened by the ratio.
+  and joint are tightened by the ratio (in the same round as a re-choice too).
 
 An excess below ``SCALE_BELOW`` (ends at rest) is removed exactly by slowing the whole profile
 down in time (velocity / lambda, acceleration / lambda^2, jerk / lambda^3; reported as
@@ -48,6 +54,7 @@ import numpy as np
 
 from solvers.method import Method, Option
 from solvers.optimal import topp_jerk_nlp as nlp
+from solvers.optimal import topp_jerk_pieces as pieces
 from solvers.optimal import topp_jerk_rows as rows
 from solvers.optimal import toppra_method
 from solvers.optimal.certificate import constant_accel_duration
@@ -68,7 +75,6 @@ LIMIT_MARGIN = 1e-6
 #: relative excess of a left-out joint at a constrained point that re-chooses the joints
 SELECT_TOL = 1e-7
 MAX_ROUNDS = 12
-TIGHTEN_WHEN_MISSED = True
 #: an excess below this (relative, between the constrained points) is removed by slowing the
 #: whole profile down in time instead of another solve (ends at rest only)
 SCALE_BELOW = 2e-3
@@ -245,8 +251,8 @@ def solve(problem: Problem) -> Solution:
         ratios = rows.ratios(values, bounds)
         missed = max(float(r.max()) for r in ratios) - 1.0 > SELECT_TOL
         v, a, h = nlp.split(x, n)
-        traj = nlp.compose(path, grid, v, a, h)
-        absolute = nlp.piece_peaks(traj)
+        traj = pieces.compose(path, grid, v, a, h)
+        absolute = pieces.piece_peaks(traj)
         peaks = [pk / cap for pk, cap in zip(absolute, limits, strict=True)]
         worst = max(float(r.max()) for r in peaks)
         if not missed and worst <= 1.0 - LIMIT_MARGIN:
@@ -262,9 +268,8 @@ def solve(problem: Problem) -> Solution:
             reselections += 1
             if last_missed and k < dof:  # the joints compete for the rows: one more per point
                 k += 1
-        if not missed or TIGHTEN_WHEN_MISSED:
-            tops = rows.constrained_tops(values, v, pdata.d1, bounds)
-            bounds.tighten(absolute, tops, LIMIT_MARGIN)
+        bounds.tighten(absolute, rows.constrained_tops(values, v, pdata.d1, bounds),
+                       LIMIT_MARGIN)
         last_missed = missed
         new_pt, new_iv = rows.choose(ratios, k, peaks)
         lam = (lam[0], rows.carry_multipliers(lam[1], rows.row_keys(pt, iv, dof),
@@ -275,7 +280,7 @@ def solve(problem: Problem) -> Solution:
         remains += (f"; it is slowed down in time by {time_scale:.6g} so that it stays within "
                     "every limit")
     v, a, h = nlp.split(x, n)
-    traj = nlp.compose(path, grid, v, a, h)
+    traj = pieces.compose(path, grid, v, a, h)
     solve_time = time.perf_counter() - start
     duration = traj.duration
     fractions = rows.binding(nlp.values(x, full, n)[:-1], bounds, v, pdata.d1, pdata.ds,

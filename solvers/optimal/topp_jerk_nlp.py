@@ -13,22 +13,26 @@ that reaches v_i+1, a_i+1 at t = h_i (:func:`quartic`); it reaches s_i+1 when
 
 the one equality constraint per interval. s, sd, sdd are then continuous (C2 in time, the jerk
 bounded), and q(s(t)) is a cubic composed with a quartic: a degree-12 polynomial per interval,
-stored exactly (:func:`compose`).
+stored exactly (:func:`topp_jerk_pieces.compose`).
 
 The joint limits (q_dot = q' sd, q_ddot = q'' sd^2 + q' sdd,
-q_dddot = q''' sd^3 + 3 q'' sd sdd + q' sddd) are imposed, exactly for this trajectory,
-on the velocity and acceleration at every grid point, on the jerk at the start and the end of
-every interval (sddd and q''' are the interval's), and on the velocity, acceleration and jerk
-at the middle in time of every interval (:func:`constraints`). Between these points the
-trajectory can still exceed a limit a little; the method measures it (:func:`piece_peaks`) and
-tightens.
+q_dddot = q''' sd^3 + 3 q'' sd sdd + q' sddd) are imposed, exactly for this trajectory, on the
+row groups of :data:`GROUPS`: the acceleration at every grid point, the jerk at the start and
+the end of every interval (sddd and q''' are the interval's), the velocity, acceleration and
+jerk at the middle in time of every interval, and the jerk of every joint at sixteenths of the
+first and last :data:`END_ROW_INTERVALS` intervals (:func:`constraints`). Between these points
+the trajectory can still exceed a limit a little; the method measures it
+(:func:`topp_jerk_pieces.piece_peaks`) and tightens.
 
-Size: most of the 6 N dof inequality rows are far from their bound, and IPOPT's cost per
-iteration grows with the rows. So each grid point and each interval carries the rows of only
-``K`` joints (the ones nearest to their limits there, re-chosen after every solve from all
-joints' exact values): the problem is built once per (N, K) per thread as matrix-valued
-CasADi MX expressions, the chosen joints' path data being parameters. The velocity limits of
-all joints are variable bounds on sd (cheap), always all imposed.
+Size: most of the inequality rows are far from their bound, and IPOPT's cost per iteration
+grows with the rows. So each grid point and each interval carries the rows of only ``K``
+joints (the ones nearest to their limits there, re-chosen after every solve from all joints'
+exact values): the problem is built once per (N, K, dof) per thread as matrix-valued CasADi MX
+expressions, the chosen joints' path data being parameters, with its Jacobian and Lagrangian
+Hessian, which the first solve and the re-solves (other IPOPT options) share. The velocity
+limits of all joints are variable bounds on sd (cheap), always all imposed. MUMPS runs
+without its matrix scaling and iterative refinement: on these systems that costs no
+iterations and saves a third of IPOPT's time.
 """
 
 from __future__ import annotations
@@ -41,10 +45,8 @@ from dataclasses import dataclass
 import casadi
 import numpy as np
 
-from solvers.trajectory import Trajectory
+from solvers.optimal.path import grid_pieces
 
-#: samples per piece of the between-constrained-points peak measure (then Newton-refined)
-PEAK_SAMPLES = 24
 #: smallest interval duration the NLP may choose, s
 MIN_STEP_TIME = 1e-7
 #: IPOPT options of the first solve and of the re-solves (from the previous solution and its
@@ -112,8 +114,7 @@ class PathData:
 
     @classmethod
     def of(cls, path, grid: np.ndarray) -> PathData:
-        piece = np.clip(np.searchsorted(path.knots, grid[:-1], side="right") - 1, 0,
-                        len(path.knots) - 2)
+        piece = grid_pieces(path, grid)
         c = path.spline.c[:, piece, :]  # highest power first
         return cls(np.diff(grid), path(grid, 1), path(grid, 2), grid[:-1] - path.knots[piece],
                    c[2], c[1], c[0])
@@ -328,68 +329,3 @@ def run(n, k, data, x0, lbx, ubx, lbg, ubg, time_cap, deadline, lam=None):
     stats["stopped"] = stop.stopped
     return (np.asarray(sol["x"]).ravel(), stats,
             (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()))
-
-
-def compose(path, grid: np.ndarray, v: np.ndarray, a: np.ndarray, h: np.ndarray) -> Trajectory:
-    """The exact q(s(t)): each interval's quartic composed with the spline's cubic there, a
-    degree-12 polynomial in the local time."""
-    n = len(h)
-    c3, c4, _ = quartic(np.diff(grid), v, a, h)
-    knots = path.knots
-    piece = np.clip(np.searchsorted(knots, grid[:-1], side="right") - 1, 0, len(knots) - 2)
-    sig = np.stack([grid[:-1] - knots[piece], v[:-1], 0.5 * a[:-1], c3, c4], axis=1)
-    powers = np.zeros((n, 4, 13))
-    powers[:, 0, 0] = 1.0
-    for p in range(1, 4):
-        prev = powers[:, p - 1, :]
-        for c in range(5):
-            powers[:, p, c:] += sig[:, c:c + 1] * prev[:, : 13 - c]
-    coef = np.transpose(path.spline.c[::-1][:, piece, :], (1, 0, 2))  # (n, 4, dof)
-    poly = np.einsum("npk,npd->nkd", powers, coef)
-    return Trajectory(np.concatenate([[0.0], np.cumsum(h)]), poly)
-
-
-def _derivative(coef: np.ndarray, order: int) -> np.ndarray:
-    """Coefficients (lowest power first, along axis 1) of the order-th derivative."""
-    k = np.arange(order, coef.shape[1])
-    falling = np.prod([k - i for i in range(order)], axis=0) if order else np.ones(len(k))
-    shape = [1] * coef.ndim
-    shape[1] = len(k)
-    return coef[:, order:] * falling.reshape(shape)
-
-
-def _horner(coef: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """sum_k coef[:, k, ...] tau^k, ``tau`` broadcasting against coef[:, 0, ...]."""
-    out = np.zeros(np.broadcast_shapes(coef[:, 0].shape, tau.shape))
-    for k in range(coef.shape[1] - 1, -1, -1):
-        out = out * tau + coef[:, k]
-    return out
-
-
-def piece_peaks(traj: Trajectory, samples: int = PEAK_SAMPLES) -> list[np.ndarray]:
-    """Peak |q_dot|, |q_ddot|, |q_dddot| per piece and joint, three arrays (pieces, dof).
-
-    ``samples`` points per piece (both ends, one-sided), then each piece's and joint's largest
-    sample refined by Newton steps on the next derivative, kept within its neighbours.
-    """
-    n, dof = traj.pieces, traj.dof
-    h = np.diff(traj.breaks)
-    frac = np.linspace(0.0, 1.0, samples)
-    tau = (h[:, None] * frac[None, :])[:, :, None]  # (n, samples, 1)
-    flat = traj.poly.transpose(0, 2, 1).reshape(n * dof, -1)  # (piece, joint) rows
-    step = np.repeat(h / (samples - 1), dof)
-    h_flat = np.repeat(h, dof)
-    out = []
-    for d in (1, 2, 3):
-        f = np.abs(_horner(_derivative(traj.poly, d)[:, :, None, :], tau))
-        best = f.max(axis=1)
-        t = (h[:, None] * frac[f.argmax(axis=1)]).ravel()
-        lo, hi = np.maximum(t - step, 0.0), np.minimum(t + step, h_flat)
-        c1, c2 = _derivative(flat, d + 1), _derivative(flat, d + 2)
-        for _ in range(4):
-            f1, f2 = _horner(c1, t), _horner(c2, t)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = np.clip(np.where(f2 != 0.0, t - f1 / f2, t), lo, hi)
-        val = np.abs(_horner(_derivative(flat, d), t)).reshape(n, dof)
-        out.append(np.maximum(best, val))
-    return out

@@ -27,7 +27,7 @@ import toppra.algorithm as talgo
 import toppra.constraint as tconstraint
 
 from solvers.optimal.certificate import constant_accel_duration
-from solvers.optimal.path import SplinePath
+from solvers.optimal.path import SplinePath, compose_cubic, grid_pieces
 from solvers.problem import Problem, Reason, SolverError
 from solvers.trajectory import Trajectory
 
@@ -68,19 +68,7 @@ def compose(path: SplinePath, grid: np.ndarray, sd: np.ndarray) -> Trajectory:
                           f"(s = {grid[i]:.6g} .. {grid[i + 1]:.6g} rad): the motion stops there")
     dt = 2.0 * ds / den
     u = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
-    knots = path.knots
-    coef = path.spline.c  # (4, m, dof), highest power first, in s - knot
-    piece = np.clip(np.searchsorted(knots, grid[:-1], side="right") - 1, 0, len(knots) - 2)
-    n = len(ds)
-    sig = np.stack([grid[:-1] - knots[piece], sd[:-1], 0.5 * u], axis=1)  # (n, 3)
-    powers = np.zeros((n, 4, 7))
-    powers[:, 0, 0] = 1.0
-    for p in range(1, 4):
-        prev = powers[:, p - 1, :]
-        for a in range(3):
-            powers[:, p, a:] += sig[:, a:a + 1] * prev[:, : 7 - a]
-    c = np.transpose(coef[::-1][:, piece, :], (1, 0, 2))  # (n, 4, dof), lowest power first
-    poly = np.einsum("npk,npd->nkd", powers, c)
+    poly = compose_cubic(path, grid, np.stack([sd[:-1], 0.5 * u], axis=1))
     breaks = np.concatenate([[0.0], np.cumsum(dt)])
     return Trajectory(breaks, poly)
 
@@ -105,7 +93,7 @@ def interval_peaks(path: SplinePath, grid: np.ndarray,
     x = sd**2
     u = ((x[1:] - x[:-1]) / (2.0 * ds))[:, None]
     knots = path.knots
-    piece = np.clip(np.searchsorted(knots, grid[:-1], side="right") - 1, 0, len(knots) - 2)
+    piece = grid_pieces(path, grid)
     c = path.spline.c[::-1][:, piece, :]  # (4, n, dof), c[p] multiplies tau^p
     lo = (grid[:-1] - knots[piece])[:, None]
     hi = lo + ds[:, None]

@@ -208,3 +208,22 @@ def test_too_many_waypoints_for_the_automatic_grid_is_not_applicable():
     q = np.cumsum(np.random.default_rng(3).uniform(-0.2, 0.2, (260, 6)), axis=0)
     result = _run(_problem(q))
     assert result.status == "NOT_APPLICABLE" and "grid_points" in result.message
+
+
+def test_peak_measure_between_the_constrained_points_matches_a_dense_sample():
+    # the oracle: the trajectory's own evaluation at 4000 local times per piece, both ends
+    # included (one-sided); the measure (samples refined by Newton steps) may only be
+    # (slightly) above it, never below
+    from solvers.optimal.topp_jerk_pieces import piece_peaks
+    from solvers.trajectory import Trajectory
+
+    rng = np.random.default_rng(5)
+    breaks = np.concatenate([[0.0], np.cumsum(rng.uniform(0.05, 0.2, 6))])
+    traj = Trajectory(breaks, rng.normal(size=(6, 13, 2)))
+    measured = piece_peaks(traj)
+    for i in range(traj.pieces):
+        tau = np.linspace(0.0, breaks[i + 1] - breaks[i], 4000)
+        for d, peak in zip((1, 2, 3), measured, strict=True):
+            dense = np.max(np.abs(traj.piece_values(np.full(len(tau), i), tau, d)), axis=0)
+            assert np.all(peak[i] >= dense * (1 - 1e-9))
+            np.testing.assert_allclose(peak[i], dense, rtol=1e-5)
