@@ -17,6 +17,11 @@
   directory, each in a fresh subprocess, alternating for three rounds), so the ratios come
   from one run.
 
+- ``topp_jerk``: next to toppra on 50 seeded problems (dense check, distance from toppra's
+  path, duration ratios, a 4x finer reference on 10 of them, solve wall and CPU times), and
+  its solve time against the commit before its speed-up (:data:`TOPP_JERK_BASELINE`), each
+  tree in fresh processes, alternating.
+
 Every measurement is cold: the toppra timing memo (:func:`toppra_timing.time_path`, which
 lets ruckig reuse toppra's timing within one Plan) is cleared before each repetition.
 
@@ -244,6 +249,83 @@ def plan_time(baseline: str | None = BASELINE, rounds: int = 3) -> dict:
     return out
 
 
+#: the commit before topp_jerk's speed-up (issue 12): the tree topp_jerk is timed against
+TOPP_JERK_BASELINE = "e784c2c"
+#: run in a fresh interpreter with the tree under test first on sys.path; prints one JSON line:
+#: per seed the CPU and wall time of one topp_jerk solve and of one toppra solve
+_TIME_TOPP_JERK = r"""
+import json, sys, time
+import numpy as np
+import solvers
+from solvers.methods import METHODS
+from solvers.problem import Limits, Problem
+
+LIM = Limits(np.array([2.0, 2.0, 2.5, 3.0, 3.0, 3.5]), np.array([4.0, 4.0, 5.0, 8.0, 8.0, 10.0]),
+             np.array([20.0, 20.0, 25.0, 40.0, 40.0, 50.0]))
+
+def problem(seed):
+    q = np.random.default_rng(seed).uniform(-1.5, 1.5, (8, 6))
+    return Problem(tuple(f"j{i}" for i in range(6)), q, LIM)
+
+jerk, tp = METHODS["topp_jerk"], METHODS["toppra"]
+j_opts = jerk.option_defaults()
+tp_opts = {**tp.option_defaults(), "certificate": 0, "doubling_check": 0}
+jerk.solve(problem(99).with_options(j_opts))  # imports, first calls
+out = {"module": solvers.__file__, "cpu": [], "wall": [], "toppra_cpu": [], "toppra_wall": []}
+for seed in range(int(sys.argv[1])):
+    for m, opts, key in ((tp, tp_opts, "toppra_"), (jerk, j_opts, "")):
+        p = problem(seed).with_options(opts)
+        c, w = time.process_time(), time.perf_counter()
+        m.solve(p)
+        out[key + "cpu"].append(time.process_time() - c)
+        out[key + "wall"].append(time.perf_counter() - w)
+print(json.dumps(out))
+"""
+
+
+def _time_topp_jerk(root: Path, seeds: int) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")])
+    out = subprocess.run([sys.executable, "-c", _TIME_TOPP_JERK, str(seeds)], env=env,
+                         cwd=str(root), capture_output=True, text=True, check=True)
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    if not res["module"].startswith(str(root)):
+        raise RuntimeError(f"timed {res['module']}, not the tree in {root}")
+    return res
+
+
+def topp_jerk_vs_baseline(baseline: str | None = TOPP_JERK_BASELINE, rounds: int = 3,
+                          seeds: int = 12) -> dict:
+    """topp_jerk's solve times (CPU and wall, median over ``seeds`` seeded problems, each in
+    a fresh process: NLP builds included) for this tree and ``baseline``, alternating for
+    ``rounds``, beside toppra's in the same processes; each ratio is the median of the
+    per-round ratios of medians."""
+    out: dict = {"baseline_commit": baseline, "rounds": rounds, "seeds": seeds, "per_round": []}
+    med = statistics.median
+    with tempfile.TemporaryDirectory() as tmp:
+        if baseline:
+            archive = subprocess.run(["git", "-C", str(REPO), "archive", baseline],
+                                     capture_output=True, check=True).stdout
+            subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        for _ in range(rounds):
+            row = {}
+            if baseline:
+                row["before"] = _time_topp_jerk(Path(tmp), seeds)
+            row["after"] = _time_topp_jerk(REPO, seeds)
+            out["per_round"].append({side: {k: med(v) for k, v in r.items() if k != "module"}
+                                     for side, r in row.items()})
+    rounds_ = out["per_round"]
+    for side in ("before", "after") if baseline else ("after",):
+        out[side] = {k: med(r[side][k] for r in rounds_) for k in rounds_[0][side]}
+        out[f"{side}_cpu_over_toppra"] = med(r[side]["cpu"] / r[side]["toppra_cpu"]
+                                              for r in rounds_)
+    if baseline:
+        for key in ("cpu", "wall"):
+            out[f"after_over_before_{key}"] = med(r["after"][key] / r["before"][key]
+                                                  for r in rounds_)
+    return out
+
+
 def bench_plan(problem: Problem) -> list[dict]:
     rows = []
     _cold()
@@ -264,6 +346,24 @@ def bench_plan(problem: Problem) -> list[dict]:
     return rows
 
 
+def _cpu_timed(method):
+    """``method`` whose solve also records its CPU time (s) in the list ``.cpu``."""
+    from dataclasses import replace  # noqa: PLC0415
+
+    cpu: list[float] = []
+
+    def solve(problem):
+        start = time.process_time()
+        try:
+            return method.solve(problem)
+        finally:
+            cpu.append(time.process_time() - start)
+
+    timed = replace(method, solve=solve)
+    object.__setattr__(timed, "cpu", cpu)
+    return timed
+
+
 def bench_topp_jerk(seeds: int = 50, reference_seeds: int = 10) -> dict:
     """topp_jerk next to toppra on ``seeds`` seeded problems (same run, alternating): the dense
     check, the distance of its samples from toppra's path (projection onto a toppra
@@ -274,7 +374,7 @@ def bench_topp_jerk(seeds: int = 50, reference_seeds: int = 10) -> dict:
 
     from solvers.plan import run_method  # noqa: PLC0415
 
-    jerk, tp = METHODS["topp_jerk"], METHODS["toppra"]
+    jerk, tp = _cpu_timed(METHODS["topp_jerk"]), _cpu_timed(METHODS["toppra"])
     tp_opts = {**tp.option_defaults(), "certificate": 0, "doubling_check": 0}
     rows = []
     for seed in range(seeds):
@@ -283,6 +383,7 @@ def bench_topp_jerk(seeds: int = 50, reference_seeds: int = 10) -> dict:
         r_j = run_method(jerk, problem.with_options(jerk.option_defaults()))
         row = {"seed": seed, "status": r_j.status, "reason": r_j.reason,
                "toppra_solve_s": r_tp.solve_time, "topp_jerk_solve_s": r_j.solve_time,
+               "toppra_solve_cpu_s": tp.cpu[-1], "topp_jerk_solve_cpu_s": jerk.cpu[-1],
                "toppra_duration_s": r_tp.trajectory.duration}
         if r_j.ok:
             diag = {d.name: d for d in r_j.diagnostics}
@@ -327,6 +428,8 @@ def bench_topp_jerk(seeds: int = 50, reference_seeds: int = 10) -> dict:
             if r.get("duration_over_4x_reference") is not None]
     t_j = [r["topp_jerk_solve_s"] for r in rows]
     t_tp = [r["toppra_solve_s"] for r in rows]
+    c_j = [r["topp_jerk_solve_cpu_s"] for r in rows]
+    c_tp = [r["toppra_solve_cpu_s"] for r in rows]
     summary = {
         "seeds": seeds, "ok": len(ok),
         "limit_violations": sum(1 for r in ok if not r["limits_ok"]),
@@ -341,6 +444,11 @@ def bench_topp_jerk(seeds: int = 50, reference_seeds: int = 10) -> dict:
         "topp_jerk_solve_max_s": max(t_j),
         "toppra_solve_median_s": statistics.median(t_tp),
         "solve_time_ratio_of_medians": statistics.median(t_j) / statistics.median(t_tp),
+        "topp_jerk_solve_cpu_median_s": statistics.median(c_j),
+        "topp_jerk_solve_cpu_max_s": max(c_j),
+        "toppra_solve_cpu_median_s": statistics.median(c_tp),
+        "solve_cpu_ratio_of_medians": statistics.median(c_j) / statistics.median(c_tp),
+        "grid_sizes": len({r.get("grid_points") for r in ok}),
     }
     print(f"topp_jerk over {seeds} seeds: {len(ok)} OK, {summary['limit_violations']} with a "
           f"limit exceeded on the dense check; max distance from toppra's path "
@@ -351,7 +459,11 @@ def bench_topp_jerk(seeds: int = 50, reference_seeds: int = 10) -> dict:
           f"{1e3 * summary['topp_jerk_solve_median_s']:.0f} ms (max "
           f"{1e3 * summary['topp_jerk_solve_max_s']:.0f} ms) vs toppra "
           f"{1e3 * summary['toppra_solve_median_s']:.1f} ms, ratio "
-          f"{summary['solve_time_ratio_of_medians']:.0f}x")
+          f"{summary['solve_time_ratio_of_medians']:.0f}x; CPU median "
+          f"{1e3 * summary['topp_jerk_solve_cpu_median_s']:.0f} ms (max "
+          f"{1e3 * summary['topp_jerk_solve_cpu_max_s']:.0f} ms) vs toppra "
+          f"{1e3 * summary['toppra_solve_cpu_median_s']:.1f} ms, ratio "
+          f"{summary['solve_cpu_ratio_of_medians']:.0f}x")
     return {"summary": summary, "per_seed": rows}
 
 
@@ -371,6 +483,7 @@ def main(argv: list[str] | None = None) -> dict:
         "ruckig": bench_ruckig(problem),
         "plan": bench_plan(problem),
         "topp_jerk": bench_topp_jerk(),
+        "topp_jerk_vs_baseline": topp_jerk_vs_baseline(),
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(out, indent=2))
@@ -408,6 +521,14 @@ def main(argv: list[str] | None = None) -> dict:
     if "after_over_before_plan_8" in pt:
         print(f"after / before: 6x8 {pt['after_over_before_plan_8']:.3f}, 6x512 "
               f"{pt['after_over_before_plan_512']:.3f}")
+    tj = out["topp_jerk_vs_baseline"]
+    if "before" in tj:
+        print(f"topp_jerk solve, fresh processes ({tj['seeds']} seeds x {tj['rounds']} rounds): "
+              f"CPU median {1e3 * tj['after']['cpu']:.0f} ms (toppra "
+              f"{1e3 * tj['after']['toppra_cpu']:.1f} ms, x{tj['after_cpu_over_toppra']:.1f}) "
+              f"vs {tj['baseline_commit']} {1e3 * tj['before']['cpu']:.0f} ms (x"
+              f"{tj['before_cpu_over_toppra']:.1f}); after / before CPU "
+              f"{tj['after_over_before_cpu']:.3f}, wall {tj['after_over_before_wall']:.3f}")
     print(f"written to {RESULTS}")
     return out
 
