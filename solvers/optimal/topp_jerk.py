@@ -28,7 +28,8 @@ row: group, grid point or interval, joint):
   happens twice in a row);
 - between the constrained points the trajectory can exceed a limit slightly: its peaks per
   piece are measured (dense samples refined by Newton steps) and the bounds of that interval
-  and joint are tightened by the ratio (in the same round as a re-choice too).
+  and joint are tightened by the ratio (not in a round that re-chooses: the solution it
+  measures breaks a row it did not carry, and tightening from it makes the re-solve slow).
 
 An excess below ``SCALE_BELOW`` (ends at rest) is removed exactly by slowing the whole profile
 down in time (velocity / lambda, acceleration / lambda^2, jerk / lambda^3; reported as
@@ -264,12 +265,13 @@ def solve(problem: Problem) -> Solution:
             break
         remains = (f"after {rounds} solves a limit is still exceeded between the constrained "
                    f"points by {worst - 1.0:.2e} (relative)") if worst > 1.0 or missed else ""
-        if missed:  # a left-out joint exceeds a limit: re-choose (and tighten)
+        if missed:  # a left-out joint exceeds a limit: re-choose, no tightening this round
             reselections += 1
             if last_missed and k < dof:  # the joints compete for the rows: one more per point
                 k += 1
-        bounds.tighten(absolute, rows.constrained_tops(values, v, pdata.d1, bounds),
-                       LIMIT_MARGIN)
+        else:
+            bounds.tighten(absolute, rows.constrained_tops(values, v, pdata.d1, bounds),
+                           LIMIT_MARGIN)
         last_missed = missed
         new_pt, new_iv = rows.choose(ratios, k, peaks)
         lam = (lam[0], rows.carry_multipliers(lam[1], rows.row_keys(pt, iv, dof),
