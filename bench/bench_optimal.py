@@ -206,30 +206,41 @@ print(json.dumps(summary))
 """
 
 
-def _time_plan(root: Path) -> dict:
+def _run_in(root: Path, script: str, *args: str) -> dict:
+    """The JSON line ``script`` prints, run in a fresh interpreter in the tree ``root``."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")])
-    out = subprocess.run([sys.executable, "-c", _TIME_PLAN], env=env, cwd=str(root),
+    out = subprocess.run([sys.executable, "-c", script, *args], env=env, cwd=str(root),
                          capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def plan_time(baseline: str | None = BASELINE, rounds: int = 3) -> dict:
-    """Whole-Plan times of this tree and of ``baseline``, alternating (before, after) for
-    ``rounds`` rounds; each figure is the median over the rounds of the per-round medians,
-    and each ratio the median of the per-round ratios (the machine's load changes)."""
-    out: dict = {"baseline_commit": baseline, "rounds": rounds, "per_round": []}
+def _alternate(baseline: str | None, rounds: int, measure) -> list[dict]:
+    """Per round {"before": measure(baseline tree), "after": measure(this tree)}, the
+    baseline (``git archive`` of it) first in every round; without a baseline only "after"."""
+    out = []
     with tempfile.TemporaryDirectory() as tmp:
         if baseline:
             archive = subprocess.run(["git", "-C", str(REPO), "archive", baseline],
                                      capture_output=True, check=True).stdout
             subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
         for _ in range(rounds):
-            row = {}
-            if baseline:
-                row["before"] = _time_plan(Path(tmp))
-            row["after"] = _time_plan(REPO)
-            out["per_round"].append(row)
+            row = {"before": measure(Path(tmp))} if baseline else {}
+            row["after"] = measure(REPO)
+            out.append(row)
+    return out
+
+
+def _time_plan(root: Path) -> dict:
+    return _run_in(root, _TIME_PLAN)
+
+
+def plan_time(baseline: str | None = BASELINE, rounds: int = 3) -> dict:
+    """Whole-Plan times of this tree and of ``baseline``, alternating (before, after) for
+    ``rounds`` rounds; each figure is the median over the rounds of the per-round medians,
+    and each ratio the median of the per-round ratios (the machine's load changes)."""
+    out: dict = {"baseline_commit": baseline, "rounds": rounds,
+                 "per_round": _alternate(baseline, rounds, _time_plan)}
     sides = ["before", "after"] if baseline else ["after"]
     for side in sides:
         runs = [r[side] for r in out["per_round"]]
@@ -284,11 +295,7 @@ print(json.dumps(out))
 
 
 def _time_topp_jerk(root: Path, seeds: int) -> dict:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")])
-    out = subprocess.run([sys.executable, "-c", _TIME_TOPP_JERK, str(seeds)], env=env,
-                         cwd=str(root), capture_output=True, text=True, check=True)
-    res = json.loads(out.stdout.strip().splitlines()[-1])
+    res = _run_in(root, _TIME_TOPP_JERK, str(seeds))
     if not res["module"].startswith(str(root)):
         raise RuntimeError(f"timed {res['module']}, not the tree in {root}")
     return res
@@ -300,20 +307,11 @@ def topp_jerk_vs_baseline(baseline: str | None = TOPP_JERK_BASELINE, rounds: int
     a fresh process: NLP builds included) for this tree and ``baseline``, alternating for
     ``rounds``, beside toppra's in the same processes; each ratio is the median of the
     per-round ratios of medians."""
-    out: dict = {"baseline_commit": baseline, "rounds": rounds, "seeds": seeds, "per_round": []}
     med = statistics.median
-    with tempfile.TemporaryDirectory() as tmp:
-        if baseline:
-            archive = subprocess.run(["git", "-C", str(REPO), "archive", baseline],
-                                     capture_output=True, check=True).stdout
-            subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-        for _ in range(rounds):
-            row = {}
-            if baseline:
-                row["before"] = _time_topp_jerk(Path(tmp), seeds)
-            row["after"] = _time_topp_jerk(REPO, seeds)
-            out["per_round"].append({side: {k: med(v) for k, v in r.items() if k != "module"}
-                                     for side, r in row.items()})
+    per_round = _alternate(baseline, rounds, lambda root: _time_topp_jerk(root, seeds))
+    out: dict = {"baseline_commit": baseline, "rounds": rounds, "seeds": seeds,
+                 "per_round": [{side: {k: med(v) for k, v in r.items() if k != "module"}
+                                for side, r in row.items()} for row in per_round]}
     rounds_ = out["per_round"]
     for side in ("before", "after") if baseline else ("after",):
         out[side] = {k: med(r[side][k] for r in rounds_) for k in rounds_[0][side]}
