@@ -28,8 +28,9 @@ row: group, grid point or interval, joint):
   happens twice in a row);
 - between the constrained points the trajectory can exceed a limit slightly: its peaks per
   piece are measured (dense samples refined by Newton steps) and the bounds of that interval
-  and joint are tightened by the ratio (not in a round that re-chooses: the solution it
-  measures breaks a row it did not carry, and tightening from it makes the re-solve slow).
+  and joint are tightened by the ratio (in a round that re-chooses only when the left-out
+  rows are exceeded by less than ``TIGHTEN_MISSED_BELOW``: a solution further off is no
+  measure, and tightening from it makes the re-solve slow).
 
 An excess below ``SCALE_BELOW`` (ends at rest) is removed exactly by slowing the whole profile
 down in time (velocity / lambda, acceleration / lambda^2, jerk / lambda^3; reported as
@@ -75,6 +76,9 @@ from solvers.trajectory import hold
 LIMIT_MARGIN = 1e-6
 #: relative excess of a left-out joint at a constrained point that re-chooses the joints
 SELECT_TOL = 1e-7
+#: below this excess of a left-out joint the bounds are tightened in the same round too; a
+#: larger one leaves a solution too far off to measure the peaks on (its re-solve is slow)
+TIGHTEN_MISSED_BELOW = 5e-2
 MAX_ROUNDS = 12
 #: an excess below this (relative, between the constrained points) is removed by slowing the
 #: whole profile down in time instead of another solve (ends at rest only)
@@ -250,7 +254,8 @@ def solve(problem: Problem) -> Solution:
         x, lam = x_new, lam_new
         values = nlp.values(x, full, n)[:-1]
         ratios = rows.ratios(values, bounds)
-        missed = max(float(r.max()) for r in ratios) - 1.0 > SELECT_TOL
+        over = max(float(r.max()) for r in ratios) - 1.0
+        missed = over > SELECT_TOL
         v, a, h = nlp.split(x, n)
         traj = pieces.compose(path, grid, v, a, h)
         absolute = pieces.piece_peaks(traj)
@@ -265,11 +270,11 @@ def solve(problem: Problem) -> Solution:
             break
         remains = (f"after {rounds} solves a limit is still exceeded between the constrained "
                    f"points by {worst - 1.0:.2e} (relative)") if worst > 1.0 or missed else ""
-        if missed:  # a left-out joint exceeds a limit: re-choose, no tightening this round
+        if missed:  # a left-out joint exceeds a limit: re-choose
             reselections += 1
             if last_missed and k < dof:  # the joints compete for the rows: one more per point
                 k += 1
-        else:
+        if over <= TIGHTEN_MISSED_BELOW:
             bounds.tighten(absolute, rows.constrained_tops(values, v, pdata.d1, bounds),
                            LIMIT_MARGIN)
         last_missed = missed
