@@ -8,21 +8,29 @@ Problem: the minimum duration of s(t) under the joint velocity, acceleration and
 (q_dot = q' sd, q_ddot = q'' sd^2 + q' sdd, q_dddot = q''' sd^3 + 3 q'' sd sdd + q' sddd),
 with the requested start / end velocities and zero start / end acceleration, discretised on a
 grid of the path as in :mod:`solvers.optimal.topp_jerk_nlp` (a quartic s(t) per grid interval,
-the limits imposed exactly at the grid points and at the middle of every interval) and solved
-by IPOPT. It is non-convex (TOPP3, Pham & Pham 2017); IPOPT returns a local optimum.
+the limits imposed exactly at the grid points, at the middle of every interval and inside the
+end intervals at rest; the rows and their bounds in :mod:`solvers.optimal.topp_jerk_rows`) and
+solved by IPOPT. It is non-convex (TOPP3, Pham & Pham 2017); IPOPT returns a local optimum.
+The automatic grid's point count is rounded up to a multiple of ``GRID_BUCKET``: the NLP and
+its derivatives are built once per grid size, joints per point and joint count (per thread),
+and problems of one size share them.
 
 Start point: toppra's profile (:func:`solvers.optimal.toppra_method.run_toppra`) on the same
 grid, its path acceleration averaged onto the grid points and each interval's time
 2 ds / (sd_i + sd_i+1), slowed down in time (sd / lambda, sdd / lambda^2, h * lambda) until it
 is within every limit at every constrained point (jerk-feasible).
 
-Remedies, each round re-solving from the previous solution and its multipliers:
+Remedies, each round re-solving from the previous solution and its multipliers (carried by
+row: group, grid point or interval, joint):
 
 - the joints carrying the rows at each point (``joints_per_point``) are re-chosen from every
-  joint's exact values when one left out exceeds a limit;
+  joint's exact values when one left out exceeds a limit (one more per point when that
+  happens twice in a row);
 - between the constrained points the trajectory can exceed a limit slightly: its peaks per
   piece are measured (dense samples refined by Newton steps) and the bounds of that interval
-  and joint are tightened by the ratio.
+  and joint are tightened by the ratio (in a round that re-chooses only when the left-out
+  rows are exceeded by less than ``TIGHTEN_MISSED_BELOW``: a solution further off is no
+  measure, and tightening from it makes the re-solve slow).
 
 An excess below ``SCALE_BELOW`` (ends at rest) is removed exactly by slowing the whole profile
 down in time (velocity / lambda, acceleration / lambda^2, jerk / lambda^3; reported as
@@ -48,6 +56,8 @@ import numpy as np
 
 from solvers.method import Method, Option
 from solvers.optimal import topp_jerk_nlp as nlp
+from solvers.optimal import topp_jerk_pieces as pieces
+from solvers.optimal import topp_jerk_rows as rows
 from solvers.optimal import toppra_method
 from solvers.optimal.certificate import constant_accel_duration
 from solvers.optimal.path import (
@@ -66,80 +76,20 @@ from solvers.trajectory import hold
 LIMIT_MARGIN = 1e-6
 #: relative excess of a left-out joint at a constrained point that re-chooses the joints
 SELECT_TOL = 1e-7
+#: below this excess of a left-out joint the bounds are tightened in the same round too; a
+#: larger one leaves a solution too far off to measure the peaks on (its re-solve is slow)
+TIGHTEN_MISSED_BELOW = 5e-2
 MAX_ROUNDS = 12
-#: intervals whose peak is within NEAR (relative) of a limit have that bound lowered by their
-#: overshoot too, so that the next solve does not push them over
-NEAR = 1e-2
-#: the overshoot is applied to this power (the peak moves when the bound does)
-OVERCORRECT = 1.0
 #: an excess below this (relative, between the constrained points) is removed by slowing the
 #: whole profile down in time instead of another solve (ends at rest only)
 SCALE_BELOW = 2e-3
 #: the automatic grid has at most this many points (IPOPT's time grows with it); paths with
 #: more than half as many distinct waypoints are not applicable unless grid_points is set
 MAX_AUTO_GRID_POINTS = 400
-#: a constraint is binding when within this fraction of its bound
-BINDING_RTOL = 1e-3
+#: the automatic grid's point count is rounded up to a multiple of this, so that problems of
+#: one size share the NLP built for that grid size (:func:`topp_jerk_nlp.solver`)
+GRID_BUCKET = 8
 _OK_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-
-
-class Bounds:
-    """Per constrained point and joint, the bound imposed (tightened locally between solves):
-    velocity and acceleration at the grid points (N + 1, dof); jerk at interval starts, ends
-    and middles, velocity and acceleration at the middles (N, dof)."""
-
-    def __init__(self, n: int, vmax, amax, jmax) -> None:
-        self.v, self.a = np.tile(vmax, (n + 1, 1)), np.tile(amax, (n + 1, 1))
-        self.j0, self.j1, self.jm = (np.tile(jmax, (n, 1)) for _ in range(3))
-        self.vm, self.am = np.tile(vmax, (n, 1)), np.tile(amax, (n, 1))
-
-    def rows(self):
-        """In the order of :data:`topp_jerk_nlp.ROW_NAMES`."""
-        return (self.a, self.j0, self.j1, self.jm, self.vm, self.am)
-
-    def nlp(self, n: int, d1: np.ndarray, ends, pt: np.ndarray, iv: np.ndarray):
-        """lbx, ubx, lbg, ubg for the joints ``pt`` (grid points) and ``iv`` (intervals)."""
-        with np.errstate(divide="ignore"):
-            vcap = np.min(self.v / np.abs(d1), axis=1)  # every joint, as bounds on sd
-        inf = np.full(n + 1, np.inf)
-        lbx = np.concatenate([np.zeros(n + 1), -inf, np.full(n, nlp.MIN_STEP_TIME)])
-        ubx = np.concatenate([vcap, inf, np.full(n, np.inf)])
-        (v0, v1), (a0, a1) = ends
-        for k, ve, ae in ((0, v0, a0), (n, v1, a1)):
-            lbx[k] = ubx[k] = ve
-            lbx[n + 1 + k] = ubx[n + 1 + k] = ae
-        caps = [np.take_along_axis(r, pt if i == 0 else iv, axis=1).ravel("F")
-                for i, r in enumerate(self.rows())]
-        hi = np.concatenate(caps + [np.zeros(n)])
-        return lbx, ubx, -hi, hi
-
-    def tighten(self, peaks, at_points, limits, margin: float) -> None:
-        """Lower the bounds of every interval and joint whose peak is within NEAR of its
-        limit, to limit / overshoot (times 1 - 2 margin), the overshoot being the peak over the
-        largest value at the interval's constrained points. ``peaks``, ``at_points``: velocity,
-        acceleration, jerk, each (N, dof), absolute; ``limits``: the three (dof,)."""
-        factor = 1.0 - 2.0 * margin
-        groups = ((self.v, (self.vm,)), (self.a, (self.am,)), (None, (self.j0, self.j1, self.jm)))
-        for peak, top, cap, (point, per_interval) in zip(peaks, at_points, limits, groups,
-                                                         strict=True):
-            near = peak > (1.0 - NEAR) * cap
-            with np.errstate(divide="ignore", invalid="ignore"):
-                target = np.where(near & (top > 0), cap * factor * (top / peak) ** OVERCORRECT,
-                                  np.inf)
-            for arr in per_interval:
-                np.minimum(arr, target, out=arr)
-            if point is not None:
-                np.minimum(point[:-1], target, out=point[:-1])
-                np.minimum(point[1:], target, out=point[1:])
-
-
-def constrained_tops(rows, v, d1):
-    """Per interval and joint, the largest |velocity|, |acceleration|, |jerk| at its
-    constrained points (grid points at both ends, middle), three (N, dof)."""
-    acc, j0, j1, jm, vm, am, _ = (np.abs(r) for r in rows)
-    vel = np.abs(d1) * v[:, None]
-    return (np.maximum.reduce([vel[:-1], vel[1:], vm]),
-            np.maximum.reduce([acc[:-1], acc[1:], am]), np.maximum.reduce([j0, j1, jm]))
 
 
 def end_accelerations(path: SplinePath) -> tuple[float, float]:
@@ -197,43 +147,12 @@ def check_ends(path: SplinePath, a_ends, limits) -> None:
 def warm_start(sd: np.ndarray, a_ends, full: tuple, limits):
     """(x0, x at lambda = 1, lambda) from toppra's sd on the grid (module doc)."""
     ds = full[0]
-    n = len(ds)
     u = np.diff(sd**2) / (2.0 * ds)
     a = np.concatenate([[a_ends[0]], 0.5 * (u[:-1] + u[1:]), [a_ends[1]]])
     h = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
     x = np.concatenate([sd, a, h])
-    vmax, amax, jmax = limits
-    lam = 1.0
-    powers = ((amax, 2), (jmax, 3), (jmax, 3), (jmax, 3), (vmax, 1), (amax, 2))
-    for vals, (cap, power) in zip(nlp.values(x, full, n)[:-1], powers, strict=True):
-        with np.errstate(invalid="ignore"):
-            ratio = float(np.nanmax(np.abs(vals) / cap))
-        if np.isfinite(ratio):
-            lam = max(lam, ratio ** (1.0 / power))
+    lam = rows.slowdown_to(nlp.values(x, full, len(ds))[:-1], limits)
     return np.concatenate([sd / lam, a / lam**2, h * lam]), x, lam
-
-
-def _ratios(rows, bounds: Bounds) -> list[np.ndarray]:
-    return [np.abs(r) / c for r, c in zip(rows[:-1], bounds.rows(), strict=True)]
-
-
-def choose(ratios, k: int, peaks=None) -> tuple[np.ndarray, np.ndarray]:
-    """The k joints nearest to (or furthest over) their bounds at every grid point (N + 1, k)
-    and on every interval (N, k), from every joint's row ratios (and peak ratios)."""
-    pt = ratios[0].copy()
-    iv = np.maximum.reduce(ratios[1:])
-    if peaks is not None:
-        iv = np.maximum.reduce([iv, *peaks])
-        pt[:-1] = np.maximum(pt[:-1], peaks[1])
-        pt[1:] = np.maximum(pt[1:], peaks[1])
-    pick = lambda r: np.sort(np.argsort(-r, axis=1, kind="stable")[:, :k], axis=1)  # noqa: E731
-    return pick(pt), pick(iv)
-
-
-def _row_joints(pt: np.ndarray, iv: np.ndarray) -> np.ndarray:
-    """The joint of every inequality row of the NLP, in its order (then -1 for residuals)."""
-    parts = [pt.ravel("F")] + [iv.ravel("F")] * 5 + [np.full(iv.shape[0], -1)]
-    return np.concatenate(parts)
 
 
 def _slowed(x: np.ndarray, n: int, peaks) -> tuple[float, np.ndarray]:
@@ -246,17 +165,6 @@ def _slowed(x: np.ndarray, n: int, peaks) -> tuple[float, np.ndarray]:
                      for r, p in zip(peaks, (1, 2, 3), strict=True)))
     v, a, h = nlp.split(x, n)
     return lam, np.concatenate([v / lam, a / lam**2, h * lam])
-
-
-def _locate(rows, bounds: Bounds) -> str:
-    """The most violated constraint, named by kind, grid point or interval, and joint."""
-    best, text = -np.inf, "none"
-    for name, rel in zip(nlp.ROW_NAMES, _ratios(rows, bounds), strict=True):
-        k, j = np.unravel_index(int(np.argmax(rel)), rel.shape)
-        if rel[k, j] - 1.0 > best:
-            best = float(rel[k, j] - 1.0)
-            text = f"{name} {k}, joint {j} ({rel[k, j]:.4g} x its limit)"
-    return text
 
 
 def _check_problem(problem: Problem) -> None:
@@ -276,19 +184,6 @@ def _check_problem(problem: Problem) -> None:
                           "this path is toppra's", not_applicable=True)
     check_end_velocities(problem.start_velocity, problem.end_velocity,
                          problem.limits.max_velocity)
-
-
-def _binding(rows, bounds: Bounds, v, d1, ds, length) -> list[float]:
-    """Fraction of the path length whose interval has a velocity / acceleration / jerk bound
-    active (within BINDING_RTOL) at one of its constrained points."""
-    tight = 1.0 - BINDING_RTOL
-    r = _ratios(rows, bounds)
-    vel_pt = np.any(np.abs(d1) * v[:, None] >= tight * bounds.v, axis=1)
-    acc_pt = np.any(r[0] >= tight, axis=1)
-    vel = vel_pt[:-1] | vel_pt[1:] | np.any(r[4] >= tight, axis=1)
-    acc = acc_pt[:-1] | acc_pt[1:] | np.any(r[5] >= tight, axis=1)
-    jerk = np.any((r[1] >= tight) | (r[2] >= tight) | (r[3] >= tight), axis=1)
-    return [float(np.sum(ds[m]) / length) for m in (vel, acc, jerk)]
 
 
 def solve(problem: Problem) -> Solution:
@@ -314,6 +209,8 @@ def solve(problem: Problem) -> Solution:
                               f"{MAX_AUTO_GRID_POINTS // 2}; option grid_points forces a "
                               "grid)", not_applicable=True)
         grid = make_grid(path, points=MAX_AUTO_GRID_POINTS)
+    elif int(problem.option("grid_points", 0)) <= 0:  # a shape solved before: its NLP is built
+        grid = make_grid(path, points=-(-len(grid) // GRID_BUCKET) * GRID_BUCKET)
     n, dof = len(grid) - 1, path.dof
     k = int(min(max(problem.option("joints_per_point", 2), 1), dof))
     pdata = nlp.PathData.of(path, grid)
@@ -331,8 +228,8 @@ def solve(problem: Problem) -> Solution:
                           "method's message says where)")
     toppra_duration = constant_accel_duration(grid, sd_t**2)
     x, x_ref, slowdown = warm_start(sd_t, a_ends, full, limits)
-    bounds = Bounds(n, vmax, amax, jmax)
-    pt, iv = choose(_ratios(nlp.values(x_ref, full, n), bounds), k)
+    bounds = rows.Bounds(n, limits, (path.sd_start == 0.0, path.sd_end == 0.0))
+    pt, iv = rows.choose(rows.ratios(nlp.values(x_ref, full, n)[:-1], bounds), k)
     iterations, lam, remains, rounds, reselections, last_missed = 0, None, "", 0, 0, False
     at_rest = path.sd_start == 0.0 and path.sd_end == 0.0
     time_scale, peaks = 1.0, None
@@ -345,7 +242,7 @@ def solve(problem: Problem) -> Solution:
         problem.deadline.check()
         status = str(stats.get("return_status", ""))
         if status not in _OK_STATUS:
-            where = _locate(nlp.values(x_new, full, n), bounds)
+            where = rows.locate(nlp.values(x_new, full, n)[:-1], bounds)
             why = (f"stopped at its time cap of {time_cap:g} s" if stats["stopped"]
                    == "time cap" else f"IPOPT status {status}")
             if rounds == 1:
@@ -355,12 +252,13 @@ def solve(problem: Problem) -> Solution:
                        "solution is returned")
             break
         x, lam = x_new, lam_new
-        rows = nlp.values(x, full, n)
-        ratios = _ratios(rows, bounds)
-        missed = max(float(r.max()) for r in ratios) - 1.0 > SELECT_TOL
+        values = nlp.values(x, full, n)[:-1]
+        ratios = rows.ratios(values, bounds)
+        over = max(float(r.max()) for r in ratios) - 1.0
+        missed = over > SELECT_TOL
         v, a, h = nlp.split(x, n)
-        traj = nlp.compose(path, grid, v, a, h)
-        absolute = nlp.piece_peaks(traj)
+        traj = pieces.compose(path, grid, v, a, h)
+        absolute = pieces.piece_peaks(traj)
         peaks = [pk / cap for pk, cap in zip(absolute, limits, strict=True)]
         worst = max(float(r.max()) for r in peaks)
         if not missed and worst <= 1.0 - LIMIT_MARGIN:
@@ -372,32 +270,30 @@ def solve(problem: Problem) -> Solution:
             break
         remains = (f"after {rounds} solves a limit is still exceeded between the constrained "
                    f"points by {worst - 1.0:.2e} (relative)") if worst > 1.0 or missed else ""
-        if missed:  # a left-out joint exceeds a limit: re-choose, no tightening this round
+        if missed:  # a left-out joint exceeds a limit: re-choose
             reselections += 1
             if last_missed and k < dof:  # the joints compete for the rows: one more per point
                 k += 1
-        else:
-            bounds.tighten(absolute, constrained_tops(rows, v, pdata.d1), limits, LIMIT_MARGIN)
+        if over <= TIGHTEN_MISSED_BELOW:
+            bounds.tighten(absolute, rows.constrained_tops(values, v, pdata.d1, bounds),
+                           LIMIT_MARGIN)
         last_missed = missed
-        new_pt, new_iv = choose(ratios, k, peaks)
-        if new_pt.shape[1] != pt.shape[1]:
-            lam = None  # a new problem size: cold start from the current solution
-        else:
-            changed = _row_joints(new_pt, new_iv) != _row_joints(pt, iv)
-            lam = (lam[0], np.where(changed, 0.0, lam[1]))
+        new_pt, new_iv = rows.choose(ratios, k, peaks)
+        lam = (lam[0], rows.carry_multipliers(lam[1], rows.row_keys(pt, iv, dof),
+                                              rows.row_keys(new_pt, new_iv, dof)))
         pt, iv = new_pt, new_iv
     if remains and at_rest and peaks is not None:
         time_scale, x = _slowed(x, n, peaks)
         remains += (f"; it is slowed down in time by {time_scale:.6g} so that it stays within "
                     "every limit")
     v, a, h = nlp.split(x, n)
-    traj = nlp.compose(path, grid, v, a, h)
+    traj = pieces.compose(path, grid, v, a, h)
     solve_time = time.perf_counter() - start
     duration = traj.duration
-    fractions = _binding(nlp.values(x, full, n), bounds, v, pdata.d1, pdata.ds, path.length)
+    fractions = rows.binding(nlp.values(x, full, n)[:-1], bounds, v, pdata.d1, pdata.ds,
+                             path.length)
     waypoint_times = traj.breaks[np.searchsorted(grid, path.knots)][path.index]
-    scale = [np.min(bounds.v / vmax, axis=0), np.min(bounds.a / amax, axis=0),
-             np.min(np.minimum(np.minimum(bounds.j0, bounds.j1), bounds.jm) / jmax, axis=0)]
+    scale = bounds.scale()
     diags = [
         Diagnostic("path", text="the toppra method's path: clamped cubic spline through the "
                    "distinct waypoints in chord-length s (rad); only the timing differs, so a "
@@ -416,8 +312,8 @@ def solve(problem: Problem) -> Solution:
                    f"{toppra_duration:.6g} s"),
         Diagnostic("jerk_binding_fraction", [fractions[2]], "",
                    "fraction of the path length (grid intervals) where a jerk bound is active "
-                   f"(within {BINDING_RTOL:g} of it) at the start, middle or end of the "
-                   "interval"),
+                   f"(within {rows.BINDING_RTOL:g} of it) at one of the interval's "
+                   "constrained times"),
         Diagnostic("acceleration_binding_fraction", [fractions[1]], ""),
         Diagnostic("velocity_binding_fraction", [fractions[0]], ""),
         Diagnostic("final_time_scale", [time_scale], "", "the last solution slowed down in "

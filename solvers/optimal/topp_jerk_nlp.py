@@ -13,22 +13,26 @@ that reaches v_i+1, a_i+1 at t = h_i (:func:`quartic`); it reaches s_i+1 when
 
 the one equality constraint per interval. s, sd, sdd are then continuous (C2 in time, the jerk
 bounded), and q(s(t)) is a cubic composed with a quartic: a degree-12 polynomial per interval,
-stored exactly (:func:`compose`).
+stored exactly (:func:`topp_jerk_pieces.compose`).
 
 The joint limits (q_dot = q' sd, q_ddot = q'' sd^2 + q' sdd,
-q_dddot = q''' sd^3 + 3 q'' sd sdd + q' sddd) are imposed, exactly for this trajectory,
-on the velocity and acceleration at every grid point, on the jerk at the start and the end of
-every interval (sddd and q''' are the interval's), and on the velocity, acceleration and jerk
-at the middle in time of every interval (:func:`constraints`). Between these points the
-trajectory can still exceed a limit a little; the method measures it (:func:`piece_peaks`) and
-tightens.
+q_dddot = q''' sd^3 + 3 q'' sd sdd + q' sddd) are imposed, exactly for this trajectory, on the
+row groups of :data:`GROUPS`: the acceleration at every grid point, the jerk at the start and
+the end of every interval (sddd and q''' are the interval's), the velocity, acceleration and
+jerk at the middle in time of every interval, and the jerk of every joint at sixteenths of the
+first and last :data:`END_ROW_INTERVALS` intervals (:func:`constraints`). Between these points
+the trajectory can still exceed a limit a little; the method measures it
+(:func:`topp_jerk_pieces.piece_peaks`) and tightens.
 
-Size: most of the 6 N dof inequality rows are far from their bound, and IPOPT's cost per
-iteration grows with the rows. So each grid point and each interval carries the rows of only
-``K`` joints (the ones nearest to their limits there, re-chosen after every solve from all
-joints' exact values): the problem is built once per (N, K) per thread as matrix-valued
-CasADi MX expressions, the chosen joints' path data being parameters. The velocity limits of
-all joints are variable bounds on sd (cheap), always all imposed.
+Size: most of the inequality rows are far from their bound, and IPOPT's cost per iteration
+grows with the rows. So each grid point and each interval carries the rows of only ``K``
+joints (the ones nearest to their limits there, re-chosen after every solve from all joints'
+exact values): the problem is built once per (N, K, dof) per thread as matrix-valued CasADi MX
+expressions, the chosen joints' path data being parameters, with its Jacobian and Lagrangian
+Hessian, which the first solve and the re-solves (other IPOPT options) share. The velocity
+limits of all joints are variable bounds on sd (cheap), always all imposed. MUMPS runs
+without its matrix scaling and iterative refinement: on these systems that costs no
+iterations and saves a third of IPOPT's time.
 """
 
 from __future__ import annotations
@@ -41,26 +45,58 @@ from dataclasses import dataclass
 import casadi
 import numpy as np
 
-from solvers.trajectory import Trajectory
+from solvers.optimal.path import grid_pieces
 
-#: samples per piece of the between-constrained-points peak measure (then Newton-refined)
-PEAK_SAMPLES = 24
 #: smallest interval duration the NLP may choose, s
 MIN_STEP_TIME = 1e-7
 #: IPOPT options of the first solve and of the re-solves (from the previous solution and its
 #: multipliers)
-_COMMON = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-6,
+_COMMON = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-5,
            "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": 500,
-           "ipopt.mu_strategy": "monotone"}
-_COLD = {"ipopt.mu_init": 1e-2}
-_WARM = {"ipopt.mu_init": 1e-5, "ipopt.warm_start_init_point": "yes",
+           "ipopt.mu_strategy": "monotone", "ipopt.mumps_permuting_scaling": 0,
+           "ipopt.mumps_scaling": 0, "ipopt.min_refinement_steps": 0}
+_COLD = {"ipopt.mu_init": 1e-4}
+_WARM = {"ipopt.mu_init": 1e-6, "ipopt.warm_start_init_point": "yes",
          "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
          "ipopt.warm_start_slack_bound_push": 1e-6}
-#: names of the inequality row groups, in the order of :func:`constraints`
-ROW_NAMES = ("acceleration at grid point", "jerk at the start of grid interval",
-             "jerk at the end of grid interval", "jerk in the middle of grid interval",
-             "velocity in the middle of grid interval",
-             "acceleration in the middle of grid interval")
+#: the kinds of limit
+VELOCITY, ACCELERATION, JERK = 0, 1, 2
+KIND_NAMES = ("velocity", "acceleration", "jerk")
+#: inner constrained times of every interval (fractions of its duration) and the kinds
+#: imposed there (rows at the quarters too bring the excess between them down, but cost
+#: IPOPT more per iteration than the rounds they save)
+INNER = ((0.5, (JERK, VELOCITY, ACCELERATION)),)
+
+
+@dataclass(frozen=True)
+class Group:
+    """A group of inequality rows: a kind of limit at ``where``: "point" (every grid point),
+    "start" / "end" (of every interval, one-sided), a fraction of every interval's duration,
+    or "ends" (inside the end intervals, :data:`END_ROW_TAUS`, every joint)."""
+
+    name: str
+    kind: int
+    where: object
+
+    @property
+    def per_interval(self) -> bool:
+        """One row per interval and chosen joint (not per grid point, not "ends")."""
+        return self.where not in ("point", "ends")
+
+
+#: the inequality row groups, in the order of :func:`constraints`
+GROUPS = (Group("acceleration at grid point", ACCELERATION, "point"),
+          Group("jerk at the start of grid interval", JERK, "start"),
+          Group("jerk at the end of grid interval", JERK, "end"),
+          *(Group(f"{KIND_NAMES[kind]} at {tau:g} of the duration of grid interval", kind, tau)
+            for tau, kinds in INNER for kind in kinds),
+          Group("jerk inside end grid interval", JERK, "ends"))
+#: the first and last END_ROW_INTERVALS intervals have the jerk of every joint constrained at
+#: the local times END_ROW_TAUS (fractions of the interval) too: at an end at rest q'(s) is
+#: zero, so the joint jerk starts from zero and peaks inside the interval, far above its
+#: values at the start, middle and end
+END_ROW_INTERVALS = 2
+END_ROW_TAUS = np.arange(1, 16) / 16.0
 
 
 @dataclass
@@ -78,22 +114,33 @@ class PathData:
 
     @classmethod
     def of(cls, path, grid: np.ndarray) -> PathData:
-        piece = np.clip(np.searchsorted(path.knots, grid[:-1], side="right") - 1, 0,
-                        len(path.knots) - 2)
+        piece = grid_pieces(path, grid)
         c = path.spline.c[:, piece, :]  # highest power first
         return cls(np.diff(grid), path(grid, 1), path(grid, 2), grid[:-1] - path.knots[piece],
                    c[2], c[1], c[0])
 
+    @property
+    def ends(self) -> np.ndarray:
+        """The end intervals whose jerk is constrained inside (:data:`END_ROW_INTERVALS`)."""
+        return end_intervals(len(self.ds))
+
     def select(self, pt: np.ndarray | None = None, iv: np.ndarray | None = None) -> tuple:
         """The :func:`constraints` data for the joints ``pt`` (N + 1, K) at the grid points and
-        ``iv`` (N, K) on the intervals (None: every joint)."""
+        ``iv`` (N, K) on the intervals (None: every joint), then the cubic's k1, k2, k3 on the
+        end intervals for every joint."""
         def take(arr, idx):
             return arr if idx is None else np.take_along_axis(arr, idx, axis=1)
         d1s, d2s = self.d1[:-1], self.d2[:-1]
         d1e, d2e = self.d1[1:], self.d2[1:]
         return (self.ds, take(self.d1, pt), take(self.d2, pt), take(d1s, iv), take(d2s, iv),
                 take(d1e, iv), take(d2e, iv), self.off, take(self.k1, iv), take(self.k2, iv),
-                take(self.k3, iv))
+                take(self.k3, iv), self.k1[self.ends], self.k2[self.ends], self.k3[self.ends])
+
+
+def end_intervals(n: int) -> np.ndarray:
+    """Indices of the first and last :data:`END_ROW_INTERVALS` of n intervals."""
+    m = min(END_ROW_INTERVALS, n)
+    return np.unique(np.concatenate([np.arange(m), np.arange(n - m, n)]))
 
 
 def quartic(ds, v, a, h):
@@ -106,32 +153,64 @@ def quartic(ds, v, a, h):
     return c3, c4, ds - 0.5 * h * (v[:-1] + v[1:]) + f * h**2 / 12.0
 
 
-def constraints(data, v, a, h, rep):
-    """The constraint rows, in numpy or CasADi (``rep`` turns an (N,) column into (N, K)).
-
-    ``data``: :meth:`PathData.select`. Returns, in the order of :data:`ROW_NAMES`, the joint
-    acceleration at the grid points (N + 1, K), the jerk at the start, end and middle (in time)
-    of every interval, the velocity and acceleration at the middle (N, K each), and last the
-    position residual of :func:`quartic` (N,). All exact values of the :func:`compose` result.
-    """
-    ds, d1p, d2p, d1s, d2s, d1e, d2e, off, k1, k2, k3 = data
-    c3, c4, gap = quartic(ds, v, a, h)
-    V, A = rep(v), rep(a)
-    acc = d2p * V**2 + d1p * A
-    d3 = 6.0 * k3
-    v0, v1, a0, a1 = V[:-1, :], V[1:, :], A[:-1, :], A[1:, :]
-    jerk0 = d3 * v0**3 + 3.0 * d2s * v0 * a0 + d1s * rep(6.0 * c3)
-    jerk1 = d3 * v1**3 + 3.0 * d2e * v1 * a1 + d1e * rep(6.0 * c3 + 24.0 * c4 * h)
-    t = 0.5 * h
-    s_m = v[:-1] * t + 0.5 * a[:-1] * t**2 + c3 * t**3 + c4 * t**4
-    vm = rep(v[:-1] + a[:-1] * t + 3.0 * c3 * t**2 + 4.0 * c4 * t**3)
-    am = rep(a[:-1] + 6.0 * c3 * t + 12.0 * c4 * t**2)
-    jm = rep(6.0 * c3 + 24.0 * c4 * t)
-    sig = rep(off + s_m)
+def _joint_kinematics(t, v0, a0, c3, c4, off, k1, k2, k3):
+    """Joint velocity, acceleration and jerk at the local time t of intervals starting at
+    v0, a0 with the quartic's c3, c4, on the cubic k1, k2, k3 at offset off (any shapes that
+    broadcast, or CasADi matrices of one shape)."""
+    sig = off + v0 * t + 0.5 * a0 * t**2 + c3 * t**3 + c4 * t**4
+    sd = v0 + a0 * t + 3.0 * c3 * t**2 + 4.0 * c4 * t**3
+    sdd = a0 + 6.0 * c3 * t + 12.0 * c4 * t**2
+    sddd = 6.0 * c3 + 24.0 * c4 * t
     q1 = k1 + 2.0 * k2 * sig + 3.0 * k3 * sig**2
     q2 = 2.0 * k2 + 6.0 * k3 * sig
-    return (acc, jerk0, jerk1, d3 * vm**3 + 3.0 * q2 * vm * am + q1 * jm, q1 * vm,
-            q2 * vm**2 + q1 * am, gap)
+    return q1 * sd, q2 * sd**2 + q1 * sdd, 6.0 * k3 * sd**3 + 3.0 * q2 * sd * sdd + q1 * sddd
+
+
+def end_spreads(n: int, dof: int, lib):
+    """Two functions for the rows inside the end intervals (E * len(END_ROW_TAUS) rows,
+    interval-major): one takes an (N,) column to those rows (its end intervals' values, each
+    repeated for every local time; times the local time if ``scaled``), the other an (E, dof)
+    matrix (each row repeated); ``lib`` numpy or casadi (then (E * T, dof) matrices)."""
+    ends, taus = end_intervals(n), END_ROW_TAUS
+    pick = np.repeat(ends, len(taus))
+    rows = np.repeat(np.arange(len(ends)), len(taus))
+    scale = np.tile(taus, len(ends))
+    if lib is np:
+        return (lambda col, scaled=False: (col[pick] * (scale if scaled else 1.0))[:, None],
+                lambda mat: mat[rows])
+    pick, rows = pick.tolist(), rows.tolist()
+    return (lambda col, scaled=False: casadi.repmat(
+                col[pick] * casadi.DM(scale) if scaled else col[pick], 1, dof),
+            lambda mat: mat[rows, :])
+
+
+def constraints(data, v, a, h, rep, spreads):
+    """The constraint rows, in numpy or CasADi (``rep`` turns an (N,) column into (N, K);
+    ``spreads``: :func:`end_spreads`).
+
+    ``data``: :meth:`PathData.select`. Returns, in the order of :data:`GROUPS`, the joint
+    acceleration at the grid points (N + 1, K), the jerk at the start and the end of every
+    interval and the limited kinds at its inner times (N, K each), the jerk of every joint
+    inside the end intervals (E * len(END_ROW_TAUS), dof, interval-major), and last the
+    position residual of :func:`quartic` (N,). All exact values of the :func:`compose` result.
+    """
+    ds, d1p, d2p, d1s, d2s, d1e, d2e, off, k1, k2, k3, ek1, ek2, ek3 = data
+    c3, c4, gap = quartic(ds, v, a, h)
+    V, A = rep(v), rep(a)
+    d3 = 6.0 * k3
+    v0, v1, a0, a1 = V[:-1, :], V[1:, :], A[:-1, :], A[1:, :]
+    rows = [d2p * V**2 + d1p * A,
+            d3 * v0**3 + 3.0 * d2s * v0 * a0 + d1s * rep(6.0 * c3),
+            d3 * v1**3 + 3.0 * d2e * v1 * a1 + d1e * rep(6.0 * c3 + 24.0 * c4 * h)]
+    for tau, kinds in INNER:
+        at = _joint_kinematics(*(rep(col) for col in (tau * h, v[:-1], a[:-1], c3, c4, off)),
+                               k1, k2, k3)
+        rows += [at[kind] for kind in kinds]
+    spread, spread_rows = spreads
+    *_, je = _joint_kinematics(spread(h, True), *(spread(c) for c in (v[:-1], a[:-1], c3, c4,
+                                                                       off)),
+                               *(spread_rows(k) for k in (ek1, ek2, ek3)))
+    return (*rows, je, gap)
 
 
 def split(x: np.ndarray, n: int):
@@ -142,7 +221,8 @@ def split(x: np.ndarray, n: int):
 def values(x: np.ndarray, data, n: int):
     """:func:`constraints` at x, in numpy."""
     v, a, h = split(x, n)
-    return constraints(data, v, a, h, lambda col: np.asarray(col)[:, None])
+    return constraints(data, v, a, h, lambda col: np.asarray(col)[:, None],
+                       end_spreads(n, data[-1].shape[1], np))
 
 
 class _Stop(casadi.Callback):
@@ -181,43 +261,64 @@ class _Stop(casadi.Callback):
 
 
 _LOCAL = threading.local()
-_CACHE_SIZE = 8
+_CACHE_SIZE = 12
 
 
-def solver(n: int, k: int, warm: bool = False):
-    """(nlpsol, stop callback) for N = n intervals and k joints per point, cached per thread.
-
-    x = [v (n + 1), a (n + 1), h (n)]; p = the :meth:`PathData.select` arrays, column-major;
-    g = the :func:`constraints` rows, column-major, residuals last.
-    """
+def _cached(key, build):
+    """``build()``, remembered per thread for the last :data:`_CACHE_SIZE` keys."""
     cache = getattr(_LOCAL, "cache", None)
     if cache is None:
         cache = _LOCAL.cache = OrderedDict()
-    key = (n, k, warm)
     if key in cache:
         cache.move_to_end(key)
         return cache[key]
-    sym = casadi.MX.sym
-    v, a, h = sym("v", n + 1), sym("a", n + 1), sym("h", n)
-    shapes = [(n, 1), (n + 1, k), (n + 1, k)] + [(n, k)] * 4 + [(n, 1)] + [(n, k)] * 3
-    data = [sym(f"p{i}", *shape) for i, shape in enumerate(shapes)]
-    rows = constraints(data, v, a, h, lambda col: casadi.repmat(col, 1, k))
-    g = casadi.vertcat(*[casadi.vec(r) for r in rows])
-    p = casadi.vertcat(*[casadi.vec(d) for d in data])
-    x = casadi.vertcat(v, a, h)
-    stop = _Stop(x.shape[0], g.shape[0], p.shape[0])
-    opts = {**_COMMON, **(_WARM if warm else _COLD), "iteration_callback": stop}
-    nlp = casadi.nlpsol("topp_jerk", "ipopt", {"x": x, "p": p, "f": casadi.sum1(h), "g": g},
-                        opts)
-    cache[key] = (nlp, stop)
+    cache[key] = build()
     if len(cache) > _CACHE_SIZE:
         cache.popitem(last=False)
     return cache[key]
 
 
+def _problem(n: int, k: int, dof: int) -> dict:
+    """The NLP of :func:`solver` and its derivatives (built once, for both solvers)."""
+    sym = casadi.MX.sym
+    v, a, h = sym("v", n + 1), sym("a", n + 1), sym("h", n)
+    shapes = [(n, 1), (n + 1, k), (n + 1, k)] + [(n, k)] * 4 + [(n, 1)] + [(n, k)] * 3
+    shapes += [(len(end_intervals(n)), dof)] * 3
+    data = [sym(f"p{i}", *shape) for i, shape in enumerate(shapes)]
+    rows = constraints(data, v, a, h, lambda col: casadi.repmat(col, 1, k),
+                       end_spreads(n, dof, casadi))
+    g = casadi.vertcat(*[casadi.vec(r) for r in rows])
+    p = casadi.vertcat(*[casadi.vec(d) for d in data])
+    x = casadi.vertcat(v, a, h)
+    lam_f, lam_g = sym("lam_f"), sym("lam_g", g.shape[0])
+    hess = casadi.triu(casadi.hessian(casadi.dot(lam_g, g), x)[0])  # the objective is linear
+    return {"x": x, "p": p, "f": casadi.sum1(h), "g": g,
+            "jac_g": casadi.Function("nlp_jac_g", [x, p], [g, casadi.jacobian(g, x)],
+                                     ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": casadi.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hess],
+                                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])}
+
+
+def solver(n: int, k: int, dof: int, warm: bool = False):
+    """(nlpsol, stop callback) for N = n intervals, k joints per point and dof joints in all,
+    cached per thread (with the problem and its derivatives, which the first solve and the
+    re-solves share).
+
+    x = [v (n + 1), a (n + 1), h (n)]; p = the :meth:`PathData.select` arrays, column-major;
+    g = the :func:`constraints` rows, column-major, residuals last.
+    """
+    def build():
+        nlp = _cached((n, k, dof), lambda: _problem(n, k, dof))
+        stop = _Stop(nlp["x"].shape[0], nlp["g"].shape[0], nlp["p"].shape[0])
+        opts = {**_COMMON, **(_WARM if warm else _COLD), "iteration_callback": stop,
+                "jac_g": nlp["jac_g"], "hess_lag": nlp["hess_lag"]}
+        return casadi.nlpsol("topp_jerk", "ipopt", {m: nlp[m] for m in "xpfg"}, opts), stop
+    return _cached((n, k, dof, warm), build)
+
+
 def run(n, k, data, x0, lbx, ubx, lbg, ubg, time_cap, deadline, lam=None):
     """One IPOPT solve. Returns (x, stats, (lam_x, lam_g))."""
-    nlp, stop = solver(n, k, lam is not None)
+    nlp, stop = solver(n, k, data[-1].shape[1], lam is not None)
     p = np.concatenate([np.ravel(d, "F") for d in data])
     args = {"x0": np.clip(x0, lbx, ubx), "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
     if lam is not None:
@@ -228,52 +329,3 @@ def run(n, k, data, x0, lbx, ubx, lbg, ubg, time_cap, deadline, lam=None):
     stats["stopped"] = stop.stopped
     return (np.asarray(sol["x"]).ravel(), stats,
             (np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()))
-
-
-def compose(path, grid: np.ndarray, v: np.ndarray, a: np.ndarray, h: np.ndarray) -> Trajectory:
-    """The exact q(s(t)): each interval's quartic composed with the spline's cubic there, a
-    degree-12 polynomial in the local time."""
-    n = len(h)
-    c3, c4, _ = quartic(np.diff(grid), v, a, h)
-    knots = path.knots
-    piece = np.clip(np.searchsorted(knots, grid[:-1], side="right") - 1, 0, len(knots) - 2)
-    sig = np.stack([grid[:-1] - knots[piece], v[:-1], 0.5 * a[:-1], c3, c4], axis=1)
-    powers = np.zeros((n, 4, 13))
-    powers[:, 0, 0] = 1.0
-    for p in range(1, 4):
-        prev = powers[:, p - 1, :]
-        for c in range(5):
-            powers[:, p, c:] += sig[:, c:c + 1] * prev[:, : 13 - c]
-    coef = np.transpose(path.spline.c[::-1][:, piece, :], (1, 0, 2))  # (n, 4, dof)
-    poly = np.einsum("npk,npd->nkd", powers, coef)
-    return Trajectory(np.concatenate([[0.0], np.cumsum(h)]), poly)
-
-
-def piece_peaks(traj: Trajectory, samples: int = PEAK_SAMPLES) -> list[np.ndarray]:
-    """Peak |q_dot|, |q_ddot|, |q_dddot| per piece and joint, three arrays (pieces, dof).
-
-    ``samples`` points per piece (both ends, one-sided), then each piece's and joint's largest
-    sample refined by Newton steps on the next derivative, kept within its neighbours.
-    """
-    n, dof = traj.pieces, traj.dof
-    h = np.diff(traj.breaks)
-    frac = np.linspace(0.0, 1.0, samples)
-    idx = np.repeat(np.arange(n), samples)
-    tau = (h[:, None] * frac[None, :]).ravel()
-    rows = np.repeat(np.arange(n), dof)
-    cols = np.tile(np.arange(dof), n)
-    out = []
-    for d in (1, 2, 3):
-        f = np.abs(traj.piece_values(idx, tau, d)).reshape(n, samples, dof)
-        best = f.max(axis=1)
-        t = (h[:, None] * frac[f.argmax(axis=1)]).ravel()
-        step = np.repeat(h / (samples - 1), dof)
-        lo, hi = np.maximum(t - step, 0.0), np.minimum(t + step, np.repeat(h, dof))
-        for _ in range(4):
-            f1 = traj.piece_values(rows, t, d + 1)[np.arange(len(t)), cols]
-            f2 = traj.piece_values(rows, t, d + 2)[np.arange(len(t)), cols]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = np.clip(np.where(f2 != 0.0, t - f1 / f2, t), lo, hi)
-        val = np.abs(traj.piece_values(rows, t, d)[np.arange(len(t)), cols]).reshape(n, dof)
-        out.append(np.maximum(best, val))
-    return out
