@@ -14,9 +14,8 @@ the result with :mod:`solvers.cartesian.deviation`:
   their end knots alone, on local windows of knots for one whose intervals depend on their
   neighbours), then a dense global re-check that bisects any interval still out of tolerance
   (Taylor's bounded deviation); for a global interpolant (``Method.local_support = None``: the
-  C2 spline) the knots are re-placed from whole trials by the error model instead; a uniform
-  count below the adaptive one is tried for a method that keeps the time law, so adaptive
-  never needs more there.
+  C2 spline) the knots are re-placed from whole trials by the error model instead; uniform
+  counts below the adaptive one are tried, so adaptive never needs more.
 
 A method that follows another's path (``Method.reuses_knots_of``: the stop-at-every-knot
 interpolants follow linear's joint path, TOPPRA re-times the spline, Ruckig passes TOPPRA's
@@ -145,11 +144,11 @@ class _KnotSearch(StepSearch, CountSearch):
         if chosen is None:
             chosen = self._search(placement)
         if (placement == "adaptive" and chosen.score <= 1.0 and len(chosen.s) > 2
-                and chosen.mode == "time_law" and self._budget_left()):
+                and self._budget_left()):
             # the step search is exact for local interpolants; for a global one (the C2
             # spline) or knots taken from another method it is not: no uniform count with
-            # fewer knots may do better (a method that re-times the knots has no error that
-            # falls with the count, so one uniform count below tells nothing)
+            # fewer knots may do better (for a method that re-times the knots, whose error
+            # need not fall with the count, counts down to half are searched)
             even = self.uniform(limit=len(chosen.s) - 1)
             if even is not None and better(even, chosen):
                 chosen = even
