@@ -45,6 +45,7 @@ class CountSearch(KnotTrials):
         """
         limit = trials.MAX_KNOTS if limit is None else limit
         m, lo, hi, hi_trial = max(1, start), 0, None, None
+        last, order = None, 2.0  # the previous (count, score); the model's exponent
         best, stale = np.inf, 0
         if limit < trials.MAX_KNOTS:  # below a count already met: the largest count under it first
             m = max(1, limit - 1)
@@ -83,7 +84,13 @@ class CountSearch(KnotTrials):
                 self.stalled = f"more uniform knots stopped helping at {len(s)}"
                 break
             best = min(best, tr.score)
-            grow = np.sqrt(tr.score / STEP_TARGET) if np.isfinite(tr.score) else 2.0
+            # score ~ C m^-p: p = 2 (joint-linear) until two counts measure it (a first-order
+            # error, as the coordinated trapezoid's, needs twice the growth)
+            if last is not None and 0.0 < tr.score < last[1] < np.inf:
+                order = float(np.clip(np.log(last[1] / tr.score) / np.log(m / last[0]),
+                                      0.5, 4.0))
+            last = (m, tr.score)
+            grow = (tr.score / STEP_TARGET) ** (1.0 / order) if np.isfinite(tr.score) else 2.0
             # the model is trusted up to 4-fold, and only 2-fold for a method that left the
             # requested timing (its error need not follow the knot spacing)
             m = int(min(max(m + 1, np.ceil(m * min(grow, 4.0 if tr.mode == "time_law"
