@@ -182,27 +182,23 @@ class Checker:
         path, axes = self.path, self.errors.pos_axes
         b, n = path.boundaries, path.n_segments
         m = len(sig)
-        if n == 1:  # one segment: the guess's is the neighbourhood's
-            u = path.table.nearest_u(np.zeros(m, dtype=int), x, axes, lo, hi)
-            diff = (x - path.table.position(np.zeros(m, dtype=int), u))[:, axes]
-            d = np.sqrt((diff * diff).sum(axis=1))
-            better = d < best_d
-            return np.where(better, u, best_s), np.where(better, d, best_d)
-        s_at = np.concatenate([sig, lo, hi])
-        lo3, hi3 = np.tile(lo, 3), np.tile(hi, 3)
-        x3 = np.tile(x, (3, 1))
-        k = np.minimum(np.maximum(np.searchsorted(b, s_at, side="right") - 1, 0), n - 1)
-        a, width = b[k], b[k + 1] - b[k]
-        u_lo = np.minimum(np.maximum((lo3 - a) / width, 0.0), 1.0)
-        u_hi = np.minimum(np.maximum((hi3 - a) / width, 0.0), 1.0)
-        u = path.table.nearest_u(k, x3, axes, u_lo, u_hi)
-        cand = a + width * u
-        diff = (x3 - path.table.position(k, u))[:, axes]
-        d = np.sqrt((diff * diff).sum(axis=1)).reshape(3, m)
+        if n == 1:  # one segment: the guess's is the neighbourhood's, u is s
+            k, xs, u_lo, u_hi, a, width = np.zeros(m, dtype=int), x, lo, hi, 0.0, 1.0
+        else:
+            s_at = np.concatenate([sig, lo, hi])
+            xs = np.tile(x, (3, 1))
+            k = np.minimum(np.maximum(np.searchsorted(b, s_at, side="right") - 1, 0), n - 1)
+            a, width = b[k], b[k + 1] - b[k]
+            u_lo = np.minimum(np.maximum((np.tile(lo, 3) - a) / width, 0.0), 1.0)
+            u_hi = np.minimum(np.maximum((np.tile(hi, 3) - a) / width, 0.0), 1.0)
+        u = path.table.nearest_u(k, xs, axes, u_lo, u_hi)
+        cand = (a + width * u).reshape(-1, m)
+        diff = (xs - path.table.position(k, u))[:, axes]
+        d = np.sqrt((diff * diff).sum(axis=1)).reshape(-1, m)
         j = np.argmin(d, axis=0)
         dj = d[j, np.arange(m)]
         better = dj < best_d  # strictly: a tie keeps the guess
-        return (np.where(better, cand.reshape(3, m)[j, np.arange(m)], best_s),
+        return (np.where(better, cand[j, np.arange(m)], best_s),
                 np.where(better, dj, best_d))
 
     def _nearest_steps(self, xa, lo, hi, sig, diff, best_s, best_d):

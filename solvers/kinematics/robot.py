@@ -407,6 +407,14 @@ class RobotModel:
         q = _validate_q(q, self.dof)
         return self._fk(self._scratch(), q, fid)
 
+    def _each(self, fn, qs: np.ndarray, fid: int, shapes) -> tuple[np.ndarray, ...]:
+        """``fn(data, q, fid)`` of every row of a small batch, stacked: one array per output,
+        of shape (m, *shape) (m may be 0)."""
+        data = self._scratch()
+        out = [fn(data, q, fid) for q in qs]
+        return tuple(np.array([o[i] for o in out]).reshape((-1, *shape))
+                     for i, shape in enumerate(shapes))
+
     def _scratch(self):
         """This thread's scratch ``pinocchio.Data`` (creating one costs more than a
         sample's kinematics)."""
@@ -443,10 +451,7 @@ class RobotModel:
         fid = self.frame_id(frame)
         qs = self._check_samples(qs)
         if len(qs) <= SMALL_BATCH:
-            data = self._scratch()
-            out = [self._fk(data, q, fid) for q in qs]
-            return (np.array([o[0] for o in out]).reshape(-1, 3),
-                    np.array([o[1] for o in out]).reshape(-1, 3, 3))
+            return self._each(self._fk, qs, fid, ((3,), (3, 3)))
         return self._batched.fk(self._full_many(qs), fid)
 
     def fk_jacobians(self, qs: np.ndarray, frame: str | None = None):
@@ -458,11 +463,7 @@ class RobotModel:
         fid = self.frame_id(frame)
         qs = self._check_samples(qs)
         if len(qs) <= SMALL_BATCH:
-            data = self._scratch()
-            out = [self._fk_jac(data, q, fid) for q in qs]
-            return (np.array([o[0] for o in out]).reshape(-1, 3),
-                    np.array([o[1] for o in out]).reshape(-1, 3, 3),
-                    np.array([o[2] for o in out]).reshape(-1, 6, self.dof))
+            return self._each(self._fk_jac, qs, fid, ((3,), (3, 3), (6, self.dof)))
         pos, rot, jac = self._batched.fk_jacobian(self._full_many(qs), fid)
         if not self._whole:
             jac = np.ascontiguousarray(jac[:, :, self._cols])
