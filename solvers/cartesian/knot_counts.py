@@ -62,10 +62,14 @@ class CountSearch(KnotTrials):
                     if tr.score > 1.0:
                         break
                     hi, hi_trial, lo = lo, tr, int(lo * 0.7)
-            elif tr.mode == "time_law":
-                return None  # the error falls with the count: no fewer knots pass
-            else:  # a method that leaves the path: its error need not fall with the count,
-                m = max(1, m // 2)  # so counts down to half of it are searched as well
+            elif tr.mode == "time_law" or tr.score > DOWN_SCORE:
+                # the error falls with the count: no fewer knots pass; or, for a method
+                # that re-times the knots, the count just below misses by too much for
+                # fewer to pass
+                return None
+            else:  # a method that re-times the knots, near the tolerance just below: its
+                # error need not fall with the count, so counts down to half are searched
+                m = max(1, m // 2)
         while hi is None and self._budget_left():
             s = self.uniform_knots(m)
             if len(s) > limit:
@@ -182,6 +186,11 @@ class CountSearch(KnotTrials):
                 break
         return best if best is not None else self.refine(tr.s)
 
+
+#: a method that re-times the knots searches uniform counts below an adaptive result down to
+#: half of it only when the count just below scores at most this (a miss by more leaves no
+#: count under it in reach: each measured case's score grows well past it further down)
+DOWN_SCORE = 2.0
 
 #: a method that re-times the knots stops adding knots when a trial's score is this many
 #: times the best so far (more knots made it leave the path further)

@@ -57,8 +57,10 @@ from solvers.methods import METHODS
 from solvers.problem import Diagnostic, Problem, Solution, SolverError
 from solvers.result import CartesianDeviation
 
-#: integration steps of a path-following method: 16, 32, ... up to this
+#: integration steps of a path-following method: from 16 up to this
 MAX_STEPS = 4096
+#: the score the step-count model aims at
+STEP_AIM = 0.8
 
 
 def solve(method: Method, problem: Problem) -> tuple[Solution, CartesianDeviation]:
@@ -95,23 +97,36 @@ def _deviation_diagnostic(m: dev.Measure, definition: str) -> Diagnostic:
 
 
 def _integrate(method: Method, problem: Problem, ref: CartesianReference):
-    """Run a path-following method; with ``steps = 0`` (auto) double the step count from 16
-    until the measured deviation meets the tolerance (at most :data:`MAX_STEPS`), keeping the
-    best; damping-limited errors (near singularities) stop the doubling early."""
+    """Run a path-following method; with ``steps = 0`` (auto) grow the step count from 16 by
+    the error model score ~ C n^-p (p = 2 until two counts measure it; at least 1.25-fold, at
+    most 4-fold) until the reported (denser, refined) deviation meets the tolerance (at most
+    :data:`MAX_STEPS`), keeping the best; damping-limited errors (near singularities) stop
+    the growth early."""
     s_pts = ref.path.boundaries
     knots = knots_for(ref, s_pts, ref.point_t)
     auto = float(problem.options.get("steps", 0)) == 0
     steps = 16 if auto else int(problem.options["steps"])
     tol = ref.tolerance
-    best, stale = None, 0
+
+    def measured(sol, final):
+        t = sol.trajectory.breaks
+        if final:
+            return dev.measure(ref.checker, sol.trajectory, t, ref.timelaw.s(t),
+                               per_interval=SEARCH_SAMPLES, rounds=dev.REPORT_REFINE_ROUNDS,
+                               speed=True)
+        return dev.measure(ref.checker, sol.trajectory, t, ref.timelaw.s(t),
+                           per_interval=SEARCH_SAMPLES // 2, timing=tol.timing > 0.0)
+
+    best, stale, last, order = None, 0, None, 2.0  # best: (solution, measure, score, final)
     while True:
         problem.deadline.check()
         opts = {**dict(problem.options), "steps": steps}
         sol = method.solve(replace(problem, knots=knots, options=opts))
-        t = sol.trajectory.breaks
-        m = dev.measure(ref.checker, sol.trajectory, t, ref.timelaw.s(t),
-                        per_interval=SEARCH_SAMPLES // 2, timing=tol.timing > 0.0)
+        m = measured(sol, False)
         score = m.score(tol)
+        if score <= 1.0:  # the reported figure decides
+            m = measured(sol, True)
+            score = m.score(tol)
         if best is None or score < best[2]:
             stale = 0 if best is None or score < STALL_FACTOR * best[2] else stale + 1
             best = (sol, m, score)
@@ -119,15 +134,21 @@ def _integrate(method: Method, problem: Problem, ref: CartesianReference):
             stale += 1
         if not auto or best[2] <= 1.0 or steps >= MAX_STEPS or stale >= STALL_ROUNDS:
             break  # (stale: no longer improving, damping - not the step - limits it)
-        steps *= 2
-    sol = best[0]
-    t = sol.trajectory.breaks
-    m = dev.measure(ref.checker, sol.trajectory, t, ref.timelaw.s(t),
-                    per_interval=SEARCH_SAMPLES, rounds=dev.REPORT_REFINE_ROUNDS, speed=True)
+        if last is not None and 0.0 < score < last[1] < np.inf:
+            order = float(np.clip(np.log(last[1] / score) / np.log(steps / last[0]), 1.0, 4.0))
+        last = (steps, score)
+        # aimed below the tolerance (the first exponent is a guess); an error that grew with
+        # the count (damping at work) is doubled past
+        grow = ((score / STEP_AIM) ** (1.0 / order)
+                if np.isfinite(score) and score <= best[2] else 2.0)
+        steps = int(min(MAX_STEPS, np.ceil(steps * min(max(grow, 1.25), 4.0))))
+    sol, m = best[0], best[1]
+    if best[2] > 1.0:  # the best stayed out of tolerance: its figure, as reported
+        m = measured(sol, True)
     sol.diagnostics.append(_deviation_diagnostic(
         m, f"dense FK of the integrated trajectory, {SEARCH_SAMPLES} samples per integration "
         "step" + (" (step count chosen for the tolerance)" if auto else "")))
-    return sol, deviation_of(ref, m, len(t))
+    return sol, deviation_of(ref, m, len(sol.trajectory.breaks))
 
 
 class _KnotSearch(StepSearch, CountSearch):
