@@ -38,7 +38,8 @@ class CountSearch(KnotTrials):
         """Smallest uniform count meeting the tolerance, searched up to ``limit`` knots.
 
         Counts grow by the error model score ~ C m^-2 (at least by one, at most 4-fold)
-        until one passes, then bisection between the last failing and the passing count
+        until one passes, then the count where the model through the last failing and the
+        passing count reaches the tolerance (twice at most), then bisection between them
         (from ``start`` intervals: a count known to fail, e.g. that of the method whose path
         this one follows). None when ``limit < MAX_KNOTS`` (the default) and no count up to it
         passes.
@@ -101,8 +102,18 @@ class CountSearch(KnotTrials):
                                                    else 2.0))), trials.MAX_KNOTS))
         if hi is None:
             return None if limit < trials.MAX_KNOTS else self.best
+        model_steps = 0
         while hi - lo > 1 and self._budget_left():
             mid = (lo + hi) // 2
+            lo_tr = self._trials.get(self._key(self.uniform_knots(lo))) if lo > 0 else None
+            if model_steps < 2 and lo_tr is not None and lo_tr.mode == hi_trial.mode:
+                # the count where the error model through the bracket's ends reaches the
+                # tolerance (score ~ C m^-p, p from the two), inside the bracket
+                e_lo, e_hi = lo_tr.score, hi_trial.score
+                if np.isfinite(e_lo) and 0.0 < e_hi < 1.0 < e_lo:
+                    p = np.log(e_lo / e_hi) / np.log(hi / lo)
+                    mid = int(np.clip(np.ceil(lo * e_lo ** (1.0 / p) - 1e-9), lo + 1, hi - 1))
+                model_steps += 1
             tr = self.trial(self.uniform_knots(mid))
             if tr.score <= 1.0:
                 hi, hi_trial = mid, tr

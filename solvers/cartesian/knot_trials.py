@@ -179,9 +179,13 @@ class KnotTrials:
                         decide=None if speed else self.tol)
         return mode, m
 
+    def _key(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES, final: bool = False):
+        """The memo key of a trial on knots s."""
+        return (np.asarray(s, float).tobytes(), per_interval, final, self.split_at_stops)
+
     def trial(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
               final: bool = False) -> Trial:
-        key = (np.asarray(s, float).tobytes(), per_interval, final, self.split_at_stops)
+        key = self._key(s, per_interval, final)
         done = self._trials.get(key)
         if done is None:
             done = self._trial(s, per_interval, final)

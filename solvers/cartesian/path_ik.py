@@ -4,10 +4,10 @@ The branch is fixed once on a dense sample of the path by
 :func:`solvers.kinematics.ik.ik_path` (continuous branch, seeded from the request's seed).
 Its errors carry the dense sample's ``index`` (and, when unreachable, the ``distance`` from
 the workspace); they are re-addressed here to the requested Cartesian point whose segment
-holds that sample, from those attributes. Knots anywhere on the path are then solved by a
-few damped Newton steps (the damped least squares of eq. 2) seeded from the nearest
-already-solved path parameter, so they stay on the branch; every result is cached by path
-parameter.
+holds that sample, from those attributes. Knots anywhere on the path are then taken from a
+cubic through the branch where it is within a thousandth of the tolerances, else solved by a
+few damped Newton steps (the damped least squares of eq. 2) seeded from that cubic, so they
+stay on the branch; every result is cached by path parameter.
 """
 
 from __future__ import annotations
@@ -23,6 +23,10 @@ from solvers.problem import SolverError
 RESIDUAL_TOL = 1e-10
 #: a pose whose residual stays above this is unreachable (m / rad)
 UNREACHABLE_TOL = 1e-6
+#: knots come from the dense branch's cubic where its residual is within this fraction of the
+#: Cartesian tolerances, measured with this margin (:class:`KnotSolver`)
+SEED_ACCEPT = 1e-3
+SEED_MARGIN = 1.5
 
 
 def solve_path(robot, frame, positions, rotations, seed, point_of_sample):
@@ -115,17 +119,43 @@ class _SeedSpline:
 
 
 class KnotSolver:
-    """IK at arbitrary path parameters, seeded from the nearest solved one, cached."""
+    """IK at arbitrary path parameters, seeded from the dense branch's cubic, cached.
 
-    def __init__(self, robot, frame, path, s_grid: np.ndarray, q_grid: np.ndarray) -> None:
+    ``accept`` = (errors, position tolerance, orientation tolerance): on a path segment where
+    that cubic's pose residual, measured at the middle of every dense sample interval (where
+    a cubic interpolant's error peaks), is within :data:`SEED_ACCEPT` of both tolerances (with
+    a margin of :data:`SEED_MARGIN`), a new knot is the cubic's value itself, without Newton
+    steps: the knot search then measures trajectories through knots that are off the exact
+    IK by at most that, which the measured deviation includes. Elsewhere (or without
+    ``accept``) the knots are solved to :data:`RESIDUAL_TOL`.
+    """
+
+    def __init__(self, robot, frame, path, s_grid: np.ndarray, q_grid: np.ndarray,
+                 accept=None) -> None:
         self.robot, self.frame, self.path = robot, frame, path
         self._s = list(map(float, s_grid))
         self._cache: dict[float, np.ndarray] = {float(s): q for s, q in zip(s_grid, q_grid,
                                                                             strict=True)}
-        self._seed = _SeedSpline(path.boundaries, np.asarray(s_grid, float),
-                                  np.asarray(q_grid, float))
+        s_grid = np.asarray(s_grid, float)
+        self._seed = _SeedSpline(path.boundaries, s_grid, np.asarray(q_grid, float))
+        self._seed_ok = np.zeros(len(path.boundaries) - 1, dtype=bool)
+        if accept is not None and len(s_grid) > 1:
+            errors, tol_p, tol_o = accept
+            mid = 0.5 * (s_grid[1:] + s_grid[:-1])
+            p, rot = robot.fk_many(self._seed(mid), frame)
+            pos, ori = errors(p, rot, *path.poses(mid))
+            seg = self._segment(mid)
+            for k in range(len(self._seed_ok)):
+                own = seg == k
+                self._seed_ok[k] = bool(np.any(own)) and (
+                    SEED_MARGIN * float(np.max(pos[own])) <= SEED_ACCEPT * tol_p
+                    and SEED_MARGIN * float(np.max(ori[own])) <= SEED_ACCEPT * tol_o)
         self.max_residual = 0.0
         self.solves = 0
+
+    def _segment(self, s: np.ndarray) -> np.ndarray:
+        b = self.path.boundaries
+        return np.clip(np.searchsorted(b, s, side="right") - 1, 0, len(b) - 2)
 
     def __call__(self, s: np.ndarray) -> np.ndarray:
         s = np.asarray(s, dtype=float)
@@ -137,6 +167,14 @@ class KnotSolver:
                 missing.append(i)
             else:
                 out[i] = q
+        if missing:
+            on_seed = self._seed_ok[self._segment(s[missing])]
+            if np.any(on_seed):  # the dense branch's cubic is exact enough there
+                idx = np.asarray(missing)[on_seed]
+                out[idx] = self._seed(s[idx])
+                for i in idx:
+                    self._cache[float(s[i])] = out[i]
+                missing = [i for i, ok in zip(missing, on_seed, strict=True) if not ok]
         if missing:
             sm = s[missing]
             p_req, rot_req = self.path.poses(sm)

@@ -103,7 +103,8 @@ class CartesianReference:
         deadline.check()
         self.s_grid, self.q_grid = s_grid, q_grid
         self.branch = branch
-        self.ik = KnotSolver(robot, self.frame, self.path, s_grid, q_grid)
+        self.ik = KnotSolver(robot, self.frame, self.path, s_grid, q_grid,
+                             (self.errors, self.tol_p, self.tol_o) if self.planned else None)
         idx = np.searchsorted(s_grid, self.path.boundaries)
         self.point_q = q_grid[idx]
         self.shared.append(Diagnostic("ik_branch", [], "", branch or "(no branch indicators)"))

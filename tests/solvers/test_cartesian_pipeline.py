@@ -563,24 +563,31 @@ def test_rotation_vector_of_the_yaw_error_matches_the_rotation_it_was_built_from
     np.testing.assert_allclose(got, vec, atol=1e-9)
 
 
+@pytest.mark.parametrize("tol", [1e-3, 1e-8])
 @pytest.mark.parametrize("case", ["scara", "ur5"])
-def test_knot_ik_solved_together_reaches_the_requested_poses(case):
+def test_knot_ik_solved_together_reaches_the_requested_poses(case, tol):
     """The knots' IK, solved together: forward kinematics by Pinocchio straight from the URDF
-    at the returned joints equals the requested pose (eq. 3 line, SLERP) to 1e-9."""
+    at the returned joints equals the requested pose (eq. 3 line, SLERP) to a thousandth of
+    the tolerance (the dense branch's cubic where it is that close), and to 1e-9 when the
+    tolerance is too tight for the cubic (Newton steps)."""
+    from solvers.cartesian.path_ik import SEED_ACCEPT
+
     robot, points, (a, b) = (_scara_line if case == "scara" else _ur5_line)()
-    req = CartesianRequest(tuple(points), position_tolerance=1e-3, orientation_tolerance=1e-2)
+    req = CartesianRequest(tuple(points), position_tolerance=tol,
+                           orientation_tolerance=10 * tol)
     problem, _ = prepare(robot, req, robot.default_limits(), MotionType.COORDINATED,
                          Deadline.none())
     ref = problem.cartesian
     s = np.random.default_rng(5).uniform(0.0, 1.0, 40)
     q = ref.ik(s)
     p, rot = RawFk(case)(q)
-    np.testing.assert_allclose(p, a + s[:, None] * (b - a), atol=1e-9)
+    bound = max(1e-9, SEED_ACCEPT * tol)
+    np.testing.assert_allclose(p, a + s[:, None] * (b - a), rtol=0, atol=bound)
     r_req = ref.path.rotations_at(s)
     mask = [i - 3 for i in robot.task_mask if i >= 3]
     from solvers.cartesian.orientation import rotation_vector
     err = rotation_vector(r_req @ np.transpose(rot, (0, 2, 1)))[:, mask]
-    assert np.max(np.abs(err)) <= 1e-9
+    assert np.max(np.abs(err)) <= max(1e-9, SEED_ACCEPT * 10 * tol)
 
 
 @pytest.mark.parametrize("method", ["linear", "cubic_spline", "trapezoid", "toppra", "ruckig",
