@@ -24,7 +24,10 @@ candidates; otherwise (an arc seen through some position axes only) Gauss-Newton
 the path, so the distance found is never below the true one. Maxima are **upper bounds**,
 not samples: every local maximum of each error on the dense sample is refined by safeguarded
 successive parabolic interpolation (a golden-section step whenever the parabola's vertex
-leaves the bracket), so a denser sample does not find more than is reported.
+leaves the bracket), so a denser sample does not find more than is reported; a maximum
+that is still moving after the rounds (a kink, where the nearest path point switches between
+two stretches of the path near a corner, or a jump) is reported as a Lipschitz bound on its
+bracket rather than as its best sample.
 """
 
 from __future__ import annotations
@@ -44,6 +47,11 @@ NEIGHBOURHOOD = 3.0
 #: refinement rounds of every local maximum (search / reported figure)
 REFINE_ROUNDS = 1
 REPORT_REFINE_ROUNDS = 5
+#: a local maximum is refined no further once the parabola through its bracket promises less
+#: than this fraction of its value
+CONVERGED = 1e-11
+#: margin on the secant slope of a maximum that did not converge (:func:`_unconverged_bound`)
+SLOPE_MARGIN = 2.0
 _GOLDEN = 0.3819660112501051
 
 # error channels
@@ -263,7 +271,7 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
             offset: float = 0.0, same_parameter: bool = True, per_interval: int = 16,
             rounds: int = REFINE_ROUNDS, intervals: np.ndarray | None = None,
             timing: bool = True, speed: bool = False,
-            decide: Tolerance | None = None) -> Measure:
+            decide: Tolerance | None = None, bound: bool = False) -> Measure:
     """Refined maxima of the errors of ``traj`` between its knot times ``knot_t`` (k,).
 
     knot_s : (k,) path parameters of the knots. offset : absolute time of ``traj``'s t = 0 on
@@ -278,6 +286,10 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
     sampled figures (well below the tolerance, or already over it). Without it (the
     reported figure) the local maxima below half of their channel's largest sample are not
     refined either: they cannot decide the maximum, and their intervals keep sampled figures.
+    bound : (the reported figure) a local maximum whose refinement has not converged after
+    ``rounds`` (a kink or a jump) counts with a Lipschitz bound on its bracket
+    (:func:`_unconverged_bound`) instead of its best sample. Converged maxima (the parabola
+    through the bracket promising less than :data:`CONVERGED` of the value) stop early.
     """
     knot_t = np.asarray(knot_t, dtype=float)
     knot_s = np.asarray(knot_s, dtype=float)
@@ -336,20 +348,34 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
         fc = np.where(jv < m - 1, v3[iv, np.minimum(jv + 1, m - 1), cv], -np.inf)
         own = which[iv]
         sb = sig.reshape(len(which), m)[iv, jv]
+        live = np.ones(iv.size, dtype=bool)  # maxima still being refined
         for _ in range(rounds):
-            x = _next_point(a, b, c, fa, fb, fc)
-            fx_all, sx = evaluate(x, own)
-            count += x.size
-            fx = fx_all[np.arange(x.size), cv]
-            up = fx > fb
-            lft = x < b
+            x, gain = _next_point(a, b, c, fa, fb, fc)
+            # converged: the parabola through the bracket (its vertex inside it) promises
+            # less than CONVERGED of the value (a kink or a jump keeps promising more)
+            live &= ~(gain <= CONVERGED * np.abs(fb))
+            if not np.any(live):
+                break
+            sel = np.flatnonzero(live)
+            fx_sel, sx_sel = evaluate(x[sel], own[sel])
+            count += sel.size
+            fx = fb.copy()
+            fx[sel] = fx_sel[np.arange(sel.size), cv[sel]]
+            sx = sb.copy()
+            sx[sel] = sx_sel
+            up = live & (fx > fb)
+            lft = live & (x < b)
+            dn = live & ~up  # the new point is worse: it becomes a bracket end
             # new bracket: the better point in the middle
-            a, c, fa, fc = (np.where(up & lft, a, np.where(up, b, np.where(lft, x, a))),
-                            np.where(up & lft, b, np.where(up, c, np.where(lft, c, x))),
-                            np.where(up & lft, fa, np.where(up, fb, np.where(lft, fx, fa))),
-                            np.where(up & lft, fb, np.where(up, fc, np.where(lft, fc, fx))))
+            a, c, fa, fc = (np.where(up & lft, a, np.where(up, b, np.where(dn & lft, x, a))),
+                            np.where(up & lft, b, np.where(up, c, np.where(dn & ~lft, x, c))),
+                            np.where(up & lft, fa, np.where(up, fb, np.where(dn & lft, fx, fa))),
+                            np.where(up & lft, fb, np.where(up, fc, np.where(dn & ~lft, fx,
+                                                                              fc))))
             b, fb = np.where(up, x, b), np.where(up, fx, fb)
             sb = np.where(up & (cv == PATH_POS), sx, sb)
+        if bound:  # the reported figure: a maximum still moving is bounded
+            fb = np.maximum(fb, _unconverged_bound(a, b, c, fa, fb, fc, live))
         flat = iv * m + jv
         np.maximum.at(best, (flat, cv), fb)
         upd = cv == PATH_POS
@@ -366,15 +392,45 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
                    float(per[:, SPEED].max()), count)
 
 
+def _unconverged_bound(a, b, c, fa, fb, fc, live):
+    """For the maxima whose refinement has not converged (``live``, or whose bracket still
+    promises more than :data:`CONVERGED`), a bound of the function on their bracket: a kink
+    (the nearest path point switching between two stretches of the path) or a jump is
+    approached only linearly by the steps. With the steepest secant slope from the middle
+    point times :data:`SLOPE_MARGIN` as the Lipschitz constant L, f <= (f_l + f_r + L w) / 2
+    on a bracket of width w with end values f_l, f_r (an end at -inf, an interval end, is
+    replaced by the middle point); fb elsewhere."""
+    _, gain = _next_point(a, b, c, fa, fb, fc)
+    live = live & ~(gain <= CONVERGED * np.abs(fb))
+    left = np.isfinite(fa)
+    right = np.isfinite(fc)
+    xl, yl = np.where(left, a, b), np.where(left, fa, fb)
+    xr, yr = np.where(right, c, b), np.where(right, fc, fb)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = np.maximum(np.where(xl < b, np.abs(fb - yl) / (b - xl), 0.0),
+                           np.where(xr > b, np.abs(yr - fb) / (xr - b), 0.0))
+    bound = 0.5 * (yl + yr + SLOPE_MARGIN * slope * (xr - xl))
+    return np.where(live & np.isfinite(bound), np.maximum(bound, fb), fb)
+
+
 def _next_point(a, b, c, fa, fb, fc):
-    """Vertex of the parabola through the bracket (a, b, c), or a golden-section point of its
-    larger side when the vertex is undefined or not strictly inside."""
+    """(x, gain): the vertex of the parabola through the bracket (a, b, c), or a
+    golden-section point of its larger side when the vertex is undefined or not strictly
+    inside; gain: the parabola's vertex value above fb where the vertex is inside the bracket
+    and the parabola opens downwards, inf otherwise."""
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         p = (b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa)
         q = 2.0 * ((b - a) * (fb - fc) - (b - c) * (fb - fa))
         x = b - p / q
+        # the parabola f(x) = fb + beta (x - b) + gamma (x - b)^2 from divided differences;
+        # its vertex value is fb - beta^2 / (4 gamma)
+        d1 = (fb - fa) / (b - a)
+        gamma = ((fc - fb) / (c - b) - d1) / (c - a)
+        beta = d1 + gamma * (b - a)
+        gain = -beta * beta / (4.0 * gamma)
     width = c - a
     ok = np.isfinite(x) & (x > a + 1e-3 * width) & (x < c - 1e-3 * width) \
         & (np.abs(x - b) > 1e-6 * width)
     golden = np.where(c - b > b - a, b + _GOLDEN * (c - b), b - _GOLDEN * (b - a))
-    return np.where(ok, x, golden)
+    inside = np.isfinite(x) & (x >= a) & (x <= c) & (gamma < 0.0)
+    return np.where(ok, x, golden), np.where(inside & np.isfinite(gain), gain, np.inf)

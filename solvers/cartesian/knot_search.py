@@ -113,7 +113,7 @@ def _integrate(method: Method, problem: Problem, ref: CartesianReference):
         if final:
             return dev.measure(ref.checker, sol.trajectory, t, ref.timelaw.s(t),
                                per_interval=SEARCH_SAMPLES, rounds=dev.REPORT_REFINE_ROUNDS,
-                               speed=True)
+                               speed=True, bound=True)
         return dev.measure(ref.checker, sol.trajectory, t, ref.timelaw.s(t),
                            per_interval=SEARCH_SAMPLES // 2, timing=tol.timing > 0.0)
 

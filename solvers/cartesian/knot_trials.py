@@ -176,7 +176,7 @@ class KnotTrials:
                         same_parameter=mode == "time_law", per_interval=per_interval,
                         rounds=rounds, intervals=intervals,
                         timing=speed or self.tol.timing > 0.0, speed=speed,
-                        decide=None if speed else self.tol)
+                        decide=None if speed else self.tol, bound=speed)
         return mode, m
 
     def _key(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES, final: bool = False):

@@ -591,7 +591,8 @@ def test_knot_ik_solved_together_reaches_the_requested_poses(case, tol):
 
 
 @pytest.mark.parametrize("method", ["linear", "cubic_spline", "trapezoid", "toppra", "ruckig",
-                                    "cubic_task_velocities"])
+                                    "cubic_task_velocities", "resolved_rate",
+                                    "parabolic_blend"])
 def test_path_deviation_on_an_arc_against_a_brute_force_nearest_point_search(method):
     """The SCARA example's path (a half circle through a via point, then a descent): the
     distance of each realised tool position (raw Pinocchio FK, 10x the reported sample density)
