@@ -26,8 +26,8 @@ not samples: every local maximum of each error on the dense sample is refined by
 successive parabolic interpolation (a golden-section step whenever the parabola's vertex
 leaves the bracket), so a denser sample does not find more than is reported; a maximum
 that is still moving after the rounds (a kink, where the nearest path point switches between
-two stretches of the path near a corner, or a jump) is reported as a Lipschitz bound on its
-bracket rather than as its best sample.
+two stretches of the path near a corner, a phase switch of the time law, or a jump) is
+reported as a Lipschitz bound on its bracket rather than as its best sample.
 """
 
 from __future__ import annotations
@@ -393,23 +393,20 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
 
 
 def _unconverged_bound(a, b, c, fa, fb, fc, live):
-    """For the maxima whose refinement has not converged (``live``, or whose bracket still
-    promises more than :data:`CONVERGED`), a bound of the function on their bracket: a kink
-    (the nearest path point switching between two stretches of the path) or a jump is
-    approached only linearly by the steps. With the steepest secant slope from the middle
-    point times :data:`SLOPE_MARGIN` as the Lipschitz constant L, f <= (f_l + f_r + L w) / 2
-    on a bracket of width w with end values f_l, f_r (an end at -inf, an interval end, is
-    replaced by the middle point); fb elsewhere."""
+    """For the interior maxima whose refinement has not converged (``live``, and the bracket
+    still promising more than :data:`CONVERGED`), a bound of the function on their bracket:
+    a kink (the nearest path point switching between two stretches of the path near a
+    corner, a phase switch of the time law) or a jump is approached only linearly by the
+    steps. With L the steeper of the two secants from the middle point times
+    :data:`SLOPE_MARGIN`, f <= (fa + fc + L (c - a)) / 2 on the bracket (L bounds the slope
+    on both sides of a kink; across a jump it is the jump over the distance, so the bound
+    covers the jump too). Maxima at an interval end (a knot, sampled by both intervals) and
+    converged ones keep fb."""
     _, gain = _next_point(a, b, c, fa, fb, fc)
-    live = live & ~(gain <= CONVERGED * np.abs(fb))
-    left = np.isfinite(fa)
-    right = np.isfinite(fc)
-    xl, yl = np.where(left, a, b), np.where(left, fa, fb)
-    xr, yr = np.where(right, c, b), np.where(right, fc, fb)
+    live = live & ~(gain <= CONVERGED * np.abs(fb)) & np.isfinite(fa) & np.isfinite(fc)
     with np.errstate(divide="ignore", invalid="ignore"):
-        slope = np.maximum(np.where(xl < b, np.abs(fb - yl) / (b - xl), 0.0),
-                           np.where(xr > b, np.abs(yr - fb) / (xr - b), 0.0))
-    bound = 0.5 * (yl + yr + SLOPE_MARGIN * slope * (xr - xl))
+        slope = np.maximum(np.abs(fb - fa) / (b - a), np.abs(fc - fb) / (c - b))
+        bound = 0.5 * (fa + fc + SLOPE_MARGIN * slope * (c - a))
     return np.where(live & np.isfinite(bound), np.maximum(bound, fb), fb)
 
 

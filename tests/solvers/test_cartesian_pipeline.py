@@ -590,16 +590,9 @@ def test_knot_ik_solved_together_reaches_the_requested_poses(case, tol):
     assert np.max(np.abs(err)) <= max(1e-9, SEED_ACCEPT * 10 * tol)
 
 
-@pytest.mark.parametrize("method", ["linear", "cubic_spline", "trapezoid", "toppra", "ruckig",
-                                    "cubic_task_velocities", "resolved_rate",
-                                    "parabolic_blend"])
-def test_path_deviation_on_an_arc_against_a_brute_force_nearest_point_search(method):
-    """The SCARA example's path (a half circle through a via point, then a descent): the
-    distance of each realised tool position (raw Pinocchio FK, 10x the reported sample density)
-    to the nearest of 400 001 points of the path, found by a KD-tree: never above the reported
-    path deviation, and the reported figure tight."""
-    from scipy.spatial import cKDTree
-
+def _scara_example(method):
+    """The SCARA example's path (a half circle through a via point, a corner, a descent),
+    planned with ``method`` at 1 mm: (problem, result)."""
     robot = get_robot("scara")
     ident = np.array([0.0, 0.0, 0.0, 1.0])
     yaw = Rotation.from_rotvec([0.0, 0.0, 1.0]).as_quat()
@@ -610,6 +603,20 @@ def test_path_deviation_on_an_arc_against_a_brute_force_nearest_point_search(met
     problem, _, results = _plan(robot, points, [method], "adaptive", tol=1e-3, tol_o=1e-2)
     res = results[method]
     assert res.ok, res.message
+    return problem, res
+
+
+@pytest.mark.parametrize("method", ["linear", "cubic_spline", "trapezoid", "toppra", "ruckig",
+                                    "cubic_task_velocities", "resolved_rate",
+                                    "parabolic_blend"])
+def test_path_deviation_on_an_arc_against_a_brute_force_nearest_point_search(method):
+    """The SCARA example's path (a half circle through a via point, then a descent): the
+    distance of each realised tool position (raw Pinocchio FK, 10x the reported sample density)
+    to the nearest of 400 001 points of the path, found by a KD-tree: never above the reported
+    path deviation, and the reported figure tight."""
+    from scipy.spatial import cKDTree
+
+    problem, res = _scara_example(method)
     # the path, densely, from the closed-form circle (centre (0.35, 0, 0.25), r = 0.15) and line
     phi = np.linspace(0.0, np.pi, 300001)
     arc = np.stack([0.35 + 0.15 * np.cos(phi), 0.15 * np.sin(phi), np.full_like(phi, 0.25)], 1)
@@ -626,3 +633,40 @@ def test_path_deviation_on_an_arc_against_a_brute_force_nearest_point_search(met
     reported = res.cartesian_deviation.max_position_error
     assert worst <= reported * (1 + 1e-6) + 2e-9, (worst, reported)
     assert reported <= worst * 1.02 + 2e-9, (worst, reported)
+
+
+@pytest.mark.parametrize("method", ["linear", "cubic_spline", "parabolic_blend",
+                                    "resolved_rate"])
+def test_timing_and_speed_deviation_are_bounds_a_ten_times_denser_check_never_exceeds(method):
+    """The SCARA example's path (an arc, a corner, a descent; the time law's phase switches
+    and the corner put kinks in both figures): at 10x the reported sample density, the error
+    at the same path parameter of the time law (raw Pinocchio FK against the path) and the
+    tool speed's deviation from the requested one (raw Pinocchio Jacobian times the joint
+    velocity, against the time derivative of the requested position by central differences)
+    never exceed the reported figures."""
+    problem, res = _scara_example(method)
+    ref = problem.cartesian
+    traj = res.trajectory
+    breaks = traj.breaks
+    t = np.unique((breaks[:-1, None] + np.linspace(0, 1, 481)[None, :]
+                   * np.diff(breaks)[:, None]).ravel())
+    raw = RawFk("scara")
+    p, _ = raw(traj.evaluate(t))
+    requested = ref.path.positions(ref.timelaw.s(t))
+    timing = float(np.max(np.linalg.norm(p - requested, axis=1)))
+    dev = res.cartesian_deviation
+    assert timing <= dev.timing_position_error * (1 + 1e-6) + 1e-12, (timing, dev)
+    qd = traj.evaluate(t, 1)
+    speed = np.empty(len(t))
+    for i, (q, v) in enumerate(zip(traj.evaluate(t), qd, strict=True)):
+        pin.computeJointJacobians(raw.model, raw.data, q)
+        pin.updateFramePlacements(raw.model, raw.data)
+        jac = pin.getFrameJacobian(raw.model, raw.data, raw.fid,
+                                   pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        speed[i] = np.linalg.norm(jac[:3] @ v)
+    h = 1e-6
+    tc = np.clip(t, h, ref.timelaw.duration - h)
+    wanted = np.linalg.norm(ref.path.positions(ref.timelaw.s(tc + h))
+                            - ref.path.positions(ref.timelaw.s(tc - h)), axis=1) / (2 * h)
+    worst = float(np.max(np.abs(speed - wanted)) / np.max(wanted))
+    assert worst <= dev.speed_deviation * (1 + 1e-6) + 1e-6, (worst, dev.speed_deviation)
