@@ -34,6 +34,27 @@ class CountSearch(KnotTrials):
             parts.append(np.linspace(a, c, n + 1)[:-1])
         return np.concatenate(parts + [[1.0]])
 
+    def uniform_out_of_reach(self, tr: Trial) -> bool:
+        """For a passing trial that keeps the time law: its interval scores say no uniform
+        count with fewer knots can pass. The largest uniform count below it spaces its knots
+        H apart in each segment; an interval of width h scoring e there would score at
+        least e H / h at width H (the error grows at least linearly with the interval: a
+        first-order error is the slowest here), and a score over
+        :data:`OUT_OF_REACH` at that count is taken as out of reach."""
+        if tr.mode != "time_law" or not np.all(np.isfinite(tr.measure.interval_scores(self.tol))):
+            return False
+        m = len(tr.s) - 2
+        while m > 1 and len(self.uniform_knots(m)) >= len(tr.s):
+            m -= 1
+        even = self.uniform_knots(m)
+        if len(even) >= len(tr.s):
+            return True
+        h = np.diff(tr.s)
+        seg = np.clip(np.searchsorted(even, 0.5 * (tr.s[:-1] + tr.s[1:])) - 1, 0, len(even) - 2)
+        wide = np.diff(even)[seg]
+        e = tr.measure.interval_scores(self.tol)
+        return bool(np.max(e * np.maximum(wide / h, 1.0)) > OUT_OF_REACH)
+
     def uniform(self, limit: int | None = None, start: int = 1) -> Trial | None:
         """Smallest uniform count meeting the tolerance, searched up to ``limit`` knots.
 
@@ -197,6 +218,10 @@ class CountSearch(KnotTrials):
                 break
         return best if best is not None else self.refine(tr.s)
 
+
+#: the score a linear error model must predict at the largest uniform count below a passing
+#: trial for that count to be taken as out of reach, untried (:meth:`uniform_out_of_reach`)
+OUT_OF_REACH = 2.0
 
 #: a method that re-times the knots searches uniform counts below an adaptive result down to
 #: half of it only when the count just below scores at most this (a miss by more leaves no

@@ -165,7 +165,7 @@ class _KnotSearch(StepSearch, CountSearch):
         if chosen is None:
             chosen = self._search(placement)
         if (placement == "adaptive" and chosen.score <= 1.0 and len(chosen.s) > 2
-                and self._budget_left()):
+                and self._budget_left() and not self.uniform_out_of_reach(chosen)):
             # the step search is exact for local interpolants; for a global one (the C2
             # spline) or knots taken from another method it is not: no uniform count with
             # fewer knots may do better (for a method that re-times the knots, whose error
