@@ -239,8 +239,8 @@ class StepSearch(KnotTrials):
                     h = float(np.clip((mid / c) ** (1.0 / order), 0.5 * h, 2.0 * h))
                 knots.append(nxt if nxt - x <= 1.05 * h else x + h)
             knots = np.unique(np.array(knots))
-            if np.all(e <= 1.0) and len(knots) >= len(s):
-                return tr  # it meets the tolerance and the model offers no fewer knots
+            if np.all(e <= 1.0) and len(knots) > len(s):
+                return tr  # it meets the tolerance and the model asks for more knots
             tr = self.trial(knots)
         return tr
 

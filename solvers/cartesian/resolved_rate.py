@@ -1,7 +1,8 @@
 """Resolved-rate tracking of the Cartesian trajectory (lecture eq. 1-2), method ``resolved_rate``.
 
 q_dot = J^-1(q) x_dot(t), integrated along the requested Cartesian trajectory
-x(t) = path(s(t)) by fixed-step fourth-order Runge-Kutta from the IK solution at the start,
+x(t) = path(s(t)) by fourth-order Runge-Kutta from the IK solution at the start (steps of
+equal length within each piece of the time law, whose phase switches are step boundaries),
 the Jacobian updated at every stage (the lecture: "mettre à jour en permanence les valeurs des
 éléments de la matrice J"). Redundant arms use the pseudo-inverse; near a singularity (smallest
 singular value of the task Jacobian below ``singular_threshold``) the damped least-squares
@@ -10,8 +11,8 @@ error this causes is reported. ``feedback_gain`` K (1/s, default 0 = the lecture
 adds K times the pose error to x_dot (closed-loop inverse kinematics), pulling drift back.
 
 The trajectory is the piecewise cubic Hermite through the integrated (q, q_dot) at the
-integration steps (C1); by default the step count is the fewest of 16, 32, ... 4096 whose
-measured deviation meets the Cartesian tolerance. Cartesian requests only.
+integration steps (C1); by default the step count grows from 16 by the error model until the
+measured deviation meets the Cartesian tolerance (at most 4096). Cartesian requests only.
 """
 
 from __future__ import annotations
@@ -31,6 +32,30 @@ def _reference(problem: Problem):
     return problem.knots.reference
 
 
+def step_times(breaks: np.ndarray, duration: float, steps: int) -> np.ndarray:
+    """(steps + 1,) integration times over [0, duration]: every break of the time law (its
+    phase switches, where the requested speed has a kink and a Runge-Kutta step across it
+    would lose its order) is a step boundary, the steps shared among the pieces in
+    proportion to their durations (largest remainders, at least one each); uniform when
+    there are fewer steps than pieces."""
+    x = np.asarray(breaks, dtype=float)
+    x = x[(x > 0.0) & (x < duration)]
+    edges = np.concatenate([[0.0], x, [duration]])
+    lengths = np.diff(edges)
+    edges = edges[np.concatenate([[True], lengths > 1e-9 * max(duration, 1e-300)])]
+    edges[-1] = duration
+    lengths = np.diff(edges)
+    if steps < len(lengths):
+        return np.linspace(0.0, duration, steps + 1)
+    share = lengths / duration * (steps - len(lengths))
+    counts = 1 + np.floor(share).astype(int)
+    rest = steps - int(counts.sum())
+    counts[np.argsort(-(share - np.floor(share)), kind="stable")[:rest]] += 1
+    parts = [np.linspace(a, b, n + 1)[:-1] for a, b, n in zip(edges[:-1], edges[1:], counts,
+                                                               strict=True)]
+    return np.concatenate(parts + [[duration]])
+
+
 def solve(problem: Problem) -> Solution:
     ref = _reference(problem)
     robot, frame = ref.robot, ref.frame
@@ -45,7 +70,7 @@ def solve(problem: Problem) -> Solution:
     sigma0 = problem.option("singular_threshold", 0.02)
     lam_max = problem.option("max_damping", 0.05)
     duration = ref.timelaw.duration
-    t = np.linspace(0.0, duration, steps + 1)
+    t = step_times(ref.timelaw.pp.x, duration, steps)
     q = np.array(problem.positions[0], dtype=float)
     smins = np.empty(steps + 1)
     damped = np.zeros(steps + 1, dtype=bool)
@@ -109,8 +134,9 @@ METHOD = Method(
     source="lecture eq. 1-2 (§1); DLS: Nakamura & Hanafusa 1986, Wampler 1986",
     solve=solve,
     options=(
-        Option("steps", "", 0, "integration steps over the whole motion; 0 = the fewest "
-               "(16, 32, ... 4096) meeting the Cartesian tolerance"),
+        Option("steps", "", 0, "integration steps over the whole motion (the time law's "
+               "phase switches are step boundaries); 0 = grown from 16 until the Cartesian "
+               "tolerance is met (at most 4096)"),
         Option("feedback_gain", "1/s", 0.0, "pose-error feedback K (0 = open loop, eq. 2)"),
         Option("singular_threshold", "", 0.02,
                "smallest singular value below which damped least squares is used"),

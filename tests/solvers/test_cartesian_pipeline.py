@@ -631,8 +631,11 @@ def test_path_deviation_on_an_arc_against_a_brute_force_nearest_point_search(met
     p, _ = RawFk("scara")(traj.evaluate(t))
     worst = float(np.max(tree.query(p)[0]))
     reported = res.cartesian_deviation.max_position_error
-    assert worst <= reported * (1 + 1e-6) + 2e-9, (worst, reported)
-    assert reported <= worst * 1.02 + 2e-9, (worst, reported)
+    # the tree's points lie up to 0.15 pi / 300000 m apart along the arc: a distance d to the
+    # path comes out at most (spacing / 2)^2 / (2 d) too long
+    slack = (0.15 * np.pi / 300000 / 2) ** 2 / (2 * reported) + 2e-9
+    assert worst <= reported * (1 + 1e-6) + slack, (worst, reported)
+    assert reported <= worst * 1.02 + slack, (worst, reported)
 
 
 @pytest.mark.parametrize("method", ["linear", "cubic_spline", "parabolic_blend",
