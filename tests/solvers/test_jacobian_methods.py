@@ -229,3 +229,36 @@ def test_resolved_rate_chooses_fewer_steps_for_a_looser_tolerance():
         assert res.cartesian_deviation.knot_count == res.trajectory.pieces + 1
         counts.append(res.cartesian_deviation.knot_count)
     assert counts[0] < counts[1]
+
+
+def test_resolved_rate_steps_at_the_time_law_phase_switches_keep_fourth_order():
+    """The time law from the limits is a trapezoid in s, its speed kinked at the phase
+    switches; with those as step boundaries RK4 keeps its order: the tool's position error
+    at the integration steps (raw Pinocchio FK against the requested path at s(t)) falls at
+    least ten-fold from 16 to 32 steps (2^4 = 16 for fourth order; a step across a kink
+    would make it first order there)."""
+    robot = get_robot("ur5")
+    start = np.array([0.0, -1.2, 1.6, -1.9, -1.57, 0.0])
+    p0, r0 = robot.fk(start)
+    quat = Rotation.from_matrix(r0).as_quat()
+    problem = _prepare(robot, [CartesianPoint(p0, quat),
+                               CartesianPoint(p0 + np.array([0.45, 0.3, 0.1]), quat)],
+                       position_tolerance=1e-3, orientation_tolerance=1e-2)
+    ref = problem.cartesian
+    model = pin.buildModelFromUrdf(str(ROBOTS_DIR / "ur5.urdf"))
+    data = model.createData()
+    fid = model.getFrameId("tool0")
+    errors = []
+    for steps in (16, 32):
+        res = plan(problem, ["resolved_rate"], {"resolved_rate": {"steps": steps}})[0]
+        assert res.ok, res.message
+        t = res.trajectory.breaks
+        assert len(t) == steps + 1
+        worst = 0.0
+        for ti, q in zip(t, res.trajectory.evaluate(t), strict=True):
+            pin.forwardKinematics(model, data, q)
+            pl = pin.updateFramePlacement(model, data, fid)
+            want = ref.path.positions(ref.timelaw.s(np.array([ti])))[0]
+            worst = max(worst, float(np.linalg.norm(pl.translation - want)))
+        errors.append(worst)
+    assert errors[1] * 10 <= errors[0], errors
