@@ -192,22 +192,33 @@ class Checker:
         m = len(sig)
         if n == 1:  # one segment: the guess's is the neighbourhood's, u is s
             k, xs, u_lo, u_hi, a, width = np.zeros(m, dtype=int), x, lo, hi, 0.0, 1.0
+            who = np.arange(m)
         else:
-            s_at = np.concatenate([sig, lo, hi])
-            xs = np.tile(x, (3, 1))
-            k = np.minimum(np.maximum(np.searchsorted(b, s_at, side="right") - 1, 0), n - 1)
+            seg = [np.minimum(np.maximum(np.searchsorted(b, v, side="right") - 1, 0), n - 1)
+                   for v in (sig, lo, hi)]
+            # the guess's segment for every point; the neighbourhood ends' only where theirs
+            # is another one
+            pick = [np.ones(m, dtype=bool), seg[1] != seg[0],
+                    (seg[2] != seg[0]) & (seg[2] != seg[1])]
+            who = np.concatenate([np.flatnonzero(p) for p in pick])
+            k = np.concatenate([sg[p] for sg, p in zip(seg, pick, strict=True)])
+            xs = x[who]
             a, width = b[k], b[k + 1] - b[k]
-            u_lo = np.minimum(np.maximum((np.tile(lo, 3) - a) / width, 0.0), 1.0)
-            u_hi = np.minimum(np.maximum((np.tile(hi, 3) - a) / width, 0.0), 1.0)
+            u_lo = np.minimum(np.maximum((lo[who] - a) / width, 0.0), 1.0)
+            u_hi = np.minimum(np.maximum((hi[who] - a) / width, 0.0), 1.0)
         u = path.table.nearest_u(k, xs, axes, u_lo, u_hi)
-        cand = (a + width * u).reshape(-1, m)
+        cand = a + width * u
         diff = (xs - path.table.position(k, u))[:, axes]
-        d = np.sqrt((diff * diff).sum(axis=1)).reshape(-1, m)
-        j = np.argmin(d, axis=0)
-        dj = d[j, np.arange(m)]
+        d = np.sqrt((diff * diff).sum(axis=1))
+        # per point, the nearest of its candidates (the guess's segment first: a tie keeps it)
+        dj = np.full(m, np.inf)
+        np.minimum.at(dj, who, d)
+        first = np.full(m, len(who))
+        hit = d <= dj[who]
+        np.minimum.at(first, who[hit], np.flatnonzero(hit))
+        sj = cand[first]
         better = dj < best_d  # strictly: a tie keeps the guess
-        return (np.where(better, cand[j, np.arange(m)], best_s),
-                np.where(better, dj, best_d))
+        return np.where(better, sj, best_s), np.where(better, dj, best_d)
 
     def _nearest_steps(self, xa, lo, hi, sig, diff, best_s, best_d):
         """Gauss-Newton steps ``sigma += (x - P) . P' / |P'|^2`` from the guess, clipped to
