@@ -39,7 +39,7 @@ from solvers.problem import Deadline, Diagnostic, Limits, MotionType, Problem, S
 #: IK sample of the path: one per this many m of extent, 32..400 per segment
 GRID_SPACING = 0.005
 #: dense samples per knot interval of the reported figure
-REPORT_SAMPLES = 48
+REPORT_SAMPLES = 32
 
 
 def _dense_grid(path: Path) -> tuple[np.ndarray, np.ndarray]:

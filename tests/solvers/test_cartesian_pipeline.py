@@ -14,7 +14,7 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from solvers.cartesian.reference import prepare
+from solvers.cartesian.reference import REPORT_SAMPLES, prepare
 from solvers.cartesian.request import CartesianPoint, CartesianRequest
 from solvers.kinematics.model import get_robot
 from solvers.plan import plan
@@ -624,7 +624,7 @@ def test_path_deviation_on_an_arc_against_a_brute_force_nearest_point_search(met
     line = np.stack([np.full_like(z, 0.2), np.zeros_like(z), z], 1)
     tree = cKDTree(np.concatenate([arc, line]))
     traj = res.trajectory
-    per = 10 * 48
+    per = 10 * REPORT_SAMPLES
     breaks = traj.breaks
     t = np.unique((breaks[:-1, None] + np.linspace(0, 1, per + 1)[None, :]
                    * np.diff(breaks)[:, None]).ravel())
@@ -651,7 +651,7 @@ def test_timing_and_speed_deviation_are_bounds_a_ten_times_denser_check_never_ex
     ref = problem.cartesian
     traj = res.trajectory
     breaks = traj.breaks
-    t = np.unique((breaks[:-1, None] + np.linspace(0, 1, 481)[None, :]
+    t = np.unique((breaks[:-1, None] + np.linspace(0, 1, 10 * REPORT_SAMPLES + 1)[None, :]
                    * np.diff(breaks)[:, None]).ravel())
     raw = RawFk("scara")
     p, _ = raw(traj.evaluate(t))

@@ -19,7 +19,7 @@ from scipy.interpolate import PPoly
 from solvers.cartesian import deviation as dev
 from solvers.cartesian import knot_search, knot_trials
 from solvers.cartesian.paths import Path, Waypoint
-from solvers.cartesian.reference import prepare
+from solvers.cartesian.reference import REPORT_SAMPLES, prepare
 from solvers.cartesian.request import CartesianPoint, CartesianRequest
 from solvers.cartesian.timelaw import TimeLaw
 from solvers.kinematics.model import get_robot
@@ -189,7 +189,7 @@ def test_a_ten_times_denser_check_never_finds_more_than_was_reported(method):
     assert res.ok, res.message
     traj = res.trajectory
     breaks = traj.breaks
-    per = 10 * 48
+    per = 10 * REPORT_SAMPLES
     t = np.unique((breaks[:-1, None] + np.linspace(0, 1, per + 1)[None, :]
                    * np.diff(breaks)[:, None]).ravel())
     worst = float(np.max(line_distance(fk_planar(traj.evaluate(t)), a, b)))
