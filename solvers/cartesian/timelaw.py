@@ -56,8 +56,9 @@ class TimeLaw:
 
         The piece holding each s is found from the values at the breaks (s is monotone);
         inside it a safeguarded Newton iteration on the piece's own polynomial (a bisection
-        step whenever Newton leaves the bracket) runs until the bracket or the step is at
-        rounding level, at most ``iterations`` steps.
+        step whenever Newton leaves the bracket), from where the chord between the piece's
+        end values reaches s, runs until the bracket or the step is at rounding level, at
+        most ``iterations`` steps.
         """
         s = np.atleast_1d(np.asarray(s, dtype=float))
         x, c = self.pp.x, self.pp.c  # c: (order, pieces), highest power first
@@ -68,7 +69,11 @@ class TimeLaw:
         dcoef = coef[:-1] * np.arange(c.shape[0] - 1, 0, -1)[:, None]
         lo = np.zeros_like(s)
         hi = x[j + 1] - x[j]
-        tau = 0.5 * (lo + hi)
+        # start where the chord between the piece's end values reaches s
+        rise = self._s_breaks[j + 1] - self._s_breaks[j]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where(rise > 0.0, (s - self._s_breaks[j]) / rise, 0.5)
+        tau = hi * np.clip(frac, 0.0, 1.0)
         eps = 4.0 * np.finfo(float).eps * max(1.0, self.duration)
         done = np.zeros(s.shape, dtype=bool)
         for _ in range(iterations):
