@@ -4,7 +4,11 @@ The path is the clamped cubic spline q(s) through the waypoints (lecture eq. 10-
 imposed end derivatives, so it is C2: acceleration-continuous in s), in the chord-length
 parameter
 
-    s_0 = 0,  s_{i+1} = s_i + ||q^{i+1} - q^i||_2      (s in rad of joint-space distance).
+    s_0 = 0,  s_{i+1} = s_i + ||q^{i+1} - q^i||_2      (s in rad of joint-space distance);
+
+on a Cartesian request (:func:`path_parameter`) in the IK knots' times on the requested time
+law instead (s in seconds of that law), which makes it the very curve the C2 spline method
+follows through the same knots, with end derivatives the requested end velocities.
 
 Consecutive waypoints closer than :data:`DUPLICATE_TOL` are merged (a zero-length spline
 interval would make q'(s) infinite). The end derivatives are q'(0) = 0 (rest) or, for a
@@ -52,7 +56,8 @@ class SplinePath:
     Attributes
     ----------
     knots : ndarray, shape (m,)
-        Path parameter s (rad) of the distinct waypoints; m == 1 for a zero-length path.
+        Path parameter s (rad; s on a Cartesian request) of the distinct waypoints; m == 1
+        for a zero-length path.
     points : ndarray, shape (m, dof)
         The distinct waypoints.
     index : ndarray of int, shape (n,)
@@ -115,9 +120,20 @@ def check_end_velocities(start_velocity: np.ndarray, end_velocity: np.ndarray,
                               f"({vel[j]:.6g} rad/s) exceeds its limit {v[j]:.6g} rad/s")
 
 
+def path_parameter(problem) -> np.ndarray | None:
+    """The knot parameters of the optimal methods' path for ``problem``: on a Cartesian
+    request (``problem.knots`` set) the knots' times on the requested time law, so the path
+    is the very curve the C2 spline method follows through the same IK knots and a Cartesian
+    deviation measured for it carries over; None (chord length) otherwise."""
+    return None if problem.knots is None else np.asarray(problem.times, dtype=float)
+
+
 def build_path(positions: np.ndarray, start_velocity: np.ndarray | None = None,
-               end_velocity: np.ndarray | None = None) -> SplinePath:
-    """The clamped chord-length spline through ``positions`` (n, dof); see the module doc."""
+               end_velocity: np.ndarray | None = None,
+               parameter: np.ndarray | None = None) -> SplinePath:
+    """The clamped spline through ``positions`` (n, dof); see the module doc. ``parameter``
+    (n,), increasing: the knots' path parameters instead of the chord length, the end
+    derivatives then the requested velocities themselves (path velocity 1 realises them)."""
     q = np.asarray(positions, dtype=float)
     if q.ndim != 2 or q.shape[0] < 1:
         raise SolverError(Reason.INVALID_ARGUMENT,
@@ -134,8 +150,14 @@ def build_path(positions: np.ndarray, start_velocity: np.ndarray | None = None,
                 "cannot be realised on it",
             )
         return SplinePath(np.zeros(1), points, index_arr, None, 0.0, 0.0)
-    knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
     n0, n1 = float(np.linalg.norm(v0)), float(np.linalg.norm(v1))
+    if parameter is not None:
+        given = np.asarray(parameter, dtype=float)[keep]
+        knots = given - given[0]
+        bc = ((1, v0.copy()), (1, v1.copy()))
+        spline = CubicSpline(knots, points, bc_type=bc)
+        return SplinePath(knots, points, index_arr, spline, float(n0 > 0), float(n1 > 0), bc)
+    knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
     d0 = v0 / n0 if n0 > 0 else np.zeros(dof)
     d1 = v1 / n1 if n1 > 0 else np.zeros(dof)
     bc = ((1, d0), (1, d1))

@@ -71,6 +71,7 @@ from solvers.method import Method, Option
 from solvers.optimal.path import (
     check_end_velocities,
     distinct_waypoints,
+    path_parameter,
     validate_limits,
 )
 from solvers.optimal.ruckig_pieces import (  # noqa: F401  (re-exported for direct callers)
@@ -228,7 +229,7 @@ def _spline_path(problem: Problem):
     from solvers.optimal import toppra_method
 
     return toppra_method.prepared(problem.positions, problem.start_velocity,
-                                  problem.end_velocity)[0]
+                                  problem.end_velocity, None, path_parameter(problem))[0]
 
 
 def _raise_if_error(res, segment: int, joint) -> None:

@@ -66,6 +66,7 @@ from solvers.optimal.path import (
     check_end_velocities,
     grid_options,
     make_grid,
+    path_parameter,
     validate_limits,
 )
 from solvers.problem import Diagnostic, MotionType, Problem, Reason, Solution, SolverError
@@ -192,7 +193,8 @@ def solve(problem: Problem) -> Solution:
     limits = tuple(np.asarray(x, dtype=float) for x in
                    (lim.max_velocity, lim.max_acceleration, lim.max_jerk))
     vmax, amax, jmax = limits
-    path = build_path(problem.positions, problem.start_velocity, problem.end_velocity)
+    path = build_path(problem.positions, problem.start_velocity, problem.end_velocity,
+                      path_parameter(problem))
     if path.spline is None:
         return Solution(hold(path.points[0], 0.0),
                         [Diagnostic("path", text="zero-length path: a zero-duration hold")],
@@ -296,8 +298,9 @@ def solve(problem: Problem) -> Solution:
     scale = bounds.scale()
     diags = [
         Diagnostic("path", text="the toppra method's path: clamped cubic spline through the "
-                   "distinct waypoints in chord-length s (rad); only the timing differs, so a "
-                   "Cartesian deviation measured for it carries over"),
+                   "distinct waypoints in chord-length s (rad; on a Cartesian request in the "
+                   "knots' time-law times, s); only the timing differs, so a Cartesian "
+                   "deviation measured for it carries over"),
         Diagnostic("grid_point_count", [n + 1], ""),
         Diagnostic("grid", grid.tolist(), "rad", "path parameter s of every grid point; "
                    "contains every knot"),

@@ -1,6 +1,7 @@
 """Time-optimal path parametrisation with TOPPRA (textbook §6), as a Plan method.
 
-Path: the clamped chord-length cubic spline through the waypoints (:mod:`solvers.optimal.path`).
+Path: the clamped chord-length cubic spline through the waypoints (:mod:`solvers.optimal.path`;
+on a Cartesian request the spline in the knots' time-law times, the C2 spline method's curve).
 TOPPRA (package ``toppra``, Pham & Pham 2018) finds the fastest s(t) along it under the joint
 velocity limits |q'(s) sd| <= V and acceleration limits |q'(s) sdd + q''(s) sd^2| <= A
 (toppra's "interpolation" discretisation: imposed at both ends of every grid interval), with
@@ -63,6 +64,7 @@ from solvers.optimal.path import (
     check_end_velocities,
     grid_options,
     make_grid,
+    path_parameter,
     validate_limits,
 )
 from solvers.optimal.toppra_timing import (  # noqa: F401  (re-exported for direct callers)
@@ -93,7 +95,8 @@ _PREPARED_LOCK = threading.Lock()
 
 
 def prepared(positions: np.ndarray, start_velocity: np.ndarray, end_velocity: np.ndarray,
-             options: Mapping[str, float] | None = None) -> tuple[SplinePath, np.ndarray | None]:
+             options: Mapping[str, float] | None = None,
+             parameter: np.ndarray | None = None) -> tuple[SplinePath, np.ndarray | None]:
     """The spline path through ``positions`` (:func:`~solvers.optimal.path.build_path`) and
     its initial grid (:func:`~solvers.optimal.path.make_grid` with the grid ``options``, the
     defaults where absent; None for a zero-length path), remembered for the last few inputs.
@@ -103,7 +106,8 @@ def prepared(positions: np.ndarray, start_velocity: np.ndarray, end_velocity: np
                  float(int(options.get("min_grid_points", 100))),
                  float(int(options.get("grid_points", 0))))
     parts = [np.asarray(positions, dtype=float), np.asarray(start_velocity, dtype=float),
-             np.asarray(end_velocity, dtype=float), np.array(grid_args)]
+             np.asarray(end_velocity, dtype=float), np.array(grid_args),
+             np.zeros(0) if parameter is None else np.asarray(parameter, dtype=float)]
     key = repr([p.shape for p in parts]).encode() + b"".join(
         np.ascontiguousarray(p).tobytes() for p in parts)
     with _PREPARED_LOCK:
@@ -111,7 +115,7 @@ def prepared(positions: np.ndarray, start_velocity: np.ndarray, end_velocity: np
         if hit is not None:
             _PREPARED.move_to_end(key)
             return hit
-    path = build_path(positions, start_velocity, end_velocity)
+    path = build_path(positions, start_velocity, end_velocity, parameter)
     grid = None if path.spline is None else make_grid(
         path, max_error=grid_args[0], max_step=grid_args[1], min_points=int(grid_args[2]),
         points=int(grid_args[3]))
@@ -136,7 +140,7 @@ def timing(problem: Problem, options: Mapping[str, float] | None = None
     amax = np.asarray(lim.max_acceleration, dtype=float)
     check_end_velocities(problem.start_velocity, problem.end_velocity, vmax)
     path, grid = prepared(problem.positions, problem.start_velocity, problem.end_velocity,
-                          options)
+                          options, path_parameter(problem))
     if grid is None:
         return path, None, None
     return path, grid, time_path(problem, path, grid, vmax, amax)
@@ -166,17 +170,23 @@ def solve(problem: Problem) -> Solution:
     at_knot = np.searchsorted(grid, path.knots)
     waypoint_times = times[at_knot][path.index]
     duration = constant_accel_duration(grid, sd**2)
+    cartesian = problem.knots is not None
+    unit = "s" if cartesian else "rad"
     diags = [
         Diagnostic("path", text="clamped cubic spline through the distinct waypoints in "
-                   "chord-length s (rad); end tangents 0, or the requested end velocity's "
-                   "direction; the geometric path does not depend on the timing, so a "
+                   + ("the knots' times on the requested time law (s), the C2 spline "
+                      "method's curve through the same knots; end tangents the requested "
+                      "end velocities" if cartesian else
+                      "chord-length s (rad); end tangents 0, or the requested end "
+                      "velocity's direction")
+                   + "; the geometric path does not depend on the timing, so a "
                    "Cartesian deviation measured for it carries over"),
-        Diagnostic("path_knots", path.knots.tolist(), "rad"),
+        Diagnostic("path_knots", path.knots.tolist(), unit),
         Diagnostic("grid_point_count", [len(grid)], ""),
-        Diagnostic("grid", grid.tolist(), "rad", "path parameter s of every grid point; "
+        Diagnostic("grid", grid.tolist(), unit, "path parameter s of every grid point; "
                    "contains every knot"),
-        Diagnostic("path_velocity", sd.tolist(), "rad/s", "sd at every grid point"),
-        Diagnostic("sd_start_end", [path.sd_start, path.sd_end], "rad/s"),
+        Diagnostic("path_velocity", sd.tolist(), unit + "/s", "sd at every grid point"),
+        Diagnostic("sd_start_end", [path.sd_start, path.sd_end], unit + "/s"),
         Diagnostic("solver", text="toppra 0.6.10 TOPPRA, seidel wrapper, interpolation "
                    "discretisation, ParametrizeConstAccel; attempts: " + "; ".join(attempts)),
         Diagnostic("limit_scale", np.stack([v_used / vmax, a_used / amax]).tolist(), "",

@@ -282,9 +282,10 @@ def forget_timings() -> None:
 def time_path(problem: Problem, path: SplinePath, grid: np.ndarray, vmax: np.ndarray,
                amax: np.ndarray) -> Timed:
     """:func:`_remedied`, remembered for the last few inputs (every input it reads is in
-    the key: path points and end conditions, grid, limits, the grid-count option)."""
+    the key: path points, knots and end conditions, grid, limits, the grid-count option)."""
     v_floor = np.maximum(np.abs(problem.start_velocity), np.abs(problem.end_velocity))
-    parts = [path.points, np.asarray(path.bc_type[0][1]), np.asarray(path.bc_type[1][1]),
+    parts = [path.points, path.knots, np.asarray(path.bc_type[0][1]),
+             np.asarray(path.bc_type[1][1]),
              np.array([path.sd_start, path.sd_end, problem.option("grid_points", 0)]),
              grid, vmax, amax, v_floor]
     key = repr([p.shape for p in parts]).encode() + b"".join(

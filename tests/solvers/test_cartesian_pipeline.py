@@ -673,3 +673,31 @@ def test_timing_and_speed_deviation_are_bounds_a_ten_times_denser_check_never_ex
                             - ref.path.positions(ref.timelaw.s(tc - h)), axis=1) / (2 * h)
     worst = float(np.max(np.abs(speed - wanted)) / np.max(wanted))
     assert worst <= dev.speed_deviation * (1 + 1e-6) + 1e-6, (worst, dev.speed_deviation)
+
+
+@pytest.mark.parametrize("case", ["ur5", "planar"])
+def test_toppra_retimes_the_cubic_splines_joint_curve_and_keeps_its_knots(case):
+    """On a Cartesian request TOPPRA times the very curve the C2 spline method follows (the
+    spline through the IK knots in the knots' time-law times): every TOPPRA sample lies on a
+    dense sample of cubic_spline's joint trajectory (nearest neighbour by KD-tree, within
+    what the sample's spacing allows), so the spline's knots carry the same path deviation
+    and TOPPRA needs no more of them."""
+    from scipy.spatial import cKDTree
+
+    if case == "ur5":
+        robot, points, _ = _ur5_line()
+    else:
+        robot = get_robot("planar_2dof")
+        ident = np.array([0.0, 0.0, 0.0, 1.0])
+        points = [CartesianPoint(np.array([1.2, 0.4, 0.0]), ident),
+                  CartesianPoint(np.array([0.4, 1.2, 0.0]), ident)]
+    _, _, results = _plan(robot, points, ["cubic_spline", "toppra"], tol=1e-4)
+    spline, toppra = results["cubic_spline"], results["toppra"]
+    assert spline.ok and toppra.ok, (spline.message, toppra.message)
+    assert toppra.cartesian_deviation.knot_count <= spline.cartesian_deviation.knot_count
+    ts = np.linspace(0.0, spline.trajectory.duration, 400001)
+    qs = spline.trajectory.evaluate(ts)
+    spacing = float(np.max(np.linalg.norm(np.diff(qs, axis=0), axis=1)))
+    tt = np.linspace(0.0, toppra.trajectory.duration, 2001)
+    d = cKDTree(qs).query(toppra.trajectory.evaluate(tt))[0]
+    assert np.max(d) <= spacing, (np.max(d), spacing)
