@@ -55,7 +55,8 @@ class TimeLaw:
         """t with s(t) = s, (m,) -> (m,).
 
         The piece holding each s is found from the values at the breaks (s is monotone);
-        inside it a safeguarded Newton iteration on the piece's own polynomial (a bisection
+        on pieces of degree <= 2 (the trapezoidal law) the root is taken in closed form;
+        otherwise a safeguarded Newton iteration on the piece's own polynomial (a bisection
         step whenever Newton leaves the bracket), from where the chord between the piece's
         end values reaches s, runs until the bracket or the step is at rounding level, at
         most ``iterations`` steps.
@@ -66,6 +67,8 @@ class TimeLaw:
             self._s_breaks = np.maximum.accumulate(self.pp(x))
         j = np.clip(np.searchsorted(self._s_breaks, s, side="left") - 1, 0, len(x) - 2)
         coef = c[:, j]  # (order, m)
+        if c.shape[0] <= 3:  # pieces of degree <= 2 (the trapezoidal law): in closed form
+            return self._finish(s, x[j] + _quadratic_root(coef, s, x[j + 1] - x[j]))
         dcoef = coef[:-1] * np.arange(c.shape[0] - 1, 0, -1)[:, None]
         lo = np.zeros_like(s)
         hi = x[j + 1] - x[j]
@@ -95,7 +98,11 @@ class TimeLaw:
             tau = nxt
             if np.all(done):
                 break
-        t = np.clip(x[j] + tau, 0.0, self.duration)
+        return self._finish(s, x[j] + tau)
+
+    def _finish(self, s: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """t clipped to the law, the ends and the exactly known (s, t) pairs imposed."""
+        t = np.clip(t, 0.0, self.duration)
         t[s <= 0.0] = 0.0
         t[s >= 1.0] = self.duration
         if self.exact_s.size:
@@ -103,6 +110,20 @@ class TimeLaw:
             hit = self.exact_s[k] == s
             t[hit] = self.exact_t[k[hit]]
         return t
+
+
+def _quadratic_root(coef: np.ndarray, s: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """tau in [0, width] with a tau^2 + b tau + c = s on increasing pieces of degree <= 2
+    (coef: (order <= 3, m), highest power first): tau = 2 d / (b + sqrt(b^2 + 4 a d)) with
+    d = s - c, the form without cancellation, exact from rest (b = 0) and on a linear piece
+    (a = 0)."""
+    coef = np.concatenate([np.zeros((3 - coef.shape[0], coef.shape[1])), coef])
+    a, b, c = coef
+    d = np.maximum(s - c, 0.0)
+    root = np.sqrt(np.maximum(b * b + 4.0 * a * d, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.where(b + root > 0.0, 2.0 * d / (b + root), 0.0)
+    return np.clip(tau, 0.0, width)
 
 
 def from_point_times(times: np.ndarray, boundaries: np.ndarray, stops: np.ndarray) -> TimeLaw:

@@ -473,7 +473,8 @@ def test_a_knot_the_ik_cannot_reach_names_the_point_of_its_segment(monkeypatch, 
 
 @pytest.mark.parametrize("given_times", [True, False])
 def test_time_law_inverse_returns_the_time_whose_law_value_is_the_parameter(given_times):
-    """time_of (piece lookup + safeguarded Newton) inverts s(t): oracle scipy's own PPoly
+    """time_of (piece lookup; the quadratic formula on the trapezoidal law, safeguarded Newton
+    on the cubic pieces of given point times) inverts s(t): oracle scipy's own PPoly
     evaluation of the law at the returned times, and a root bracket found independently by
     scipy.optimize.brentq on a few parameters."""
     from scipy.optimize import brentq
