@@ -43,6 +43,7 @@ class PathTable:
             self.r0 = np.array([r.r0 for r in rotations])
             self.axis = np.array([r.axis_body for r in rotations])
             self.angle = np.array([r.angle for r in rotations])
+            self.still = bool(np.all(self.angle == 0.0))  # no segment turns the tool
             self.omega = np.array([r.angle * r.axis_world for r in rotations])
         elif kind == "euler_zyz":
             self.a0 = np.array([r.a0 for r in rotations])
@@ -122,6 +123,8 @@ class PathTable:
     def rotation(self, k: np.ndarray, u: np.ndarray) -> np.ndarray:
         """(m, 3, 3) orientations (the diagnostic's blended matrices are not rotations)."""
         if self.kind == "slerp":
+            if self.still:
+                return self.r0[k]
             return self.r0[k] @ _rodrigues(self.axis[k], self.angle[k] * u)
         if self.kind == "euler_zyz":
             return ori.zyz_to_matrix(self.a0[k] + self.da[k] * u[:, None])
