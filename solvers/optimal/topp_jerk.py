@@ -32,11 +32,12 @@ row: group, grid point or interval, joint):
   rows are exceeded by less than ``TIGHTEN_MISSED_BELOW``: a solution further off is no
   measure, and tightening from it makes the re-solve slow).
 
-An excess below ``SCALE_BELOW`` (ends at rest) is removed exactly by slowing the whole profile
-down in time (velocity / lambda, acceleration / lambda^2, jerk / lambda^3; reported as
-``final_time_scale``); so is whatever remains after ``MAX_ROUNDS`` or a failed re-solve, with a
-note. With a moving end that is not possible: what remains is reported. The plan's dense check
-has the last word.
+An excess that slowing the whole profile down in time by at most ``1 + SCALE_COST`` removes
+(ends at rest; velocity / lambda, acceleration / lambda^2, jerk / lambda^3, so an excess in
+jerk costs a third of one in velocity) is removed that way, exactly, instead of another solve,
+whichever joint it is in (reported as ``final_time_scale``); so is whatever remains after
+``MAX_ROUNDS`` or a failed re-solve, with a note. With a moving end that is not possible: what
+remains is reported. The plan's dense check has the last word.
 Each IPOPT solve has a wall-time cap (option ``time_cap``) and polls the deadline every
 iteration. Failure of the first solve: ``INFEASIBLE`` (the message says when the time cap
 stopped it), naming the most violated constraint (kind, grid point or interval, joint).
@@ -80,9 +81,10 @@ SELECT_TOL = 1e-7
 #: larger one leaves a solution too far off to measure the peaks on (its re-solve is slow)
 TIGHTEN_MISSED_BELOW = 5e-2
 MAX_ROUNDS = 12
-#: an excess below this (relative, between the constrained points) is removed by slowing the
-#: whole profile down in time instead of another solve (ends at rest only)
-SCALE_BELOW = 2e-3
+#: an excess that slowing the whole profile down in time by at most 1 + SCALE_COST removes is
+#: removed that way instead of another solve (ends at rest only): the duration grows by at
+#: most this fraction, less than another solve would save of it
+SCALE_COST = 2e-3
 #: the automatic grid has at most this many points (IPOPT's time grows with it); paths with
 #: more than half as many distinct waypoints are not applicable unless grid_points is set
 MAX_AUTO_GRID_POINTS = 400
@@ -155,14 +157,18 @@ def warm_start(sd: np.ndarray, a_ends, full: tuple, limits):
     return np.concatenate([sd / lam, a / lam**2, h * lam]), x, lam
 
 
-def _slowed(x: np.ndarray, n: int, peaks) -> tuple[float, np.ndarray]:
-    """(lambda, x slowed down in time by lambda) so that every peak (velocity, acceleration,
-    jerk ratios to the limits, which scale by 1 / lambda, 1 / lambda^2, 1 / lambda^3) is
-    within its limit; exact: the path and the quartics are unchanged (ends at rest only, as
-    the end velocities scale too)."""
+def _slowdown(peaks) -> float:
+    """The time factor lambda >= 1 that brings every peak (velocity, acceleration, jerk ratios
+    to the limits, which scale by 1 / lambda, 1 / lambda^2, 1 / lambda^3) within its limit."""
     grow = 1.0 + 2.0 * LIMIT_MARGIN
-    lam = max(1.0, *(float(r.max() * grow) ** (1.0 / p)
-                     for r, p in zip(peaks, (1, 2, 3), strict=True)))
+    return max(1.0, *(float(r.max() * grow) ** (1.0 / p)
+                      for r, p in zip(peaks, (1, 2, 3), strict=True)))
+
+
+def _slowed(x: np.ndarray, n: int, peaks) -> tuple[float, np.ndarray]:
+    """(lambda, x slowed down in time by lambda = :func:`_slowdown`); exact: the path and the
+    quartics are unchanged (ends at rest only, as the end velocities scale too)."""
+    lam = _slowdown(peaks)
     v, a, h = nlp.split(x, n)
     return lam, np.concatenate([v / lam, a / lam**2, h * lam])
 
@@ -231,6 +237,7 @@ def solve(problem: Problem) -> Solution:
     bounds = rows.Bounds(n, limits, (path.sd_start == 0.0, path.sd_end == 0.0))
     pt, iv = rows.choose(rows.ratios(nlp.values(x_ref, full, n)[:-1], bounds), k)
     iterations, lam, remains, rounds, reselections, last_missed = 0, None, "", 0, 0, False
+    solved = x  # the last solution of IPOPT (before any slowing down)
     at_rest = path.sd_start == 0.0 and path.sd_end == 0.0
     time_scale, peaks = 1.0, None
     for rounds in range(1, MAX_ROUNDS + 1):  # noqa: B007 (reported)
@@ -251,7 +258,8 @@ def solve(problem: Problem) -> Solution:
             remains = (f"a re-solve failed ({why}; most violated: {where}); the previous "
                        "solution is returned")
             break
-        x, lam = x_new, lam_new
+        x = solved = x_new
+        lam = lam_new
         values = nlp.values(x, full, n)[:-1]
         ratios = rows.ratios(values, bounds)
         over = max(float(r.max()) for r in ratios) - 1.0
@@ -264,7 +272,7 @@ def solve(problem: Problem) -> Solution:
         if not missed and worst <= 1.0 - LIMIT_MARGIN:
             remains = ""
             break
-        if not missed and worst <= 1.0 + SCALE_BELOW and at_rest:
+        if at_rest and _slowdown(peaks) <= 1.0 + SCALE_COST:  # peaks: every joint
             time_scale, x = _slowed(x, n, peaks)
             remains = ""
             break
@@ -290,8 +298,9 @@ def solve(problem: Problem) -> Solution:
     traj = pieces.compose(path, grid, v, a, h)
     solve_time = time.perf_counter() - start
     duration = traj.duration
-    fractions = rows.binding(nlp.values(x, full, n)[:-1], bounds, v, pdata.d1, pdata.ds,
-                             path.length)
+    # where a bound binds, from the solution before any slowing down (it relaxes every bound)
+    fractions = rows.binding(nlp.values(solved, full, n)[:-1], bounds, nlp.split(solved, n)[0],
+                             pdata.d1, pdata.ds, path.length)
     waypoint_times = traj.breaks[np.searchsorted(grid, path.knots)][path.index]
     scale = bounds.scale()
     diags = [
@@ -317,8 +326,8 @@ def solve(problem: Problem) -> Solution:
         Diagnostic("acceleration_binding_fraction", [fractions[1]], ""),
         Diagnostic("velocity_binding_fraction", [fractions[0]], ""),
         Diagnostic("final_time_scale", [time_scale], "", "the last solution slowed down in "
-                   f"time by this factor to remove an excess below {SCALE_BELOW:g} between the "
-                   "constrained points (1 = not needed)"),
+                   f"time by this factor to remove an excess instead of another solve (at most "
+                   f"1 + {SCALE_COST:g} unless a note says why; 1 = not needed)"),
         Diagnostic("warm_start_slowdown", [slowdown], "", "time factor that made toppra's "
                    "profile jerk-feasible at the constrained points (IPOPT's start point)"),
         Diagnostic("limit_scale", [s.tolist() for s in scale], "",

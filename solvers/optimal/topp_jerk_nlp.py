@@ -19,7 +19,7 @@ The joint limits (q_dot = q' sd, q_ddot = q'' sd^2 + q' sdd,
 q_dddot = q''' sd^3 + 3 q'' sd sdd + q' sddd) are imposed, exactly for this trajectory, on the
 row groups of :data:`GROUPS`: the acceleration at every grid point, the jerk at the start and
 the end of every interval (sddd and q''' are the interval's), the velocity, acceleration and
-jerk at the middle in time of every interval, and the jerk of every joint at sixteenths of the
+jerk at the middle in time of every interval, and the jerk of every joint at eighths of the
 first and last :data:`END_ROW_INTERVALS` intervals (:func:`constraints`). Between these points
 the trajectory can still exceed a limit a little; the method measures it
 (:func:`topp_jerk_pieces.piece_peaks`) and tightens.
@@ -32,7 +32,11 @@ expressions, the chosen joints' path data being parameters, with its Jacobian an
 Hessian, which the first solve and the re-solves (other IPOPT options) share. The velocity
 limits of all joints are variable bounds on sd (cheap), always all imposed. MUMPS runs
 without its matrix scaling and iterative refinement: on these systems that costs no
-iterations and saves a third of IPOPT's time.
+iterations and saves a third of IPOPT's time; its AMD ordering costs the same iterations as
+the automatic choice and less time per call. IPOPT stops at a relative error of 1e-4 (the
+duration moves by about 3e-4 of itself against 1e-5, far inside the 1 % the grid allows).
+The re-solves start with the barrier at 1e-5, not nearer the bounds: on the benchmark's
+problems that saves a third of their iterations and a re-solve in every third plan.
 """
 
 from __future__ import annotations
@@ -51,12 +55,13 @@ from solvers.optimal.path import grid_pieces
 MIN_STEP_TIME = 1e-7
 #: IPOPT options of the first solve and of the re-solves (from the previous solution and its
 #: multipliers)
-_COMMON = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-5,
+_COMMON = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-4,
            "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": 500,
            "ipopt.mu_strategy": "monotone", "ipopt.mumps_permuting_scaling": 0,
-           "ipopt.mumps_scaling": 0, "ipopt.min_refinement_steps": 0}
+           "ipopt.mumps_scaling": 0, "ipopt.min_refinement_steps": 0,
+           "ipopt.mumps_pivot_order": 0}
 _COLD = {"ipopt.mu_init": 1e-4}
-_WARM = {"ipopt.mu_init": 1e-6, "ipopt.warm_start_init_point": "yes",
+_WARM = {"ipopt.mu_init": 1e-5, "ipopt.warm_start_init_point": "yes",
          "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
          "ipopt.warm_start_slack_bound_push": 1e-6}
 #: the kinds of limit
@@ -96,7 +101,7 @@ GROUPS = (Group("acceleration at grid point", ACCELERATION, "point"),
 #: zero, so the joint jerk starts from zero and peaks inside the interval, far above its
 #: values at the start, middle and end
 END_ROW_INTERVALS = 2
-END_ROW_TAUS = np.arange(1, 16) / 16.0
+END_ROW_TAUS = np.arange(1, 8) / 8.0
 
 
 @dataclass
