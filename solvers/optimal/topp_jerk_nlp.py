@@ -36,7 +36,9 @@ iterations and saves a third of IPOPT's time; its AMD ordering costs the same it
 the automatic choice and less time per call. IPOPT stops at a relative error of 1e-4 (the
 duration moves by about 3e-4 of itself against 1e-5, far inside the 1 % the grid allows).
 The re-solves start with the barrier at 1e-5, not nearer the bounds: on the benchmark's
-problems that saves a third of their iterations and a re-solve in every third plan.
+problems that saves a third of their iterations and a re-solve in every third plan. The first
+solve scales every row whose gradient exceeds 1 down to 1 (IPOPT's default: 100), which puts
+the jerk rows (values in the tens) on the scale of the others: a seventh fewer iterations.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ _COMMON = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipop
            "ipopt.mu_strategy": "monotone", "ipopt.mumps_permuting_scaling": 0,
            "ipopt.mumps_scaling": 0, "ipopt.min_refinement_steps": 0,
            "ipopt.mumps_pivot_order": 0}
-_COLD = {"ipopt.mu_init": 1e-4}
+_COLD = {"ipopt.mu_init": 1e-4, "ipopt.nlp_scaling_max_gradient": 1.0}
 _WARM = {"ipopt.mu_init": 1e-5, "ipopt.warm_start_init_point": "yes",
          "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
          "ipopt.warm_start_slack_bound_push": 1e-6}
