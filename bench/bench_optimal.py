@@ -18,15 +18,15 @@
   from one run.
 
 - ``topp_jerk``: next to toppra on 50 seeded problems (dense check, distance from toppra's
-  path, duration ratios, a 4x finer reference on 10 of them, solve wall and CPU times), and
-  its solve time against the commit before its speed-up (:data:`TOPP_JERK_BASELINE`), each
-  tree in fresh processes, alternating.
+  path, duration ratios, solve wall and CPU times; after them a 4x finer reference on 10 of
+  them, so that its larger problems do not push the timed ones' NLPs out of their cache), and
+  its solve time against the baseline commit, each tree in fresh processes, alternating.
 
 Every measurement is cold: the toppra timing memo (:func:`toppra_timing.time_path`, which
 lets ruckig reuse toppra's timing within one Plan) is cleared before each repetition.
 
 Run: ``python -m bench.bench_optimal [--baseline COMMIT]`` (default :data:`BASELINE`, ``''``
-for none); writes ``bench/results/optimal.json``.
+for none; both comparisons use it); writes ``bench/results/optimal.json``.
 """
 
 from __future__ import annotations
@@ -51,8 +51,9 @@ from solvers.problem import Limits, Problem
 
 RESULTS = Path(__file__).parent / "results" / "optimal.json"
 REPO = Path(__file__).resolve().parent.parent
-#: the commit before the exact checks and the on-request certificate
-BASELINE = "85cebad"
+#: the commit every benchmark compares to (bench_interpolants too): the one before
+#: topp_jerk's speed-up (issue 12)
+BASELINE = "e784c2c"
 
 
 def _cold() -> None:
@@ -260,8 +261,6 @@ def plan_time(baseline: str | None = BASELINE, rounds: int = 3) -> dict:
     return out
 
 
-#: the commit before topp_jerk's speed-up (issue 12): the tree topp_jerk is timed against
-TOPP_JERK_BASELINE = "e784c2c"
 #: run in a fresh interpreter with the tree under test first on sys.path; prints one JSON line:
 #: per seed the CPU and wall time of one topp_jerk solve and of one toppra solve
 _TIME_TOPP_JERK = r"""
@@ -301,7 +300,7 @@ def _time_topp_jerk(root: Path, seeds: int) -> dict:
     return res
 
 
-def topp_jerk_vs_baseline(baseline: str | None = TOPP_JERK_BASELINE, rounds: int = 3,
+def topp_jerk_vs_baseline(baseline: str | None = BASELINE, rounds: int = 3,
                           seeds: int = 12) -> dict:
     """topp_jerk's solve times (CPU and wall, median over ``seeds`` seeded problems, each in
     a fresh process: NLP builds included) for this tree and ``baseline``, alternating for
@@ -366,7 +365,7 @@ def bench_topp_jerk(seeds: int = 50, reference_seeds: int = 10) -> dict:
     """topp_jerk next to toppra on ``seeds`` seeded problems (same run, alternating): the dense
     check, the distance of its samples from toppra's path (projection onto a toppra
     SplineInterpolator built from the waypoints), the duration over toppra's, the solve times;
-    on the first ``reference_seeds`` also a reference solve on a 4x finer grid."""
+    then, for the first ``reference_seeds``, a reference solve on a 4x finer grid."""
     import toppra  # noqa: PLC0415 (only this benchmark part needs it directly)
     from scipy.spatial import cKDTree  # noqa: PLC0415
 
@@ -412,15 +411,16 @@ def bench_topp_jerk(seeds: int = 50, reference_seeds: int = 10) -> dict:
                 "ipopt_iterations": int(diag["ipopt_iterations"].values[0]),
                 "jerk_binding_fraction": float(diag["jerk_binding_fraction"].values[0]),
             })
-            if seed < reference_seeds:
-                ref = run_method(jerk, problem.with_options(
-                    {**jerk.option_defaults(), "grid_points": 4 * row["grid_points"],
-                     "time_cap": 60.0}))
-                row["reference_4x_duration_s"] = ref.trajectory.duration if ref.ok else None
-                row["duration_over_4x_reference"] = (traj.duration / ref.trajectory.duration
-                                                     if ref.ok else None)
-                row["reference_4x_solve_s"] = ref.solve_time
         rows.append(row)
+    for row in rows[:reference_seeds]:  # after the timed solves: other grid sizes, other NLPs
+        if row["status"] != "OK":
+            continue
+        ref = run_method(jerk, make_problem(row["seed"]).with_options(
+            {**jerk.option_defaults(), "grid_points": 4 * row["grid_points"], "time_cap": 60.0}))
+        row["reference_4x_duration_s"] = ref.trajectory.duration if ref.ok else None
+        row["duration_over_4x_reference"] = (row["topp_jerk_duration_s"]
+                                             / ref.trajectory.duration if ref.ok else None)
+        row["reference_4x_solve_s"] = ref.solve_time
     ok = [r for r in rows if r["status"] == "OK"]
     refs = [r["duration_over_4x_reference"] for r in ok
             if r.get("duration_over_4x_reference") is not None]
@@ -481,7 +481,7 @@ def main(argv: list[str] | None = None) -> dict:
         "ruckig": bench_ruckig(problem),
         "plan": bench_plan(problem),
         "topp_jerk": bench_topp_jerk(),
-        "topp_jerk_vs_baseline": topp_jerk_vs_baseline(),
+        "topp_jerk_vs_baseline": topp_jerk_vs_baseline(baseline),
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(out, indent=2))

@@ -268,7 +268,9 @@ class _Stop(casadi.Callback):
 
 
 _LOCAL = threading.local()
-_CACHE_SIZE = 12
+#: three entries per grid size (the problem, the first solve's and the re-solves' solvers,
+#: about 9 MB together at 150 points): six grid sizes, those of the benchmark's 6 x 8 problems
+_CACHE_SIZE = 18
 
 
 def _cached(key, build):
