@@ -453,7 +453,7 @@ def bench_topp_jerk(seeds: int = 50, reference_seeds: int = 10) -> dict:
           f"{summary['max_distance_from_toppra_path_rad']:.2e} rad; duration / toppra "
           f"min {summary['min_duration_over_toppra']:.4f}, median "
           f"{summary['median_duration_over_toppra']:.4f}; duration / 4x-finer reference max "
-          f"{summary['max_duration_over_4x_reference']:.4f} ({len(refs)} seeds); solve median "
+          f"{max(refs, default=float('nan')):.4f} ({len(refs)} seeds); solve median "
           f"{1e3 * summary['topp_jerk_solve_median_s']:.0f} ms (max "
           f"{1e3 * summary['topp_jerk_solve_max_s']:.0f} ms) vs toppra "
           f"{1e3 * summary['toppra_solve_median_s']:.1f} ms, ratio "

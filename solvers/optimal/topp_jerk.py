@@ -146,15 +146,22 @@ def check_ends(path: SplinePath, a_ends, limits) -> None:
                               f"the {name} velocity or raise the jerk limits")
 
 
-def warm_start(sd: np.ndarray, a_ends, full: tuple, limits):
+def warm_start(sd: np.ndarray, a_ends, full: tuple, bounds: rows.Bounds):
     """(x0, x at lambda = 1, lambda) from toppra's sd on the grid (module doc)."""
     ds = full[0]
     u = np.diff(sd**2) / (2.0 * ds)
     a = np.concatenate([[a_ends[0]], 0.5 * (u[:-1] + u[1:]), [a_ends[1]]])
     h = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
     x = np.concatenate([sd, a, h])
-    lam = rows.slowdown_to(nlp.values(x, full, len(ds))[:-1], limits)
-    return np.concatenate([sd / lam, a / lam**2, h * lam]), x, lam
+    lam = rows.slowdown_to(nlp.values(x, full, len(ds))[:-1], bounds)
+    return in_time(x, len(ds), lam), x, lam
+
+
+def in_time(x: np.ndarray, n: int, lam: float) -> np.ndarray:
+    """x slowed down in time by lambda: v / lambda, a / lambda^2, h * lambda (the position
+    residuals of :func:`topp_jerk_nlp.quartic` stay zero)."""
+    v, a, h = nlp.split(x, n)
+    return np.concatenate([v / lam, a / lam**2, h * lam])
 
 
 def _slowdown(peaks) -> float:
@@ -169,8 +176,7 @@ def _slowed(x: np.ndarray, n: int, peaks) -> tuple[float, np.ndarray]:
     """(lambda, x slowed down in time by lambda = :func:`_slowdown`); exact: the path and the
     quartics are unchanged (ends at rest only, as the end velocities scale too)."""
     lam = _slowdown(peaks)
-    v, a, h = nlp.split(x, n)
-    return lam, np.concatenate([v / lam, a / lam**2, h * lam])
+    return lam, in_time(x, n, lam)
 
 
 def _check_problem(problem: Problem) -> None:
@@ -233,8 +239,8 @@ def solve(problem: Problem) -> Solution:
                           f"{n + 1}-point grid even without the jerk limit (the toppra "
                           "method's message says where)")
     toppra_duration = constant_accel_duration(grid, sd_t**2)
-    x, x_ref, slowdown = warm_start(sd_t, a_ends, full, limits)
     bounds = rows.Bounds(n, limits, (path.sd_start == 0.0, path.sd_end == 0.0))
+    x, x_ref, slowdown = warm_start(sd_t, a_ends, full, bounds)
     pt, iv = rows.choose(rows.ratios(nlp.values(x_ref, full, n)[:-1], bounds), k)
     iterations, lam, remains, rounds, reselections, last_missed = 0, None, "", 0, 0, False
     solved = x  # the last solution of IPOPT (before any slowing down)

@@ -201,13 +201,14 @@ def binding(rows, bounds: Bounds, v, d1, ds, length) -> list[float]:
     return [float(np.sum(ds[np.any(m, axis=1)]) / length) for m in active]
 
 
-def slowdown_to(rows, limits) -> float:
-    """The time factor lambda >= 1 that brings every row within its limit (velocity,
-    acceleration and jerk scale by 1 / lambda, 1 / lambda^2, 1 / lambda^3)."""
+def slowdown_to(rows, bounds: Bounds) -> float:
+    """The time factor lambda >= 1 that brings every row within its bound (velocity,
+    acceleration and jerk scale by 1 / lambda, 1 / lambda^2, 1 / lambda^3; unbounded rows
+    do not count)."""
     lam = 1.0
-    for g, r in zip(nlp.GROUPS, rows, strict=True):
+    for g, r, c in zip(nlp.GROUPS, rows, bounds.rows, strict=True):
         with np.errstate(invalid="ignore"):
-            ratio = float(np.nanmax(np.abs(r) / limits[g.kind]))
+            ratio = float(np.nanmax(np.abs(r) / c))
         if np.isfinite(ratio):
             lam = max(lam, ratio ** (1.0 / (g.kind + 1)))
     return lam
