@@ -3,7 +3,10 @@
 On every grid interval the path is one cubic of the spline and s(t) the quartic of
 :mod:`solvers.optimal.topp_jerk_nlp`; q(s(t)) is then a degree-12 polynomial in the local time,
 stored exactly (:func:`compose`). :func:`piece_peaks` measures how far its velocity,
-acceleration and jerk go between the times the NLP constrains.
+acceleration and jerk go between the times the NLP constrains. It samples and refines rather
+than calling the exact root search of :mod:`solvers.peaks` (which the plan's dense check
+uses): on the benchmark's solutions both agree to 1e-15 relative, and the sampled measure,
+run after every solve, takes about a tenth of the time (3.5 ms against 46 ms at 167 points).
 """
 
 from __future__ import annotations
