@@ -41,15 +41,19 @@ class TimeLaw:
         self.duration = float(pp.x[-1])
         self.note = note
 
+    # (np.minimum / np.maximum rather than np.clip: the same, cheaper on the short arrays of
+    # the knot search, which calls these on every sample)
+    def _inside(self, t) -> np.ndarray:
+        return np.minimum(np.maximum(np.asarray(t, dtype=float), 0.0), self.duration)
+
     def s(self, t: np.ndarray) -> np.ndarray:
-        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
-        return np.clip(self.pp(t), 0.0, 1.0)
+        return np.minimum(np.maximum(self.pp(self._inside(t)), 0.0), 1.0)
 
     def s_dot(self, t: np.ndarray) -> np.ndarray:
-        return self.d1(np.clip(np.asarray(t, dtype=float), 0.0, self.duration))
+        return self.d1(self._inside(t))
 
     def s_ddot(self, t: np.ndarray) -> np.ndarray:
-        return self.d2(np.clip(np.asarray(t, dtype=float), 0.0, self.duration))
+        return self.d2(self._inside(t))
 
     def time_of(self, s: np.ndarray, iterations: int = 64) -> np.ndarray:
         """t with s(t) = s, (m,) -> (m,).
@@ -102,7 +106,7 @@ class TimeLaw:
 
     def _finish(self, s: np.ndarray, t: np.ndarray) -> np.ndarray:
         """t clipped to the law, the ends and the exactly known (s, t) pairs imposed."""
-        t = np.clip(t, 0.0, self.duration)
+        t = self._inside(t)
         t[s <= 0.0] = 0.0
         t[s >= 1.0] = self.duration
         if self.exact_s.size:
