@@ -231,7 +231,11 @@ class KnotTrials:
         try:
             if self.refuses_velocities:
                 raise SolverError("NOT_APPLICABLE", "refused moving ends before")
-            sol, t_abs = self._run(s, exact_velocities=True, memo=False)
+            # the window's end velocities shape [a, b] only where they are its ends (a
+            # method whose intervals depend on their ends alone); a neighbour's velocity does
+            # not reach it, and an end at a stop or at the path's ends is at rest anyway
+            sol, t_abs = self._run(s, exact_velocities=self.method.local_support == 0,
+                                   memo=False)
         except SolverError as err:  # the method refuses moving ends: try it at rest
             try:
                 sol, t_abs = self._run(s, memo=False)
