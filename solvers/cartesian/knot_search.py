@@ -57,6 +57,9 @@ from solvers.methods import METHODS
 from solvers.problem import Diagnostic, Problem, Solution, SolverError
 from solvers.result import CartesianDeviation
 
+#: a follower's score on the followed method's knots within this fraction of that method's
+#: score shows the same geometric path (its uniform counts below them need no second search)
+SAME_PATH = 1e-2
 #: integration steps of a path-following method: from 16 up to this
 MAX_STEPS = 4096
 #: the score the step-count model aims at
@@ -74,9 +77,9 @@ def solve(method: Method, problem: Problem) -> tuple[Solution, CartesianDeviatio
     if method.cartesian_knots == "integrate":
         return _integrate(method, problem, ref)
     search = _KnotSearch(ref, method, problem)
-    solution, deviation, knots = search.run(ref.request.knot_placement,
-                                            ref.chosen.get(method.reuses_knots_of))
-    ref.chosen[method.name] = knots
+    solution, deviation, knots, score = search.run(ref.request.knot_placement,
+                                                   ref.chosen.get(method.reuses_knots_of))
+    ref.chosen[method.name] = (knots, score)
     return solution, deviation
 
 
@@ -157,15 +160,22 @@ class _KnotSearch(StepSearch, CountSearch):
     put together."""
 
     # -------------------------------------------------------------- entry
-    def run(self, placement: str, reuse: np.ndarray | None = None):
-        """(Solution, CartesianDeviation, knots) of the method on the knots it needs."""
-        chosen, label = None, placement
+    def run(self, placement: str, reuse: tuple[np.ndarray, float] | None = None):
+        """(Solution, CartesianDeviation, knots, their search score) of the method on the
+        knots it needs; ``reuse``: (knots, search score) of the method it follows."""
+        chosen, label, same_path = None, placement, False
         if reuse is not None:
-            chosen, label = self._from_followed(placement, reuse)
+            chosen, label = self._from_followed(placement, reuse[0])
+            # on the followed method's knots with its very score: the same geometric path
+            # (TOPPRA on the spline's curve, the cycloid on linear's chords), whose uniform
+            # counts below these that method has already searched
+            same_path = (chosen is not None and np.array_equal(chosen.s, reuse[0])
+                         and abs(chosen.score - reuse[1]) <= SAME_PATH * reuse[1])
         if chosen is None:
             chosen = self._search(placement)
         if (placement == "adaptive" and chosen.score <= 1.0 and len(chosen.s) > 2
-                and self._budget_left() and not self.uniform_out_of_reach(chosen)):
+                and not same_path and self._budget_left()
+                and not self.uniform_out_of_reach(chosen)):
             # the step search is exact for local interpolants; for a global one (the C2
             # spline) or knots taken from another method it is not: no uniform count with
             # fewer knots may do better (for a method that re-times the knots, whose error
@@ -179,7 +189,8 @@ class _KnotSearch(StepSearch, CountSearch):
         final = self.trial(chosen.s, REPORT_SAMPLES, final=True)
         if final.score > 1.0 and chosen.score <= 1.0 and self._budget_left():
             final = self.refine(chosen.s, REPORT_SAMPLES, final=True)
-        return (*self._result(final, label), final.s)
+        searched = chosen.score if np.array_equal(final.s, chosen.s) else final.score
+        return (*self._result(final, label), final.s, searched)
 
     def _from_followed(self, placement: str, reuse: np.ndarray) -> tuple[Trial | None, str]:
         """(trial, label) from the knots of the method whose path this one follows, or
