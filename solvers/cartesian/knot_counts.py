@@ -206,6 +206,13 @@ class CountSearch(KnotTrials):
             if tr is not first:  # lowered by a miss, raised back by a success
                 safety = float(np.clip(safety * np.sqrt(STEP_TARGET / tr.score), 0.25, 1.0))
             s = self.equidistribute(tr, order, STEP_TARGET * safety)
+            if tr.score > 1.0 and tr is not first:
+                # a failing re-placement is re-placed with more knots, not as many moved about
+                for _ in range(16):
+                    if len(s) > len(tr.s):
+                        break
+                    safety *= 0.9
+                    s = self.equidistribute(tr, order, STEP_TARGET * safety)
             if (best is not None and len(s) >= len(best.s)) or len(s) > trials.MAX_KNOTS:
                 break  # no fewer knots to be had, or too many
             tr = self.trial(s)
