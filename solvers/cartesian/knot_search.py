@@ -57,8 +57,8 @@ from solvers.methods import METHODS
 from solvers.problem import Diagnostic, Problem, Solution, SolverError
 from solvers.result import CartesianDeviation
 
-#: a follower's score on the followed method's knots within this fraction of that method's
-#: score shows the same geometric path (its uniform counts below them need no second search)
+#: a follower scoring no less than this fraction below the followed method on its knots is no
+#: closer to the path than it (its uniform counts below them need no second search)
 SAME_PATH = 1e-2
 #: integration steps of a path-following method: from 16 up to this
 MAX_STEPS = 4096
@@ -163,18 +163,21 @@ class _KnotSearch(StepSearch, CountSearch):
     def run(self, placement: str, reuse: tuple[np.ndarray, float] | None = None):
         """(Solution, CartesianDeviation, knots, their search score) of the method on the
         knots it needs; ``reuse``: (knots, search score) of the method it follows."""
-        chosen, label, same_path = None, placement, False
+        chosen, label, searched_below = None, placement, False
         if reuse is not None:
             chosen, label = self._from_followed(placement, reuse[0])
-            # on the followed method's knots with its very score: the same geometric path
-            # (TOPPRA on the spline's curve, the cycloid on linear's chords), whose uniform
-            # counts below these that method has already searched
-            same_path = (chosen is not None and np.array_equal(chosen.s, reuse[0])
-                         and abs(chosen.score - reuse[1]) <= SAME_PATH * reuse[1])
+            # as many knots as the followed method, scoring at least as much as it on its
+            # knots: the same geometric path (TOPPRA on the spline's curve, the cycloid on
+            # linear's chords) or one further off it (the trapezoid's bent chords); the
+            # uniform counts below, which that method has searched, do not pass here either
+            first = self.trial(reuse[0])
+            searched_below = (chosen is not None and len(chosen.s) == len(reuse[0])
+                              and first.mode != "refused"
+                              and first.score >= (1.0 - SAME_PATH) * reuse[1])
         if chosen is None:
             chosen = self._search(placement)
         if (placement == "adaptive" and chosen.score <= 1.0 and len(chosen.s) > 2
-                and not same_path and self._budget_left()
+                and not searched_below and self._budget_left()
                 and not self.uniform_out_of_reach(chosen)):
             # the step search is exact for local interpolants; for a global one (the C2
             # spline) or knots taken from another method it is not: no uniform count with
