@@ -120,19 +120,23 @@ def _integrate(method: Method, problem: Problem, ref: CartesianReference):
         return dev.measure(ref.checker, sol.trajectory, t, ref.timelaw.s(t),
                            per_interval=SEARCH_SAMPLES // 2, timing=tol.timing > 0.0)
 
-    best, stale, last, order = None, 0, None, 2.0  # best: (solution, measure, score, final)
+    # best: (solution, measure, score, whether the measure is the reported figure)
+    best, stale, last, order = None, 0, None, 2.0
     while True:
         problem.deadline.check()
         opts = {**dict(problem.options), "steps": steps}
         sol = method.solve(replace(problem, knots=knots, options=opts))
-        m = measured(sol, False)
+        # the first count (16 steps) usually meets the tolerance: the reported figure
+        # decides it at once; later counts are screened by the cheaper search figure first
+        final = best is None
+        m = measured(sol, final)
         score = m.score(tol)
-        if score <= 1.0:  # the reported figure decides
-            m = measured(sol, True)
+        if score <= 1.0 and not final:  # the reported figure decides
+            m, final = measured(sol, True), True
             score = m.score(tol)
         if best is None or score < best[2]:
             stale = 0 if best is None or score < STALL_FACTOR * best[2] else stale + 1
-            best = (sol, m, score)
+            best = (sol, m, score, final)
         else:
             stale += 1
         if not auto or best[2] <= 1.0 or steps >= MAX_STEPS or stale >= STALL_ROUNDS:
@@ -146,7 +150,7 @@ def _integrate(method: Method, problem: Problem, ref: CartesianReference):
                 if np.isfinite(score) and score <= best[2] else 2.0)
         steps = int(min(MAX_STEPS, np.ceil(steps * min(max(grow, 1.25), 4.0))))
     sol, m = best[0], best[1]
-    if best[2] > 1.0:  # the best stayed out of tolerance: its figure, as reported
+    if not best[3]:  # the best stayed out of tolerance: its figure, as reported
         m = measured(sol, True)
     sol.diagnostics.append(_deviation_diagnostic(
         m, f"dense FK of the integrated trajectory, {SEARCH_SAMPLES} samples per integration "
