@@ -106,7 +106,7 @@ class Measured:
             else:
                 start = np.zeros((n, dof))
             self._ends[derivative] = (
-                start, traj.piece_values(None, np.diff(traj.breaks), derivative))
+                start, traj.piece_values(None, traj.breaks[1:] - traj.breaks[:-1], derivative))
         return self._ends[derivative]
 
     def jumps(self, derivative: int) -> np.ndarray:
@@ -145,7 +145,7 @@ def _jumps_of(traj: Trajectory, starts: np.ndarray, ends: np.ndarray) -> np.ndar
     out = np.zeros((max(traj.pieces - 1, 0), traj.dof))
     if traj.pieces < 2:
         return out
-    h = np.diff(traj.breaks)
+    h = traj.breaks[1:] - traj.breaks[:-1]
     real = (h[:-1] > 0) & (h[1:] > 0)
     out[real] = np.abs(starts[1:] - ends[:-1])[real]
     return out

@@ -33,7 +33,8 @@ class _Powers:
     def __init__(self, traj: Trajectory) -> None:
         n, k, dof = traj.poly.shape
         self.traj = traj
-        self.h = np.repeat(np.diff(traj.breaks), dof)
+        b = traj.breaks
+        self.h = np.repeat(b[1:] - b[:-1], dof)
         self.coeffs = np.moveaxis(traj.poly, 1, 0).reshape(k, n * dof)
         self.h_pow = np.empty((k, n * dof))
         self.h_pow[0] = 1.0
@@ -110,6 +111,11 @@ def _roots(g: np.ndarray) -> np.ndarray:
     above. A complex pair gives its real part: evaluating there never raises a maximum, and
     a near-double real root is not lost."""
     k, m = g.shape
+    if k == 2:  # linear: the closed form of the general case below, directly
+        mag = np.abs(g)
+        one = mag[1] > 1e-14 * np.maximum(mag[0], mag[1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(one, -g[0] / g[1], np.nan)[None, :]
     out = np.full((max(k - 1, 0), m), np.nan)
     if k < 2 or m == 0:
         return out
@@ -150,44 +156,59 @@ def _poly_peaks_many(fs: list[np.ndarray], floors: list[np.ndarray | None]
                      ) -> list[tuple[np.ndarray, np.ndarray]]:
     """:func:`_poly_peaks` of several groups of cells (e.g. the velocity, acceleration and
     jerk of one trajectory) with one root search for all: each group's cells to search are
-    chosen on the group's own degree, then zero-padded to the largest degree (a zero leading
-    coefficient is dropped by :func:`_roots` and adds nothing in Horner's scheme, so every
-    value is the one the group alone gives)."""
-    k = max(f.shape[0] for f in fs)
-    out, chosen, padded = [], [], []
+    chosen on the group's own degree, then zero-padded to the largest degree searched (a
+    zero leading coefficient is dropped by :func:`_roots` and adds nothing in Horner's
+    scheme, so every value is the one the group alone gives; a single group is searched as
+    it is)."""
+    out, searched = [], []
     for f, floor in zip(fs, floors, strict=True):
         start, end = np.abs(f[0]), np.abs(f.sum(axis=0))
         peak = np.maximum(start, end)
         at = (end > start).astype(float)
         out.append((peak, at))
         if f.shape[0] < 3:
-            cols = np.zeros(0, dtype=int)
-        elif floor is None:
-            cols = np.arange(f.shape[1])
+            continue  # at most linear: the peak is at an end
+        if floor is None:
+            cols = None  # every cell
         else:
             bound = np.max(np.abs(_bernstein(f.shape[0]) @ f), axis=0)
             cols = np.flatnonzero(bound > np.maximum(floor, peak))
-        chosen.append(cols)
-        block = np.zeros((k, len(cols)))
-        block[:f.shape[0]] = f[:, cols]
-        padded.append(block)
-    f = np.concatenate(padded, axis=1)
-    if k < 3 or f.shape[1] == 0:
+            if len(cols) == 0:
+                continue
+        searched.append((peak, at, f if cols is None else f[:, cols], cols))
+    if not searched:
         return out
+    if len(searched) == 1:
+        f = searched[0][2]
+    else:
+        k = max(g.shape[0] for _, _, g, _ in searched)
+        f = np.concatenate([g if g.shape[0] == k else np.concatenate(
+            [g, np.zeros((k - g.shape[0], g.shape[1]))]) for _, _, g, _ in searched], axis=1)
+    k = f.shape[0]
     x = _roots(f[1:] * np.arange(1, k)[:, None])
-    best, where = np.full(f.shape[1], -1.0), np.zeros(f.shape[1])
-    for r in x:  # at most k - 2 candidates per cell
-        inside = (r > 0.0) & (r < 1.0)
-        r = np.where(inside, r, 0.0)
-        v = np.where(inside, np.abs(_horner_rows(f, r)), -1.0)
-        better = v > best
-        best, where = np.where(better, v, best), np.where(better, r, where)
+    if k == 3:  # one candidate per cell
+        inside = (x[0] > 0.0) & (x[0] < 1.0)
+        where = np.where(inside, x[0], 0.0)
+        best = np.where(inside, np.abs(_horner_rows(f, where)), -1.0)
+    else:
+        best, where = np.full(f.shape[1], -1.0), np.zeros(f.shape[1])
+        for r in x:  # at most k - 2 candidates per cell
+            inside = (r > 0.0) & (r < 1.0)
+            r = np.where(inside, r, 0.0)
+            v = np.where(inside, np.abs(_horner_rows(f, r)), -1.0)
+            better = v > best
+            best, where = np.where(better, v, best), np.where(better, r, where)
     at_col = 0
-    for (peak, at), cols in zip(out, chosen, strict=True):
-        b, w = best[at_col:at_col + len(cols)], where[at_col:at_col + len(cols)]
-        at_col += len(cols)
-        better = b > peak[cols]
-        peak[cols[better]], at[cols[better]] = b[better], w[better]
+    for peak, at, g, cols in searched:
+        m = g.shape[1]
+        b, w = best[at_col:at_col + m], where[at_col:at_col + m]
+        at_col += m
+        if cols is None:
+            better = b > peak
+            peak[better], at[better] = b[better], w[better]
+        else:
+            better = b > peak[cols]
+            peak[cols[better]], at[cols[better]] = b[better], w[better]
     return out
 
 

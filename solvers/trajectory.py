@@ -53,7 +53,7 @@ class Trajectory:
             raise ValueError(f"breaks shape {breaks.shape} does not match {poly.shape[0]} pieces")
         if poly.shape[0] < 1:
             raise ValueError("a trajectory needs at least one piece")
-        if not np.all(np.diff(breaks) >= 0.0):
+        if not np.all(breaks[1:] - breaks[:-1] >= 0.0):  # np.diff, without its overhead
             raise ValueError("breaks must be non-decreasing")
         object.__setattr__(self, "breaks", breaks)
         object.__setattr__(self, "poly", poly)

@@ -19,7 +19,8 @@ simultaneous motion types do not apply.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solve_banded
+from scipy.linalg import LinAlgError, solve_banded
+from scipy.linalg.lapack import dgtsv
 
 from solvers.interpolants._knots import FIT_OPTIONS, hermite_through
 from solvers.method import Method
@@ -42,10 +43,17 @@ def spline_velocities(times: np.ndarray, positions: np.ndarray, start_velocity: 
                                       + hr[:, None] ** 2 * (q[1:-1] - q[:-2]))
     rhs[0] -= hr[0] * v[0]
     rhs[-1] -= hl[-1] * v[-1]
+    upper, diag, lower = hl[:-1], 2.0 * (hl + hr), hr[1:]  # qdot^{i+1}, qdot^i, qdot^{i-1}
+    if n > 3 and np.isfinite(diag).all() and np.isfinite(rhs).all():
+        # LAPACK's tridiagonal solve, the call solve_banded((1, 1), ...) makes, without its
+        # argument checks (the system is solved about 15 times per fitted spline)
+        *_, x, info = dgtsv(lower, diag, upper, rhs, 0, 1, 0, 1)
+        if info > 0:
+            raise LinAlgError("singular matrix")
+        v[1:-1] = x
+        return v
     ab = np.zeros((3, n - 2))
-    ab[0, 1:] = hl[:-1]  # coefficient of qdot^{i+1} in row i
-    ab[1] = 2.0 * (hl + hr)
-    ab[2, :-1] = hr[1:]  # coefficient of qdot^{i-1} in row i
+    ab[0, 1:], ab[1], ab[2, :-1] = upper, diag, lower
     v[1:-1] = solve_banded((1, 1), ab, rhs)
     return v
 
