@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from math import factorial
 
@@ -39,12 +40,12 @@ class LimitCheck:
     @property
     def ok(self) -> bool:
         if self.unbounded:
-            return not np.isfinite(self.limit)
+            return not math.isfinite(self.limit)
         return self.peak <= self.limit * (1.0 + LIMIT_RTOL) + 1e-12
 
     @property
     def worst_excess(self) -> float:
-        if not np.isfinite(self.limit):
+        if not math.isfinite(self.limit):
             return 0.0
         return max(0.0, self.peak - self.limit)
 

@@ -122,17 +122,10 @@ def rest_to_rest(problem: Problem, profile: Profile, refuse_velocities: bool = T
                               f"the given times span {total:.3g} s, too short "
                               "to move between different waypoints")
         return hold(q[-1]), move_start, [], slots
-    breaks, polys, harmonics = [], [], []
-    for j in range(dof):
-        problem.deadline.check()
-        b, p, h = _joint_pieces(q[:, j], move_start, slots.start[:, j], slots.duration[:, j],
-                                profile, float(lim.max_velocity[j]),
-                                float(lim.max_acceleration[j]))
-        breaks.append(b)
-        polys.append(p)
-        harmonics.append(h)
-    traj = stack_pieces(breaks, polys, harmonics if any(h is not None for h in harmonics)
-                        else None)
+    problem.deadline.check()
+    b, p, h = _joint_pieces(q, move_start, slots.start, slots.duration, profile,
+                            lim.max_velocity, lim.max_acceleration)
+    traj = stack_pieces(list(b), list(p), None if h is None else list(h))
     diags = [
         Diagnostic("waypoint_times", move_start, "s",
                    "time of arrival at each waypoint"
@@ -180,33 +173,42 @@ def fraction_options(speed: str, acceleration: str) -> tuple[Option, Option]:
                    "acceleration limit, in (0, 1]"))
 
 
-def _joint_pieces(qj: np.ndarray, move_start: np.ndarray, slot_start: np.ndarray,
-                  slot_dur: np.ndarray, profile: Profile, v_max: float, a_max: float
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Breaks, coefficients and harmonics of one joint over all moves (hold, move, hold)."""
-    m = len(qj) - 1
-    d = np.diff(qj)
-    lengths, poly, harm = profile.pieces(d, slot_dur, v_max, a_max)
+def _joint_pieces(q: np.ndarray, move_start: np.ndarray, slot_start: np.ndarray,
+                  slot_dur: np.ndarray, profile: Profile, v_max: np.ndarray,
+                  a_max: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Breaks, coefficients and harmonics of every joint over all moves (hold, move, hold),
+    all joints at once: q (n, dof), slots (m, dof), limits (dof,). Returns breaks
+    (dof, L + 1), coefficients (dof, L, k) and harmonics (dof, L, 3) or None, one row per
+    joint (the profile sees every joint's moves one after the other, each with its joint's
+    limits)."""
+    m, dof = slot_dur.shape
+    d = np.diff(q, axis=0).T.ravel()  # (dof * m,), joint by joint
+    lengths, poly, harm = profile.pieces(d, slot_dur.T.ravel(), np.repeat(v_max, m),
+                                         np.repeat(a_max, m))
     k = poly.shape[2]
-    poly = poly.copy()
-    poly[:, :, 0] += qj[:-1, None]
-    before = np.zeros((m, 1, k))
-    before[:, 0, 0] = qj[:-1]
-    after = np.zeros((m, 1, k))
-    after[:, 0, 0] = qj[1:]
+    pieces = lengths.shape[1]
+    poly = poly.reshape(dof, m, pieces, k).copy()
+    poly[:, :, :, 0] += q[:-1].T[:, :, None]
+    before = np.zeros((dof, m, 1, k))
+    before[:, :, 0, 0] = q[:-1].T
+    after = np.zeros((dof, m, 1, k))
+    after[:, :, 0, 0] = q[1:].T
     move_len = np.diff(move_start)
-    tail = np.maximum(move_len - slot_start - slot_dur, 0.0)
-    all_len = np.concatenate([slot_start[:, None], lengths, tail[:, None]], axis=1)
-    all_poly = np.concatenate([before, poly, after], axis=1)
+    tail = np.maximum(move_len - slot_start.T - slot_dur.T, 0.0)  # (dof, m)
+    all_len = np.concatenate([slot_start.T[:, :, None], lengths.reshape(dof, m, pieces),
+                              tail[:, :, None]], axis=2)
+    all_poly = np.concatenate([before, poly, after], axis=2)
     offsets = move_start[:-1, None] + np.concatenate(
-        [np.zeros((m, 1)), np.cumsum(all_len, axis=1)], axis=1)
+        [np.zeros((dof, m, 1)), np.cumsum(all_len, axis=2)], axis=2)
     offsets = np.minimum(offsets, move_start[1:, None])
-    offsets[:, -1] = move_start[1:]
-    b = np.concatenate([offsets[:, :-1].ravel(), [move_start[-1]]])
-    b = np.maximum.accumulate(b)
-    p = all_poly.reshape(-1, k)
+    offsets[:, :, -1] = move_start[1:]
+    b = np.concatenate([offsets[:, :, :-1].reshape(dof, -1),
+                        np.full((dof, 1), move_start[-1])], axis=1)
+    b = np.maximum.accumulate(b, axis=1)
+    p = all_poly.reshape(dof, -1, k)
     h = None
     if harm is not None:
-        zero = np.zeros((m, 1, 3))
-        h = np.concatenate([zero, harm, zero], axis=1).reshape(-1, 3)
+        zero = np.zeros((dof, m, 1, 3))
+        h = np.concatenate([zero, harm.reshape(dof, m, pieces, 3), zero],
+                           axis=2).reshape(dof, -1, 3)
     return b, p, h

@@ -284,10 +284,12 @@ def merge_breaks(all_breaks: Sequence[np.ndarray], end: float) -> np.ndarray:
 def shift_coefficients(coeffs: np.ndarray, shift: np.ndarray) -> np.ndarray:
     """Coefficients of p(tau + shift) from p(tau), row-wise (binomial re-expansion).
 
-    coeffs (M, k) or (M, k, dof), lowest order first; shift (M,), s.
+    coeffs (M, k) or (M, k, dof), lowest order first; shift (M,), s, or (M, dof) with
+    (M, k, dof) coefficients: one shift per row and joint.
     """
     k = coeffs.shape[1]
-    d = np.reshape(shift, np.shape(shift) + (1,) * (coeffs.ndim - 2))
+    d = shift if np.ndim(shift) == 2 and coeffs.ndim == 3 else np.reshape(
+        shift, np.shape(shift) + (1,) * (coeffs.ndim - 2))
     out = np.zeros_like(coeffs)
     for m in range(k):
         for n in range(m, k):
@@ -327,17 +329,25 @@ def stack_pieces(breaks: Sequence[np.ndarray], polys: Sequence[np.ndarray],
     starts = merged[:-1]
     mids = 0.5 * (merged[:-1] + merged[1:])
     order = max(p.shape[1] for p in polys)
-    poly = np.zeros((len(starts), order, dof))
-    any_h = any(h is not None for h in harmonics)
-    harm = np.zeros((len(starts), 3, dof)) if any_h else None
+    # per joint, the piece each merged piece lies in and the time from that piece's start;
+    # then every joint's coefficients re-expanded in one pass (joints on the last axis)
+    gathered = np.zeros((len(starts), order, dof))
+    shift = np.empty((len(starts), dof))
+    index = []
     for j in range(dof):
         bj, pj = np.asarray(breaks[j], dtype=float), np.asarray(polys[j], dtype=float)
         idx = np.clip(np.searchsorted(bj, mids, side="right") - 1, 0, len(pj) - 1)
-        shift = starts - bj[idx]
-        poly[:, : pj.shape[1], j] = shift_coefficients(pj[idx], shift)
-        hj = harmonics[j]
-        if hj is not None and harm is not None:
-            harm[:, :, j] = _shift_harmonic(np.asarray(hj, dtype=float)[idx], shift)
+        shift[:, j] = starts - bj[idx]
+        gathered[:, : pj.shape[1], j] = pj[idx]
+        index.append(idx)
+    poly = shift_coefficients(gathered, shift)
+    harm = None
+    if any(h is not None for h in harmonics):
+        harm = np.zeros((len(starts), 3, dof))
+        for j, hj in enumerate(harmonics):
+            if hj is not None:
+                harm[:, :, j] = _shift_harmonic(np.asarray(hj, dtype=float)[index[j]],
+                                                shift[:, j])
     return Trajectory(merged, poly, harm)
 
 
