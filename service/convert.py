@@ -26,7 +26,14 @@ from isochron.v1 import isochron_pb2 as pb
 from service import errors
 from service.errors import ServiceError, Violation
 from service.validate import PlanInput, sample_count
-from service.wire import encode_trajectory_bytes, varint
+from service.wire import (
+    diagnostic_bytes,
+    duration_bytes,
+    encode_trajectory_bytes,
+    field,
+    joint_check_bytes,
+    varint,
+)
 from solvers import plan as solver_plan
 from solvers.cartesian import reference as cartesian_reference
 from solvers.methods import METHODS, Method
@@ -120,18 +127,24 @@ def encode_trajectory(traj: Trajectory) -> pb.PiecewiseTrajectory:
     return out
 
 
+def _diagnostic_parts(d: Diagnostic) -> tuple[np.ndarray | None, str]:
+    """A diagnostic's values as an array (None when they are not numbers) and its text
+    (with the values spelled out when they are not numbers)."""
+    try:
+        return np.asarray(d.values, dtype=float), d.text or ""
+    except (TypeError, ValueError):
+        return None, (d.text + " " if d.text else "") + str(d.values)
+
+
 def encode_diagnostic(d: Diagnostic) -> pb.Diagnostic:
     """Values flattened row-major; ``shape`` set for matrices (ndim >= 2)."""
-    out = pb.Diagnostic(name=d.name, unit=d.unit or "", text=d.text or "")
-    try:
-        arr = np.asarray(d.values, dtype=float)
-    except (TypeError, ValueError):
-        out.text = (out.text + " " if out.text else "") + str(d.values)
-        return out
-    if arr.ndim >= 2:
-        out.shape.extend(int(s) for s in arr.shape)
-    out.values.extend(arr.ravel().tolist())
-    return out
+    return pb.Diagnostic.FromString(encode_diagnostic_bytes(d))
+
+
+def encode_diagnostic_bytes(d: Diagnostic) -> bytes:
+    """Wire bytes of :func:`encode_diagnostic`'s Diagnostic."""
+    values, text = _diagnostic_parts(d)
+    return diagnostic_bytes(d.name, d.unit or "", values, text)
 
 
 #: the largest google.protobuf.Duration (10 000 years), s
@@ -174,58 +187,51 @@ def encode_result_bytes(result: solver_plan.MethodResult, joint_names, *,
                         include_trajectory: bool = True,
                         sample_period: float | None = None) -> bytes:
     """Wire bytes of :func:`encode_result`'s MethodResult, the bytes the protobuf library
-    writes for it (tested): fields 1-4 and 6-13 from two messages, the trajectory (field 5)
-    from :func:`encode_trajectory_bytes` between them, so no trajectory message is built."""
+    writes for it (tested), fields in order: 1-4 from a message, the trajectory (5) from
+    :func:`encode_trajectory_bytes`, the durations (6, 13), joint checks (7) and
+    diagnostics (12) from :mod:`service.wire`, 8-11 from a second message; no trajectory,
+    check or diagnostic message is built."""
     head = pb.MethodResult(
         method=result.method, status=_STATUS.get(result.status, pb.METHOD_STATUS_FAILED),
-        reason=result.reason or "", message=result.message or "")
-    out = pb.MethodResult(solve_time=duration(result.solve_time))
+        reason=result.reason or "", message=result.message or "").SerializeToString()
+    solve_time = field(b"\x6a", duration_bytes(_nanoseconds(result.solve_time)))
     traj = result.trajectory
-    middle = b""
-    if result.ok and traj is not None:
-        if include_trajectory:
-            raw = encode_trajectory_bytes(traj)
-            middle = b"\x2a" + varint(len(raw)) + raw  # MethodResult.trajectory
-        out.duration.CopyFrom(duration(traj.duration))
-        out.limits_ok = bool(result.limits_ok)
-        out.continuity = _CONTINUITY.get(result.continuity, pb.CONTINUITY_UNSPECIFIED)
-        out.passes_through_waypoints = bool(result.passes_through_waypoints)
-        for name, check in zip(joint_names, result.joint_checks, strict=True):
-            joint = out.joint_checks.add(joint_name=name)
-            for field, limit in ((joint.velocity, check.velocity),
-                                 (joint.acceleration, check.acceleration),
-                                 (joint.jerk, check.jerk)):
-                _fill_limit_check(field, limit)
-        dev = result.cartesian_deviation
-        if dev is not None:
-            out.cartesian_deviation.CopyFrom(pb.CartesianDeviation(
-                max_position_error=float(dev.max_position_error),
-                max_orientation_error=float(dev.max_orientation_error),
-                within_tolerance=bool(dev.within_tolerance), knot_count=int(dev.knot_count),
-                path_parameter_of_max=float(dev.path_parameter_of_max),
-                max_timing_position_error=float(dev.timing_position_error),
-                max_timing_orientation_error=float(dev.timing_orientation_error),
-                max_speed_deviation=float(dev.speed_deviation)))
-        out.diagnostics.extend(encode_diagnostic(d) for d in result.diagnostics)
-        if sample_period is not None:
-            out.diagnostics.add(
-                name="sample_count", unit="",
-                values=[float(_sample_count(traj, sample_period))],
-                text=f"samples at the {sample_period * 1e3:g} ms controller period, "
-                     "first at t = 0, last at the end")
-    return head.SerializeToString() + middle + out.SerializeToString()
+    if not (result.ok and traj is not None):
+        return head + solve_time
+    parts = [head]
+    if include_trajectory:
+        parts.append(field(b"\x2a", encode_trajectory_bytes(traj)))  # trajectory
+    parts.append(field(b"\x32", duration_bytes(_nanoseconds(traj.duration))))  # duration
+    parts += [field(b"\x3a", joint_check_bytes(name, check))  # joint_checks
+              for name, check in zip(joint_names, result.joint_checks, strict=True)]
+    middle = pb.MethodResult(
+        limits_ok=bool(result.limits_ok),
+        continuity=_CONTINUITY.get(result.continuity, pb.CONTINUITY_UNSPECIFIED),
+        passes_through_waypoints=bool(result.passes_through_waypoints))
+    dev = result.cartesian_deviation
+    if dev is not None:
+        middle.cartesian_deviation.CopyFrom(pb.CartesianDeviation(
+            max_position_error=float(dev.max_position_error),
+            max_orientation_error=float(dev.max_orientation_error),
+            within_tolerance=bool(dev.within_tolerance), knot_count=int(dev.knot_count),
+            path_parameter_of_max=float(dev.path_parameter_of_max),
+            max_timing_position_error=float(dev.timing_position_error),
+            max_timing_orientation_error=float(dev.timing_orientation_error),
+            max_speed_deviation=float(dev.speed_deviation)))
+    parts.append(middle.SerializeToString())
+    parts += [field(b"\x62", encode_diagnostic_bytes(d)) for d in result.diagnostics]
+    if sample_period is not None:
+        parts.append(field(b"\x62", diagnostic_bytes(
+            "sample_count", "", np.array([float(_sample_count(traj, sample_period))]),
+            f"samples at the {sample_period * 1e3:g} ms controller period, first at t = 0, "
+            "last at the end")))
+    parts.append(solve_time)
+    return b"".join(parts)
 
 
-def _fill_limit_check(out: pb.LimitCheck, check) -> None:
-    """A LimitCheck's fields set in place in its parent (no message built and copied); an
-    unlimited quantity (limit inf) travels as limit 0."""
-    limit = float(check.limit)
-    out.limit = limit if np.isfinite(limit) else 0.0
-    out.peak = float(check.peak)
-    out.ok = bool(check.ok)
-    out.worst_excess = float(check.worst_excess)
-    out.time_of_peak = float(check.time_of_peak)
-    out.unbounded = bool(check.unbounded)
+def _nanoseconds(seconds: float) -> int:
+    """A time in ns, rounded as :func:`duration` rounds it."""
+    return round(float(seconds) * 1e9)
 
 
 def _sample_count(traj: Trajectory, period: float) -> int:
@@ -244,10 +250,10 @@ def encode_plan_response(joint_names, results: list[bytes], request_id: str,
     """Wire bytes of a PlanResponse from its MethodResults' wire bytes (the bytes the
     protobuf library writes for the same message, fields in order)."""
     head = pb.PlanResponse(joint_names=list(joint_names)).SerializeToString()
-    tail = pb.PlanResponse(request_id=request_id)
-    tail.diagnostics.extend(encode_diagnostic(d) for d in diagnostics)
     body = b"".join(b"\x12" + varint(len(r)) + r for r in results)  # PlanResponse.results
-    return head + body + tail.SerializeToString()
+    tail = pb.PlanResponse(request_id=request_id).SerializeToString() + b"".join(
+        field(b"\x22", encode_diagnostic_bytes(d)) for d in diagnostics)  # diagnostics
+    return head + body + tail
 
 
 # --------------------------------------------------------------------------- listings

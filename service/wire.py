@@ -3,7 +3,12 @@
 - :func:`encode_trajectory_bytes`: a ``PiecewiseTrajectory`` (breakpoints, one ``Piece`` per
   piece with one ``Polynomial`` per joint);
 - :func:`encode_sample_points`: the ``points`` of a ``SampleResponse`` chunk;
-- :func:`varint`: one varint, for the callers that put such bytes into a parent message.
+- :func:`joint_check_bytes`, :func:`diagnostic_bytes`, :func:`duration_bytes`: the small
+  messages of every ``MethodResult``, written directly (a Plan has dozens of them; building
+  each as a message and copying it into its parent cost more than the solve of a linear
+  interpolant);
+- :func:`varint`, :func:`field`: one varint, one length-delimited field, for the callers
+  that put such bytes into a parent message.
 
 Each gives the bytes the protobuf library writes for the same message (tested in
 ``tests/service/test_convert.py``), without a Python loop over pieces or samples.
@@ -11,9 +16,17 @@ Each gives the bytes the protobuf library writes for the same message (tested in
 
 from __future__ import annotations
 
+import math
+import struct
+
 import numpy as np
 
 from solvers.trajectory import Trajectory
+
+_ZERO8 = bytes(8)
+_UINT64 = (1 << 64) - 1
+_ONE_BYTE = [bytes((i,)) for i in range(128)]  # the varints below 128
+_FOUR_DOUBLES = struct.Struct("<4d").pack
 
 
 def encode_trajectory_bytes(traj: Trajectory) -> bytes:
@@ -91,8 +104,67 @@ def _harmonic_pieces(coeffs: np.ndarray, harm: np.ndarray, clen: bytes) -> bytes
     return table[keep].tobytes()
 
 
+def field(tag: bytes, body: bytes) -> bytes:
+    """A length-delimited field: its tag byte(s), the body's length, the body."""
+    return tag + varint(len(body)) + body
+
+
+def duration_bytes(nanoseconds: int) -> bytes:
+    """A ``google.protobuf.Duration`` of a count of nanoseconds: seconds and nanos of the
+    same sign, each omitted when zero, a negative one as a ten-byte varint (as the library
+    writes them)."""
+    n = int(nanoseconds)
+    seconds, nanos = divmod(abs(n), 1_000_000_000)
+    if n < 0:
+        seconds, nanos = -seconds, -nanos
+    return (b"\x08" + varint(seconds & _UINT64) if seconds else b"") + (
+        b"\x10" + varint(nanos & _UINT64) if nanos else b"")
+
+
+def _limit_check(check) -> bytes:
+    """A ``LimitCheck``: every field that is not zero (a -0.0 double travels), the limit 0
+    when the quantity is not limited (an infinite limit)."""
+    limit = float(check.limit)
+    raw = _FOUR_DOUBLES(limit if math.isfinite(limit) else 0.0, check.peak,
+                        check.worst_excess, check.time_of_peak)
+    lim, peak, excess, when = raw[:8], raw[8:16], raw[16:24], raw[24:]
+    return b"".join((
+        b"\x09" + lim if lim != _ZERO8 else b"", b"\x11" + peak if peak != _ZERO8 else b"",
+        b"\x18\x01" if check.ok else b"", b"\x21" + excess if excess != _ZERO8 else b"",
+        b"\x29" + when if when != _ZERO8 else b"", b"\x30\x01" if check.unbounded else b""))
+
+
+def joint_check_bytes(name: str, check) -> bytes:
+    """A ``JointCheck``: the joint's name and its velocity, acceleration and jerk checks
+    (each present, also when all its fields are zero). ``check``: a
+    :class:`solvers.checks.JointCheck`."""
+    raw = name.encode()
+    return b"".join((b"\x0a" + varint(len(raw)) + raw if raw else b"",
+                     field(b"\x12", _limit_check(check.velocity)),
+                     field(b"\x1a", _limit_check(check.acceleration)),
+                     field(b"\x22", _limit_check(check.jerk))))
+
+
+def _text(tag: bytes, value: str) -> bytes:
+    return field(tag, value.encode()) if value else b""
+
+
+def diagnostic_bytes(name: str, unit: str, values: np.ndarray | None, text: str) -> bytes:
+    """A ``Diagnostic``: name, unit, the values (float64, packed; a matrix row-major with
+    its ``shape``, ndim >= 2) and text, each omitted when empty. ``values`` None: none."""
+    out = [_text(b"\x0a", name), _text(b"\x12", unit)]
+    if values is not None and values.size:
+        out.append(field(b"\x1a", np.ascontiguousarray(values, dtype="<f8").tobytes()))
+    if values is not None and values.ndim >= 2:
+        out.append(field(b"\x22", b"".join(varint(int(d)) for d in values.shape)))
+    out.append(_text(b"\x2a", text))
+    return b"".join(out)
+
+
 def varint(n: int) -> bytes:
     """The protobuf varint of a non-negative int."""
+    if n < 128:
+        return _ONE_BYTE[n]
     out = bytearray()
     while True:
         low = n & 0x7F
