@@ -56,9 +56,7 @@ def _cells(traj: Trajectory, derivative: int, powers: _Powers | None = None
     if derivative >= k:
         f = np.zeros((1, n * dof))
     else:
-        rows = np.arange(k - derivative)
-        scale = np.array([factorial(i + derivative) / factorial(i) for i in rows])
-        f = powers.coeffs[derivative:] * scale[:, None] * powers.h_pow[:k - derivative]
+        f = powers.coeffs[derivative:] * _falling(k, derivative) * powers.h_pow[:k - derivative]
     if traj.harmonic is None:
         return f, h, None
     hm = np.moveaxis(traj.harmonic, 2, 1).reshape(n * dof, 3)
@@ -72,6 +70,15 @@ def _cells(traj: Trajectory, derivative: int, powers: _Powers | None = None
     f[0] = f[0] + np.where(still, big_c, 0.0)
     big_s, big_c = np.where(still, 0.0, big_s), np.where(still, 0.0, big_c)
     return f, h, np.stack([big_s, big_c, w * h], axis=1)
+
+
+@lru_cache(maxsize=64)
+def _falling(k: int, derivative: int) -> np.ndarray:
+    """(i + derivative)! / i! for the powers i < k - derivative, a column (k - derivative, 1):
+    what differentiating ``derivative`` times multiplies each coefficient by."""
+    out = np.array([factorial(i + derivative) / factorial(i) for i in range(k - derivative)])
+    out.flags.writeable = False
+    return out[:, None]
 
 
 def _horner(c: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -116,7 +116,8 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
             r_seg = np.zeros(len(times) - 1)
             np.maximum.at(r_seg, seg, per_piece)
             grow = np.where(r_seg > 1.0 + 1e-9, r_seg, 1.0)
-            new_times = times[0] + np.concatenate([[0.0], np.cumsum(np.diff(times) * grow)])
+            new_times = times[0] + np.concatenate([[0.0], np.cumsum((times[1:] - times[:-1])
+                                                                    * grow)])
             new_traj = build(new_times)
             r_new, per_new = measure(new_traj)
             if not (r_new - 1.0 < 0.9 * (r - 1.0) or r_new <= 1.0 + 1e-9):

@@ -366,10 +366,15 @@ def from_hermite(times: np.ndarray, positions: np.ndarray, velocities: np.ndarra
     times = np.asarray(times, dtype=float)
     q = np.asarray(positions, dtype=float)
     v = np.asarray(velocities, dtype=float)
-    h = np.diff(times)[:, None]
-    dq = np.diff(q, axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        c2 = np.where(h > 0, (3.0 * dq / h - 2.0 * v[:-1] - v[1:]) / h, 0.0)
-        c3 = np.where(h > 0, (-2.0 * dq / h + v[:-1] + v[1:]) / h**2, 0.0)
-    poly = np.stack([q[:-1], v[:-1], c2, c3], axis=1)
+    h = (times[1:] - times[:-1])[:, None]
+    dq = q[1:] - q[:-1]
+    poly = np.empty((len(dq), 4, q.shape[1]))
+    poly[:, 0], poly[:, 1] = q[:-1], v[:-1]
+    if np.all(h > 0):  # (the usual case: no zero-length segment to keep flat)
+        poly[:, 2] = (3.0 * dq / h - 2.0 * v[:-1] - v[1:]) / h
+        poly[:, 3] = (-2.0 * dq / h + v[:-1] + v[1:]) / h**2
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            poly[:, 2] = np.where(h > 0, (3.0 * dq / h - 2.0 * v[:-1] - v[1:]) / h, 0.0)
+            poly[:, 3] = np.where(h > 0, (-2.0 * dq / h + v[:-1] + v[1:]) / h**2, 0.0)
     return Trajectory(times, poly)

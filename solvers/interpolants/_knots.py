@@ -33,7 +33,7 @@ def distinct_knots(times: np.ndarray, positions: np.ndarray,
     still reports the original waypoint times (the trajectory is at that waypoint then).
     """
     tol = 1e-12 * max(1.0, abs(float(times[-1]))) if len(times) else 0.0
-    keep = np.concatenate([[True], np.diff(times) > tol])
+    keep = np.concatenate([[True], times[1:] - times[:-1] > tol])
     if len(keep) > 2 and not keep[-1]:
         # a repeated last knot: keep it (it carries the end velocity), drop its twin before
         twin = int(np.flatnonzero(keep[:-1])[-1])

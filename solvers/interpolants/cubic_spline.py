@@ -37,7 +37,8 @@ def spline_velocities(times: np.ndarray, positions: np.ndarray, start_velocity: 
     v[0], v[-1] = start_velocity, end_velocity
     if n <= 2:
         return v
-    h = np.diff(np.asarray(times, dtype=float))
+    t = np.asarray(times, dtype=float)
+    h = t[1:] - t[:-1]
     hl, hr = h[:-1], h[1:]  # segment into / out of each interior waypoint
     rhs = 3.0 / (hl * hr)[:, None] * (hl[:, None] ** 2 * (q[2:] - q[1:-1])
                                       + hr[:, None] ** 2 * (q[1:-1] - q[:-2]))
