@@ -105,25 +105,25 @@ def solve_toppra(tpath, grid: np.ndarray, max_velocity: np.ndarray,
     solve = wrapper.solve_stagewise_optim
     n = len(grid) - 1
     nan = math.nan
-    k = np.zeros((n + 1, 2))
     lo = hi = sd_end**2
-    k[n] = lo, hi
     upper = np.zeros(wrapper.get_no_vars())
     upper[0], upper[1] = 1e-9, -1.0
     lower = -upper
-    klo, khi = [0.0] * (n + 1), [0.0] * (n + 1)
+    klo, khi = [0.0] * (n + 1), [0.0] * (n + 1)  # K, kept as floats (an array at the end)
     klo[n], khi[n] = lo, hi
     wrapper.setup_solver()
     for i in range(n - 1, -1, -1):  # the controllable sets K[i] = [lo, hi] of x = sd^2
-        x_up = solve(i, None, upper, nan, nan, lo, hi)[1]
-        x_low = solve(i, None, lower, nan, nan, lo, hi)[1]
+        x_up = float(solve(i, None, upper, nan, nan, lo, hi)[1])
+        x_low = float(solve(i, None, lower, nan, nan, lo, hi)[1])
         if x_low < 0:
             x_low = 0.0
-        k[i] = x_low, x_up
+        klo[i], khi[i] = x_low, x_up
         if math.isnan(x_low) or math.isnan(x_up):
-            return None, k  # toppra: "the controllable set can't be computed"
-        lo, hi = klo[i], khi[i] = float(x_low), float(x_up)
+            return None, np.array([klo, khi]).T  # toppra: "the controllable set can't be
+            # computed" (K above i as far as it got, zeros below)
+        lo, hi = x_low, x_up
     wrapper.close_solver()
+    k = np.array([klo, khi]).T
     x_start = sd_start**2
     if x_start + SMALL < klo[0] or khi[0] + SMALL < x_start:
         return None, k
