@@ -5,6 +5,8 @@ Oracle: the protobuf library's own serialisation of the same TrajectoryPoint mes
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from google.protobuf import duration_pb2
@@ -134,3 +136,57 @@ def test_plan_response_bytes_equal_the_protobuf_library():
     expected.diagnostics.extend(convert.encode_diagnostic(d) for d in shared)
     assert pb.PlanResponse.FromString(raw) == expected
     assert raw == expected.SerializeToString()
+
+
+@pytest.mark.parametrize("nanos", [0, 1, 999_999_999, 1_000_000_000, 1_500_000_001, -1,
+                                   -999_999_999, -1_500_000_000, -2_000_000_000, 10**18,
+                                   315_576_000_000 * 10**9])
+def test_duration_bytes_equal_the_protobuf_library(nanos):
+    from service.wire import duration_bytes
+
+    expected = duration_pb2.Duration()
+    expected.FromNanoseconds(nanos)
+    assert duration_bytes(nanos) == expected.SerializeToString()
+
+
+@pytest.mark.parametrize("values", [None, [], [0.0], [-0.0, np.nan, -np.inf, 1e-310],
+                                    np.arange(12.0).reshape(3, 4), np.zeros((0, 3)),
+                                    np.ones((2, 1, 3)), 7.5])
+@pytest.mark.parametrize(("name", "unit", "text"), [("grid", "rad", ""), ("", "", ""),
+                                                    ("x", "", "µ, ∞ and ü travel as UTF-8")])
+def test_diagnostic_bytes_equal_the_protobuf_library(values, name, unit, text):
+    from service.wire import diagnostic_bytes
+
+    arr = None if values is None else np.asarray(values, dtype=float)
+    expected = pb.Diagnostic(name=name, unit=unit, text=text)
+    if arr is not None:
+        expected.values.extend(arr.ravel().tolist())
+        if arr.ndim >= 2:
+            expected.shape.extend(arr.shape)
+    assert diagnostic_bytes(name, unit, arr, text) == expected.SerializeToString()
+
+
+def test_joint_check_bytes_equal_the_protobuf_library():
+    """Every field pattern: an unlimited quantity (limit travels as 0), zero and negative
+    zero doubles, an excess, an unbounded quantity, an empty joint name."""
+    from service.wire import joint_check_bytes
+    from solvers.checks import JointCheck, LimitCheck
+
+    checks = [JointCheck(LimitCheck(2.0, 1.5, 0.25), LimitCheck(np.inf, 3.0, 1.0, True),
+                         LimitCheck(10.0, 12.5, -0.0)),
+              JointCheck(LimitCheck(0.0, 0.0, 0.0), LimitCheck(4.0, -0.0, 0.0),
+                         LimitCheck(np.inf, np.inf, 2.0, True))]
+    # every field at its default: the check is still there, empty
+    empty = SimpleNamespace(limit=0.0, peak=0.0, ok=False, worst_excess=0.0, time_of_peak=0.0,
+                            unbounded=False)
+    checks.append(SimpleNamespace(velocity=empty, acceleration=empty, jerk=empty))
+    for name in ("j1", "", "épaule"):
+        for check in checks:
+            expected = pb.JointCheck(joint_name=name)
+            for msg, lc in ((expected.velocity, check.velocity),
+                            (expected.acceleration, check.acceleration),
+                            (expected.jerk, check.jerk)):
+                msg.limit = lc.limit if np.isfinite(lc.limit) else 0.0
+                msg.peak, msg.ok, msg.worst_excess = lc.peak, lc.ok, lc.worst_excess
+                msg.time_of_peak, msg.unbounded = lc.time_of_peak, lc.unbounded
+            assert joint_check_bytes(name, check) == expected.SerializeToString()
