@@ -26,6 +26,8 @@ import itertools
 import logging
 import multiprocessing as mp
 import os
+import pickle
+import select
 import signal
 import threading
 import time
@@ -96,6 +98,13 @@ class JobFailed(PoolError):
         self.kind, self.payload = kind, payload
 
 
+def _send(conn, message) -> None:
+    """``conn.send(message)`` with the plain pickler (Connection.send builds a
+    ForkingPickler and a buffer on every call; jobs and answers hold only plain data, and
+    ``conn.recv`` reads either)."""
+    conn.send_bytes(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
+
+
 # --------------------------------------------------------------------------- worker side
 def _watch_parent(parent: int) -> None:
     while True:
@@ -136,7 +145,7 @@ def _worker_main(conn, cancel, parent: int) -> None:  # pragma: no cover - in th
         except Exception as err:  # reported as INTERNAL by the front end, with the trace
             out = ("internal", f"{type(err).__name__}: {err}\n{traceback.format_exc()}")
         try:
-            conn.send(out)
+            _send(conn, out)
         except (BrokenPipeError, OSError):
             os._exit(0)
 
@@ -151,12 +160,21 @@ class _Worker:
                                  name=f"isochron-worker-{index}", daemon=True)
         self.proc.start()
         child.close()
+        # one poll object for the life of the worker: Connection.poll builds a selector on
+        # every call, and a waiting front-end thread polls every POLL_S
+        self._poll = select.poll()
+        self._poll.register(self.conn.fileno(), select.POLLIN | select.POLLPRI)
         # opened once here, read with pread during calls: no file is opened on a request's
         # behalf
         try:
             self._statm = os.open(f"/proc/{self.proc.pid}/statm", os.O_RDONLY)
         except OSError:
             self._statm = -1
+
+    def readable(self, timeout: float) -> bool:
+        """Whether the worker has answered (or closed its end) within ``timeout`` s, as
+        ``conn.poll(timeout)`` tells (a hang-up or error counts: the read then fails)."""
+        return bool(self._poll.poll(timeout * 1e3))
 
     def wait_ready(self, timeout: float) -> bool:
         try:
@@ -328,7 +346,7 @@ class WorkerPool:
         job_id = next(self._jobs)
         remaining = None if budget.until is None else max(0.0, budget.until - time.monotonic())
         try:
-            worker.conn.send((job_id, name, args, remaining))
+            _send(worker.conn, (job_id, name, args, remaining))
         except (BrokenPipeError, OSError):
             self._drop(worker, "crashed")
             raise WorkerCrashed(worker.proc.exitcode) from None
@@ -337,7 +355,7 @@ class WorkerPool:
         polls = 0
         while True:
             try:
-                if worker.conn.poll(POLL_S):
+                if worker.readable(POLL_S):
                     kind, payload = worker.conn.recv()
                     break
             except (EOFError, OSError):
