@@ -87,6 +87,7 @@ class Measured:
         self._jumps: dict[int, np.ndarray] = {}
         self._position_scale: np.ndarray | None = None
         self._end_states: dict[tuple, list] = {}
+        self._jump_tols: dict[int, np.ndarray] = {}
 
     def peaks(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
         if derivative not in self._peaks:
@@ -96,24 +97,35 @@ class Measured:
         return self._peaks[derivative]
 
     def ends(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
-        """A derivative at the start and at the end of every piece, (pieces, dof) each."""
+        """A derivative at the start and at the end of every piece, (pieces, dof) each.
+        Without a harmonic term, positions, velocities and accelerations are found together
+        (what the checks read)."""
         if derivative not in self._ends:
             traj = self.traj
             n, k, dof = traj.poly.shape
+            h = traj.breaks[1:] - traj.breaks[:-1]
             if traj.harmonic is not None:
-                start = traj.piece_values(None, np.zeros(n), derivative)
-            elif derivative < k:  # Horner's scheme at 0: the one term left, up to a zero sign
-                start = traj.poly[:, derivative, :] * (factorial(derivative) / factorial(0))
-            else:
-                start = np.zeros((n, dof))
-            self._ends[derivative] = (
-                start, traj.piece_values(None, traj.breaks[1:] - traj.breaks[:-1], derivative))
+                self._ends[derivative] = (traj.piece_values(None, np.zeros(n), derivative),
+                                          traj.piece_values(None, h, derivative))
+                return self._ends[derivative]
+            wanted = sorted({derivative, 0, 1, 2} - set(self._ends))
+            for d, end in zip(wanted, _piece_end_values(traj.poly, h, wanted), strict=True):
+                # the start: Horner's scheme at 0 leaves one term, up to a zero sign
+                start = (traj.poly[:, d, :] * (factorial(d) / factorial(0)) if d < k
+                         else np.zeros((n, dof)))
+                self._ends[d] = start, end
         return self._ends[derivative]
 
     def jumps(self, derivative: int) -> np.ndarray:
         if derivative not in self._jumps:
             self._jumps[derivative] = _jumps_of(self.traj, *self.ends(derivative))
         return self._jumps[derivative]
+
+    def jump_tol(self, derivative: int) -> np.ndarray:
+        """:func:`_jump_tol`, once per derivative."""
+        if derivative not in self._jump_tols:
+            self._jump_tols[derivative] = _jump_tol(self, derivative)
+        return self._jump_tols[derivative]
 
     def scale(self, derivative: int) -> np.ndarray:
         """Per joint, the size of a derivative: its exact peak (positions: the largest
@@ -139,6 +151,24 @@ def jumps(traj: Trajectory, derivative: int) -> np.ndarray:
     Shape (pieces - 1, dof). Zero-length pieces are skipped (treated as no jump).
     """
     return Measured(traj).jumps(derivative)
+
+
+def _piece_end_values(poly: np.ndarray, h: np.ndarray, derivatives) -> list[np.ndarray]:
+    """Each derivative of every piece at its end (local time h), (pieces, dof) each: the
+    arithmetic of :meth:`Trajectory.piece_values` (Horner on the differentiated
+    coefficients), every derivative in one pass (each one's coefficients in a row of its
+    own, aligned on their powers; the leading zeros of the shorter rows leave them zero)."""
+    n, k, dof = poly.shape
+    rows = np.zeros((len(derivatives), n, k, dof))
+    for i, d in enumerate(derivatives):
+        if d < k:
+            rows[i, :, :k - d] = poly[:, d:] * np.array(
+                [factorial(p + d) / factorial(p) for p in range(k - d)])[:, None]
+    out = np.zeros((len(derivatives), n, dof))
+    t = h[:, None]
+    for p in range(k - 1, -1, -1):
+        out = out * t + rows[:, :, p]
+    return list(out)
 
 
 def _jumps_of(traj: Trajectory, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
@@ -189,10 +219,10 @@ def continuity(traj: Trajectory, start_velocity: np.ndarray | None = None,
     """
     measured = measured or Measured(traj)
     for d, name in ((0, "DISCONTINUOUS"), (1, "C0"), (2, "C1")):
-        if traj.pieces > 1 and np.any(measured.jumps(d) > _jump_tol(measured, d)):
+        if traj.pieces > 1 and np.any(measured.jumps(d) > measured.jump_tol(d)):
             return name
         if d == 1:
-            tol = _jump_tol(measured, 1)
+            tol = measured.jump_tol(1)
             for _, v, _, v_rest in measured.end_states(start_velocity, end_velocity):
                 if np.any(np.abs(v - v_rest) > tol):
                     return name
@@ -218,8 +248,8 @@ def check_limits(traj: Trajectory, limits: Limits, start_velocity: np.ndarray | 
         jump_v.append(np.abs(v - v_rest)[None, :])
         jump_a.append(np.abs(a)[None, :])
         times.append(np.array([when], dtype=float))
-    jv = np.concatenate(jump_v) > _jump_tol(measured, 1)
-    ja = np.concatenate(jump_a) > _jump_tol(measured, 2)
+    jv = np.concatenate(jump_v) > measured.jump_tol(1)
+    ja = np.concatenate(jump_a) > measured.jump_tol(2)
     impulses = {2: jv, 3: jv | ja}
     caps = (limits.max_velocity, limits.max_acceleration, limits.max_jerk)
     at_boundary = np.concatenate(times)
