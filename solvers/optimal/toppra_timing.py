@@ -207,19 +207,16 @@ def interval_peaks(path: SplinePath, grid: np.ndarray,
         half = -0.5 * (a1 + np.copysign(disc, a1))
         r1 = half / a2
         r2 = a0 / half
-    cands += [vertex, r1, r2]
-    vpk = np.zeros(a0.shape)
-    apk = np.zeros(a0.shape)
-    for tau in cands:
-        inside = np.isfinite(tau) & (tau >= lo) & (tau <= hi)
-        t = np.where(inside, tau, lo)
-        d1 = c[1] + 2.0 * c[2] * t + 3.0 * c[3] * t * t
-        xs = np.maximum(alpha + 2.0 * u * t, 0.0)
-        vel = np.abs(d1) * np.sqrt(xs)
-        acc = np.abs(a0 + a1 * t + a2 * t * t)
-        vpk = np.maximum(vpk, np.where(inside, vel, 0.0))
-        apk = np.maximum(apk, np.where(inside, acc, 0.0))
-    return vpk, apk
+    tau = np.stack(cands + [vertex, r1, r2])  # (5, N, dof): every candidate at once
+    inside = np.isfinite(tau) & (tau >= lo) & (tau <= hi)
+    t = np.where(inside, tau, lo)
+    d1 = c[1] + 2.0 * c[2] * t + 3.0 * c[3] * t * t
+    xs = np.maximum(alpha + 2.0 * u * t, 0.0)
+    vel = np.abs(d1) * np.sqrt(xs)
+    acc = np.abs(a0 + a1 * t + a2 * t * t)
+    zero = np.zeros(a0.shape)  # the peaks are never below +0 (nor a -0)
+    return (np.maximum(zero, np.where(inside, vel, 0.0).max(axis=0)),
+            np.maximum(zero, np.where(inside, acc, 0.0).max(axis=0)))
 
 
 def explain_failure(path: SplinePath, grid: np.ndarray, K, vmax, amax) -> str:
