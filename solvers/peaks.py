@@ -5,10 +5,10 @@ on a piece lies at one of its ends or at a real root of the next derivative insi
 roots come from closed forms up to degree 2 and batched companion-matrix eigenvalues above
 (toppra's degree-6 pieces: velocity peaks need the roots of a quartic); the cycloid's
 harmonic term (on an at most linear polynomial) has them in closed form; a harmonic term on
-a non-linear polynomial gets a bracketed search. For the peak of a joint over the whole
-trajectory, pieces whose Bernstein bound (an upper bound of the piece, convex hull
-property) cannot reach the joint's largest end value are not searched: the result is the
-same, the work a fraction.
+a non-linear polynomial gets a bracketed search (both in :mod:`solvers.harmonic_peaks`).
+For the peak of a joint over the whole trajectory, pieces whose Bernstein bound (an upper
+bound of the piece, convex hull property) cannot reach the joint's largest end value are not
+searched: the result is the same, the work a fraction.
 """
 
 from __future__ import annotations
@@ -18,10 +18,8 @@ from math import comb, factorial
 
 import numpy as np
 
+from solvers.harmonic_peaks import harmonic_peaks, pure, pure_harmonic_peaks
 from solvers.trajectory import Trajectory
-
-#: harmonic pieces on a non-linear polynomial: derivative samples per half-period
-_HARMONIC_SAMPLES = 16
 
 _QUARTER_TURN = ((1, 0), (0, 1), (-1, 0), (0, -1))  # (cos, sin) of d pi / 2
 
@@ -79,14 +77,6 @@ def _falling(k: int, derivative: int) -> np.ndarray:
     out = np.array([factorial(i + derivative) / factorial(i) for i in range(k - derivative)])
     out.flags.writeable = False
     return out[:, None]
-
-
-def _horner(c: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Polynomials c (M, k) (lowest order first) at x (M, C)."""
-    out = np.zeros_like(x)
-    for i in range(c.shape[1] - 1, -1, -1):
-        out = out * x + c[:, i:i + 1]
-    return out
 
 
 def _horner_rows(c: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -151,18 +141,13 @@ def _roots(g: np.ndarray) -> np.ndarray:
     return out
 
 
-def _poly_peaks(f: np.ndarray, floor: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """Max |f| on [0, 1] of the polynomials f (k, M) (rows: powers) and where (x): the ends
-    and the real roots of f' inside. With ``floor`` (M,), a cell whose Bernstein bound (an
-    upper bound of |f| on [0, 1]) does not exceed it is not searched (its end value is
-    kept)."""
-    return _poly_peaks_many([f], [floor])[0]
-
-
 def _poly_peaks_many(fs: list[np.ndarray], floors: list[np.ndarray | None]
                      ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """:func:`_poly_peaks` of several groups of cells (e.g. the velocity, acceleration and
-    jerk of one trajectory) with one root search for all: each group's cells to search are
+    """Max |f| on [0, 1] of the polynomials f (k, M) (rows: powers) and where (x), for
+    several groups of cells (e.g. the velocity, acceleration and jerk of one trajectory):
+    the ends and the real roots of f' inside, one root search for all. With a group's
+    ``floor`` (M,), a cell whose Bernstein bound (an upper bound of |f| on [0, 1]) does not
+    exceed it is not searched (its end value is kept); each group's cells to search are
     chosen on the group's own degree, then zero-padded to the largest degree searched (a
     zero leading coefficient is dropped by :func:`_roots` and adds nothing in Horner's
     scheme, so every value is the one the group alone gives; a single group is searched as
@@ -219,78 +204,6 @@ def _poly_peaks_many(fs: list[np.ndarray], floors: list[np.ndarray | None]
     return out
 
 
-def _best(values: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    k = np.argmax(values, axis=1)
-    r = np.arange(len(k))
-    return values[r, k], x[r, k]
-
-
-def _harmonic_peaks(f: np.ndarray, harm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Max |f(x) + S sin(theta x) + C cos(theta x)| on [0, 1] and where, for cells with a
-    harmonic term. The derivative is f'(x) + theta (S cos - C sin)(theta x): where f' is
-    zero (the cycloid: f at most linear) its roots are theta x = atan2(S, C) + j pi;
-    otherwise a bracketed search: sign changes on a uniform sample (16 points per
-    half-period and per polynomial degree at least), each bisected to rounding."""
-    m, k = f.shape
-    s, c, theta = harm[:, 0], harm[:, 1], harm[:, 2]
-    df = f[:, 1:] * np.arange(1, k) if k > 1 else np.zeros((m, 1))
-
-    def part(rows: np.ndarray, x: np.ndarray, poly: np.ndarray, sign: float) -> np.ndarray:
-        th = theta[rows, None] * x
-        if sign > 0:  # the function
-            return _horner(poly[rows], x) + s[rows, None] * np.sin(th) \
-                + c[rows, None] * np.cos(th)
-        return _horner(poly[rows], x) + theta[rows, None] * (
-            s[rows, None] * np.cos(th) - c[rows, None] * np.sin(th))
-
-    def best(rows: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The largest |value| of cells ``rows`` over their candidates x (and both ends)."""
-        x = np.concatenate([np.zeros((len(rows), 1)), np.ones((len(rows), 1)), x], axis=1)
-        inside = np.isfinite(x) & (x >= 0.0) & (x <= 1.0)
-        x = np.where(inside, x, 0.0)
-        return _best(np.where(inside, np.abs(part(rows, x, f, 1.0)), -1.0), x)
-
-    peak, at = np.zeros(m), np.zeros(m)
-    pure = ~np.any(df != 0.0, axis=1)
-    rows = np.flatnonzero(pure)
-    if len(rows):
-        phi = np.arctan2(s[rows], c[rows])
-        j0 = np.ceil(-phi / np.pi)
-        count = max(int(np.max(np.floor((theta[rows] - phi) / np.pi) - j0)) + 1, 0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xs = (phi[:, None] + (j0[:, None] + np.arange(count)) * np.pi) / theta[rows, None]
-        peak[rows], at[rows] = best(rows, xs)
-    rows = np.flatnonzero(~pure)
-    if len(rows):
-        n = int(min(4096, _HARMONIC_SAMPLES * max(k, int(np.ceil(np.max(theta[rows]) / np.pi)))))
-        block = max(1, 1_000_000 // (n + 1))  # cells per block of samples
-        for i in range(0, len(rows), block):
-            peak[rows[i:i + block]], at[rows[i:i + block]] = _bracketed(
-                rows[i:i + block], n, part, df, best)
-    return peak, at
-
-
-def _bracketed(rows: np.ndarray, n: int, part, df: np.ndarray, best):
-    """Critical points of cells ``rows`` by sign changes of the derivative on n + 1 uniform
-    samples, each bisected to rounding; the samples themselves are candidates too."""
-    grid = np.broadcast_to(np.linspace(0.0, 1.0, n + 1), (len(rows), n + 1))
-    g = part(rows, grid, df, -1.0)
-    ri, ci = np.nonzero(np.sign(g[:, :-1]) * np.sign(g[:, 1:]) < 0)
-    lo, hi, glo = grid[ri, ci], grid[ri, ci + 1], g[ri, ci]
-    who = rows[ri]
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        gm = part(who, mid[:, None], df, -1.0)[:, 0]
-        same = np.sign(gm) == np.sign(glo)
-        lo, glo, hi = np.where(same, mid, lo), np.where(same, gm, glo), np.where(same, hi, mid)
-    width = int(np.bincount(ri, minlength=len(rows)).max(initial=0))
-    roots = np.full((len(rows), width), np.nan)
-    if width:
-        rank = np.arange(len(ri)) - np.searchsorted(ri, ri)  # ri is sorted
-        roots[ri, rank] = 0.5 * (lo + hi)
-    return best(rows, np.concatenate([grid, roots], axis=1))
-
-
 def _floor(f: np.ndarray, harm: np.ndarray | None, has_h: np.ndarray | None, n: int,
            dof: int) -> np.ndarray:
     """Per cell, its joint's largest |value| at a piece end (what a piece must exceed to
@@ -308,13 +221,15 @@ def _cell_peaks(traj: Trajectory, derivatives: tuple[int, ...], per_joint: bool
                 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Peak |derivative| per cell (pieces, dof) and its time, for each of ``derivatives``.
     ``per_joint``: only the joint maxima need be exact (pieces that cannot reach them keep
-    their end values). Without harmonic terms, one root search serves every derivative."""
+    their end values). One root search serves the polynomial cells of every derivative,
+    one closed form the harmonic cells with a constant polynomial part (the cycloid's)."""
     n, dof = traj.pieces, traj.dof
     powers = _Powers(traj)
     cells = [_cells(traj, d, powers) for d in derivatives]
     h = cells[0][1]
-    found: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(cells)
-    plain_f, plain_floor, plain_at = [], [], []
+    found = [(np.zeros(len(h)), np.zeros(len(h))) for _ in cells]
+    plain: list[tuple[int, np.ndarray | None, np.ndarray, np.ndarray | None]] = []
+    flat_cells: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
     for i, (f, _, harm) in enumerate(cells):
         has_h = None
         if harm is not None:
@@ -323,20 +238,36 @@ def _cell_peaks(traj: Trajectory, derivatives: tuple[int, ...], per_joint: bool
                 has_h = None
         floor = _floor(f, harm, has_h, n, dof) if per_joint else None
         if has_h is None:
-            plain_f.append(f)
-            plain_floor.append(floor)
-            plain_at.append(i)
+            plain.append((i, None, f, floor))
             continue
-        peak, x = np.zeros(len(h)), np.zeros(len(h))
-        plain = np.flatnonzero(~has_h)
-        peak[plain], x[plain] = _poly_peaks(f[:, plain],
-                                            None if floor is None else floor[plain])
-        peak[has_h], x[has_h] = _harmonic_peaks(np.ascontiguousarray(f[:, has_h].T),
-                                                harm[has_h])
-        found[i] = peak, x
-    if plain_f:
-        for i, got in zip(plain_at, _poly_peaks_many(plain_f, plain_floor), strict=True):
+        cols = np.flatnonzero(~has_h)
+        plain.append((i, cols, f[:, cols], None if floor is None else floor[cols]))
+        which = np.flatnonzero(has_h)
+        f_h, harm_h = np.ascontiguousarray(f[:, which].T), harm[which]
+        flat = pure(f_h)
+        rest = np.flatnonzero(~flat)
+        if len(rest):  # a bracketed search, on this derivative's cells alone
+            peak, x = found[i]
+            peak[which[rest]], x[which[rest]] = harmonic_peaks(f_h[rest], harm_h[rest])
+        if flat.any():
+            flat_cells.append((i, which[flat], f_h[flat], harm_h[flat]))
+    for (i, cols, _, _), got in zip(plain, _poly_peaks_many([g[2] for g in plain],
+                                                            [g[3] for g in plain]),
+                                    strict=True):
+        if cols is None:
             found[i] = got
+        else:
+            found[i][0][cols], found[i][1][cols] = got
+    if flat_cells:
+        k = max(g[2].shape[1] for g in flat_cells)
+        peak, x = pure_harmonic_peaks(
+            np.concatenate([np.pad(g[2], ((0, 0), (0, k - g[2].shape[1]))) for g in flat_cells]),
+            np.concatenate([g[3] for g in flat_cells]))
+        at = 0
+        for i, which, _, _ in flat_cells:
+            found[i][0][which], found[i][1][which] = peak[at:at + len(which)], \
+                x[at:at + len(which)]
+            at += len(which)
     starts = np.repeat(traj.breaks[:-1], dof)
     return [(peak.reshape(n, dof), (starts + x * h).reshape(n, dof)) for peak, x in found]
 
