@@ -122,35 +122,29 @@ def exact_chain(rtrajs, dof: int) -> Trajectory:
     order = np.lexsort((piece_t0, piece_seg))
     piece_seg, piece_t0, piece_t1 = piece_seg[order], piece_t0[order], piece_t1[order]
 
-    st = starts[piece_seg]  # (m, dof, 10), one gather for the three evaluations
+    # every piece at its start, middle and end, evaluated together (3m rows)
+    st = np.tile(starts[piece_seg], (3, 1, 1))  # (3m, dof, 10): phase start times
     flat_state, flat_jerk = state.reshape(-1, 3), jerk.reshape(-1)
-    row = (piece_seg[:, None] * dof + np.arange(dof)) * 10  # (m, dof): phase 0 of each
-
-    def at(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """State (m, 3, dof) and jerk (m, dof) at the pieces' local times t (m,)."""
-        k = np.full(t.shape + (dof,), -1)  # the last phase starting by t
-        for phase in range(10):
-            k += st[:, :, phase] <= t[:, None]
-        k = np.clip(k, 0, 9)
-        dt = np.maximum(t[:, None] - np.take_along_axis(st, k[..., None], axis=2)[..., 0],
-                        0.0)
-        x0 = flat_state[row + k]  # (m, dof, 3)
-        j = flat_jerk[row + k]
-        p = x0[..., 0] + dt * (x0[..., 1] + dt * (x0[..., 2] / 2.0 + dt * j / 6.0))
-        v = x0[..., 1] + dt * (x0[..., 2] + dt * j / 2.0)
-        acc = x0[..., 2] + dt * j
-        return np.stack([p, v, acc], axis=1), j
-
-    begin, _ = at(piece_t0)
-    _, jk = at(0.5 * (piece_t0 + piece_t1))
-    finish, _ = at(piece_t1)
+    row = np.tile((piece_seg[:, None] * dof + np.arange(dof)) * 10, (3, 1))  # phase 0 of each
+    t = np.concatenate([piece_t0, 0.5 * (piece_t0 + piece_t1), piece_t1])
+    k = np.full(t.shape + (dof,), -1)  # the last phase starting by t
+    for phase in range(10):
+        k += st[:, :, phase] <= t[:, None]
+    k = np.clip(k, 0, 9)
+    dt = np.maximum(t[:, None] - np.take_along_axis(st, k[..., None], axis=2)[..., 0], 0.0)
+    x0 = flat_state[row + k]  # (3m, dof, 3)
+    j = flat_jerk[row + k]
+    p = x0[..., 0] + dt * (x0[..., 1] + dt * (x0[..., 2] / 2.0 + dt * j / 6.0))
+    v = x0[..., 1] + dt * (x0[..., 2] + dt * j / 2.0)
+    acc = x0[..., 2] + dt * j
+    m = len(piece_t0)
     h = (piece_t1 - piece_t0)[:, None]
-    jk = np.where(h > 0.0, jk, 0.0)
-    poly = np.stack([begin[:, 0], begin[:, 1], 0.5 * begin[:, 2], jk / 6.0], axis=1)
+    jk = np.where(h > 0.0, j[m:2 * m], 0.0)  # the phase's jerk, from the piece's middle
+    poly = np.stack([p[:m], v[:m], 0.5 * acc[:m], jk / 6.0], axis=1)  # from its start
     offsets = np.concatenate([[0.0], np.cumsum(totals)])
     breaks = np.append(offsets[piece_seg] + piece_t0, offsets[-1])
     end_p = poly[:, 0] + h * (poly[:, 1] + h * (poly[:, 2] + h * poly[:, 3]))
-    want = finish[:, 0]
+    want = p[2 * m:]  # the position at each piece's end
     ruckig_end = np.array([rt.at_time(float(T))[0] for rt, T in zip(rtrajs, totals,
                                                                        strict=True)])
     seg_last = np.append(piece_seg[1:] != piece_seg[:-1], True)
