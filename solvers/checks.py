@@ -98,22 +98,20 @@ class Measured:
 
     def ends(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
         """A derivative at the start and at the end of every piece, (pieces, dof) each.
-        Without a harmonic term, positions, velocities and accelerations are found together
-        (what the checks read)."""
+        Without a harmonic term and up to ``_STACKED_ENDS_CELLS`` cells, positions,
+        velocities and accelerations are found together (what the checks read)."""
         if derivative not in self._ends:
             traj = self.traj
             n, k, dof = traj.poly.shape
             h = traj.breaks[1:] - traj.breaks[:-1]
-            if traj.harmonic is not None:
-                self._ends[derivative] = (traj.piece_values(None, np.zeros(n), derivative),
-                                          traj.piece_values(None, h, derivative))
+            if traj.harmonic is not None or n * dof > _STACKED_ENDS_CELLS:
+                start = (traj.piece_values(None, np.zeros(n), derivative)
+                         if traj.harmonic is not None else _poly_start(traj.poly, derivative))
+                self._ends[derivative] = start, traj.piece_values(None, h, derivative)
                 return self._ends[derivative]
             wanted = sorted({derivative, 0, 1, 2} - set(self._ends))
             for d, end in zip(wanted, _piece_end_values(traj.poly, h, wanted), strict=True):
-                # the start: Horner's scheme at 0 leaves one term, up to a zero sign
-                start = (traj.poly[:, d, :] * (factorial(d) / factorial(0)) if d < k
-                         else np.zeros((n, dof)))
-                self._ends[d] = start, end
+                self._ends[d] = _poly_start(traj.poly, d), end
         return self._ends[derivative]
 
     def jumps(self, derivative: int) -> np.ndarray:
@@ -151,6 +149,20 @@ def jumps(traj: Trajectory, derivative: int) -> np.ndarray:
     Shape (pieces - 1, dof). Zero-length pieces are skipped (treated as no jump).
     """
     return Measured(traj).jumps(derivative)
+
+
+#: up to this many (piece, joint) cells the end values of several derivatives are found in
+#: one stacked pass (fewer numpy calls); above, one derivative at a time (less memory traffic)
+_STACKED_ENDS_CELLS = 4096
+
+
+def _poly_start(poly: np.ndarray, derivative: int) -> np.ndarray:
+    """A derivative of every polynomial piece at its start: Horner's scheme at 0 leaves one
+    term (up to a zero sign). (pieces, dof)."""
+    n, k, dof = poly.shape
+    if derivative < k:
+        return poly[:, derivative, :] * (factorial(derivative) / factorial(0))
+    return np.zeros((n, dof))
 
 
 def _piece_end_values(poly: np.ndarray, h: np.ndarray, derivatives) -> list[np.ndarray]:

@@ -227,7 +227,7 @@ def _cell_peaks(traj: Trajectory, derivatives: tuple[int, ...], per_joint: bool
     powers = _Powers(traj)
     cells = [_cells(traj, d, powers) for d in derivatives]
     h = cells[0][1]
-    found = [(np.zeros(len(h)), np.zeros(len(h))) for _ in cells]
+    found: list = [None] * len(cells)  # (peak, x) per derivative, filled group by group
     plain: list[tuple[int, np.ndarray | None, np.ndarray, np.ndarray | None]] = []
     flat_cells: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
     for i, (f, _, harm) in enumerate(cells):
@@ -240,6 +240,7 @@ def _cell_peaks(traj: Trajectory, derivatives: tuple[int, ...], per_joint: bool
         if has_h is None:
             plain.append((i, None, f, floor))
             continue
+        found[i] = np.zeros(len(h)), np.zeros(len(h))
         cols = np.flatnonzero(~has_h)
         plain.append((i, cols, f[:, cols], None if floor is None else floor[cols]))
         which = np.flatnonzero(has_h)
