@@ -17,6 +17,9 @@ import ruckig
 from solvers.problem import Reason, SolverError
 from solvers.trajectory import Trajectory
 
+#: pieces x joints up to which exact_chain evaluates the pieces' three states in one pass
+_STACKED_CELLS = 4096
+
 
 def ruckig_segment(p0, v0, p1, v1, vmax, amax, jmax,
                    synchronization=ruckig.Synchronization.Time, minimum_duration=None,
@@ -122,29 +125,39 @@ def exact_chain(rtrajs, dof: int) -> Trajectory:
     order = np.lexsort((piece_t0, piece_seg))
     piece_seg, piece_t0, piece_t1 = piece_seg[order], piece_t0[order], piece_t1[order]
 
-    # every piece at its start, middle and end, evaluated together (3m rows)
-    st = np.tile(starts[piece_seg], (3, 1, 1))  # (3m, dof, 10): phase start times
+    st = starts[piece_seg]  # (m, dof, 10): phase start times
     flat_state, flat_jerk = state.reshape(-1, 3), jerk.reshape(-1)
-    row = np.tile((piece_seg[:, None] * dof + np.arange(dof)) * 10, (3, 1))  # phase 0 of each
-    t = np.concatenate([piece_t0, 0.5 * (piece_t0 + piece_t1), piece_t1])
-    k = np.full(t.shape + (dof,), -1)  # the last phase starting by t
-    for phase in range(10):
-        k += st[:, :, phase] <= t[:, None]
-    k = np.clip(k, 0, 9)
-    dt = np.maximum(t[:, None] - np.take_along_axis(st, k[..., None], axis=2)[..., 0], 0.0)
-    x0 = flat_state[row + k]  # (3m, dof, 3)
-    j = flat_jerk[row + k]
-    p = x0[..., 0] + dt * (x0[..., 1] + dt * (x0[..., 2] / 2.0 + dt * j / 6.0))
-    v = x0[..., 1] + dt * (x0[..., 2] + dt * j / 2.0)
-    acc = x0[..., 2] + dt * j
+    row = (piece_seg[:, None] * dof + np.arange(dof)) * 10  # (m, dof): phase 0 of each
+
+    def at(t: np.ndarray, st: np.ndarray, row: np.ndarray):
+        """Position, velocity, acceleration and jerk (each (rows, dof)) at the local times
+        t of the pieces whose phase starts and first phase index are st, row."""
+        k = np.full(t.shape + (dof,), -1)  # the last phase starting by t
+        for phase in range(10):
+            k += st[:, :, phase] <= t[:, None]
+        k = np.clip(k, 0, 9)
+        dt = np.maximum(t[:, None] - np.take_along_axis(st, k[..., None], axis=2)[..., 0],
+                        0.0)
+        x0 = flat_state[row + k]  # (rows, dof, 3)
+        j = flat_jerk[row + k]
+        p = x0[..., 0] + dt * (x0[..., 1] + dt * (x0[..., 2] / 2.0 + dt * j / 6.0))
+        v = x0[..., 1] + dt * (x0[..., 2] + dt * j / 2.0)
+        return p, v, x0[..., 2] + dt * j, j
+
     m = len(piece_t0)
+    times = (piece_t0, 0.5 * (piece_t0 + piece_t1), piece_t1)  # start, middle, end
+    if m * dof <= _STACKED_CELLS:  # one pass over 3m rows (fewer numpy calls)
+        p, v, acc, j = at(np.concatenate(times), np.tile(st, (3, 1, 1)), np.tile(row, (3, 1)))
+        p0, v0, a0, jm, p1 = p[:m], v[:m], acc[:m], j[m:2 * m], p[2 * m:]
+    else:  # three passes over m rows (temporaries that stay in cache)
+        (p0, v0, a0, _), (_, _, _, jm), (p1, _, _, _) = [at(t, st, row) for t in times]
     h = (piece_t1 - piece_t0)[:, None]
-    jk = np.where(h > 0.0, j[m:2 * m], 0.0)  # the phase's jerk, from the piece's middle
-    poly = np.stack([p[:m], v[:m], 0.5 * acc[:m], jk / 6.0], axis=1)  # from its start
+    jk = np.where(h > 0.0, jm, 0.0)  # the phase's jerk, from the piece's middle
+    poly = np.stack([p0, v0, 0.5 * a0, jk / 6.0], axis=1)  # from its start
     offsets = np.concatenate([[0.0], np.cumsum(totals)])
     breaks = np.append(offsets[piece_seg] + piece_t0, offsets[-1])
     end_p = poly[:, 0] + h * (poly[:, 1] + h * (poly[:, 2] + h * poly[:, 3]))
-    want = p[2 * m:]  # the position at each piece's end
+    want = p1  # the position at each piece's end
     ruckig_end = np.array([rt.at_time(float(T))[0] for rt, T in zip(rtrajs, totals,
                                                                        strict=True)])
     seg_last = np.append(piece_seg[1:] != piece_seg[:-1], True)

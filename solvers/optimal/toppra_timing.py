@@ -48,6 +48,8 @@ MAX_REMEDIES = 16
 #: more than REFINE_ABOVE (relative) are split in two
 TIGHTEN_FIRST = 2
 REFINE_ABOVE = 1e-4
+#: grid intervals x joints up to which interval_peaks evaluates its candidates stacked
+_STACKED_CELLS = 4096
 def toppra_path(path: SplinePath) -> toppra.SplineInterpolator:
     """The same spline as a toppra geometric path (identical inputs to scipy's CubicSpline)."""
     return toppra.SplineInterpolator(path.knots, path.points, bc_type=path.bc_type)
@@ -207,16 +209,24 @@ def interval_peaks(path: SplinePath, grid: np.ndarray,
         half = -0.5 * (a1 + np.copysign(disc, a1))
         r1 = half / a2
         r2 = a0 / half
-    tau = np.stack(cands + [vertex, r1, r2])  # (5, N, dof): every candidate at once
-    inside = np.isfinite(tau) & (tau >= lo) & (tau <= hi)
-    t = np.where(inside, tau, lo)
-    d1 = c[1] + 2.0 * c[2] * t + 3.0 * c[3] * t * t
-    xs = np.maximum(alpha + 2.0 * u * t, 0.0)
-    vel = np.abs(d1) * np.sqrt(xs)
-    acc = np.abs(a0 + a1 * t + a2 * t * t)
-    zero = np.zeros(a0.shape)  # the peaks are never below +0 (nor a -0)
-    return (np.maximum(zero, np.where(inside, vel, 0.0).max(axis=0)),
-            np.maximum(zero, np.where(inside, acc, 0.0).max(axis=0)))
+    cands += [vertex, r1, r2]
+    # the candidates in one stacked pass on small grids (fewer numpy calls), one at a time
+    # on large ones (temporaries that stay in cache); the same maxima either way
+    groups = [cands] if a0.size <= _STACKED_CELLS else [[tau] for tau in cands]
+    vpk = np.zeros(a0.shape)  # the peaks are never below +0 (nor a -0)
+    apk = np.zeros(a0.shape)
+    for group in groups:
+        tau = group[0] if len(group) == 1 else np.stack(group)  # ([candidates,] N, dof)
+        inside = np.isfinite(tau) & (tau >= lo) & (tau <= hi)
+        t = np.where(inside, tau, lo)
+        d1 = c[1] + 2.0 * c[2] * t + 3.0 * c[3] * t * t
+        xs = np.maximum(alpha + 2.0 * u * t, 0.0)
+        vel = np.where(inside, np.abs(d1) * np.sqrt(xs), 0.0)
+        acc = np.where(inside, np.abs(a0 + a1 * t + a2 * t * t), 0.0)
+        if len(group) > 1:
+            vel, acc = vel.max(axis=0), acc.max(axis=0)
+        vpk, apk = np.maximum(vpk, vel), np.maximum(apk, acc)
+    return vpk, apk
 
 
 def explain_failure(path: SplinePath, grid: np.ndarray, K, vmax, amax) -> str:
