@@ -160,9 +160,7 @@ class _Worker:
                                  name=f"isochron-worker-{index}", daemon=True)
         self.proc.start()
         child.close()
-        # one poll object for the life of the worker: Connection.poll builds a selector on
-        # every call, and a waiting front-end thread polls every POLL_S
-        self._poll = select.poll()
+        self._poll = select.poll()  # one for the worker's life (Connection.poll builds one)
         self._poll.register(self.conn.fileno(), select.POLLIN | select.POLLPRI)
         # opened once here, read with pread during calls: no file is opened on a request's
         # behalf
@@ -172,8 +170,7 @@ class _Worker:
             self._statm = -1
 
     def readable(self, timeout: float) -> bool:
-        """Whether the worker has answered (or closed its end) within ``timeout`` s, as
-        ``conn.poll(timeout)`` tells (a hang-up or error counts: the read then fails)."""
+        """``conn.poll(timeout)``: an answer, or a hang-up (the read then fails), within it."""
         return bool(self._poll.poll(timeout * 1e3))
 
     def wait_ready(self, timeout: float) -> bool:
