@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from math import factorial
 
@@ -39,12 +40,12 @@ class LimitCheck:
     @property
     def ok(self) -> bool:
         if self.unbounded:
-            return not np.isfinite(self.limit)
+            return not math.isfinite(self.limit)
         return self.peak <= self.limit * (1.0 + LIMIT_RTOL) + 1e-12
 
     @property
     def worst_excess(self) -> float:
-        if not np.isfinite(self.limit):
+        if not math.isfinite(self.limit):
             return 0.0
         return max(0.0, self.peak - self.limit)
 
@@ -86,6 +87,7 @@ class Measured:
         self._jumps: dict[int, np.ndarray] = {}
         self._position_scale: np.ndarray | None = None
         self._end_states: dict[tuple, list] = {}
+        self._jump_tols: dict[int, np.ndarray] = {}
 
     def peaks(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
         if derivative not in self._peaks:
@@ -95,24 +97,33 @@ class Measured:
         return self._peaks[derivative]
 
     def ends(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
-        """A derivative at the start and at the end of every piece, (pieces, dof) each."""
+        """A derivative at the start and at the end of every piece, (pieces, dof) each.
+        Without a harmonic term and up to ``_STACKED_ENDS_CELLS`` cells, positions,
+        velocities and accelerations are found together (what the checks read)."""
         if derivative not in self._ends:
             traj = self.traj
             n, k, dof = traj.poly.shape
-            if traj.harmonic is not None:
-                start = traj.piece_values(None, np.zeros(n), derivative)
-            elif derivative < k:  # Horner's scheme at 0: the one term left, up to a zero sign
-                start = traj.poly[:, derivative, :] * (factorial(derivative) / factorial(0))
-            else:
-                start = np.zeros((n, dof))
-            self._ends[derivative] = (
-                start, traj.piece_values(None, np.diff(traj.breaks), derivative))
+            h = traj.breaks[1:] - traj.breaks[:-1]
+            if traj.harmonic is not None or n * dof > _STACKED_ENDS_CELLS:
+                start = (traj.piece_values(None, np.zeros(n), derivative)
+                         if traj.harmonic is not None else _poly_start(traj.poly, derivative))
+                self._ends[derivative] = start, traj.piece_values(None, h, derivative)
+                return self._ends[derivative]
+            wanted = sorted({derivative, 0, 1, 2} - set(self._ends))
+            for d, end in zip(wanted, _piece_end_values(traj.poly, h, wanted), strict=True):
+                self._ends[d] = _poly_start(traj.poly, d), end
         return self._ends[derivative]
 
     def jumps(self, derivative: int) -> np.ndarray:
         if derivative not in self._jumps:
             self._jumps[derivative] = _jumps_of(self.traj, *self.ends(derivative))
         return self._jumps[derivative]
+
+    def jump_tol(self, derivative: int) -> np.ndarray:
+        """:func:`_jump_tol`, once per derivative."""
+        if derivative not in self._jump_tols:
+            self._jump_tols[derivative] = _jump_tol(self, derivative)
+        return self._jump_tols[derivative]
 
     def scale(self, derivative: int) -> np.ndarray:
         """Per joint, the size of a derivative: its exact peak (positions: the largest
@@ -140,12 +151,44 @@ def jumps(traj: Trajectory, derivative: int) -> np.ndarray:
     return Measured(traj).jumps(derivative)
 
 
+#: up to this many (piece, joint) cells the end values of several derivatives are found in
+#: one stacked pass (fewer numpy calls); above, one derivative at a time (less memory traffic)
+_STACKED_ENDS_CELLS = 4096
+
+
+def _poly_start(poly: np.ndarray, derivative: int) -> np.ndarray:
+    """A derivative of every polynomial piece at its start: Horner's scheme at 0 leaves one
+    term (up to a zero sign). (pieces, dof)."""
+    n, k, dof = poly.shape
+    if derivative < k:
+        return poly[:, derivative, :] * (factorial(derivative) / factorial(0))
+    return np.zeros((n, dof))
+
+
+def _piece_end_values(poly: np.ndarray, h: np.ndarray, derivatives) -> list[np.ndarray]:
+    """Each derivative of every piece at its end (local time h), (pieces, dof) each: the
+    arithmetic of :meth:`Trajectory.piece_values` (Horner on the differentiated
+    coefficients), every derivative in one pass (each one's coefficients in a row of its
+    own, aligned on their powers; the leading zeros of the shorter rows leave them zero)."""
+    n, k, dof = poly.shape
+    rows = np.zeros((len(derivatives), n, k, dof))
+    for i, d in enumerate(derivatives):
+        if d < k:
+            rows[i, :, :k - d] = poly[:, d:] * np.array(
+                [factorial(p + d) / factorial(p) for p in range(k - d)])[:, None]
+    out = np.zeros((len(derivatives), n, dof))
+    t = h[:, None]
+    for p in range(k - 1, -1, -1):
+        out = out * t + rows[:, :, p]
+    return list(out)
+
+
 def _jumps_of(traj: Trajectory, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """:func:`jumps` from the piece start and end values of the derivative."""
     out = np.zeros((max(traj.pieces - 1, 0), traj.dof))
     if traj.pieces < 2:
         return out
-    h = np.diff(traj.breaks)
+    h = traj.breaks[1:] - traj.breaks[:-1]
     real = (h[:-1] > 0) & (h[1:] > 0)
     out[real] = np.abs(starts[1:] - ends[:-1])[real]
     return out
@@ -188,10 +231,10 @@ def continuity(traj: Trajectory, start_velocity: np.ndarray | None = None,
     """
     measured = measured or Measured(traj)
     for d, name in ((0, "DISCONTINUOUS"), (1, "C0"), (2, "C1")):
-        if traj.pieces > 1 and np.any(measured.jumps(d) > _jump_tol(measured, d)):
+        if traj.pieces > 1 and np.any(measured.jumps(d) > measured.jump_tol(d)):
             return name
         if d == 1:
-            tol = _jump_tol(measured, 1)
+            tol = measured.jump_tol(1)
             for _, v, _, v_rest in measured.end_states(start_velocity, end_velocity):
                 if np.any(np.abs(v - v_rest) > tol):
                     return name
@@ -217,8 +260,8 @@ def check_limits(traj: Trajectory, limits: Limits, start_velocity: np.ndarray | 
         jump_v.append(np.abs(v - v_rest)[None, :])
         jump_a.append(np.abs(a)[None, :])
         times.append(np.array([when], dtype=float))
-    jv = np.concatenate(jump_v) > _jump_tol(measured, 1)
-    ja = np.concatenate(jump_a) > _jump_tol(measured, 2)
+    jv = np.concatenate(jump_v) > measured.jump_tol(1)
+    ja = np.concatenate(jump_a) > measured.jump_tol(2)
     impulses = {2: jv, 3: jv | ja}
     caps = (limits.max_velocity, limits.max_acceleration, limits.max_jerk)
     at_boundary = np.concatenate(times)

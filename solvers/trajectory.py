@@ -53,7 +53,7 @@ class Trajectory:
             raise ValueError(f"breaks shape {breaks.shape} does not match {poly.shape[0]} pieces")
         if poly.shape[0] < 1:
             raise ValueError("a trajectory needs at least one piece")
-        if not np.all(np.diff(breaks) >= 0.0):
+        if not np.all(breaks[1:] - breaks[:-1] >= 0.0):  # np.diff, without its overhead
             raise ValueError("breaks must be non-decreasing")
         object.__setattr__(self, "breaks", breaks)
         object.__setattr__(self, "poly", poly)
@@ -284,10 +284,12 @@ def merge_breaks(all_breaks: Sequence[np.ndarray], end: float) -> np.ndarray:
 def shift_coefficients(coeffs: np.ndarray, shift: np.ndarray) -> np.ndarray:
     """Coefficients of p(tau + shift) from p(tau), row-wise (binomial re-expansion).
 
-    coeffs (M, k) or (M, k, dof), lowest order first; shift (M,), s.
+    coeffs (M, k) or (M, k, dof), lowest order first; shift (M,), s, or (M, dof) with
+    (M, k, dof) coefficients: one shift per row and joint.
     """
     k = coeffs.shape[1]
-    d = np.reshape(shift, np.shape(shift) + (1,) * (coeffs.ndim - 2))
+    d = shift if np.ndim(shift) == 2 and coeffs.ndim == 3 else np.reshape(
+        shift, np.shape(shift) + (1,) * (coeffs.ndim - 2))
     out = np.zeros_like(coeffs)
     for m in range(k):
         for n in range(m, k):
@@ -327,17 +329,25 @@ def stack_pieces(breaks: Sequence[np.ndarray], polys: Sequence[np.ndarray],
     starts = merged[:-1]
     mids = 0.5 * (merged[:-1] + merged[1:])
     order = max(p.shape[1] for p in polys)
-    poly = np.zeros((len(starts), order, dof))
-    any_h = any(h is not None for h in harmonics)
-    harm = np.zeros((len(starts), 3, dof)) if any_h else None
+    # per joint, the piece each merged piece lies in and the time from that piece's start;
+    # then every joint's coefficients re-expanded in one pass (joints on the last axis)
+    gathered = np.zeros((len(starts), order, dof))
+    shift = np.empty((len(starts), dof))
+    index = []
     for j in range(dof):
         bj, pj = np.asarray(breaks[j], dtype=float), np.asarray(polys[j], dtype=float)
         idx = np.clip(np.searchsorted(bj, mids, side="right") - 1, 0, len(pj) - 1)
-        shift = starts - bj[idx]
-        poly[:, : pj.shape[1], j] = shift_coefficients(pj[idx], shift)
-        hj = harmonics[j]
-        if hj is not None and harm is not None:
-            harm[:, :, j] = _shift_harmonic(np.asarray(hj, dtype=float)[idx], shift)
+        shift[:, j] = starts - bj[idx]
+        gathered[:, : pj.shape[1], j] = pj[idx]
+        index.append(idx)
+    poly = shift_coefficients(gathered, shift)
+    harm = None
+    if any(h is not None for h in harmonics):
+        harm = np.zeros((len(starts), 3, dof))
+        for j, hj in enumerate(harmonics):
+            if hj is not None:
+                harm[:, :, j] = _shift_harmonic(np.asarray(hj, dtype=float)[index[j]],
+                                                shift[:, j])
     return Trajectory(merged, poly, harm)
 
 
@@ -356,10 +366,15 @@ def from_hermite(times: np.ndarray, positions: np.ndarray, velocities: np.ndarra
     times = np.asarray(times, dtype=float)
     q = np.asarray(positions, dtype=float)
     v = np.asarray(velocities, dtype=float)
-    h = np.diff(times)[:, None]
-    dq = np.diff(q, axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        c2 = np.where(h > 0, (3.0 * dq / h - 2.0 * v[:-1] - v[1:]) / h, 0.0)
-        c3 = np.where(h > 0, (-2.0 * dq / h + v[:-1] + v[1:]) / h**2, 0.0)
-    poly = np.stack([q[:-1], v[:-1], c2, c3], axis=1)
+    h = (times[1:] - times[:-1])[:, None]
+    dq = q[1:] - q[:-1]
+    poly = np.empty((len(dq), 4, q.shape[1]))
+    poly[:, 0], poly[:, 1] = q[:-1], v[:-1]
+    if np.all(h > 0):  # (the usual case: no zero-length segment to keep flat)
+        poly[:, 2] = (3.0 * dq / h - 2.0 * v[:-1] - v[1:]) / h
+        poly[:, 3] = (-2.0 * dq / h + v[:-1] + v[1:]) / h**2
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            poly[:, 2] = np.where(h > 0, (3.0 * dq / h - 2.0 * v[:-1] - v[1:]) / h, 0.0)
+            poly[:, 3] = np.where(h > 0, (-2.0 * dq / h + v[:-1] + v[1:]) / h**2, 0.0)
     return Trajectory(times, poly)

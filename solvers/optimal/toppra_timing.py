@@ -48,6 +48,8 @@ MAX_REMEDIES = 16
 #: more than REFINE_ABOVE (relative) are split in two
 TIGHTEN_FIRST = 2
 REFINE_ABOVE = 1e-4
+#: grid intervals x joints up to which interval_peaks evaluates its candidates stacked
+_STACKED_CELLS = 4096
 def toppra_path(path: SplinePath) -> toppra.SplineInterpolator:
     """The same spline as a toppra geometric path (identical inputs to scipy's CubicSpline)."""
     return toppra.SplineInterpolator(path.knots, path.points, bc_type=path.bc_type)
@@ -105,25 +107,25 @@ def solve_toppra(tpath, grid: np.ndarray, max_velocity: np.ndarray,
     solve = wrapper.solve_stagewise_optim
     n = len(grid) - 1
     nan = math.nan
-    k = np.zeros((n + 1, 2))
     lo = hi = sd_end**2
-    k[n] = lo, hi
     upper = np.zeros(wrapper.get_no_vars())
     upper[0], upper[1] = 1e-9, -1.0
     lower = -upper
-    klo, khi = [0.0] * (n + 1), [0.0] * (n + 1)
+    klo, khi = [0.0] * (n + 1), [0.0] * (n + 1)  # K, kept as floats (an array at the end)
     klo[n], khi[n] = lo, hi
     wrapper.setup_solver()
     for i in range(n - 1, -1, -1):  # the controllable sets K[i] = [lo, hi] of x = sd^2
-        x_up = solve(i, None, upper, nan, nan, lo, hi)[1]
-        x_low = solve(i, None, lower, nan, nan, lo, hi)[1]
+        x_up = float(solve(i, None, upper, nan, nan, lo, hi)[1])
+        x_low = float(solve(i, None, lower, nan, nan, lo, hi)[1])
         if x_low < 0:
             x_low = 0.0
-        k[i] = x_low, x_up
+        klo[i], khi[i] = x_low, x_up
         if math.isnan(x_low) or math.isnan(x_up):
-            return None, k  # toppra: "the controllable set can't be computed"
-        lo, hi = klo[i], khi[i] = float(x_low), float(x_up)
+            return None, np.array([klo, khi]).T  # toppra: "the controllable set can't be
+            # computed" (K above i as far as it got, zeros below)
+        lo, hi = x_low, x_up
     wrapper.close_solver()
+    k = np.array([klo, khi]).T
     x_start = sd_start**2
     if x_start + SMALL < klo[0] or khi[0] + SMALL < x_start:
         return None, k
@@ -208,17 +210,22 @@ def interval_peaks(path: SplinePath, grid: np.ndarray,
         r1 = half / a2
         r2 = a0 / half
     cands += [vertex, r1, r2]
-    vpk = np.zeros(a0.shape)
+    # the candidates in one stacked pass on small grids (fewer numpy calls), one at a time
+    # on large ones (temporaries that stay in cache); the same maxima either way
+    groups = [cands] if a0.size <= _STACKED_CELLS else [[tau] for tau in cands]
+    vpk = np.zeros(a0.shape)  # the peaks are never below +0 (nor a -0)
     apk = np.zeros(a0.shape)
-    for tau in cands:
+    for group in groups:
+        tau = group[0] if len(group) == 1 else np.stack(group)  # ([candidates,] N, dof)
         inside = np.isfinite(tau) & (tau >= lo) & (tau <= hi)
         t = np.where(inside, tau, lo)
         d1 = c[1] + 2.0 * c[2] * t + 3.0 * c[3] * t * t
         xs = np.maximum(alpha + 2.0 * u * t, 0.0)
-        vel = np.abs(d1) * np.sqrt(xs)
-        acc = np.abs(a0 + a1 * t + a2 * t * t)
-        vpk = np.maximum(vpk, np.where(inside, vel, 0.0))
-        apk = np.maximum(apk, np.where(inside, acc, 0.0))
+        vel = np.where(inside, np.abs(d1) * np.sqrt(xs), 0.0)
+        acc = np.where(inside, np.abs(a0 + a1 * t + a2 * t * t), 0.0)
+        if len(group) > 1:
+            vel, acc = vel.max(axis=0), acc.max(axis=0)
+        vpk, apk = np.maximum(vpk, vel), np.maximum(apk, acc)
     return vpk, apk
 
 
