@@ -68,7 +68,7 @@ class CountSearch(KnotTrials):
         limit = trials.MAX_KNOTS if limit is None else limit
         m, lo, hi, hi_trial = max(1, start), 0, None, None
         last, order = None, 2.0  # the previous (count, score); the model's exponent
-        best, stale = np.inf, 0
+        best, stale, halvings = np.inf, 0, 0
         if limit < trials.MAX_KNOTS:  # below a count already met: the largest count under it first
             m = max(1, limit - 1)
             while m > 1 and len(self.uniform_knots(m)) > limit:
@@ -105,6 +105,13 @@ class CountSearch(KnotTrials):
             lo = m
             if tr.mode == "refused" or len(s) >= trials.MAX_KNOTS:  # more knots will not help
                 break
+            if (tr.mode != "time_law" and tr.score > DIVERGE * best and last is not None
+                    and m - last[0] > 2 and halvings < 2):
+                # a method that re-times dense knots left the path far more here: the counts
+                # between the last one and this may still hold the time law
+                halvings += 1
+                m = (last[0] + m) // 2
+                continue
             stale = 0 if tr.score < STALL_FACTOR * best else stale + 1
             if _stalled(tr, best, stale):
                 self.stalled = f"more uniform knots stopped helping at {len(s)}"
