@@ -31,6 +31,7 @@ import numpy as np
 
 from solvers.cartesian import deviation as dev
 from solvers.cartesian import timelaw as tl
+from solvers.cartesian.checker import Checker, PoseErrors
 from solvers.cartesian.path_ik import KnotSolver, solve_path
 from solvers.cartesian.paths import Path, Waypoint
 from solvers.cartesian.request import CartesianRequest
@@ -61,7 +62,7 @@ class CartesianReference:
 
     Path (geometry, s in [0, 1]), time law s(t), the IK joint path on a dense grid of s with
     its branch, IK at any path parameter (cached), the knot times t(s) and requested joint
-    velocities J^+ x_dot at knots (cached), the :class:`~solvers.cartesian.deviation.Checker`
+    velocities J^+ x_dot at knots (cached), the :class:`~solvers.cartesian.checker.Checker`
     and the :class:`~solvers.cartesian.deviation.Tolerance`. Read-only for the methods (they
     receive :class:`CartesianKnots`); the caches only memoise functions of s.
     """
@@ -84,7 +85,7 @@ class CartesianReference:
         self.chosen: dict[str, np.ndarray] = {}  # knots chosen per method in this plan
         self._t_cache: dict[float, float] = {}  # time law t(s) at knots
         self._v_cache: dict[float, np.ndarray] = {}  # J^+ x_dot at knots
-        self.errors = dev.PoseErrors(robot.task_mask)
+        self.errors = PoseErrors(robot.task_mask)
         self.shared: list[Diagnostic] = []
         self.shared.append(Diagnostic(
             "cartesian_path", self.path.boundaries.tolist(), "",
@@ -133,7 +134,7 @@ class CartesianReference:
         self.shared.append(Diagnostic(
             "cartesian_time_law", [self.timelaw.duration], "s",
             self.timelaw.note + (f"; stops at points {stops.tolist()}" if len(stops) else "")))
-        self.checker = dev.Checker(robot, self.frame, self.path, self.errors, self.timelaw.s,
+        self.checker = Checker(robot, self.frame, self.path, self.errors, self.timelaw.s,
                                    self.timelaw.s_dot, self.timelaw.duration)
         self.shared.append(Diagnostic(
             "knot_placement", [self.tol_p, self.tol_o, self.tolerance.timing], "m|rad|m",

@@ -18,6 +18,7 @@ from scipy.interpolate import PPoly
 
 from solvers.cartesian import deviation as dev
 from solvers.cartesian import knot_search, knot_trials
+from solvers.cartesian.checker import Checker, PoseErrors
 from solvers.cartesian.paths import Path, Waypoint
 from solvers.cartesian.reference import REPORT_SAMPLES, prepare
 from solvers.cartesian.request import CartesianPoint, CartesianRequest
@@ -260,7 +261,7 @@ def _checker(duration: float = 1.0, length: float = 1.0):
     """Line (0,0,0) -> (length,0,0) at constant speed over ``duration``: s(t) = t / T."""
     path = Path([Waypoint(np.zeros(3), IDENTITY), Waypoint(np.array([length, 0, 0]), IDENTITY)])
     law = TimeLaw(PPoly(np.array([[1.0 / duration], [0.0]]), np.array([0.0, duration])), "")
-    return dev.Checker(PointRobot(), None, path, dev.PoseErrors((0, 1, 2)), law.s, law.s_dot,
+    return Checker(PointRobot(), None, path, PoseErrors((0, 1, 2)), law.s, law.s_dot,
                        law.duration)
 
 
@@ -302,7 +303,7 @@ def test_a_path_that_passes_near_itself_cannot_hide_an_error():
                  Waypoint(np.array([1.0, 1e-3, 0]), IDENTITY),
                  Waypoint(np.array([0.0, 1e-3, 0]), IDENTITY)])
     law = TimeLaw(PPoly(np.array([[1.0], [0.0]]), np.array([0.0, 1.0])), "")
-    checker = dev.Checker(PointRobot(), None, path, dev.PoseErrors((0, 1, 2)), law.s,
+    checker = Checker(PointRobot(), None, path, PoseErrors((0, 1, 2)), law.s,
                           law.s_dot, 1.0)
     s1, s2 = path.boundaries[1], path.boundaries[2]
     t = np.linspace(0.0, 1.0, 4001)
