@@ -1,7 +1,8 @@
 """The requested Cartesian motion as the dense check sees it: error channels at given times.
 
 :class:`Checker` holds robot, frame, path and time law; :meth:`Checker.errors_at` gives, at
-trajectory times t, the error channels of :mod:`solvers.cartesian.deviation` (textbook §5):
+trajectory times t, the error channels that :mod:`solvers.cartesian.deviation` samples
+(textbook §5):
 path position and orientation deviation (against the nearest path point), timing position
 and orientation deviation (against the same path parameter s(t) of the time law) and the
 speed deviation. :class:`PoseErrors` masks them to the task's axes: position errors use the
