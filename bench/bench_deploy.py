@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import functools
+import http.client
 import json
 import os
 import platform
@@ -155,7 +156,7 @@ class Replica:
             with urllib.request.urlopen(f"http://127.0.0.1:{self.metrics_port}/metrics",
                                         timeout=1.0) as r:
                 text = r.read().decode()
-        except OSError:
+        except (OSError, http.client.HTTPException):  # (a replica closing mid-answer too)
             return None
         answered: dict[str, float] = {}
         in_flight = 0.0
