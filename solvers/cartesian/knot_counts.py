@@ -34,6 +34,14 @@ class CountSearch(KnotTrials):
             parts.append(np.linspace(a, c, n + 1)[:-1])
         return np.concatenate(parts + [[1.0]])
 
+    def largest_below(self, limit: int) -> int | None:
+        """The largest interval count m whose uniform knots number at most ``limit`` (None
+        when even one interval per segment needs more)."""
+        m = max(1, limit - 1)
+        while m > 1 and len(self.uniform_knots(m)) > limit:
+            m -= 1
+        return m if len(self.uniform_knots(m)) <= limit else None
+
     def uniform_out_of_reach(self, tr: Trial) -> bool:
         """For a passing trial that keeps the time law: its interval scores say no uniform
         count with fewer knots can pass. The largest uniform count below it spaces its knots
@@ -43,12 +51,10 @@ class CountSearch(KnotTrials):
         :data:`OUT_OF_REACH` at that count is taken as out of reach."""
         if tr.mode != "time_law" or not np.all(np.isfinite(tr.measure.interval_scores(self.tol))):
             return False
-        m = len(tr.s) - 2
-        while m > 1 and len(self.uniform_knots(m)) >= len(tr.s):
-            m -= 1
-        even = self.uniform_knots(m)
-        if len(even) >= len(tr.s):
+        m = self.largest_below(len(tr.s) - 1)
+        if m is None:
             return True
+        even = self.uniform_knots(m)
         h = np.diff(tr.s)
         seg = np.clip(np.searchsorted(even, 0.5 * (tr.s[:-1] + tr.s[1:])) - 1, 0, len(even) - 2)
         wide = np.diff(even)[seg]
@@ -70,10 +76,8 @@ class CountSearch(KnotTrials):
         last, order = None, 2.0  # the previous (count, score); the model's exponent
         best, stale, halvings = np.inf, 0, 0
         if limit < trials.MAX_KNOTS:  # below a count already met: the largest count under it first
-            m = max(1, limit - 1)
-            while m > 1 and len(self.uniform_knots(m)) > limit:
-                m -= 1
-            if len(self.uniform_knots(m)) > limit:
+            m = self.largest_below(limit)
+            if m is None:
                 return None
             tr = self.trial(self.uniform_knots(m))
             if tr.score <= 1.0:

@@ -169,12 +169,12 @@ class _KnotSearch(StepSearch, CountSearch):
         knots it needs; ``reuse``: (knots, search score) of the method it follows."""
         chosen, label, searched_below = None, placement, False
         if reuse is not None:
-            chosen, label = self._from_followed(placement, reuse[0])
+            first = self.trial(reuse[0])
+            chosen, label = self._from_followed(placement, first)
             # as many knots as the followed method, scoring at least as much as it on its
             # knots: the same geometric path (TOPPRA on the spline's curve, the cycloid on
             # linear's chords) or one further off it (the trapezoid's bent chords); the
             # uniform counts below, which that method has searched, do not pass here either
-            first = self.trial(reuse[0])
             searched_below = (chosen is not None and len(chosen.s) == len(reuse[0])
                               and first.mode != "refused"
                               and first.score >= (1.0 - SAME_PATH) * reuse[1])
@@ -199,12 +199,13 @@ class _KnotSearch(StepSearch, CountSearch):
         searched = chosen.score if np.array_equal(final.s, chosen.s) else final.score
         return (*self._result(final, label), final.s, searched)
 
-    def _from_followed(self, placement: str, reuse: np.ndarray) -> tuple[Trial | None, str]:
-        """(trial, label) from the knots of the method whose path this one follows, or
-        (None, placement) when they lead nowhere: uniform counts grow from that method's;
-        adaptive knots are re-placed by the error model where its path bends off them."""
+    def _from_followed(self, placement: str, first: Trial) -> tuple[Trial | None, str]:
+        """(trial, label) from ``first``, the trial on the knots of the method whose path this
+        one follows, or (None, placement) when they lead nowhere: uniform counts grow from
+        that method's; adaptive knots are re-placed by the error model where its path bends
+        off them."""
         followed = self.method.reuses_knots_of
-        tr = self.trial(reuse)
+        tr, reuse = first, first.s
         if placement == "uniform":  # equidistant knots stay equidistant
             chosen = tr if tr.score <= 1.0 else self.uniform(start=len(reuse) - 1)
             return chosen, f"{placement} (from the count of {followed})"

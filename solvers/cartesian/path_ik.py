@@ -144,7 +144,7 @@ class KnotSolver:
             mid = 0.5 * (s_grid[1:] + s_grid[:-1])
             p, rot = robot.fk_many(self._seed(mid), frame)
             pos, ori = errors(p, rot, *path.poses(mid))
-            seg = self._segment(mid)
+            seg = self.path.locate(mid)[0]
             for k in range(len(self._seed_ok)):
                 own = seg == k
                 self._seed_ok[k] = bool(np.any(own)) and (
@@ -152,10 +152,6 @@ class KnotSolver:
                     and SEED_MARGIN * float(np.max(ori[own])) <= SEED_ACCEPT * tol_o)
         self.max_residual = 0.0
         self.solves = 0
-
-    def _segment(self, s: np.ndarray) -> np.ndarray:
-        b = self.path.boundaries
-        return np.clip(np.searchsorted(b, s, side="right") - 1, 0, len(b) - 2)
 
     def __call__(self, s: np.ndarray) -> np.ndarray:
         s = np.asarray(s, dtype=float)
@@ -168,7 +164,7 @@ class KnotSolver:
             else:
                 out[i] = q
         if missing:
-            on_seed = self._seed_ok[self._segment(s[missing])]
+            on_seed = self._seed_ok[self.path.locate(s[missing])[0]]
             if np.any(on_seed):  # the dense branch's cubic is exact enough there
                 idx = np.asarray(missing)[on_seed]
                 out[idx] = self._seed(s[idx])
