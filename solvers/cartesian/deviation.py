@@ -241,14 +241,12 @@ def _next_point(a, b, c, fa, fb, fc):
     inside; gain: the parabola's vertex value above fb where the vertex is inside the bracket
     and the parabola opens downwards, inf otherwise."""
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        p = (b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa)
-        q = 2.0 * ((b - a) * (fb - fc) - (b - c) * (fb - fa))
-        x = b - p / q
-        # the parabola f(x) = fb + beta (x - b) + gamma (x - b)^2 from divided differences;
-        # its vertex value is fb - beta^2 / (4 gamma)
+        # the parabola f(x) = fb + beta (x - b) + gamma (x - b)^2 from divided differences:
+        # its vertex at b - beta / (2 gamma), where it is fb - beta^2 / (4 gamma)
         d1 = (fb - fa) / (b - a)
         gamma = ((fc - fb) / (c - b) - d1) / (c - a)
         beta = d1 + gamma * (b - a)
+        x = b - beta / (2.0 * gamma)
         gain = -beta * beta / (4.0 * gamma)
     width = c - a
     ok = np.isfinite(x) & (x > a + 1e-3 * width) & (x < c - 1e-3 * width) \
