@@ -138,8 +138,7 @@ def joint_check_bytes(name: str, check) -> bytes:
     """A ``JointCheck``: the joint's name and its velocity, acceleration and jerk checks
     (each present, also when all its fields are zero). ``check``: a
     :class:`solvers.checks.JointCheck`."""
-    raw = name.encode()
-    return b"".join((b"\x0a" + varint(len(raw)) + raw if raw else b"",
+    return b"".join((_text(b"\x0a", name),
                      field(b"\x12", _limit_check(check.velocity)),
                      field(b"\x1a", _limit_check(check.acceleration)),
                      field(b"\x22", _limit_check(check.jerk))))
