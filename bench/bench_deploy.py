@@ -33,6 +33,7 @@ the drained replica, under load until its drain began, loses none and exits 0.
 from __future__ import annotations
 
 import argparse
+import calendar
 import contextlib
 import functools
 import http.client
@@ -274,7 +275,30 @@ def replica_report(replicas: list[Replica], faults: Faults, failed_ids: set[str]
 def _ts(iso: str) -> float:
     """Seconds since the epoch of a log line's ``ts`` (UTC, ms)."""
     base, ms = iso.rstrip("Z").split(".")
-    return time.mktime(time.strptime(base, "%Y-%m-%dT%H:%M:%S")) - time.timezone + int(ms) / 1e3
+    return calendar.timegm(time.strptime(base, "%Y-%m-%dT%H:%M:%S")) + int(ms) / 1e3
+
+
+def _ghz_ts(iso: str) -> float:
+    """Seconds since the epoch of a ghz detail's ``timestamp`` (UTC, up to ns)."""
+    base, _, frac = iso.rstrip("Z").partition(".")
+    return calendar.timegm(time.strptime(base, "%Y-%m-%dT%H:%M:%S")) + float(f"0.{frac or 0}")
+
+
+# grpc-go's error for a call it could not open because the connection was closing (GOAWAY):
+# the call left the client for no server
+NOT_SENT = "the connection is draining"
+
+
+def refused_at_reload(details: list[dict], reload_at: float | None) -> dict:
+    """ghz's calls that its own client failed at nginx's reload without sending them.
+
+    On a reload nginx's old worker ends the client connection (GOAWAY); ghz's grpc-go client
+    fails a call it opens in that instant with UNAVAILABLE "the connection is draining",
+    before a byte of it reaches nginx (so nginx's access log has no line for it). A client
+    that retries UNAVAILABLE, as ``IsochronClient`` does, sends it again."""
+    refused = [d for d in details if NOT_SENT in (d.get("error") or "")]
+    after = [round(_ghz_ts(d["timestamp"]) - reload_at, 4) for d in refused] if reload_at else []
+    return {"count": len(refused), "s_after_reload": after}
 
 
 def spread(counts: list[int]) -> float | None:
@@ -383,6 +407,8 @@ def run_nginx(workdir: Path, args, *, pre_stop: bool = True) -> dict:
         for r in replicas:
             r.close()
     calls = parse_access_log(workdir / "access.log")
+    refused = refused_at_reload(summary.get("details") or [], faults.drain_begin if pre_stop
+                                else None)
     killed = replicas[0].address
     failed = [c for c in calls if c["grpc_status"] not in ("0",)]
     failed_ids = {c["request_id"] for c in failed}
@@ -404,6 +430,7 @@ def run_nginx(workdir: Path, args, *, pre_stop: bool = True) -> dict:
                 "rps": summary.get("rps"), "average_latency_s": summary.get("average", 0) / 1e9,
                 "stderr": ghz_err.decode()[-500:]},
         "calls_in_access_log": len(calls),
+        "refused_by_the_client_at_the_reload": refused,
         "failed": len(failed),
         "failed_explained_by_kill": len(explained),
         "failed_calls": [{k: c[k] for k in ("request_id", "upstreams", "upstream_status",
@@ -528,7 +555,18 @@ def goals(run: dict) -> dict:
             for c in run["failed_calls"]) and run["failed"] == run["failed_explained_by_kill"],
         "every_replica_took_calls_before_the_kill":
             all(p["plans_at_kill_metrics"] > 0 for p in run["replicas"]),
+        # a call the load generator's client failed without sending it came in the second
+        # after nginx's reload (its GOAWAY), and only if there was a reload
+        "calls_not_sent_only_at_the_reload": _not_sent_at_reload(run),
     }
+
+
+def _not_sent_at_reload(run: dict) -> bool:
+    refused = run.get("refused_by_the_client_at_the_reload")
+    if refused is None:  # the client-side run: its client retries UNAVAILABLE
+        return True
+    after = refused["s_after_reload"]
+    return len(after) == refused["count"] and all(-0.05 <= t <= 1.0 for t in after)
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -585,6 +623,7 @@ def main(argv: list[str] | None = None) -> dict:
 def _brief(run: dict) -> dict:
     return {"replicas": "processes", "failed": run["failed"],
             "explained_by_kill": run["failed_explained_by_kill"],
+            "not_sent_at_reload": run.get("refused_by_the_client_at_the_reload", {}).get("count"),
             "per_replica_before_kill": [p["plans_at_kill_metrics"] for p in run["replicas"]],
             "per_replica_total": [sum(p["plans_answered_log"].values()) for p in run["replicas"]],
             "goals_met": all(run["goals"].values())}

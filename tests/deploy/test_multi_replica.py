@@ -76,9 +76,15 @@ def test_counts_agree_between_records(runs, name):
     answered = sum(r["plans_answered_log"].get("OK", 0) for r in run["replicas"])
     if name == "nginx":
         calls, ok = run["ghz"]["calls"], run["ghz"]["status"].get("OK", 0)
-        # nginx logged every call ghz made, and the same failures
-        assert run["calls_in_access_log"] == calls
-        assert calls - ok == run["failed"]
+        # nginx logged every call ghz sent, and the same failures; the only calls it has no
+        # line for are those ghz's client failed unsent ("the connection is draining"),
+        # counted from ghz's own per-call details, in the second after the reload's GOAWAY
+        not_sent = run["refused_by_the_client_at_the_reload"]
+        assert run["goals"]["calls_not_sent_only_at_the_reload"], not_sent
+        assert not_sent["count"] == sum(n for e, n in run["ghz"]["errors"].items()
+                                        if bench_deploy.NOT_SENT in e)
+        assert run["calls_in_access_log"] == calls - not_sent["count"]
+        assert calls - ok == run["failed"] + not_sent["count"]
         by_upstream = run["calls_per_replica_log"]
         for r in run["replicas"][1:]:  # nginx's view of who answered = the replicas' own
             assert by_upstream[r["address"]] == sum(r["plans_answered_log"].values())
@@ -94,3 +100,18 @@ def test_counts_agree_between_records(runs, name):
     # the killed replica's scrape came just before the kill: at most its log's count
     killed = run["replicas"][0]
     assert killed["plans_at_kill_metrics"] <= sum(killed["plans_answered_log"].values())
+
+
+def test_calls_not_sent_are_timed_from_ghz_details():
+    """ghz's timestamps (UTC, ns) against the reload's epoch time, worked by hand."""
+    reload_at = 1_800_000_000.25  # 2027-01-15T08:00:00.25Z
+    details = [
+        {"timestamp": "2027-01-15T08:00:00.750000001Z", "status": "Unavailable",
+         "error": f"rpc error: code = Unavailable desc = {bench_deploy.NOT_SENT}"},
+        {"timestamp": "2027-01-15T08:00:00.300000000Z", "status": "Unavailable",
+         "error": "rpc error: code = Unavailable desc = unexpected HTTP status code 502"},
+        {"timestamp": "2027-01-15T08:00:01Z", "status": "OK", "error": ""},
+    ]
+    out = bench_deploy.refused_at_reload(details, reload_at)
+    assert out["count"] == 1
+    assert out["s_after_reload"] == [pytest.approx(0.5, abs=1e-4)]
