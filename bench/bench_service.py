@@ -159,12 +159,16 @@ def _timed(fn) -> float:
 
 # --------------------------------------------------------------------------- 1. latency
 def _cpu_call(fn, server: Server | None = None) -> tuple[float, float]:
-    """(wall s, CPU s) of one call: this process's CPU time, plus the server's if given."""
-    wall, cpu = time.perf_counter(), time.process_time_ns()
+    """(wall s, CPU s) of one call: this process's CPU time, plus the server's if given.
+
+    The server's CPU time is read (``/proc``, about 0.3 ms a read) before and after the
+    timed span, so neither the wall time nor this process's CPU time includes the reads."""
     served = server.cpu_ns() if server else 0
+    wall, cpu = time.perf_counter(), time.process_time_ns()
     fn()
+    wall, cpu = time.perf_counter() - wall, time.process_time_ns() - cpu
     served = server.cpu_ns() - served if server else 0
-    return time.perf_counter() - wall, (time.process_time_ns() - cpu + served) * 1e-9
+    return wall, (cpu + served) * 1e-9
 
 
 def bench_latency(calls: int, base: Path) -> dict:
