@@ -14,8 +14,10 @@ own generated stubs; all runs alternate in one session so they see the same mach
    other load on a shared machine does not inflate (the solver workers run at nice 10).
    Run it with ``OPENBLAS_NUM_THREADS=1``, the servers' workers' setting, so that the
    in-process Plan runs numpy as they do (recorded under ``machine``).
-2. Throughput (Plans/s) with 4 concurrent callers: baseline (1 process), this tree with
-   a worker per core, and with one worker (what the pool's parallelism earns). The figures
+2. Throughput (Plans/s) with 4 concurrent callers calling back to back for 4 s a run, 3
+   rounds, medians: baseline (1 process), this tree with a worker per core, and with one
+   worker (what the pool's parallelism earns); with the CPU time per call of the load and
+   of the server. The figures
    that retired ``--processes`` are kept under ``throughput_with_processes_flag``.
 3. Health under load: ``--max-concurrent-rpcs 4`` and twice that (8) slow Plans kept in
    flight; health Check latency (p50, p99, max) and failures; the codes the load got and,
@@ -214,34 +216,48 @@ def bench_latency(calls: int, base: Path) -> dict:
 
 
 # --------------------------------------------------------------------------- 2. throughput
-def _throughput(server: Server, request, requests: int, concurrency: int) -> dict:
+def _throughput(server: Server, request, duration_s: float, concurrency: int) -> dict:
+    """Plans/s with ``concurrency`` callers, each calling Plan back to back for
+    ``duration_s`` s (after a warm-up call on every channel), and the CPU time per call of
+    this process (the load) and of the server."""
     channels = [server.channel() for _ in range(2 * concurrency)]
     stubs = [pb_grpc.TrajectoryServiceStub(c) for c in channels]
     for s in stubs:
         s.Plan(request, timeout=300)
     codes: dict[str, int] = {}
+    latencies: list[float] = []
+    lock = threading.Lock()
+    stop_at = time.monotonic() + duration_s
 
-    def one(i: int) -> float | None:
-        t = time.perf_counter()
-        try:
-            stubs[i % len(stubs)].Plan(request, timeout=300)
-            codes["OK"] = codes.get("OK", 0) + 1
-        except grpc.RpcError as err:
-            codes[err.code().name] = codes.get(err.code().name, 0) + 1
-            return None
-        return time.perf_counter() - t
+    def caller(i: int) -> None:
+        stub = stubs[i % len(stubs)]
+        while time.monotonic() < stop_at:
+            t = time.perf_counter()
+            try:
+                stub.Plan(request, timeout=300)
+                code = "OK"
+            except grpc.RpcError as err:
+                code = err.code().name
+            with lock:
+                codes[code] = codes.get(code, 0) + 1
+                if code == "OK":
+                    latencies.append(time.perf_counter() - t)
 
+    cpu, served = time.process_time(), server.cpu_ns()
     start = time.perf_counter()
     with futures.ThreadPoolExecutor(concurrency) as pool:
-        latencies = [x for x in pool.map(one, range(requests)) if x is not None]
+        list(pool.map(caller, range(concurrency)))
     wall = time.perf_counter() - start
+    cpu, served = time.process_time() - cpu, (server.cpu_ns() - served) * 1e-9
     for c in channels:
         c.close()
+    calls = max(sum(codes.values()), 1)
     return {"plans_per_s": len(latencies) / wall, "wall_s": wall, "codes": codes,
-            "latency_median_s": statistics.median(latencies) if latencies else None}
+            "latency_median_s": statistics.median(latencies) if latencies else None,
+            "load_cpu_per_call_s": cpu / calls, "server_cpu_per_call_s": served / calls}
 
 
-def bench_throughput(base: Path, requests: int, concurrency: int, rounds: int) -> dict:
+def bench_throughput(base: Path, duration_s: float, concurrency: int, rounds: int) -> dict:
     request = request_6dof(seed=1)
     cores = len(os.sched_getaffinity(0))
     variants = {
@@ -254,17 +270,22 @@ def bench_throughput(base: Path, requests: int, concurrency: int, rounds: int) -
         for name, (args, root) in variants.items():
             server = Server(*args, root=root)
             try:
-                runs[name].append(_throughput(server, request, requests, concurrency))
+                runs[name].append(_throughput(server, request, duration_s, concurrency))
             finally:
                 server.close()
     best = {k: max(v, key=lambda r: r["plans_per_s"]) for k, v in runs.items()}
-    rate = {k: v["plans_per_s"] for k, v in best.items()}
+    rate = {k: statistics.median(r["plans_per_s"] for r in v) for k, v in runs.items()}
     this1 = rate[f"this_1_process_{cores}_workers"]
-    return {"request": "6 joints, 8 waypoints, every method", "requests": requests,
-            "concurrency": concurrency, "rounds": rounds, "best": best,
+    return {"request": "6 joints, 8 waypoints, every method",
+            "load": f"{concurrency} Python callers in this process, {duration_s} s a run; the "
+                    "variants alternate, each run in a fresh server",
+            "duration_s": duration_s, "concurrency": concurrency, "rounds": rounds,
+            "best": best,
             "runs_plans_per_s": {k: [r["plans_per_s"] for r in v] for k, v in runs.items()},
+            "median_plans_per_s": rate,
             "ratio_this_over_baseline": this1 / rate["baseline"],
-            "ratio_workers_per_core_over_1_worker": this1 / rate["this_1_worker"]}
+            "ratio_workers_per_core_over_1_worker": this1 / rate["this_1_worker"],
+            "note": "ratios of the medians over the rounds"}
 
 
 # --------------------------------------------------------------------------- 3. health
@@ -418,10 +439,10 @@ def bench_sample(repeats: int) -> dict:
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=100, help="sequential Plan calls")
-    parser.add_argument("--requests", type=int, default=48, help="requests per throughput run")
+    parser.add_argument("--load-s", type=float, default=4.0, help="s per throughput run")
     parser.add_argument("--concurrency", type=int, default=4)
     parser.add_argument("--baseline", default=BASELINE)
-    parser.add_argument("--rounds", type=int, default=2, help="throughput rounds")
+    parser.add_argument("--rounds", type=int, default=3, help="throughput rounds")
     parser.add_argument("--only", nargs="*", help="sections to (re-)run, e.g. health_under_load")
     parser.add_argument("--quick", action="store_true", help="fewer calls, for a smoke run")
     parser.add_argument("--out", type=Path, default=RESULTS)
@@ -438,7 +459,7 @@ def main(argv: list[str] | None = None) -> dict:
     }
     sections = {
         "plan_latency": lambda: bench_latency(10 if quick else args.calls, base),
-        "throughput": lambda: bench_throughput(base, 8 if quick else args.requests,
+        "throughput": lambda: bench_throughput(base, 1.0 if quick else args.load_s,
                                                args.concurrency, 1 if quick else args.rounds),
         "health_under_load": lambda: bench_health_under_load(base, 20 if quick else 100),
         "rss": lambda: bench_rss(3, 100 if quick else 2000),
