@@ -2,7 +2,11 @@
 
 On a Cartesian request (``problem.cartesian``, the prepared
 :class:`~solvers.cartesian.reference.CartesianReference`) the method is run through
-:func:`solvers.cartesian.knot_search.solve`, which chooses its knots and measures its deviation.
+:func:`solvers.cartesian.knot_search.solve_steps`, which chooses its knots and measures its
+deviation: the methods run their knot searches in turn, then the reported figures of all
+(the densest, most refined measures) are measured together
+(:func:`solvers.cartesian.deviation.run_together`: one evaluation of the error channels per
+refinement round for every method, rather than one per method).
 
 One method failing never fails the others: a :class:`SolverError` or an unexpected exception
 becomes that method's FAILED result. Only :class:`Cancelled` (deadline, cancellation) stops
@@ -20,12 +24,14 @@ from typing import Any
 import numpy as np
 
 from solvers import checks
+from solvers.cartesian import deviation as dev
 from solvers.cartesian import knot_search
 from solvers.methods import METHODS, Method
 from solvers.problem import Cancelled, Problem, SolverError
 from solvers.result import CartesianDeviation, MethodResult
 
-__all__ = ["CartesianDeviation", "MethodResult", "applicable", "plan", "run_method"]
+__all__ = ["CartesianDeviation", "MethodResult", "applicable", "method_steps", "plan",
+           "run_method"]
 
 log = logging.getLogger(__name__)
 
@@ -41,15 +47,36 @@ def applicable(method: Method, problem: Problem) -> str | None:
 
 def run_method(method: Method, problem: Problem) -> MethodResult:
     """Solve one method and check its output. Raises only :class:`Cancelled`."""
+    steps = method_steps(method, problem)
+    if problem.cartesian is None:  # nothing to measure: it returns at once
+        return dev.measured_now(None, steps)
+    return dev.measured_now(problem.cartesian.checker, steps)
+
+
+def method_steps(method: Method, problem: Problem):
+    """:func:`run_method` as a generator: on a Cartesian request it yields the measure of
+    the method's reported figure (see :func:`solvers.cartesian.knot_search.solve_steps`),
+    so that :func:`plan` measures every method's together; returns the MethodResult. The
+    solve time counts the method's own work and its share of the measure."""
     problem.deadline.check()
     why = applicable(method, problem)
     if why is not None:
         return MethodResult(method.name, "NOT_APPLICABLE", "NOT_APPLICABLE", why)
     start = time.perf_counter()
+    waited = 0.0  # while the other methods ran to their reported figures
     deviation = None
     try:
         if problem.cartesian is not None:
-            solution, deviation = knot_search.solve(method, problem)
+            inner, reply = knot_search.solve_steps(method, problem), None
+            while True:
+                try:
+                    request = inner.send(reply)
+                except StopIteration as done:
+                    solution, deviation = done.value
+                    break
+                asked = time.perf_counter()
+                reply = yield request  # None: it waited (for the method it follows)
+                waited += time.perf_counter() - asked - (reply[1] if reply else 0.0)
         else:
             solution = method.solve(problem)
     except Cancelled:
@@ -57,13 +84,13 @@ def run_method(method: Method, problem: Problem) -> MethodResult:
     except SolverError as err:
         status = "NOT_APPLICABLE" if err.not_applicable else "FAILED"
         return MethodResult(method.name, status, err.reason, err.message,
-                            solve_time=time.perf_counter() - start)
+                            solve_time=time.perf_counter() - start - waited)
     except Exception as err:  # a bug in one method must not fail the others
         log.exception("method %s raised", method.name)
         return MethodResult(method.name, "FAILED", "INTERNAL_SOLVER_ERROR",
                             f"{type(err).__name__}: {err}",
-                            solve_time=time.perf_counter() - start)
-    elapsed = time.perf_counter() - start
+                            solve_time=time.perf_counter() - start - waited)
+    elapsed = time.perf_counter() - start - waited
     traj = solution.trajectory
     if not (np.all(np.isfinite(traj.poly)) and np.all(np.isfinite(traj.breaks))
             and (traj.harmonic is None or np.all(np.isfinite(traj.harmonic)))):
@@ -101,9 +128,13 @@ def plan(problem: Problem, methods: Sequence[str] = (),
     ``problem``, in registry order."""
     names = list(methods) or [name for name, m in METHODS.items() if not m.on_request]
     options = options or {}
-    results = []
+    steps = []
     for name in names:
         method = METHODS[name]
         merged = {**method.option_defaults(), **dict(options.get(name, {}))}
-        results.append(run_method(method, replace(problem, options=merged)))
-    return results
+        steps.append(method_steps(method, replace(problem, options=merged)))
+    if problem.cartesian is None:
+        return [dev.measured_now(None, s) for s in steps]
+    # each method runs its knot search in turn; their reported figures (the densest,
+    # most refined measures) are then measured together
+    return dev.run_together(problem.cartesian.checker, steps)

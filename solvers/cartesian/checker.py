@@ -177,12 +177,15 @@ class Checker:
             best_d = np.where(better, d, best_d)
         return best_s, best_d
 
-    def errors_at(self, traj, t: np.ndarray, offset: float, sigma0: np.ndarray,
-                  lo: np.ndarray, hi: np.ndarray, channels: int) -> tuple[np.ndarray, np.ndarray]:
+    def errors_at(self, trajs, cuts: np.ndarray, t: np.ndarray, offsets: np.ndarray,
+                  sigma0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  channels: int) -> tuple[np.ndarray, np.ndarray]:
         """The first ``channels`` error channels (m, channels) at trajectory times t, and
         sigma* (m,): path position, path orientation, timing position, timing orientation,
-        speed."""
-        q = traj.evaluate(t)
+        speed. The samples ``cuts[j]:cuts[j + 1]`` are times of ``trajs[j]``, whose t = 0 is
+        at ``offsets[j]`` on the requested time law (several trajectories measured at once).
+        """
+        q = _evaluate(trajs, cuts, t, 0)
         if channels > SPEED:
             p, rot, jac = self.robot.fk_jacobians(q, self.frame)
         else:
@@ -195,13 +198,26 @@ class Checker:
         if oriented:
             out[:, PATH_ORI] = err.orientation(rot, self.path.rotations_at(sig))
         if channels > TIME_POS:
-            s_law = self.s_of_t(t + offset)
+            t_law = t + (offsets[0] if len(trajs) == 1 else np.repeat(offsets, np.diff(cuts)))
+            s_law = self.s_of_t(t_law)
             out[:, TIME_POS] = err.position(p, self.path.positions(s_law))
             if channels > TIME_ORI and oriented:
                 out[:, TIME_ORI] = err.orientation(rot, self.path.rotations_at(s_law))
-        if channels > SPEED:
-            v = np.einsum("mij,mj->mi", jac[:, :3, :], traj.evaluate(t, 1))[:, err.pos_axes]
-            real = np.linalg.norm(v, axis=1)
-            out[:, SPEED] = (np.abs(real - self.requested_speed(t + offset))
-                             / max(self.peak_speed, 1e-300))
+            if channels > SPEED:
+                v = np.einsum("mij,mj->mi", jac[:, :3, :],
+                              _evaluate(trajs, cuts, t, 1))[:, err.pos_axes]
+                real = np.linalg.norm(v, axis=1)
+                out[:, SPEED] = (np.abs(real - self.requested_speed(t_law))
+                                 / max(self.peak_speed, 1e-300))
         return out, sig
+
+
+def _evaluate(trajs, cuts: np.ndarray, t: np.ndarray, derivative: int) -> np.ndarray:
+    """A derivative of ``trajs[j]`` at the times ``t[cuts[j]:cuts[j + 1]]``, (m, dof)."""
+    if len(trajs) == 1:
+        return trajs[0].evaluate(t, derivative)
+    out = np.empty((len(t), trajs[0].dof))
+    for traj, a, b in zip(trajs, cuts[:-1], cuts[1:], strict=True):
+        if b > a:
+            out[a:b] = traj.evaluate(t[a:b], derivative)
+    return out

@@ -21,15 +21,22 @@ does not find more than is reported; a maximum that is still moving after the ro
 kink, where the nearest path point switches between two stretches of the path near a corner,
 a phase switch of the time law, or a jump) is reported as a Lipschitz bound on its bracket
 rather than as its best sample.
+
+:func:`measure_many` measures several trajectories in one pass (each gets the figures it
+gets alone); :func:`run_together` runs the methods' searches, generators that ask for their
+measures, side by side and measures what they ask for in each round together.
 """
 
 from __future__ import annotations
 
+import time
+from collections.abc import Generator
 from dataclasses import dataclass
 
 import numpy as np
 
 from solvers.cartesian.checker import PATH_ORI, PATH_POS, SPEED, TIME_ORI, TIME_POS, Checker
+from solvers.problem import Cancelled
 
 #: refinement rounds of every local maximum (search / reported figure)
 REFINE_ROUNDS = 1
@@ -92,6 +99,31 @@ def interval_times(knot_t: np.ndarray, per_interval: int) -> np.ndarray:
     return knot_t[:-1, None] + frac[None, :] * np.diff(knot_t)[:, None]
 
 
+@dataclass(frozen=True)
+class Job:
+    """One trajectory to measure (the arguments of :func:`measure`)."""
+
+    traj: object
+    knot_t: np.ndarray
+    knot_s: np.ndarray
+    offset: float = 0.0
+    same_parameter: bool = True
+    intervals: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How to measure (the keywords of :func:`measure`); jobs with the same settings can be
+    measured together (:func:`measure_many`)."""
+
+    per_interval: int = 16
+    rounds: int = REFINE_ROUNDS
+    timing: bool = True
+    speed: bool = False
+    decide: Tolerance | None = None
+    bound: bool = False
+
+
 def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
             offset: float = 0.0, same_parameter: bool = True, per_interval: int = 16,
             rounds: int = REFINE_ROUNDS, intervals: np.ndarray | None = None,
@@ -116,44 +148,79 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
     (:func:`_unconverged_bound`) instead of its best sample. Converged maxima (the parabola
     through the bracket promising less than :data:`CONVERGED` of the value) stop early.
     """
-    knot_t = np.asarray(knot_t, dtype=float)
-    knot_s = np.asarray(knot_s, dtype=float)
-    k = len(knot_t)
-    which = np.arange(k - 1) if intervals is None else np.asarray(intervals, dtype=int)
-    grid = interval_times(knot_t, per_interval)[which]
-    owner = np.repeat(which, per_interval + 1)
-    t = grid.ravel()
+    job = Job(traj, knot_t, knot_s, offset, same_parameter, intervals)
+    return measure_many(checker, [job], Settings(per_interval, rounds, timing, speed, decide,
+                                                  bound))[0]
 
-    lo_s = knot_s[np.maximum(owner - 1, 0)]
-    hi_s = knot_s[np.minimum(owner + 2, k - 1)]
 
-    def guess(tt, own):
-        if same_parameter:
-            return checker.s_of_t(tt + offset)
-        ta, tb = knot_t[own], knot_t[own + 1]
-        f = np.where(tb > ta, (tt - ta) / np.where(tb > ta, tb - ta, 1.0), 0.0)
-        return knot_s[own] + np.clip(f, 0.0, 1.0) * (knot_s[own + 1] - knot_s[own])
+def measure_many(checker: Checker, jobs: list[Job], settings: Settings) -> list[Measure]:
+    """:func:`measure` of several trajectories at once, each getting the figures it would
+    get alone: their samples go through one evaluation of the error channels per refinement
+    round (:meth:`Checker.errors_at`), so its fixed cost is paid once a round rather than
+    once a trajectory (the reported figures of every method of a Plan, measured together).
+    """
+    per_interval, rounds, decide = settings.per_interval, settings.rounds, settings.decide
+    knots_t = [np.asarray(j.knot_t, dtype=float) for j in jobs]
+    knots_s = [np.asarray(j.knot_s, dtype=float) for j in jobs]
+    which = [np.arange(len(kt) - 1) if j.intervals is None
+             else np.asarray(j.intervals, dtype=int) for j, kt in zip(jobs, knots_t,
+                                                                      strict=True)]
+    counts = np.array([len(w) for w in which])
+    first = np.concatenate([[0], np.cumsum(counts)])  # each job's first interval
+    n_int = int(first[-1])
+    job_of = np.repeat(np.arange(len(jobs)), counts)  # per interval (grouped by job)
+    t_start = np.concatenate([kt[w] for kt, w in zip(knots_t, which, strict=True)])
+    t_end = np.concatenate([kt[w + 1] for kt, w in zip(knots_t, which, strict=True)])
+    s_start = np.concatenate([ks[w] for ks, w in zip(knots_s, which, strict=True)])
+    s_end = np.concatenate([ks[w + 1] for ks, w in zip(knots_s, which, strict=True)])
+    # the nearest-point neighbourhood: the knot interval and its two neighbours
+    lo_s = np.concatenate([ks[np.maximum(w - 1, 0)] for ks, w in zip(knots_s, which,
+                                                                      strict=True)])
+    hi_s = np.concatenate([ks[np.minimum(w + 2, len(ks) - 1)]
+                           for ks, w in zip(knots_s, which, strict=True)])
+    offsets = np.array([float(j.offset) for j in jobs])
+    same = np.array([bool(j.same_parameter) for j in jobs])
+    trajs = [j.traj for j in jobs]
+    m = per_interval + 1
+    frac = np.linspace(0.0, 1.0, m)
+    grid = t_start[:, None] + frac[None, :] * (t_end - t_start)[:, None]  # (intervals, m)
 
-    def evaluate(tt, own):
-        lo, hi = knot_s[np.maximum(own - 1, 0)], knot_s[np.minimum(own + 2, k - 1)]
-        return checker.errors_at(traj, tt, offset, guess(tt, own), lo, hi, channels)
+    def guess(tt, gi):
+        jb = job_of[gi]
+        on_law = checker.s_of_t(tt + offsets[jb]) if same.any() else None
+        if same.all():
+            return on_law
+        t0, t1 = t_start[gi], t_end[gi]
+        f = np.where(t1 > t0, (tt - t0) / np.where(t1 > t0, t1 - t0, 1.0), 0.0)
+        between = s_start[gi] + np.clip(f, 0.0, 1.0) * (s_end[gi] - s_start[gi])
+        return between if on_law is None else np.where(same[jb], on_law, between)
 
-    channels = SPEED + 1 if speed else (TIME_ORI + 1 if timing else PATH_ORI + 1)
-    vals, sig = checker.errors_at(traj, t, offset, guess(t, owner), lo_s, hi_s, channels)
-    count = t.size
+    def evaluate(tt, gi):  # gi: intervals, grouped by job (ascending)
+        cuts = np.searchsorted(job_of[gi], np.arange(len(jobs) + 1))
+        return checker.errors_at(trajs, cuts, tt, offsets, guess(tt, gi), lo_s[gi],
+                                 hi_s[gi], channels)
+
+    channels = SPEED + 1 if settings.speed else (TIME_ORI + 1 if settings.timing
+                                                 else PATH_ORI + 1)
+    owner = np.repeat(np.arange(n_int), m)
+    vals, sig = evaluate(grid.ravel(), owner)
+    count = counts * m  # samples per job
     n_ch = vals.shape[1]
     best = vals.copy()  # per sample, per channel: best value of its refinement
     best_sig = sig.copy()
     # local maxima per interval (both interval ends included), every channel
-    m = per_interval + 1
-    v3 = vals.reshape(len(which), m, n_ch)
-    left = np.concatenate([np.full((len(which), 1, n_ch), -np.inf), v3[:, :-1]], axis=1)
-    right = np.concatenate([v3[:, 1:], np.full((len(which), 1, n_ch), -np.inf)], axis=1)
+    v3 = vals.reshape(n_int, m, n_ch)
+    left = np.concatenate([np.full((n_int, 1, n_ch), -np.inf), v3[:, :-1]], axis=1)
+    right = np.concatenate([v3[:, 1:], np.full((n_int, 1, n_ch), -np.inf)], axis=1)
     peak = (v3 >= left) & (v3 >= right) & (v3 > 0.0)
     top = v3.max(axis=1, keepdims=True)
     peak &= v3 >= 0.5 * top  # lower local maxima cannot decide the interval's figure
     if decide is None:  # nor those below half the channel's largest: the reported figure
-        peak &= v3 >= 0.5 * top.max(axis=0, keepdims=True)
+        job_top = np.empty_like(top)
+        for j in range(len(jobs)):
+            part = slice(first[j], first[j + 1])
+            job_top[part] = top[part].max(axis=0, keepdims=True)
+        peak &= v3 >= 0.5 * job_top
     else:
         limit = np.array([decide.position, decide.orientation,
                           decide.timing if decide.timing > 0 else np.inf, np.inf, np.inf])
@@ -164,15 +231,14 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
         peak &= ~failed[:, None, None]
     iv, jv, cv = np.nonzero(peak)
     if iv.size and rounds > 0:
-        tg = grid  # (len(which), m)
+        tg = grid  # (intervals, m)
         b = tg[iv, jv]
         a = tg[iv, np.maximum(jv - 1, 0)]
         c = tg[iv, np.minimum(jv + 1, m - 1)]
         fb = v3[iv, jv, cv]
         fa = np.where(jv > 0, v3[iv, np.maximum(jv - 1, 0), cv], -np.inf)
         fc = np.where(jv < m - 1, v3[iv, np.minimum(jv + 1, m - 1), cv], -np.inf)
-        own = which[iv]
-        sb = sig.reshape(len(which), m)[iv, jv]
+        sb = sig.reshape(n_int, m)[iv, jv]
         live = np.ones(iv.size, dtype=bool)  # maxima still being refined
         for _ in range(rounds):
             x, gain = _next_point(a, b, c, fa, fb, fc)
@@ -182,8 +248,8 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
             if not np.any(live):
                 break
             sel = np.flatnonzero(live)
-            fx_sel, sx_sel = evaluate(x[sel], own[sel])
-            count += sel.size
+            fx_sel, sx_sel = evaluate(x[sel], iv[sel])
+            count = count + np.bincount(job_of[iv[sel]], minlength=len(jobs))
             fx = fb.copy()
             fx[sel] = fx_sel[np.arange(sel.size), cv[sel]]
             sx = sb.copy()
@@ -199,22 +265,103 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
                                                                               fc))))
             b, fb = np.where(up, x, b), np.where(up, fx, fb)
             sb = np.where(up & (cv == PATH_POS), sx, sb)
-        if bound:  # the reported figure: a maximum still moving is bounded
+        if settings.bound:  # the reported figure: a maximum still moving is bounded
             fb = np.maximum(fb, _unconverged_bound(a, b, c, fa, fb, fc, live))
         flat = iv * m + jv
         np.maximum.at(best, (flat, cv), fb)
         upd = cv == PATH_POS
         best_sig[flat[upd]] = sb[upd]
-    per = np.zeros((len(which), SPEED + 1))
-    per[:, :n_ch] = best.reshape(len(which), m, n_ch).max(axis=1)
-    full = np.zeros((k - 1, SPEED + 1))
-    full[which] = per
-    i_max = int(np.argmax(best[:, PATH_POS]))
-    return Measure(full[:, PATH_POS], full[:, PATH_ORI], full[:, TIME_POS],
-                   float(per[:, PATH_POS].max()), float(per[:, PATH_ORI].max()),
-                   float(best_sig[i_max]), float(per[:, TIME_POS].max()),
-                   float(per[:, TIME_ORI].max()),
-                   float(per[:, SPEED].max()), count)
+    per = np.zeros((n_int, SPEED + 1))
+    per[:, :n_ch] = best.reshape(n_int, m, n_ch).max(axis=1)
+    out = []
+    for j, (kt, w) in enumerate(zip(knots_t, which, strict=True)):
+        part = slice(first[j], first[j + 1])
+        full = np.zeros((len(kt) - 1, SPEED + 1))
+        full[w] = per[part]
+        mine = per[part]
+        i_max = int(np.argmax(best[first[j] * m:first[j + 1] * m, PATH_POS])) + first[j] * m
+        out.append(Measure(full[:, PATH_POS], full[:, PATH_ORI], full[:, TIME_POS],
+                           float(mine[:, PATH_POS].max()), float(mine[:, PATH_ORI].max()),
+                           float(best_sig[i_max]), float(mine[:, TIME_POS].max()),
+                           float(mine[:, TIME_ORI].max()), float(mine[:, SPEED].max()),
+                           int(count[j])))
+    return out
+
+
+def measured_now(checker: Checker, steps: Generator):
+    """Run ``steps``, a generator yielding (job, settings) measure requests and sent
+    (Measure, seconds the measure took), measuring each request at once; its return value."""
+    reply = None
+    while True:
+        try:
+            request = steps.send(reply)
+        except StopIteration as done:
+            return done.value
+        if request is None:  # it waits for another generator: there is none here
+            raise RuntimeError("a measure generator waits with nothing else running")
+        start = time.perf_counter()
+        m = measure_many(checker, [request[0]], request[1])[0]
+        reply = (m, time.perf_counter() - start)
+
+
+def run_together(checker: Checker, steps: list[Generator]) -> list:
+    """Run the generators of :func:`measured_now` side by side, in rounds: in each, the
+    requests they asked for (grouped by settings) are measured together, each generator is
+    sent its Measure and its share of the time (by samples) and runs on to its next request,
+    until all have returned; their return values, in order. Requests for a reported figure
+    (``Settings.bound``) wait until no other request is left, and are measured together. A generator may yield None: it
+    waits for another one (it is sent None after the others of the round). A request whose
+    batch raises is measured alone, and what its measure raises is thrown into its
+    generator; Cancelled (the deadline) goes through."""
+    results: list = [None] * len(steps)
+    pending: dict[int, tuple[Job, Settings] | None] = {}
+
+    def advance(i: int, send=None, throw: BaseException | None = None) -> None:
+        try:
+            pending[i] = steps[i].throw(throw) if throw is not None else steps[i].send(send)
+        except StopIteration as done:
+            results[i] = done.value
+
+    for i in range(len(steps)):
+        advance(i)
+    while pending:
+        asked, pending = pending, {}
+        real = {i: r for i, r in asked.items() if r is not None}
+        if not real:
+            raise RuntimeError("every measure generator waits for another one")
+        # the reported figures (bounded, the costliest) wait until only they are left, so
+        # that they are measured in one batch
+        now = {i: r for i, r in real.items() if not r[1].bound} or real
+        pending.update({i: r for i, r in real.items() if i not in now})
+        groups: dict[Settings, list[int]] = {}
+        for i, (_, settings) in now.items():
+            groups.setdefault(settings, []).append(i)
+        for settings, members in groups.items():
+            start = time.perf_counter()
+            try:
+                found = measure_many(checker, [asked[i][0] for i in members], settings)
+            except Cancelled:
+                raise
+            except Exception:  # noqa: BLE001 - each measured alone below: its own error
+                for i in members:
+                    start = time.perf_counter()
+                    try:
+                        m = measure_many(checker, [asked[i][0]], settings)[0]
+                    except Cancelled:
+                        raise
+                    except Exception as err:  # noqa: BLE001 - that method's failure
+                        advance(i, throw=err)
+                        continue
+                    advance(i, (m, time.perf_counter() - start))
+                continue
+            took = time.perf_counter() - start
+            total = max(sum(m.samples for m in found), 1)
+            for i, m in zip(members, found, strict=True):
+                advance(i, (m, took * m.samples / total))
+        for i, request in asked.items():
+            if request is None:
+                advance(i)
+    return results
 
 
 def _unconverged_bound(a, b, c, fa, fb, fc, live):

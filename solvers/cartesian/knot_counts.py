@@ -79,12 +79,12 @@ class CountSearch(KnotTrials):
             m = self.largest_below(limit)
             if m is None:
                 return None
-            tr = self.trial(self.uniform_knots(m))
+            tr = yield from self.trial_steps(self.uniform_knots(m))
             if tr.score <= 1.0:
                 hi, hi_trial = m, tr
                 lo = max(0, int(m * 0.7))  # (below it the count is bisected down to a failure)
                 while lo > 0 and self._budget_left():
-                    tr = self.trial(self.uniform_knots(lo))
+                    tr = yield from self.trial_steps(self.uniform_knots(lo))
                     if tr.score > 1.0:
                         break
                     hi, hi_trial, lo = lo, tr, int(lo * 0.7)
@@ -102,7 +102,7 @@ class CountSearch(KnotTrials):
                 if limit < trials.MAX_KNOTS:
                     return None
                 break
-            tr = self.trial(s)
+            tr = yield from self.trial_steps(s)
             if tr.score <= 1.0:
                 hi, hi_trial = m, tr
                 break
@@ -146,7 +146,7 @@ class CountSearch(KnotTrials):
                     p = np.log(e_lo / e_hi) / np.log(hi / lo)
                     mid = int(np.clip(np.ceil(lo * e_lo ** (1.0 / p) - 1e-9), lo + 1, hi - 1))
                 model_steps += 1
-            tr = self.trial(self.uniform_knots(mid))
+            tr = yield from self.trial_steps(self.uniform_knots(mid))
             if tr.score <= 1.0:
                 hi, hi_trial = mid, tr
             else:
@@ -159,7 +159,8 @@ class CountSearch(KnotTrials):
         """Dense global re-check; bisect every interval still out of tolerance (Taylor).
         ``checked``: the trial of ``s`` when it was already run; ``beat``: the best score
         of knots tried before (the stall and divergence rules count from it)."""
-        tr = checked if checked is not None else self.trial(s, per_interval, final)
+        tr = checked if checked is not None else (
+            yield from self.trial_steps(s, per_interval, final))
         best, stale = min(beat, tr.score), 0
         if tr.score > 1.0 and _stalled(tr, best, 0):
             return tr
@@ -169,7 +170,8 @@ class CountSearch(KnotTrials):
             if not np.any(bad):
                 break
             mids = 0.5 * (tr.s[:-1] + tr.s[1:])[bad]
-            tr = self.trial(np.unique(np.concatenate([tr.s, mids])), per_interval, final)
+            tr = yield from self.trial_steps(np.unique(np.concatenate([tr.s, mids])),
+                                             per_interval, final)
             stale = 0 if tr.score < STALL_FACTOR * best else stale + 1
             if tr.score > 1.0 and _stalled(tr, best, stale):
                 self.stalled = f"bisection stopped at {len(tr.s)} knots"
@@ -226,7 +228,7 @@ class CountSearch(KnotTrials):
                     s = self.equidistribute(tr, order, STEP_TARGET * safety)
             if (best is not None and len(s) >= len(best.s)) or len(s) > trials.MAX_KNOTS:
                 break  # no fewer knots to be had, or too many
-            tr = self.trial(s)
+            tr = yield from self.trial_steps(s)
             if tr.score <= 1.0 and (best is None or len(tr.s) < len(best.s)):
                 best = tr
             stale = 0 if tr.score < STALL_FACTOR * lowest else stale + 1
@@ -234,7 +236,7 @@ class CountSearch(KnotTrials):
             if best is None and stale >= STALL_ROUNDS:
                 self.stalled = f"re-placing stopped helping at {len(tr.s)} knots"
                 break
-        return best if best is not None else self.refine(tr.s)
+        return best if best is not None else (yield from self.refine(tr.s))
 
 
 #: the score a linear error model must predict at the largest uniform count below a passing

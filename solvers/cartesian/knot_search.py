@@ -19,12 +19,13 @@ the result with :mod:`solvers.cartesian.deviation`:
 
 A method that follows another's path (``Method.reuses_knots_of``: the stop-at-every-knot
 interpolants follow linear's joint path, TOPPRA re-times the spline, Ruckig passes TOPPRA's
-knots) is first tried on that method's knots; where it misses, adaptive knots are re-placed
-from the measured interval scores by the error model (:meth:`CountSearch.equidistribute`) and
-bisected, uniform counts grow from that method's. A method that re-times the knots or leaves
-them has no meaningful local window: its knots come from bisection and uniform counts, the
-fewer wins. The trials themselves (a method run on knots and measured) are
-:mod:`solvers.cartesian.knot_trials`.
+knots) is first tried on that method's knots (those its search chose: the methods of a Plan
+search side by side, their measures made together, and a follower waits for them); where it
+misses, adaptive knots are re-placed from the measured interval scores by the error model
+(:meth:`CountSearch.equidistribute`) and bisected, uniform counts grow from that method's. A
+method that re-times the knots or leaves them has no meaningful local window: its knots come
+from bisection and uniform counts, the fewer wins. The trials themselves (a method run on
+knots and measured) are :mod:`solvers.cartesian.knot_trials`.
 
 Search limits: at most :data:`~solvers.cartesian.knot_trials.MAX_KNOTS` knots and
 :data:`~solvers.cartesian.knot_trials.MAX_SEARCH_SECONDS` per method (at most a quarter of the
@@ -68,19 +69,34 @@ STEP_AIM = 0.8
 
 def solve(method: Method, problem: Problem) -> tuple[Solution, CartesianDeviation]:
     """Choose knots for ``method`` on the Cartesian request of ``problem``, run it, measure."""
+    return dev.measured_now(problem.cartesian.checker, solve_steps(method, problem))
+
+
+def solve_steps(method: Method, problem: Problem):
+    """:func:`solve` as a generator: it yields the measure of the reported figure, a (job,
+    settings), and is sent (Measure, seconds), so that every method's reported figure can
+    be measured together (:func:`solvers.cartesian.deviation.run_together`); returns
+    (Solution, CartesianDeviation)."""
     ref: CartesianReference = problem.cartesian
     if not ref.planned:
         raise SolverError("NOT_APPLICABLE", "orientation interpolation matrix_diagnostic "
                           "is a diagnostic only (its matrices are not rotations): no "
                           "motion is planned; see matrix_interpolation_orthonormality_error",
                           not_applicable=True)
-    if method.cartesian_knots == "integrate":
-        return _integrate(method, problem, ref)
-    search = _KnotSearch(ref, method, problem)
-    solution, deviation, knots, score = search.run(ref.request.knot_placement,
-                                                   ref.chosen.get(method.reuses_knots_of))
-    ref.chosen[method.name] = (knots, score)
-    return solution, deviation
+    ref.searching.add(method.name)
+    try:
+        followed = method.reuses_knots_of
+        while followed in ref.searching and followed not in ref.chosen:
+            yield None  # (nothing to measure) the knots of the method it follows come first
+        if method.cartesian_knots == "integrate":
+            return (yield from _integrate(method, problem, ref))
+        search = _KnotSearch(ref, method, problem)
+        solution, deviation, knots, score = yield from search.run(
+            ref.request.knot_placement, ref.chosen.get(followed))
+        ref.chosen[method.name] = (knots, score)
+        return solution, deviation
+    finally:
+        ref.searching.discard(method.name)
 
 
 def deviation_of(ref: CartesianReference, m: dev.Measure, knots: int) -> CartesianDeviation:
@@ -111,14 +127,16 @@ def _integrate(method: Method, problem: Problem, ref: CartesianReference):
     steps = 16 if auto else int(problem.options["steps"])
     tol = ref.tolerance
 
-    def measured(sol, final):
+    def measured(sol, final):  # asked for (measured together with the other methods')
         t = sol.trajectory.breaks
         if final:
-            return dev.measure(ref.checker, sol.trajectory, t, ref.timelaw.s(t),
-                               per_interval=SEARCH_SAMPLES, rounds=dev.REPORT_REFINE_ROUNDS,
-                               speed=True, bound=True)
-        return dev.measure(ref.checker, sol.trajectory, t, ref.timelaw.s(t),
-                           per_interval=SEARCH_SAMPLES // 2, timing=tol.timing > 0.0)
+            m, _ = yield (dev.Job(sol.trajectory, t, ref.timelaw.s(t)),
+                          dev.Settings(SEARCH_SAMPLES, dev.REPORT_REFINE_ROUNDS, timing=True,
+                                       speed=True, bound=True))
+            return m
+        m, _ = yield (dev.Job(sol.trajectory, t, ref.timelaw.s(t)),
+                      dev.Settings(SEARCH_SAMPLES // 2, timing=tol.timing > 0.0))
+        return m
 
     # best: (solution, measure, score, whether the measure is the reported figure)
     best, stale, last, order = None, 0, None, 2.0
@@ -129,10 +147,10 @@ def _integrate(method: Method, problem: Problem, ref: CartesianReference):
         # the first count (16 steps) usually meets the tolerance: the reported figure
         # decides it at once; later counts are screened by the cheaper search figure first
         final = best is None
-        m = measured(sol, final)
+        m = yield from measured(sol, final)
         score = m.score(tol)
         if score <= 1.0 and not final:  # the reported figure decides
-            m, final = measured(sol, True), True
+            m, final = (yield from measured(sol, True)), True
             score = m.score(tol)
         if best is None or score < best[2]:
             stale = 0 if best is None or score < STALL_FACTOR * best[2] else stale + 1
@@ -151,7 +169,7 @@ def _integrate(method: Method, problem: Problem, ref: CartesianReference):
         steps = int(min(MAX_STEPS, np.ceil(steps * min(max(grow, 1.25), 4.0))))
     sol, m = best[0], best[1]
     if not best[3]:  # the best stayed out of tolerance: its figure, as reported
-        m = measured(sol, True)
+        m = yield from measured(sol, True)
     sol.diagnostics.append(_deviation_diagnostic(
         m, f"dense FK of the integrated trajectory, {SEARCH_SAMPLES} samples per integration "
         "step" + (" (step count chosen for the tolerance)" if auto else "")))
@@ -166,11 +184,12 @@ class _KnotSearch(StepSearch, CountSearch):
     # -------------------------------------------------------------- entry
     def run(self, placement: str, reuse: tuple[np.ndarray, float] | None = None):
         """(Solution, CartesianDeviation, knots, their search score) of the method on the
-        knots it needs; ``reuse``: (knots, search score) of the method it follows."""
+        knots it needs; ``reuse``: (knots, search score) of the method it follows. A
+        generator: it yields the reported figure's measure (see :func:`solve_steps`)."""
         chosen, label, searched_below = None, placement, False
         if reuse is not None:
-            first = self.trial(reuse[0])
-            chosen, label = self._from_followed(placement, first)
+            first = yield from self.trial_steps(reuse[0])
+            chosen, label = yield from self._from_followed(placement, first)
             # as many knots as the followed method, scoring at least as much as it on its
             # knots: the same geometric path (TOPPRA on the spline's curve, the cycloid on
             # linear's chords) or one further off it (the trapezoid's bent chords); the
@@ -179,7 +198,7 @@ class _KnotSearch(StepSearch, CountSearch):
                               and first.mode != "refused"
                               and first.score >= (1.0 - SAME_PATH) * reuse[1])
         if chosen is None:
-            chosen = self._search(placement)
+            chosen = yield from self._search(placement)
         if (placement == "adaptive" and chosen.score <= 1.0 and len(chosen.s) > 2
                 and not searched_below and self._budget_left()
                 and not self.uniform_out_of_reach(chosen)):
@@ -187,15 +206,18 @@ class _KnotSearch(StepSearch, CountSearch):
             # spline) or knots taken from another method it is not: no uniform count with
             # fewer knots may do better (for a method that re-times the knots, whose error
             # need not fall with the count, counts down to half are searched)
-            even = self.uniform(limit=len(chosen.s) - 1)
+            even = yield from self.uniform(limit=len(chosen.s) - 1)
             if even is not None and better(even, chosen):
                 chosen = even
         if chosen.score > 1.0 and self.best is not None and self.best.score < chosen.score:
             chosen = self.best
+        # the methods that follow this one start from the chosen knots (while the reported
+        # figures of all are measured together; a re-placement below comes after them)
+        self.ref.chosen[self.method.name] = (chosen.s, chosen.score)
         # the reported figure: a denser, more refined check of the chosen knots
-        final = self.trial(chosen.s, REPORT_SAMPLES, final=True)
+        final = yield from self.trial_steps(chosen.s, REPORT_SAMPLES, final=True)
         if final.score > 1.0 and chosen.score <= 1.0 and self._budget_left():
-            final = self.refine(chosen.s, REPORT_SAMPLES, final=True)
+            final = yield from self.refine(chosen.s, REPORT_SAMPLES, final=True)
         searched = chosen.score if np.array_equal(final.s, chosen.s) else final.score
         return (*self._result(final, label), final.s, searched)
 
@@ -207,57 +229,59 @@ class _KnotSearch(StepSearch, CountSearch):
         followed = self.method.reuses_knots_of
         tr, reuse = first, first.s
         if placement == "uniform":  # equidistant knots stay equidistant
-            chosen = tr if tr.score <= 1.0 else self.uniform(start=len(reuse) - 1)
+            chosen = tr if tr.score <= 1.0 else (yield from self.uniform(start=len(reuse) - 1))
             return chosen, f"{placement} (from the count of {followed})"
         if tr.score > 1.0 and tr.mode != "refused" and np.all(
                 np.isfinite(tr.measure.interval_scores(self.tol))):
             method = METHODS.get(followed)
             order = 4.0 if method is not None and method.local_support is None else 2.0
-            tr = self.refine(self.equidistribute(tr, order), beat=tr.score)
+            tr = yield from self.refine(self.equidistribute(tr, order), beat=tr.score)
         if tr.score <= 1.0:
             return tr, f"{placement} (from the knots of {followed})"
         if tr.mode != "time_law" and self._budget_left():
             # it leaves the path: bisection did not get there, uniform counts may (from the
             # followed method's count, as the uniform placement searches them)
-            even = self.uniform(start=len(reuse) - 1)
+            even = yield from self.uniform(start=len(reuse) - 1)
             return (even if even is not None and better(even, tr) else tr), placement
         return None, placement
 
     def _search(self, placement: str) -> Trial:
-        first = self.trial(self.point_s)
+        first = yield from self.trial_steps(self.point_s)
         if first.mode != "time_law" and len(self.stop_s):
             # re-timing method on a path with corners: run it between the stops
             self.split_at_stops = True
             self.best = None
-            first = self.trial(self.point_s)
+            first = yield from self.trial_steps(self.point_s)
         if first.score <= 1.0:
             return first
         if placement == "uniform":
-            return self.uniform()
+            return (yield from self.uniform())
         if first.mode == "time_law":
             if self.method.local_support is None:
-                chosen = self.equidistributed(first)
+                chosen = yield from self.equidistributed(first)
             else:
                 # intervals that depend on their ends alone: whole trials check chains of
                 # steps (the sweep); on neighbours too: their scores are not a function of
                 # the step, so each step is searched on a local window
-                chosen = (self.sweep(first) if self.method.local_support == 0
-                          else self.trial(self.greedy()))
+                if self.method.local_support == 0:
+                    chosen = yield from self.sweep(first)
+                else:
+                    chosen = yield from self.trial_steps((yield from self.greedy()))
                 if chosen.score > 1.0 and self.method.local_support > 0:
                     # the windows guessed the neighbours: where the whole set misses, re-place
                     # it from its own interval scores rather than halving intervals
-                    chosen = self.equidistributed(chosen, order=3.0)
+                    chosen = yield from self.equidistributed(chosen, order=3.0)
                 else:
-                    chosen = self.refine(chosen.s, checked=chosen)
+                    chosen = yield from self.refine(chosen.s, checked=chosen)
             if chosen.score > 1.0 and self._budget_left():
-                even = self.uniform()
+                even = yield from self.uniform()
                 if even is not None and better(even, chosen):
                     chosen = even
             return chosen
         # the method re-times or leaves the path: local windows mean nothing; bisection
         # only halves, so it can need more knots than uniform: take the fewer
-        bisected = self.refine(self.point_s)
-        even = self.uniform() if self._budget_left() else None
+        bisected = yield from self.refine(self.point_s)
+        even = (yield from self.uniform()) if self._budget_left() else None
         return even if even is not None and better(even, bisected) else bisected
 
     def _result(self, tr: Trial, placement: str) -> tuple[Solution, CartesianDeviation]:

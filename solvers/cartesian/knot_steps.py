@@ -59,7 +59,7 @@ class StepSearch(KnotTrials):
             return h0 * (aim / e0) ** (1.0 / order)
 
         h = min(h, rest)
-        e = self._local_score(prev, cur, cur + h)
+        e = yield from self._local_score(prev, cur, cur + h)
         good = bad = None
         e_good = e_bad = None
         if e <= 1.0:
@@ -77,7 +77,7 @@ class StepSearch(KnotTrials):
                 shrinks += 1
                 trial = float(np.clip(predict(bad, e_bad), bad / 8.0, bad / 1.02))
                 trial = max(trial, min(min_step, bad))
-                e = self._local_score(prev, cur, cur + trial)
+                e = yield from self._local_score(prev, cur, cur + trial)
                 if e <= 1.0:
                     good, e_good = trial, e
                 else:
@@ -109,7 +109,7 @@ class StepSearch(KnotTrials):
                 gap = bad - good  # stay inside the bracket, not at its ends
                 trial = float(np.clip(trial, good + 0.1 * gap, bad - 0.1 * gap))
             trial = min(trial, rest)
-            e = self._local_score(prev, cur, cur + trial)
+            e = yield from self._local_score(prev, cur, cur + trial)
             if e <= 1.0:
                 good, e_good, bad_streak = trial, e, 0
             else:
@@ -137,14 +137,14 @@ class StepSearch(KnotTrials):
                 if not self._budget_left() or len(knots) >= trials.MAX_KNOTS:
                     return np.unique(np.concatenate([knots, self.point_s[self.point_s > cur]]))
                 rest = b_seg - cur
-                good, bad, order, e_good = self._longest_step(prev, cur, h, rest, order,
-                                                              min_step, WINDOW_BAND)
+                good, bad, order, e_good = yield from self._longest_step(
+                    prev, cur, h, rest, order, min_step, WINDOW_BAND)
                 if good < rest and rest - good < 0.05 * good:  # a sliver would be left
                     # before the point: reach the point in one step if that checks, else
                     # keep the sliver (a step no longer than the rest already failed: do
                     # not try it)
-                    if (bad is None or bad > rest) and self._local_score(
-                            prev, cur, b_seg) <= 1.0:
+                    if (bad is None or bad > rest) and (yield from self._local_score(
+                            prev, cur, b_seg)) <= 1.0:
                         good = rest
                 prev = cur
                 cur = b_seg if good >= rest else cur + good
@@ -219,8 +219,8 @@ class StepSearch(KnotTrials):
             tried = history[cur]
             if len(tried) >= SWEEP_RETRIES and cur not in fixed:
                 prev = float(s[i - 1]) if i > 0 else None
-                good, _, order, _ = self._longest_step(prev, cur, tried[-1][0], rest, order,
-                                                       min_step)
+                good, _, order, _ = yield from self._longest_step(
+                    prev, cur, tried[-1][0], rest, order, min_step)
                 fixed[cur] = min(good, rest)
                 first_step = fixed[cur]
             else:
@@ -241,7 +241,7 @@ class StepSearch(KnotTrials):
             knots = np.unique(np.array(knots))
             if np.all(e <= 1.0) and len(knots) > len(s):
                 return tr  # it meets the tolerance and the model asks for more knots
-            tr = self.trial(knots)
+            tr = yield from self.trial_steps(knots)
         return tr
 
 

@@ -1,7 +1,7 @@
 """One method run on Cartesian knots and measured: the trials of the knot search.
 
 :class:`KnotTrials` runs a method on the IK solutions at given path parameters, timed by the
-requested time law (:meth:`KnotTrials.trial`: the whole path; :meth:`KnotTrials._local_score`:
+requested time law (:meth:`KnotTrials.trial_steps`: the whole path; :meth:`KnotTrials._local_score`:
 one interval on a local window of knots, the step search's check), and measures the result with
 :mod:`solvers.cartesian.deviation`. A method that re-times its knots (TOPPRA, Ruckig) is run on
 each corner-free stretch separately and measured against the path with its own times. It
@@ -169,33 +169,45 @@ class KnotTrials:
             return "retimed", np.asarray(wt, float)
         return "nearest", np.linspace(0.0, traj.duration, len(t_rel))
 
-    def _measure(self, sol: Solution, s: np.ndarray, t_abs: np.ndarray, per_interval: int,
+    def _request(self, sol: Solution, s: np.ndarray, t_abs: np.ndarray, per_interval: int,
                  rounds: int = dev.REFINE_ROUNDS, intervals=None, speed: bool = False):
+        """(mode, (job, settings)): how the measure of ``sol`` run on knots s is made."""
         mode, knot_t = self._timing(sol, t_abs - t_abs[0])
-        m = dev.measure(self.ref.checker, sol.trajectory, knot_t, s, offset=float(t_abs[0]),
-                        same_parameter=mode == "time_law", per_interval=per_interval,
-                        rounds=rounds, intervals=intervals,
-                        timing=speed or self.tol.timing > 0.0, speed=speed,
-                        decide=None if speed else self.tol, bound=speed)
-        return mode, m
+        job = dev.Job(sol.trajectory, knot_t, s, float(t_abs[0]), mode == "time_law",
+                      intervals)
+        settings = dev.Settings(per_interval, rounds, speed or self.tol.timing > 0.0, speed,
+                                None if speed else self.tol, speed)
+        return mode, (job, settings)
 
     def _key(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES, final: bool = False):
         """The memo key of a trial on knots s."""
         return (np.asarray(s, float).tobytes(), per_interval, final, self.split_at_stops)
 
-    def trial(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
-              final: bool = False) -> Trial:
+    def _asked(self, request):
+        """Ask for a measure: yield ``request`` (job, settings), be sent (Measure, seconds)
+        when it is made, and return that. The methods of a Plan ask side by side and their
+        requests are measured together (:func:`solvers.cartesian.deviation.run_together`):
+        the time spent waiting for the other methods is not this search's budget."""
+        asked = time.perf_counter()
+        reply = yield request
+        self.started += max(0.0, time.perf_counter() - asked - reply[1])
+        return reply
+
+    def trial_steps(self, s: np.ndarray, per_interval: int = SEARCH_SAMPLES,
+                    final: bool = False):
+        """The trial of the method on knots s (remembered), a generator that asks for its
+        measure (:meth:`_asked`); returns the Trial."""
         key = self._key(s, per_interval, final)
         done = self._trials.get(key)
         if done is None:
-            done = self._trial(s, per_interval, final)
+            done = yield from self._trial(s, per_interval, final)
             if done.mode != "refused":
                 if len(self._trials) >= MEMO:
                     self._trials.pop(next(iter(self._trials)))
                 self._trials[key] = done
         return done
 
-    def _trial(self, s: np.ndarray, per_interval: int, final: bool) -> Trial:
+    def _trial(self, s: np.ndarray, per_interval: int, final: bool):
         try:
             sol, t_abs = self._run(s)
         except SolverError as err:
@@ -205,9 +217,10 @@ class KnotTrials:
             self.refusals.append(f"{len(s)} knots: {err.reason}")
             return Trial(s, self.best.solution, dev.Measure.failed(len(s) - 1), np.inf,
                           "refused")
-        mode, m = self._measure(sol, s, t_abs, per_interval,
-                                dev.REPORT_REFINE_ROUNDS if final else dev.REFINE_ROUNDS,
-                                speed=final)
+        mode, request = self._request(sol, s, t_abs, per_interval,
+                                      dev.REPORT_REFINE_ROUNDS if final else dev.REFINE_ROUNDS,
+                                      speed=final)
+        m, _ = yield from self._asked(request)
         tr = Trial(s, sol, m, m.score(self.tol), mode)
         if self.best is None or better(tr, self.best):
             self.best = tr
@@ -245,5 +258,5 @@ class KnotTrials:
             # stop-at-every-knot ones) will refuse them on every window: skip the attempt
             self.refuses_velocities = self.refuses_velocities or err.not_applicable
         k = 1 if prev is not None else 0
-        _, m = self._measure(sol, s, t_abs, SEARCH_SAMPLES, intervals=[k])
-        return m.score(self.tol)
+        _, request = self._request(sol, s, t_abs, SEARCH_SAMPLES, intervals=[k])
+        return (yield from self._asked(request))[0].score(self.tol)

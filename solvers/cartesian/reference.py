@@ -82,7 +82,10 @@ class CartesianReference:
         self.planned = request.orientation != "matrix_diagnostic"
         self.tolerance = dev.Tolerance(self.tol_p, self.tol_o,
                                        float(request.timing_tolerance or 0.0))
-        self.chosen: dict[str, np.ndarray] = {}  # knots chosen per method in this plan
+        # (knots, search score) chosen per method in this plan, and the methods searching
+        # (side by side: a method that follows another waits for its knots)
+        self.chosen: dict[str, tuple[np.ndarray, float]] = {}
+        self.searching: set[str] = set()
         self._t_cache: dict[float, float] = {}  # time law t(s) at knots
         self._v_cache: dict[float, np.ndarray] = {}  # J^+ x_dot at knots
         self.errors = PoseErrors(robot.task_mask)

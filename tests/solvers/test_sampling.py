@@ -25,8 +25,8 @@ from solvers.cartesian.request import CartesianPoint, CartesianRequest
 from solvers.cartesian.timelaw import TimeLaw
 from solvers.kinematics.model import get_robot
 from solvers.methods import METHODS, Method
-from solvers.plan import plan
-from solvers.problem import Deadline, MotionType, Solution, SolverError
+from solvers.plan import plan, run_method
+from solvers.problem import Cancelled, Deadline, MotionType, Solution, SolverError
 from solvers.trajectory import Trajectory, from_hermite
 
 L1, L2 = 1.0, 0.8
@@ -313,3 +313,110 @@ def test_a_path_that_passes_near_itself_cannot_hide_an_error():
     knots = np.linspace(0.0, 1.0, 21)
     m = dev.measure(checker, traj, knots, knots, per_interval=16)
     assert m.max_position == pytest.approx(1e-3, rel=1e-6)
+
+
+def _on_the_law_with_a_ripple(T: float, c: float, h: float):
+    """x = t / T on the 1 m line of ``_checker(T)``, y = c sin(2 pi t / h)."""
+    t = np.linspace(0.0, T, 4001)
+    w = 2 * np.pi / h
+    q = np.stack([t / T, c * np.sin(w * t), 0 * t], axis=1)
+    qd = np.stack([np.full_like(t, 1.0 / T), c * w * np.cos(w * t), 0 * t], axis=1)
+    return from_hermite(t, q, qd)
+
+
+def test_trajectories_measured_together_get_the_figures_worked_by_hand():
+    """Two trajectories measured in one batch, each against the hand figures it has alone.
+    Requested: 1 m in T = 2 s at 0.5 m/s. A: the line at 0.4 m/s (timing error 0.2 m at T,
+    speed deviation 0.2, on the path). B: on the time law with a ripple c sin(2 pi t / h)
+    across it (path and timing deviation c; speed sqrt(0.5^2 + (2 pi c / h)^2), relative
+    deviation from 0.5 worked out below)."""
+    T, c, h = 2.0, 1e-3, 0.5
+    checker = _checker(T)
+    a = from_hermite(np.array([0.0, T]), np.array([[0.0, 0, 0], [0.4 * T, 0, 0]]),
+                     np.array([[0.4, 0, 0], [0.4, 0, 0]]))
+    b = _on_the_law_with_a_ripple(T, c, h)
+    knots_b = np.linspace(0.0, T, 5)
+    jobs = [dev.Job(a, np.array([0.0, T]), np.array([0.0, 0.8])),
+            dev.Job(b, knots_b, knots_b / T)]
+    settings = dev.Settings(per_interval=7, rounds=dev.REPORT_REFINE_ROUNDS, speed=True,
+                            bound=True)
+    ma, mb = dev.measure_many(checker, jobs, settings)
+    assert ma.max_position == pytest.approx(0.0, abs=1e-12)
+    assert ma.timing_position == pytest.approx(0.2, rel=1e-9)
+    assert ma.speed_deviation == pytest.approx(0.2, rel=1e-9)
+    assert mb.max_position == pytest.approx(c, rel=1e-6)
+    assert mb.timing_position == pytest.approx(c, rel=1e-6)
+    speed = np.hypot(0.5, 2 * np.pi * c / h)
+    assert mb.speed_deviation == pytest.approx((speed - 0.5) / 0.5, rel=1e-6)
+    # and each is what it gets measured alone (the batch shares only the evaluations)
+    for job, together in zip(jobs, (ma, mb), strict=True):
+        alone = dev.measure_many(checker, [job], settings)[0]
+        assert together.max_position == alone.max_position
+        assert together.speed_deviation == pytest.approx(alone.speed_deviation, rel=1e-12)
+        assert together.samples == alone.samples
+        np.testing.assert_array_equal(together.interval_position, alone.interval_position)
+
+
+class _Broken:
+    """A trajectory whose evaluation raises ``error``."""
+
+    dof = 3
+
+    def __init__(self, error: BaseException) -> None:
+        self.error = error
+
+    def evaluate(self, t, derivative=0):
+        raise self.error
+
+
+def _asks(job, settings):
+    try:
+        m, _ = yield (job, settings)
+    except ValueError as err:
+        return f"failed: {err}"
+    return m.max_position
+
+
+def test_a_measure_that_raises_fails_only_the_generator_that_asked_for_it():
+    T, c, h = 2.0, 1e-3, 0.5
+    knots = np.linspace(0.0, T, 5)
+    good = dev.Job(_on_the_law_with_a_ripple(T, c, h), knots, knots / T)
+    bad = dev.Job(_Broken(ValueError("no such trajectory")), knots, knots / T)
+    settings = dev.Settings(per_interval=7, rounds=dev.REPORT_REFINE_ROUNDS)
+    out = dev.run_together(_checker(T), [_asks(good, settings), _asks(bad, settings),
+                                         _asks(good, settings)])
+    assert out[0] == pytest.approx(c, rel=1e-6) and out[2] == out[0]
+    assert out[1] == "failed: no such trajectory"
+    # the deadline stops them all
+    late = dev.Job(_Broken(Cancelled("deadline")), knots, knots / T)
+    with pytest.raises(Cancelled):
+        dev.run_together(_checker(T), [_asks(good, settings), _asks(late, settings)])
+
+
+def test_methods_planned_together_get_what_each_gets_run_in_turn():
+    """plan() runs the methods' knot searches side by side and measures what they ask for in
+    batches (the reported figures of all in one); run one after another, each measure made
+    at once, every method gets the same knots and figures. Each batched figure is an upper
+    bound: closed-form FK and line distance at 10x the reported density never find more."""
+    tol = 1e-4
+    a, b = LECTURE[0][:2], LECTURE[1][:2]
+    names = [name for name, m in METHODS.items() if not m.on_request]
+    together = plan(_prepare("adaptive", tol, LECTURE), names)
+    problem = _prepare("adaptive", tol, LECTURE)
+    in_turn = [run_method(METHODS[n], replace(problem, options=METHODS[n].option_defaults()))
+               for n in names]
+    assert sum(r.ok for r in together) >= 8
+    for x, y in zip(together, in_turn, strict=True):
+        assert (x.method, x.status, x.reason) == (y.method, y.status, y.reason)
+        if not x.ok:
+            continue
+        dx, dy = x.cartesian_deviation, y.cartesian_deviation
+        assert dx.knot_count == dy.knot_count
+        np.testing.assert_array_equal(x.trajectory.breaks, y.trajectory.breaks)
+        for field in ("max_position_error", "timing_position_error", "speed_deviation"):
+            assert getattr(dx, field) == pytest.approx(getattr(dy, field), rel=1e-9, abs=1e-15)
+        breaks = x.trajectory.breaks
+        t = np.unique((breaks[:-1, None] + np.linspace(0, 1, 10 * REPORT_SAMPLES + 1)[None, :]
+                       * np.diff(breaks)[:, None]).ravel())
+        worst = float(np.max(line_distance(fk_planar(x.trajectory.evaluate(t)), a, b)))
+        assert worst <= dx.max_position_error * (1 + 1e-9) + 1e-15, (x.method, worst)
