@@ -109,6 +109,7 @@ class Job:
     offset: float = 0.0
     same_parameter: bool = True
     intervals: np.ndarray | None = None
+    per_interval: int = 16
 
 
 @dataclass(frozen=True)
@@ -116,7 +117,6 @@ class Settings:
     """How to measure (the keywords of :func:`measure`); jobs with the same settings can be
     measured together (:func:`measure_many`)."""
 
-    per_interval: int = 16
     rounds: int = REFINE_ROUNDS
     timing: bool = True
     speed: bool = False
@@ -148,9 +148,8 @@ def measure(checker: Checker, traj, knot_t: np.ndarray, knot_s: np.ndarray, *,
     (:func:`_unconverged_bound`) instead of its best sample. Converged maxima (the parabola
     through the bracket promising less than :data:`CONVERGED` of the value) stop early.
     """
-    job = Job(traj, knot_t, knot_s, offset, same_parameter, intervals)
-    return measure_many(checker, [job], Settings(per_interval, rounds, timing, speed, decide,
-                                                  bound))[0]
+    job = Job(traj, knot_t, knot_s, offset, same_parameter, intervals, per_interval)
+    return measure_many(checker, [job], Settings(rounds, timing, speed, decide, bound))[0]
 
 
 def measure_many(checker: Checker, jobs: list[Job], settings: Settings) -> list[Measure]:
@@ -159,7 +158,7 @@ def measure_many(checker: Checker, jobs: list[Job], settings: Settings) -> list[
     round (:meth:`Checker.errors_at`), so its fixed cost is paid once a round rather than
     once a trajectory (the reported figures of every method of a Plan, measured together).
     """
-    per_interval, rounds, decide = settings.per_interval, settings.rounds, settings.decide
+    rounds, decide = settings.rounds, settings.decide
     knots_t = [np.asarray(j.knot_t, dtype=float) for j in jobs]
     knots_s = [np.asarray(j.knot_s, dtype=float) for j in jobs]
     which = [np.arange(len(kt) - 1) if j.intervals is None
@@ -181,9 +180,16 @@ def measure_many(checker: Checker, jobs: list[Job], settings: Settings) -> list[
     offsets = np.array([float(j.offset) for j in jobs])
     same = np.array([bool(j.same_parameter) for j in jobs])
     trajs = [j.traj for j in jobs]
-    m = per_interval + 1
-    frac = np.linspace(0.0, 1.0, m)
-    grid = t_start[:, None] + frac[None, :] * (t_end - t_start)[:, None]  # (intervals, m)
+    # samples per interval, both ends included: each job's own; rows of m, those of the jobs
+    # with fewer padded at the interval's end (not evaluated, -inf)
+    per_job = np.array([j.per_interval + 1 for j in jobs])
+    m = int(per_job.max())
+    frac = np.ones((len(jobs), m))
+    for j, mj in enumerate(per_job):
+        frac[j, :mj] = np.linspace(0.0, 1.0, mj)
+    grid = t_start[:, None] + frac[job_of] * (t_end - t_start)[:, None]  # (intervals, m)
+    valid = np.arange(m)[None, :] < per_job[job_of][:, None]
+    padded = not valid.all()
 
     def guess(tt, gi):
         jb = job_of[gi]
@@ -203,8 +209,15 @@ def measure_many(checker: Checker, jobs: list[Job], settings: Settings) -> list[
     channels = SPEED + 1 if settings.speed else (TIME_ORI + 1 if settings.timing
                                                  else PATH_ORI + 1)
     owner = np.repeat(np.arange(n_int), m)
-    vals, sig = evaluate(grid.ravel(), owner)
-    count = counts * m  # samples per job
+    if padded:
+        vals_v, sig_v = evaluate(grid[valid], owner[valid.ravel()])
+        vals = np.full((n_int * m, vals_v.shape[1]), -np.inf)
+        vals[valid.ravel()] = vals_v
+        sig = np.zeros(n_int * m)
+        sig[valid.ravel()] = sig_v
+    else:
+        vals, sig = evaluate(grid.ravel(), owner)
+    count = counts * per_job  # samples per job
     n_ch = vals.shape[1]
     best = vals.copy()  # per sample, per channel: best value of its refinement
     best_sig = sig.copy()
@@ -309,8 +322,9 @@ def run_together(checker: Checker, steps: list[Generator]) -> list:
     requests they asked for (grouped by settings) are measured together, each generator is
     sent its Measure and its share of the time (by samples) and runs on to its next request,
     until all have returned; their return values, in order. Requests for a reported figure
-    (``Settings.bound``) wait until no other request is left, and are measured together. A generator may yield None: it
-    waits for another one (it is sent None after the others of the round). A request whose
+    (``Settings.bound``) wait until no other request is left, and are measured together. A
+    generator may yield None: it waits for another one (it is sent None after the others of
+    the round). A request whose
     batch raises is measured alone, and what its measure raises is thrown into its
     generator; Cancelled (the deadline) goes through."""
     results: list = [None] * len(steps)

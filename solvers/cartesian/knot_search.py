@@ -130,12 +130,14 @@ def _integrate(method: Method, problem: Problem, ref: CartesianReference):
     def measured(sol, final):  # asked for (measured together with the other methods')
         t = sol.trajectory.breaks
         if final:
-            m, _ = yield (dev.Job(sol.trajectory, t, ref.timelaw.s(t)),
-                          dev.Settings(SEARCH_SAMPLES, dev.REPORT_REFINE_ROUNDS, timing=True,
+            m, _ = yield (dev.Job(sol.trajectory, t, ref.timelaw.s(t),
+                                  per_interval=SEARCH_SAMPLES),
+                          dev.Settings(dev.REPORT_REFINE_ROUNDS, timing=True,
                                        speed=True, bound=True))
             return m
-        m, _ = yield (dev.Job(sol.trajectory, t, ref.timelaw.s(t)),
-                      dev.Settings(SEARCH_SAMPLES // 2, timing=tol.timing > 0.0))
+        m, _ = yield (dev.Job(sol.trajectory, t, ref.timelaw.s(t),
+                              per_interval=SEARCH_SAMPLES // 2),
+                      dev.Settings(timing=tol.timing > 0.0))
         return m
 
     # best: (solution, measure, score, whether the measure is the reported figure)

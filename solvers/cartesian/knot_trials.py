@@ -174,8 +174,8 @@ class KnotTrials:
         """(mode, (job, settings)): how the measure of ``sol`` run on knots s is made."""
         mode, knot_t = self._timing(sol, t_abs - t_abs[0])
         job = dev.Job(sol.trajectory, knot_t, s, float(t_abs[0]), mode == "time_law",
-                      intervals)
-        settings = dev.Settings(per_interval, rounds, speed or self.tol.timing > 0.0, speed,
+                      intervals, per_interval)
+        settings = dev.Settings(rounds, speed or self.tol.timing > 0.0, speed,
                                 None if speed else self.tol, speed)
         return mode, (job, settings)
 

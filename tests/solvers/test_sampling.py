@@ -336,9 +336,9 @@ def test_trajectories_measured_together_get_the_figures_worked_by_hand():
                      np.array([[0.4, 0, 0], [0.4, 0, 0]]))
     b = _on_the_law_with_a_ripple(T, c, h)
     knots_b = np.linspace(0.0, T, 5)
-    jobs = [dev.Job(a, np.array([0.0, T]), np.array([0.0, 0.8])),
-            dev.Job(b, knots_b, knots_b / T)]
-    settings = dev.Settings(per_interval=7, rounds=dev.REPORT_REFINE_ROUNDS, speed=True,
+    jobs = [dev.Job(a, np.array([0.0, T]), np.array([0.0, 0.8]), per_interval=4),
+            dev.Job(b, knots_b, knots_b / T, per_interval=7)]
+    settings = dev.Settings(rounds=dev.REPORT_REFINE_ROUNDS, speed=True,
                             bound=True)
     ma, mb = dev.measure_many(checker, jobs, settings)
     assert ma.max_position == pytest.approx(0.0, abs=1e-12)
@@ -380,15 +380,15 @@ def _asks(job, settings):
 def test_a_measure_that_raises_fails_only_the_generator_that_asked_for_it():
     T, c, h = 2.0, 1e-3, 0.5
     knots = np.linspace(0.0, T, 5)
-    good = dev.Job(_on_the_law_with_a_ripple(T, c, h), knots, knots / T)
-    bad = dev.Job(_Broken(ValueError("no such trajectory")), knots, knots / T)
-    settings = dev.Settings(per_interval=7, rounds=dev.REPORT_REFINE_ROUNDS)
+    good = dev.Job(_on_the_law_with_a_ripple(T, c, h), knots, knots / T, per_interval=7)
+    bad = dev.Job(_Broken(ValueError("no such trajectory")), knots, knots / T, per_interval=7)
+    settings = dev.Settings(rounds=dev.REPORT_REFINE_ROUNDS)
     out = dev.run_together(_checker(T), [_asks(good, settings), _asks(bad, settings),
                                          _asks(good, settings)])
     assert out[0] == pytest.approx(c, rel=1e-6) and out[2] == out[0]
     assert out[1] == "failed: no such trajectory"
     # the deadline stops them all
-    late = dev.Job(_Broken(Cancelled("deadline")), knots, knots / T)
+    late = dev.Job(_Broken(Cancelled("deadline")), knots, knots / T, per_interval=7)
     with pytest.raises(Cancelled):
         dev.run_together(_checker(T), [_asks(good, settings), _asks(late, settings)])
 
