@@ -26,6 +26,7 @@ from collections.abc import Callable
 import numpy as np
 
 from solvers.cartesian.orientation import rotation_angle, rotation_vector
+from solvers.cartesian.rows import row_dot, row_norm
 
 #: Gauss-Newton steps of the nearest-point search (at most; a line needs one)
 NEAREST_STEPS = 3
@@ -46,14 +47,14 @@ class PoseErrors:
         self.rot_axes = [i - 3 for i in mask if i >= 3]
 
     def position(self, p, p_req) -> np.ndarray:
-        return np.linalg.norm((p - p_req)[:, self.pos_axes], axis=1)
+        return row_norm((p - p_req)[:, self.pos_axes])
 
     def orientation(self, rot, rot_req) -> np.ndarray:
         if len(self.rot_axes) == 3:
             return rotation_angle(rot_req, rot)
         if self.rot_axes:
             vec = rotation_vector(rot_req @ np.transpose(rot, (0, 2, 1)))
-            return np.linalg.norm(vec[:, self.rot_axes], axis=1)
+            return row_norm(vec[:, self.rot_axes])
         return np.zeros(rot.shape[0])
 
     def __call__(self, p, rot, p_req, rot_req) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +85,7 @@ class Checker:
         """Requested tool speed (m/s) at absolute times t (0 outside the time law)."""
         t = np.asarray(t, dtype=float)
         tangent = self.path.tangents(self.s_of_t(t))[:, self.errors.pos_axes]
-        speed = np.linalg.norm(tangent, axis=1) * self.s_dot(t)
+        speed = row_norm(tangent) * self.s_dot(t)
         return np.where((t >= 0.0) & (t <= self.duration), np.abs(speed), 0.0)
 
     def nearest(self, x: np.ndarray, sigma0: np.ndarray, lo: np.ndarray,
@@ -96,7 +97,7 @@ class Checker:
         xa = x[:, axes]
         sig = np.minimum(np.maximum(sigma0, 0.0), 1.0)
         diff = xa - path.positions(sig)[:, axes]
-        best_d = np.sqrt((diff * diff).sum(axis=1))
+        best_d = row_norm(diff)
         best_s = sig
         # every path point nearer than the guess lies within twice the guess's distance of
         # it along the path: widen the knots' neighbourhood to that
@@ -144,7 +145,7 @@ class Checker:
         u = path.table.nearest_u(k, xs, axes, u_lo, u_hi)
         cand = a + width * u
         diff = (xs - path.table.position(k, u))[:, axes]
-        d = np.sqrt((diff * diff).sum(axis=1))
+        d = row_norm(diff)
         # per point, the nearest of its candidates (the guess's segment first: a tie keeps it)
         dj = np.full(m, np.inf)
         np.minimum.at(dj, who, d)
@@ -161,8 +162,8 @@ class Checker:
         path, axes = self.path, self.errors.pos_axes
         tangent = path.tangents(sig)[:, axes]
         for _ in range(NEAREST_STEPS):
-            tt = (tangent * tangent).sum(axis=1)
-            delta = (diff * tangent).sum(axis=1) / np.maximum(tt, 1e-300)
+            tt = row_dot(tangent, tangent)
+            delta = row_dot(diff, tangent) / np.maximum(tt, 1e-300)
             delta[tt <= 1e-24] = 0.0  # a pure re-orientation: the position does not move
             new = np.minimum(np.maximum(sig + delta, lo), hi)
             if np.all(np.abs(new - sig) <= 1e-15):
@@ -171,7 +172,7 @@ class Checker:
             pos, tangent = path.position_tangent(sig)
             pos, tangent = pos[:, axes], tangent[:, axes]
             diff = xa - pos
-            d = np.sqrt((diff * diff).sum(axis=1))
+            d = row_norm(diff)
             better = d < best_d  # strictly: a tie keeps the point nearer the guess
             best_s = np.where(better, sig, best_s)
             best_d = np.where(better, d, best_d)
@@ -206,7 +207,7 @@ class Checker:
             if channels > SPEED:
                 v = np.einsum("mij,mj->mi", jac[:, :3, :],
                               _evaluate(trajs, cuts, t, 1))[:, err.pos_axes]
-                real = np.linalg.norm(v, axis=1)
+                real = row_norm(v)
                 out[:, SPEED] = (np.abs(real - self.requested_speed(t_law))
                                  / max(self.peak_speed, 1e-300))
         return out, sig

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from solvers.cartesian import orientation as ori
+from solvers.cartesian.rows import row_dot
 from solvers.problem import SolverError
 
 
@@ -100,16 +101,16 @@ class PathTable:
         """
         d = self.lin[k][:, axes]
         rel = x[:, axes] - self.base[k][:, axes]
-        dd = (d * d).sum(axis=1)
+        dd = row_dot(d, d)
         with np.errstate(divide="ignore", invalid="ignore"):
-            u = np.where(dd > 1e-30, (rel * d).sum(axis=1) / dd, u_lo)
+            u = np.where(dd > 1e-30, row_dot(rel, d) / dd, u_lo)
         u = np.minimum(np.maximum(u, u_lo), u_hi)
         arc = self.phi[k] > 0.0
         if not np.any(arc):
             return u
         ka, xa, lo, hi = k[arc], x[arc], u_lo[arc], u_hi[arc]
         rel = xa - self.base[ka]
-        ang = np.arctan2((rel * self.sinv[ka]).sum(axis=1), (rel * self.cosv[ka]).sum(axis=1))
+        ang = np.arctan2(row_dot(rel, self.sinv[ka]), row_dot(rel, self.cosv[ka]))
         phi = self.phi[ka]
         c1 = np.minimum(np.maximum(ang / phi, lo), hi)
         c2 = np.minimum(np.maximum((ang + 2.0 * np.pi) / phi, lo), hi)
