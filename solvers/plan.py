@@ -3,10 +3,11 @@
 On a Cartesian request (``problem.cartesian``, the prepared
 :class:`~solvers.cartesian.reference.CartesianReference`) the method is run through
 :func:`solvers.cartesian.knot_search.solve_steps`, which chooses its knots and measures its
-deviation: the methods run their knot searches in turn, then the reported figures of all
-(the densest, most refined measures) are measured together
-(:func:`solvers.cartesian.deviation.run_together`: one evaluation of the error channels per
-refinement round for every method, rather than one per method).
+deviation: the methods run their knot searches side by side, and what they ask to be
+measured in a round is measured together, the reported figures of all (the densest, most
+refined measures) in one last batch (:func:`solvers.cartesian.deviation.run_together`: one
+evaluation of the error channels per refinement round for every method, rather than one per
+method and trial).
 
 One method failing never fails the others: a :class:`SolverError` or an unexpected exception
 becomes that method's FAILED result. Only :class:`Cancelled` (deadline, cancellation) stops
@@ -54,16 +55,16 @@ def run_method(method: Method, problem: Problem) -> MethodResult:
 
 
 def method_steps(method: Method, problem: Problem):
-    """:func:`run_method` as a generator: on a Cartesian request it yields the measure of
-    the method's reported figure (see :func:`solvers.cartesian.knot_search.solve_steps`),
-    so that :func:`plan` measures every method's together; returns the MethodResult. The
-    solve time counts the method's own work and its share of the measure."""
+    """:func:`run_method` as a generator: on a Cartesian request it yields every measure
+    its knot search asks for (see :func:`solvers.cartesian.knot_search.solve_steps`), so
+    that :func:`plan` measures the methods' requests together; returns the MethodResult.
+    The solve time counts the method's own work and its share of the measures."""
     problem.deadline.check()
     why = applicable(method, problem)
     if why is not None:
         return MethodResult(method.name, "NOT_APPLICABLE", "NOT_APPLICABLE", why)
     start = time.perf_counter()
-    waited = 0.0  # while the other methods ran to their reported figures
+    waited = 0.0  # while the other methods searched
     deviation = None
     try:
         if problem.cartesian is not None:
@@ -135,6 +136,5 @@ def plan(problem: Problem, methods: Sequence[str] = (),
         steps.append(method_steps(method, replace(problem, options=merged)))
     if problem.cartesian is None:
         return [dev.measured_now(None, s) for s in steps]
-    # each method runs its knot search in turn; their reported figures (the densest,
-    # most refined measures) are then measured together
+    # the knot searches run side by side, their measures made together
     return dev.run_together(problem.cartesian.checker, steps)

@@ -73,10 +73,11 @@ def solve(method: Method, problem: Problem) -> tuple[Solution, CartesianDeviatio
 
 
 def solve_steps(method: Method, problem: Problem):
-    """:func:`solve` as a generator: it yields the measure of the reported figure, a (job,
-    settings), and is sent (Measure, seconds), so that every method's reported figure can
-    be measured together (:func:`solvers.cartesian.deviation.run_together`); returns
-    (Solution, CartesianDeviation)."""
+    """:func:`solve` as a generator: it yields every measure the search asks for, a (job,
+    settings), and is sent (Measure, seconds), so that the requests of all methods of a
+    Plan can be measured together (:func:`solvers.cartesian.deviation.run_together`); it
+    yields None while it waits for the knots of the method it follows; returns (Solution,
+    CartesianDeviation)."""
     ref: CartesianReference = problem.cartesian
     if not ref.planned:
         raise SolverError("NOT_APPLICABLE", "orientation interpolation matrix_diagnostic "
@@ -187,7 +188,7 @@ class _KnotSearch(StepSearch, CountSearch):
     def run(self, placement: str, reuse: tuple[np.ndarray, float] | None = None):
         """(Solution, CartesianDeviation, knots, their search score) of the method on the
         knots it needs; ``reuse``: (knots, search score) of the method it follows. A
-        generator: it yields the reported figure's measure (see :func:`solve_steps`)."""
+        generator that asks for its measures (see :func:`solve_steps`)."""
         chosen, label, searched_below = None, placement, False
         if reuse is not None:
             first = yield from self.trial_steps(reuse[0])
@@ -213,8 +214,8 @@ class _KnotSearch(StepSearch, CountSearch):
                 chosen = even
         if chosen.score > 1.0 and self.best is not None and self.best.score < chosen.score:
             chosen = self.best
-        # the methods that follow this one start from the chosen knots (while the reported
-        # figures of all are measured together; a re-placement below comes after them)
+        # the methods that follow this one start from the chosen knots now, while the
+        # reported figures wait to be measured together (a re-placement below comes after)
         self.ref.chosen[self.method.name] = (chosen.s, chosen.score)
         # the reported figure: a denser, more refined check of the chosen knots
         final = yield from self.trial_steps(chosen.s, REPORT_SAMPLES, final=True)
