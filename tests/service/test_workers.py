@@ -316,14 +316,18 @@ def test_a_call_whose_replica_is_killed_before_it_answered_is_retried_on_another
                                                          ("grpc.enable_retries", 1)])
         grpc.channel_ready_future(channel).result(timeout=30)
         stub = pb_grpc.TrajectoryServiceStub(channel)
-        busy = records[0]["worker_pids"][0]
-        idle_ticks = _cpu_ticks(busy)
+        workers = [r["worker_pids"][0] for r in records]
+        idle_ticks = [_cpu_ticks(w) for w in workers]
         calls = [stub.Plan.future(request, timeout=full * 20 + 60) for _ in range(4)]
-        # round_robin put two calls on each replica's single worker: kill replica 0 while
-        # its first call is still solving (nothing of it has been answered)
-        assert wait_until(lambda: _cpu_ticks(busy) > idle_ticks + 10, timeout=30)
+        # round_robin spreads the calls over the replicas it has connected to (both, or the
+        # first one ready): kill a replica while its worker is still solving its first call
+        # (nothing of it has been answered)
+        assert wait_until(lambda: any(_cpu_ticks(w) > t + 10
+                                      for w, t in zip(workers, idle_ticks, strict=True)),
+                          timeout=30)
+        victim = next(i for i in range(2) if _cpu_ticks(workers[i]) > idle_ticks[i] + 10)
         time.sleep(0.2 * full)
-        procs[0].kill()
+        procs[victim].kill()
         results = [c.result() for c in calls]
         assert all(r.results for r in results)
         channel.close()
