@@ -5,9 +5,9 @@ On a Cartesian request (``problem.cartesian``, the prepared
 :func:`solvers.cartesian.knot_search.solve_steps`, which chooses its knots and measures its
 deviation: the methods run their knot searches side by side, and what they ask to be
 measured in a round is measured together, the reported figures of all (the densest, most
-refined measures) in one last batch (:func:`solvers.cartesian.deviation.run_together`: one
-evaluation of the error channels per refinement round for every method, rather than one per
-method and trial).
+refined measures) in one last batch (:func:`solvers.cartesian.together.run_together`:
+one evaluation of the error channels per refinement round for every method, rather than one
+per method and trial).
 
 One method failing never fails the others: a :class:`SolverError` or an unexpected exception
 becomes that method's FAILED result. Only :class:`Cancelled` (deadline, cancellation) stops
@@ -25,8 +25,7 @@ from typing import Any
 import numpy as np
 
 from solvers import checks
-from solvers.cartesian import deviation as dev
-from solvers.cartesian import knot_search
+from solvers.cartesian import knot_search, together
 from solvers.methods import METHODS, Method
 from solvers.problem import Cancelled, Problem, SolverError
 from solvers.result import CartesianDeviation, MethodResult
@@ -50,8 +49,8 @@ def run_method(method: Method, problem: Problem) -> MethodResult:
     """Solve one method and check its output. Raises only :class:`Cancelled`."""
     steps = method_steps(method, problem)
     if problem.cartesian is None:  # nothing to measure: it returns at once
-        return dev.measured_now(None, steps)
-    return dev.measured_now(problem.cartesian.checker, steps)
+        return together.measured_now(None, steps)
+    return together.measured_now(problem.cartesian.checker, steps)
 
 
 def method_steps(method: Method, problem: Problem):
@@ -135,6 +134,6 @@ def plan(problem: Problem, methods: Sequence[str] = (),
         merged = {**method.option_defaults(), **dict(options.get(name, {}))}
         steps.append(method_steps(method, replace(problem, options=merged)))
     if problem.cartesian is None:
-        return [dev.measured_now(None, s) for s in steps]
+        return [together.measured_now(None, s) for s in steps]
     # the knot searches run side by side, their measures made together
-    return dev.run_together(problem.cartesian.checker, steps)
+    return together.run_together(problem.cartesian.checker, steps)

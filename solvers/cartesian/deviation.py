@@ -23,20 +23,17 @@ a phase switch of the time law, or a jump) is reported as a Lipschitz bound on i
 rather than as its best sample.
 
 :func:`measure_many` measures several trajectories in one pass (each gets the figures it
-gets alone); :func:`run_together` runs the methods' searches, generators that ask for their
-measures, side by side and measures what they ask for in each round together.
+gets alone); :mod:`solvers.cartesian.together` runs the methods' searches side by side and
+measures what they ask for with it.
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Generator
 from dataclasses import dataclass
 
 import numpy as np
 
 from solvers.cartesian.checker import PATH_ORI, PATH_POS, SPEED, TIME_ORI, TIME_POS, Checker
-from solvers.problem import Cancelled
 
 #: refinement rounds of every local maximum (search / reported figure)
 REFINE_ROUNDS = 1
@@ -299,83 +296,6 @@ def measure_many(checker: Checker, jobs: list[Job], settings: Settings) -> list[
                            float(mine[:, TIME_ORI].max()), float(mine[:, SPEED].max()),
                            int(count[j])))
     return out
-
-
-def measured_now(checker: Checker, steps: Generator):
-    """Run ``steps``, a generator yielding (job, settings) measure requests and sent
-    (Measure, seconds the measure took), measuring each request at once; its return value."""
-    reply = None
-    while True:
-        try:
-            request = steps.send(reply)
-        except StopIteration as done:
-            return done.value
-        if request is None:  # it waits for another generator: there is none here
-            raise RuntimeError("a measure generator waits with nothing else running")
-        start = time.perf_counter()
-        m = measure_many(checker, [request[0]], request[1])[0]
-        reply = (m, time.perf_counter() - start)
-
-
-def run_together(checker: Checker, steps: list[Generator]) -> list:
-    """Run the generators of :func:`measured_now` side by side, in rounds: in each, the
-    requests they asked for (grouped by settings) are measured together, each generator is
-    sent its Measure and its share of the time (by samples) and runs on to its next request,
-    until all have returned; their return values, in order. Requests for a reported figure
-    (``Settings.bound``) wait until no other request is left, and are measured together. A
-    generator may yield None: it waits for another one (it is sent None after the others of
-    the round). A request whose
-    batch raises is measured alone, and what its measure raises is thrown into its
-    generator; Cancelled (the deadline) goes through."""
-    results: list = [None] * len(steps)
-    pending: dict[int, tuple[Job, Settings] | None] = {}
-
-    def advance(i: int, send=None, throw: BaseException | None = None) -> None:
-        try:
-            pending[i] = steps[i].throw(throw) if throw is not None else steps[i].send(send)
-        except StopIteration as done:
-            results[i] = done.value
-
-    for i in range(len(steps)):
-        advance(i)
-    while pending:
-        asked, pending = pending, {}
-        real = {i: r for i, r in asked.items() if r is not None}
-        if not real:
-            raise RuntimeError("every measure generator waits for another one")
-        # the reported figures (bounded, the costliest) wait until only they are left, so
-        # that they are measured in one batch
-        now = {i: r for i, r in real.items() if not r[1].bound} or real
-        pending.update({i: r for i, r in real.items() if i not in now})
-        groups: dict[Settings, list[int]] = {}
-        for i, (_, settings) in now.items():
-            groups.setdefault(settings, []).append(i)
-        for settings, members in groups.items():
-            start = time.perf_counter()
-            try:
-                found = measure_many(checker, [asked[i][0] for i in members], settings)
-            except Cancelled:
-                raise
-            except Exception:  # noqa: BLE001 - each measured alone below: its own error
-                for i in members:
-                    start = time.perf_counter()
-                    try:
-                        m = measure_many(checker, [asked[i][0]], settings)[0]
-                    except Cancelled:
-                        raise
-                    except Exception as err:  # noqa: BLE001 - that method's failure
-                        advance(i, throw=err)
-                        continue
-                    advance(i, (m, time.perf_counter() - start))
-                continue
-            took = time.perf_counter() - start
-            total = max(sum(m.samples for m in found), 1)
-            for i, m in zip(members, found, strict=True):
-                advance(i, (m, took * m.samples / total))
-        for i, request in asked.items():
-            if request is None:
-                advance(i)
-    return results
 
 
 def _unconverged_bound(a, b, c, fa, fb, fc, live):

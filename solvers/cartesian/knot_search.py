@@ -41,6 +41,7 @@ import numpy as np
 
 from solvers.cartesian import deviation as dev
 from solvers.cartesian import knot_trials as trials
+from solvers.cartesian import together
 from solvers.cartesian.knot_counts import CountSearch
 from solvers.cartesian.knot_steps import StepSearch
 from solvers.cartesian.knot_trials import (
@@ -69,13 +70,13 @@ STEP_AIM = 0.8
 
 def solve(method: Method, problem: Problem) -> tuple[Solution, CartesianDeviation]:
     """Choose knots for ``method`` on the Cartesian request of ``problem``, run it, measure."""
-    return dev.measured_now(problem.cartesian.checker, solve_steps(method, problem))
+    return together.measured_now(problem.cartesian.checker, solve_steps(method, problem))
 
 
 def solve_steps(method: Method, problem: Problem):
     """:func:`solve` as a generator: it yields every measure the search asks for, a (job,
     settings), and is sent (Measure, seconds), so that the requests of all methods of a
-    Plan can be measured together (:func:`solvers.cartesian.deviation.run_together`); it
+    Plan can be measured together (:func:`solvers.cartesian.together.run_together`); it
     yields None while it waits for the knots of the method it follows; returns (Solution,
     CartesianDeviation)."""
     ref: CartesianReference = problem.cartesian

@@ -186,7 +186,7 @@ class KnotTrials:
     def _asked(self, request):
         """Ask for a measure: yield ``request`` (job, settings), be sent (Measure, seconds)
         when it is made, and return that. The methods of a Plan ask side by side and their
-        requests are measured together (:func:`solvers.cartesian.deviation.run_together`):
+        requests are measured together (:func:`solvers.cartesian.together.run_together`):
         the time spent waiting for the other methods is not this search's budget."""
         asked = time.perf_counter()
         reply = yield request

@@ -17,7 +17,7 @@ import pytest
 from scipy.interpolate import PPoly
 
 from solvers.cartesian import deviation as dev
-from solvers.cartesian import knot_search, knot_trials
+from solvers.cartesian import knot_search, knot_trials, together
 from solvers.cartesian.checker import Checker, PoseErrors
 from solvers.cartesian.paths import Path, Waypoint
 from solvers.cartesian.reference import REPORT_SAMPLES, prepare
@@ -349,12 +349,12 @@ def test_trajectories_measured_together_get_the_figures_worked_by_hand():
     speed = np.hypot(0.5, 2 * np.pi * c / h)
     assert mb.speed_deviation == pytest.approx((speed - 0.5) / 0.5, rel=1e-6)
     # and each is what it gets measured alone (the batch shares only the evaluations)
-    for job, together in zip(jobs, (ma, mb), strict=True):
+    for job, batched in zip(jobs, (ma, mb), strict=True):
         alone = dev.measure_many(checker, [job], settings)[0]
-        assert together.max_position == alone.max_position
-        assert together.speed_deviation == pytest.approx(alone.speed_deviation, rel=1e-12)
-        assert together.samples == alone.samples
-        np.testing.assert_array_equal(together.interval_position, alone.interval_position)
+        assert batched.max_position == alone.max_position
+        assert batched.speed_deviation == pytest.approx(alone.speed_deviation, rel=1e-12)
+        assert batched.samples == alone.samples
+        np.testing.assert_array_equal(batched.interval_position, alone.interval_position)
 
 
 class _Broken:
@@ -383,14 +383,14 @@ def test_a_measure_that_raises_fails_only_the_generator_that_asked_for_it():
     good = dev.Job(_on_the_law_with_a_ripple(T, c, h), knots, knots / T, per_interval=7)
     bad = dev.Job(_Broken(ValueError("no such trajectory")), knots, knots / T, per_interval=7)
     settings = dev.Settings(rounds=dev.REPORT_REFINE_ROUNDS)
-    out = dev.run_together(_checker(T), [_asks(good, settings), _asks(bad, settings),
+    out = together.run_together(_checker(T), [_asks(good, settings), _asks(bad, settings),
                                          _asks(good, settings)])
     assert out[0] == pytest.approx(c, rel=1e-6) and out[2] == out[0]
     assert out[1] == "failed: no such trajectory"
     # the deadline stops them all
     late = dev.Job(_Broken(Cancelled("deadline")), knots, knots / T, per_interval=7)
     with pytest.raises(Cancelled):
-        dev.run_together(_checker(T), [_asks(good, settings), _asks(late, settings)])
+        together.run_together(_checker(T), [_asks(good, settings), _asks(late, settings)])
 
 
 def test_methods_planned_together_get_what_each_gets_run_in_turn():
