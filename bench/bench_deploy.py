@@ -273,13 +273,8 @@ def replica_report(replicas: list[Replica], faults: Faults, failed_ids: set[str]
 
 
 def _ts(iso: str) -> float:
-    """Seconds since the epoch of a log line's ``ts`` (UTC, ms)."""
-    base, ms = iso.rstrip("Z").split(".")
-    return calendar.timegm(time.strptime(base, "%Y-%m-%dT%H:%M:%S")) + int(ms) / 1e3
-
-
-def _ghz_ts(iso: str) -> float:
-    """Seconds since the epoch of a ghz detail's ``timestamp`` (UTC, up to ns)."""
+    """Seconds since the epoch of an ISO time in UTC: a log line's ``ts`` (ms) or a ghz
+    detail's ``timestamp`` (up to ns)."""
     base, _, frac = iso.rstrip("Z").partition(".")
     return calendar.timegm(time.strptime(base, "%Y-%m-%dT%H:%M:%S")) + float(f"0.{frac or 0}")
 
@@ -297,7 +292,7 @@ def refused_at_reload(details: list[dict], reload_at: float | None) -> dict:
     before a byte of it reaches nginx (so nginx's access log has no line for it). A client
     that retries UNAVAILABLE, as ``IsochronClient`` does, sends it again."""
     refused = [d for d in details if NOT_SENT in (d.get("error") or "")]
-    after = [round(_ghz_ts(d["timestamp"]) - reload_at, 4) for d in refused] if reload_at else []
+    after = [round(_ts(d["timestamp"]) - reload_at, 4) for d in refused] if reload_at else []
     return {"count": len(refused), "s_after_reload": after}
 
 

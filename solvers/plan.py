@@ -47,10 +47,12 @@ def applicable(method: Method, problem: Problem) -> str | None:
 
 def run_method(method: Method, problem: Problem) -> MethodResult:
     """Solve one method and check its output. Raises only :class:`Cancelled`."""
-    steps = method_steps(method, problem)
-    if problem.cartesian is None:  # nothing to measure: it returns at once
-        return together.measured_now(None, steps)
-    return together.measured_now(problem.cartesian.checker, steps)
+    return together.measured_now(_checker(problem), method_steps(method, problem))
+
+
+def _checker(problem: Problem):
+    """The Cartesian request's dense check; None in joint space (nothing is measured)."""
+    return None if problem.cartesian is None else problem.cartesian.checker
 
 
 def method_steps(method: Method, problem: Problem):
@@ -133,7 +135,5 @@ def plan(problem: Problem, methods: Sequence[str] = (),
         method = METHODS[name]
         merged = {**method.option_defaults(), **dict(options.get(name, {}))}
         steps.append(method_steps(method, replace(problem, options=merged)))
-    if problem.cartesian is None:
-        return [together.measured_now(None, s) for s in steps]
-    # the knot searches run side by side, their measures made together
-    return together.run_together(problem.cartesian.checker, steps)
+    # the knot searches of a Cartesian request run side by side, their measures made together
+    return together.run_together(_checker(problem), steps)

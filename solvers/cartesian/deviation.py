@@ -90,12 +90,6 @@ class Measure:
         return cls(inf, inf, inf, np.inf, np.inf, 0.0, np.inf, np.inf, np.inf, 0)
 
 
-def interval_times(knot_t: np.ndarray, per_interval: int) -> np.ndarray:
-    """(k - 1, per_interval + 1) sample times, both ends of every interval included."""
-    frac = np.linspace(0.0, 1.0, per_interval + 1)
-    return knot_t[:-1, None] + frac[None, :] * np.diff(knot_t)[:, None]
-
-
 @dataclass(frozen=True)
 class Job:
     """One trajectory to measure (the arguments of :func:`measure`)."""
@@ -165,15 +159,14 @@ def measure_many(checker: Checker, jobs: list[Job], settings: Settings) -> list[
     first = np.concatenate([[0], np.cumsum(counts)])  # each job's first interval
     n_int = int(first[-1])
     job_of = np.repeat(np.arange(len(jobs)), counts)  # per interval (grouped by job)
-    t_start = np.concatenate([kt[w] for kt, w in zip(knots_t, which, strict=True)])
-    t_end = np.concatenate([kt[w + 1] for kt, w in zip(knots_t, which, strict=True)])
-    s_start = np.concatenate([ks[w] for ks, w in zip(knots_s, which, strict=True)])
-    s_end = np.concatenate([ks[w + 1] for ks, w in zip(knots_s, which, strict=True)])
+
+    def at(knots, shift):  # every job's knot ``interval + shift`` (clipped), per interval
+        return np.concatenate([k[np.clip(w + shift, 0, len(k) - 1)]
+                               for k, w in zip(knots, which, strict=True)])
+
+    t_start, t_end, s_start, s_end = at(knots_t, 0), at(knots_t, 1), at(knots_s, 0), at(knots_s, 1)
     # the nearest-point neighbourhood: the knot interval and its two neighbours
-    lo_s = np.concatenate([ks[np.maximum(w - 1, 0)] for ks, w in zip(knots_s, which,
-                                                                      strict=True)])
-    hi_s = np.concatenate([ks[np.minimum(w + 2, len(ks) - 1)]
-                           for ks, w in zip(knots_s, which, strict=True)])
+    lo_s, hi_s = at(knots_s, -1), at(knots_s, 2)
     offsets = np.array([float(j.offset) for j in jobs])
     same = np.array([bool(j.same_parameter) for j in jobs])
     trajs = [j.traj for j in jobs]
@@ -185,8 +178,7 @@ def measure_many(checker: Checker, jobs: list[Job], settings: Settings) -> list[
     for j, mj in enumerate(per_job):
         frac[j, :mj] = np.linspace(0.0, 1.0, mj)
     grid = t_start[:, None] + frac[job_of] * (t_end - t_start)[:, None]  # (intervals, m)
-    valid = np.arange(m)[None, :] < per_job[job_of][:, None]
-    padded = not valid.all()
+    valid = (np.arange(m)[None, :] < per_job[job_of][:, None]).ravel()
 
     def guess(tt, gi):
         jb = job_of[gi]
@@ -205,15 +197,11 @@ def measure_many(checker: Checker, jobs: list[Job], settings: Settings) -> list[
 
     channels = SPEED + 1 if settings.speed else (TIME_ORI + 1 if settings.timing
                                                  else PATH_ORI + 1)
-    owner = np.repeat(np.arange(n_int), m)
-    if padded:
-        vals_v, sig_v = evaluate(grid[valid], owner[valid.ravel()])
-        vals = np.full((n_int * m, vals_v.shape[1]), -np.inf)
-        vals[valid.ravel()] = vals_v
-        sig = np.zeros(n_int * m)
-        sig[valid.ravel()] = sig_v
-    else:
-        vals, sig = evaluate(grid.ravel(), owner)
+    vals_v, sig_v = evaluate(grid.ravel()[valid], np.repeat(np.arange(n_int), m)[valid])
+    vals = np.full((n_int * m, vals_v.shape[1]), -np.inf)  # padding: never a maximum
+    vals[valid] = vals_v
+    sig = np.zeros(n_int * m)
+    sig[valid] = sig_v
     count = counts * per_job  # samples per job
     n_ch = vals.shape[1]
     best = vals.copy()  # per sample, per channel: best value of its refinement
