@@ -79,7 +79,7 @@ class Call:
         self.fields: dict = {}
         self.done = False
         self._headers_sent = False
-        metrics.IN_FLIGHT.labels(rpc).inc()
+        metrics.in_flight(rpc).inc()
 
     def send_headers(self) -> None:
         """Response headers (with ``x-request-id``), once, just before the answer."""
@@ -93,7 +93,7 @@ class Call:
             return
         self.done = True
         elapsed = time.perf_counter() - self.start
-        metrics.IN_FLIGHT.labels(self.rpc).dec()
+        metrics.in_flight(self.rpc).dec()
         metrics.observe_rpc(self.rpc, code, elapsed)
         if log.isEnabledFor(level):
             fields = {"request_id": self.request_id, "rpc": self.rpc, "code": code,

@@ -1,10 +1,11 @@
 """The solver work of one call, as a worker process runs it (:mod:`service.workers`).
 
-Each job takes the request's wire bytes (the front end has validated the request already;
-validating again here is cheap and keeps the worker's input plain bytes), the server
-configuration and a :class:`solvers.problem.Deadline` built from the time the call has left,
-and gives back plain data: wire bytes of the answer and the per-method figures the front
-end counts in its metrics. Nothing here knows about processes or gRPC contexts.
+Each job takes a :class:`solvers.problem.Deadline` built from the time the call has left,
+the server configuration (the pool's shared argument, sent to a worker once) and the
+request's wire bytes (the front end has validated the request already; validating again here
+is cheap and keeps the worker's input plain bytes), and gives back plain data: wire bytes
+of the answer and the per-method figures the front end counts in its metrics. Nothing here
+knows about processes or gRPC contexts.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ def _solve(inp: validate.PlanInput, deadline: Deadline, methods=None):
     return results, shared, stats
 
 
-def plan(deadline: Deadline, request: bytes, config: ServerConfig,
+def plan(deadline: Deadline, config: ServerConfig, request: bytes,
          request_id: str) -> tuple[bytes, list[MethodStat]]:
     """A Plan: the PlanResponse wire bytes (RESOURCE_EXHAUSTED over the response cap)."""
     req = pb.PlanRequest.FromString(request)
@@ -54,7 +55,7 @@ def plan(deadline: Deadline, request: bytes, config: ServerConfig,
     return response, stats
 
 
-def sample_solve(deadline: Deadline, request: bytes, config: ServerConfig):
+def sample_solve(deadline: Deadline, config: ServerConfig, request: bytes):
     """The one method of a Sample request (re-solving form), solved.
 
     Returns the MethodResult wire bytes without its trajectory, the trajectory's arrays

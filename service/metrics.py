@@ -43,9 +43,34 @@ WORKER_RESTARTS = Counter("isochron_worker_restarts", "Solver workers replaced, 
                           ["reason"])
 
 
+#: the labelled children already looked up (``labels()`` takes a lock and builds its key
+#: on every call; a Plan counts a dozen of them)
+_CHILDREN: dict[tuple, tuple] = {}
+
+
+def _children(kind: str, *labels: str) -> tuple:
+    key = (kind, *labels)
+    found = _CHILDREN.get(key)
+    if found is None:
+        if kind == "rpc":
+            found = (RPCS.labels(*labels), RPC_LATENCY.labels(*labels))
+        elif kind == "in_flight":
+            found = (IN_FLIGHT.labels(*labels),)
+        else:
+            found = (METHOD_RESULTS.labels(*labels), METHOD_SECONDS.labels(labels[0]))
+        found = _CHILDREN.setdefault(key, found)
+    return found
+
+
+def in_flight(rpc: str):
+    """The ``isochron_rpc_in_flight`` gauge of ``rpc``."""
+    return _children("in_flight", rpc)[0]
+
+
 def observe_rpc(rpc: str, code: str, seconds: float) -> None:
-    RPCS.labels(rpc, code).inc()
-    RPC_LATENCY.labels(rpc, code).observe(seconds)
+    count, latency = _children("rpc", rpc, code)
+    count.inc()
+    latency.observe(seconds)
 
 
 @contextmanager
@@ -61,8 +86,9 @@ def counted(rpc: str, context) -> Iterator[None]:
 
 
 def observe_method(method: str, status: str, reason: str, seconds: float) -> None:
-    METHOD_RESULTS.labels(method, status, reason or "").inc()
-    METHOD_SECONDS.labels(method).observe(seconds)
+    count, solve = _children("method", method, status, reason or "")
+    count.inc()
+    solve.observe(seconds)
 
 
 def start(port: int, host: str = "[::]"):

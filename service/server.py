@@ -163,8 +163,8 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
         inp = validate.validate_plan(request, self.config)  # bad input: no slot, no worker
         call.fields["waypoints"] = len(inp.positions) if inp.positions is not None else 0
         with self.admission.slot():
-            body, stats = self._solve("plan", (request.SerializeToString(), self.config,
-                                               call.request_id), context, call)
+            body, stats = self._solve("plan", (request.SerializeToString(), call.request_id),
+                                      context, call)
         self._count_methods(stats)
         call.fields["methods"] = [s[0] for s in stats]
         call.fields["response_bytes"] = len(body)
@@ -180,7 +180,7 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
         call.fields["method"] = s.method
         with self.admission.slot():
             encoded, arrays, stats = self._solve(
-                "sample_solve", (request.SerializeToString(), self.config), context, call)
+                "sample_solve", (request.SerializeToString(),), context, call)
             self._count_methods(stats)
             result = pb.MethodResult.FromString(encoded)
             yield from sampling.stream(Trajectory(*arrays), result, list(s.plan.joint_names),
@@ -288,7 +288,8 @@ def create_server(address: str = "[::]:0",
     """
     config = config or ServerConfig()
     credentials = _server_credentials(config)
-    pool = workers.WorkerPool(config.solver_workers, config.worker_memory_mb * 1024 * 1024)
+    pool = workers.WorkerPool(config.solver_workers, config.worker_memory_mb * 1024 * 1024,
+                              shared=(config,))
     # every solver call in flight holds a thread; the fast calls keep FAST_THREADS of their
     # own, so health and listing never wait behind solves
     threads = (config.max_concurrent_rpcs or 64) + FAST_THREADS

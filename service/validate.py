@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from itertools import chain
 
 import grpc
 import numpy as np
@@ -293,6 +294,43 @@ def _times(bad: _Collector, points, prefix: str) -> np.ndarray | None:
     return times
 
 
+def _joint_points(bad: _Collector, points, dof: int, path: str):
+    """The waypoints' positions (n, dof), velocities (NaN where a point gives none) and
+    whether any point gives velocities. A request whose rows all have ``dof`` finite values
+    is read in one pass; otherwise every row is read and each bad one reported with its
+    path."""
+    n = len(points)
+    given = [i for i, p in enumerate(points) if len(p.velocities)]
+    if all(len(p.positions) == dof for p in points) and all(
+            len(points[i].velocities) == dof for i in given):
+        positions = np.fromiter(chain.from_iterable(p.positions for p in points), float,
+                                n * dof).reshape(n, dof)
+        rows = np.fromiter(chain.from_iterable(points[i].velocities for i in given), float,
+                           len(given) * dof).reshape(len(given), dof)
+        if np.isfinite(positions).all() and np.isfinite(rows).all():
+            velocities = np.full((n, dof), np.nan)
+            velocities[given] = rows
+            return positions, velocities, bool(given)
+    positions = np.zeros((n, dof))
+    velocities = np.full((n, dof), np.nan)
+    any_velocity = False
+    for i, p in enumerate(points):
+        ppath = f"{path}.points[{i}]"
+        if len(p.positions) != dof:
+            bad.add(errors.JOINT_COUNT_MISMATCH, f"{ppath}.positions",
+                    f"{len(p.positions)} positions for {dof} joints")
+        else:
+            positions[i] = _finite(bad, p.positions, f"{ppath}.positions")
+        if len(p.velocities):
+            any_velocity = True
+            if len(p.velocities) != dof:
+                bad.add(errors.JOINT_COUNT_MISMATCH, f"{ppath}.velocities",
+                        f"{len(p.velocities)} velocities for {dof} joints")
+            else:
+                velocities[i] = _finite(bad, p.velocities, f"{ppath}.velocities")
+    return positions, velocities, any_velocity
+
+
 def _joint_motion(bad: _Collector, wp: pb.JointWaypoints, robot, config: ServerConfig,
                   prefix: str):
     path = f"{prefix}joint_waypoints"
@@ -312,23 +350,7 @@ def _joint_motion(bad: _Collector, wp: pb.JointWaypoints, robot, config: ServerC
         raise errors.invalid(errors.REQUEST_TOO_LARGE, f"{path}.points",
                              f"{n} waypoints is over the cap of {config.max_waypoints}")
     _joint_order(bad, names, robot, f"{path}.joint_names")
-    positions = np.zeros((n, dof))
-    velocities = np.full((n, dof), np.nan)
-    any_velocity = False
-    for i, p in enumerate(wp.points):
-        ppath = f"{path}.points[{i}]"
-        if len(p.positions) != dof:
-            bad.add(errors.JOINT_COUNT_MISMATCH, f"{ppath}.positions",
-                    f"{len(p.positions)} positions for {dof} joints")
-        else:
-            positions[i] = _finite(bad, p.positions, f"{ppath}.positions")
-        if len(p.velocities):
-            any_velocity = True
-            if len(p.velocities) != dof:
-                bad.add(errors.JOINT_COUNT_MISMATCH, f"{ppath}.velocities",
-                        f"{len(p.velocities)} velocities for {dof} joints")
-            else:
-                velocities[i] = _finite(bad, p.velocities, f"{ppath}.velocities")
+    positions, velocities, any_velocity = _joint_points(bad, wp.points, dof, path)
     times = _times(bad, wp.points, f"{path}.points")
     # non-finite values are INVALID_NUMBER already: reported once
     huge = np.argwhere(np.isfinite(positions) & (np.abs(positions) > config.max_abs_position))

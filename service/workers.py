@@ -113,8 +113,10 @@ def _watch_parent(parent: int) -> None:
         time.sleep(0.25)
 
 
-def _worker_main(conn, cancel, parent: int) -> None:  # pragma: no cover - in the child
-    """Loop of a worker process: receive a job, run it, send back the outcome."""
+def _worker_main(conn, cancel, parent: int,
+                 shared: tuple) -> None:  # pragma: no cover - in the child
+    """Loop of a worker process: receive a job, run it with ``shared`` (the arguments every
+    job gets, sent once at the start), send back the outcome."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     with contextlib.suppress(OSError):  # the front end (health, listing) wins the CPU
@@ -137,7 +139,7 @@ def _worker_main(conn, cancel, parent: int) -> None:  # pragma: no cover - in th
         deadline = Deadline(expires_at=expires,
                             is_cancelled=lambda job_id=job_id: cancel.value == job_id)
         try:
-            out = ("ok", getattr(jobs, name)(deadline, *args))
+            out = ("ok", getattr(jobs, name)(deadline, *shared, *args))
         except errors.ServiceError as err:
             out = ("error", errors.to_tuple(err))
         except SolverCancelled:
@@ -152,11 +154,12 @@ def _worker_main(conn, cancel, parent: int) -> None:  # pragma: no cover - in th
 
 # --------------------------------------------------------------------------- front end side
 class _Worker:
-    def __init__(self, index: int) -> None:
+    def __init__(self, index: int, shared: tuple) -> None:
         self.index = index
         self.conn, child = _CTX.Pipe(duplex=True)
         self.cancel = _CTX.RawValue("q", 0)
-        self.proc = _CTX.Process(target=_worker_main, args=(child, self.cancel, os.getpid()),
+        self.proc = _CTX.Process(target=_worker_main,
+                                 args=(child, self.cancel, os.getpid(), shared),
                                  name=f"isochron-worker-{index}", daemon=True)
         self.proc.start()
         child.close()
@@ -225,12 +228,15 @@ class WorkerPool:
     """``size`` solver worker processes; :meth:`run` runs one job in an idle one.
 
     ``memory_cap``: resident bytes a worker may reach during a job (0 = no cap).
+    ``shared``: the arguments every job gets after its deadline (the server configuration),
+    sent to each worker once when it starts rather than with every job.
     Raises RuntimeError at construction if a worker does not start.
     """
 
-    def __init__(self, size: int, memory_cap: int = 0) -> None:
+    def __init__(self, size: int, memory_cap: int = 0, shared: tuple = ()) -> None:
         self.size = size
         self.memory_cap = memory_cap
+        self._shared = shared
         self._cond = threading.Condition()
         self._idle: list[_Worker] = []
         self._busy: set[_Worker] = set()
@@ -240,7 +246,7 @@ class WorkerPool:
         self._waiting = 0
         for name in WORKER_THREADS_ENV:  # inherited by the spawned workers
             os.environ.setdefault(name, "1")
-        started = [_Worker(i) for i in range(size)]
+        started = [_Worker(i, shared) for i in range(size)]
         failed = [w for w in started if not w.wait_ready(START_TIMEOUT_S)]
         if failed:
             for w in started:
@@ -281,7 +287,7 @@ class WorkerPool:
     def _start_one(self, index: int) -> None:
         delay = 0.5
         while True:
-            worker = _Worker(index)
+            worker = _Worker(index, self._shared)
             ok = worker.wait_ready(START_TIMEOUT_S)
             with self._cond:
                 if ok and not self._closed:
@@ -335,7 +341,7 @@ class WorkerPool:
 
     # ---------------------------------------------------------------- the call
     def run(self, name: str, args: tuple, budget: Budget):
-        """Run ``service.jobs.<name>(deadline, *args)`` in a worker; its result.
+        """Run ``service.jobs.<name>(deadline, *shared, *args)`` in a worker; its result.
 
         Raises a :class:`PoolError` subclass for every way it can fail (see the module).
         """
