@@ -17,6 +17,7 @@ except times to the nanosecond of ``google.protobuf.Duration``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import grpc
 import numpy as np
@@ -32,6 +33,8 @@ from service.wire import (
     encode_trajectory_bytes,
     field,
     joint_check_bytes,
+    number_field,
+    string_field,
     varint,
 )
 from solvers import plan as solver_plan
@@ -152,21 +155,15 @@ MAX_DURATION_S = 315_576_000_000.0
 
 
 def representable(result: solver_plan.MethodResult) -> solver_plan.MethodResult:
-    """``result``, or -- when its trajectory cannot travel (non-finite breakpoints or
-    coefficients, or a duration beyond :data:`MAX_DURATION_S`) -- that method's FAILED result
-    ``TRAJECTORY_OUT_OF_RANGE`` saying why. The other methods' results are unaffected."""
+    """``result``, or -- when its trajectory cannot travel (a duration beyond
+    :data:`MAX_DURATION_S`) -- that method's FAILED result ``TRAJECTORY_OUT_OF_RANGE`` saying
+    why. The other methods' results are unaffected. (A trajectory with non-finite
+    breakpoints or coefficients never gets here: the plan fails it as NUMERICAL_ERROR.)"""
     traj = result.trajectory
-    if not result.ok or traj is None:
+    if not result.ok or traj is None or traj.duration <= MAX_DURATION_S:
         return result
-    parts = [traj.breaks, traj.poly] + ([traj.harmonic] if traj.harmonic is not None else [])
-    problem = ""
-    if not all(np.all(np.isfinite(np.asarray(p, dtype=float))) for p in parts):
-        problem = "its trajectory has non-finite breakpoints or coefficients"
-    elif not traj.duration <= MAX_DURATION_S:
-        problem = (f"its duration {traj.duration:.6g} s exceeds the {MAX_DURATION_S:.6g} s a "
-                   "Duration can hold")
-    if not problem:
-        return result
+    problem = (f"its duration {traj.duration:.6g} s exceeds the {MAX_DURATION_S:.6g} s a "
+               "Duration can hold")
     return dataclasses.replace(
         result, status="FAILED", reason=errors.TRAJECTORY_OUT_OF_RANGE, solution=None,
         joint_checks=[], cartesian_deviation=None,
@@ -191,9 +188,10 @@ def encode_result_bytes(result: solver_plan.MethodResult, joint_names, *,
     :func:`encode_trajectory_bytes`, the durations (6, 13), joint checks (7) and
     diagnostics (12) from :mod:`service.wire`, 8-11 from a second message; no trajectory,
     check or diagnostic message is built."""
-    head = pb.MethodResult(
-        method=result.method, status=_STATUS.get(result.status, pb.METHOD_STATUS_FAILED),
-        reason=result.reason or "", message=result.message or "").SerializeToString()
+    head = b"".join((  # method, status, reason, message
+        string_field(b"\x0a", result.method),
+        number_field(b"\x10", _STATUS.get(result.status, pb.METHOD_STATUS_FAILED)),
+        string_field(b"\x1a", result.reason or ""), string_field(b"\x22", result.message or "")))
     solve_time = field(b"\x6a", duration_bytes(_nanoseconds(result.solve_time)))
     traj = result.trajectory
     if not (result.ok and traj is not None):
@@ -204,29 +202,33 @@ def encode_result_bytes(result: solver_plan.MethodResult, joint_names, *,
     parts.append(field(b"\x32", duration_bytes(_nanoseconds(traj.duration))))  # duration
     parts += [field(b"\x3a", joint_check_bytes(name, check))  # joint_checks
               for name, check in zip(joint_names, result.joint_checks, strict=True)]
-    middle = pb.MethodResult(
-        limits_ok=bool(result.limits_ok),
-        continuity=_CONTINUITY.get(result.continuity, pb.CONTINUITY_UNSPECIFIED),
-        passes_through_waypoints=bool(result.passes_through_waypoints))
+    parts += (  # limits_ok, continuity, passes_through_waypoints
+        number_field(b"\x40", bool(result.limits_ok)),
+        number_field(b"\x48", _CONTINUITY.get(result.continuity, pb.CONTINUITY_UNSPECIFIED)),
+        number_field(b"\x50", bool(result.passes_through_waypoints)))
     dev = result.cartesian_deviation
     if dev is not None:
-        middle.cartesian_deviation.CopyFrom(pb.CartesianDeviation(
+        parts.append(field(b"\x5a", pb.CartesianDeviation(
             max_position_error=float(dev.max_position_error),
             max_orientation_error=float(dev.max_orientation_error),
             within_tolerance=bool(dev.within_tolerance), knot_count=int(dev.knot_count),
             path_parameter_of_max=float(dev.path_parameter_of_max),
             max_timing_position_error=float(dev.timing_position_error),
             max_timing_orientation_error=float(dev.timing_orientation_error),
-            max_speed_deviation=float(dev.speed_deviation)))
-    parts.append(middle.SerializeToString())
+            max_speed_deviation=float(dev.speed_deviation)).SerializeToString()))
     parts += [field(b"\x62", encode_diagnostic_bytes(d)) for d in result.diagnostics]
     if sample_period is not None:
         parts.append(field(b"\x62", diagnostic_bytes(
             "sample_count", "", np.array([float(_sample_count(traj, sample_period))]),
-            f"samples at the {sample_period * 1e3:g} ms controller period, first at t = 0, "
-            "last at the end")))
+            _sample_count_text(sample_period))))
     parts.append(solve_time)
     return b"".join(parts)
+
+
+@functools.lru_cache(maxsize=16)
+def _sample_count_text(period: float) -> str:
+    return (f"samples at the {period * 1e3:g} ms controller period, first at t = 0, last at "
+            "the end")
 
 
 def _nanoseconds(seconds: float) -> int:

@@ -16,6 +16,7 @@ Each gives the bytes the protobuf library writes for the same message (tested in
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 
@@ -27,6 +28,8 @@ _ZERO8 = bytes(8)
 _UINT64 = (1 << 64) - 1
 _ONE_BYTE = [bytes((i,)) for i in range(128)]  # the varints below 128
 _FOUR_DOUBLES = struct.Struct("<4d").pack
+#: a LimitCheck within a finite limit: limit, peak, ok, time_of_peak (each tag, then value)
+_WITHIN = struct.Struct("<BdBdBBBd").pack
 
 
 def encode_trajectory_bytes(traj: Trajectory) -> bytes:
@@ -40,24 +43,29 @@ def encode_trajectory_bytes(traj: Trajectory) -> bytes:
     breaks = np.ascontiguousarray(traj.breaks - traj.breaks[0], dtype="<f8")
     n, k, dof = traj.poly.shape
     head = b"\x0a" + varint(8 * (n + 1)) + breaks.tobytes()
-    coeffs = np.ascontiguousarray(np.transpose(traj.poly, (0, 2, 1)), dtype="<f8")  # (n,dof,k)
-    clen = varint(8 * k)
     if traj.harmonic is None:
-        body = 1 + len(clen) + 8 * k  # one Polynomial: coefficients only
-        plen = varint(body)
-        width = 1 + len(plen) + body
-        arr = np.empty((n, dof, width), dtype=np.uint8)
-        arr[..., 0] = 0x0A  # Piece.joints
-        arr[..., 1:1 + len(plen)] = np.frombuffer(plen, dtype=np.uint8)
-        at = 1 + len(plen)
-        arr[..., at] = 0x0A  # Polynomial.coefficients (packed)
-        arr[..., at + 1:at + 1 + len(clen)] = np.frombuffer(clen, dtype=np.uint8)
-        arr[..., at + 1 + len(clen):] = coeffs.view(np.uint8).reshape(n, dof, 8 * k)
-        piece = b"\x12" + varint(dof * width)
-        rows = np.concatenate([np.tile(np.frombuffer(piece, dtype=np.uint8), (n, 1)),
-                               arr.reshape(n, dof * width)], axis=1)
-        return head + rows.tobytes()
-    return head + _harmonic_pieces(coeffs, np.transpose(traj.harmonic, (0, 2, 1)), clen)
+        # every piece is the same bytes around its coefficients: a template row, then the
+        # coefficients written through a float view of their slots
+        row, at = _piece_template(k, dof)
+        out = np.empty((n, len(row)), dtype=np.uint8)
+        out[:] = row
+        slots = out[:, at:].reshape(n, dof, -1)[:, :, -8 * k:]
+        slots.view("<f8")[...] = np.transpose(traj.poly, (0, 2, 1))
+        return head + out.tobytes()
+    coeffs = np.ascontiguousarray(np.transpose(traj.poly, (0, 2, 1)), dtype="<f8")  # (n,dof,k)
+    return head + _harmonic_pieces(coeffs, np.transpose(traj.harmonic, (0, 2, 1)),
+                                   varint(8 * k))
+
+
+@functools.lru_cache(maxsize=64)
+def _piece_template(k: int, dof: int) -> tuple[np.ndarray, int]:
+    """One ``Piece`` field of ``dof`` Polynomials of ``k`` coefficients, the coefficients
+    zero, and where its first Polynomial field starts."""
+    clen = varint(8 * k)
+    body = 1 + len(clen) + 8 * k  # one Polynomial: coefficients only (packed)
+    joint = b"\x0a" + varint(body) + b"\x0a" + clen + bytes(8 * k)  # Piece.joints
+    head = b"\x12" + varint(dof * len(joint))  # PiecewiseTrajectory.pieces
+    return np.frombuffer(head + joint * dof, dtype=np.uint8), len(head)
 
 
 def _harmonic_pieces(coeffs: np.ndarray, harm: np.ndarray, clen: bytes) -> bytes:
@@ -106,7 +114,8 @@ def _harmonic_pieces(coeffs: np.ndarray, harm: np.ndarray, clen: bytes) -> bytes
 
 def field(tag: bytes, body: bytes) -> bytes:
     """A length-delimited field: its tag byte(s), the body's length, the body."""
-    return tag + varint(len(body)) + body
+    n = len(body)
+    return tag + (_ONE_BYTE[n] if n < 128 else varint(n)) + body
 
 
 def duration_bytes(nanoseconds: int) -> bytes:
@@ -123,41 +132,66 @@ def duration_bytes(nanoseconds: int) -> bytes:
 
 def _limit_check(check) -> bytes:
     """A ``LimitCheck``: every field that is not zero (a -0.0 double travels), the limit 0
-    when the quantity is not limited (an infinite limit)."""
-    limit = float(check.limit)
-    raw = _FOUR_DOUBLES(limit if math.isfinite(limit) else 0.0, check.peak,
-                        check.worst_excess, check.time_of_peak)
+    when the quantity is not limited (an infinite limit). Most checks of a Plan are within a
+    finite limit, with a peak and its time: those are one ``struct`` pack."""
+    limit, peak, when = float(check.limit), check.peak, check.time_of_peak
+    if not math.isfinite(limit):
+        limit = 0.0
+    excess, ok, unbounded = check.worst_excess, check.ok, check.unbounded
+    if ok and limit and peak and when and not unbounded and not math.copysign(1.0, excess) < 0 \
+            and not excess:
+        return _WITHIN(0x09, limit, 0x11, peak, 0x18, 1, 0x29, when)
+    raw = _FOUR_DOUBLES(limit, peak, excess, when)
     lim, peak, excess, when = raw[:8], raw[8:16], raw[16:24], raw[24:]
     return b"".join((
         b"\x09" + lim if lim != _ZERO8 else b"", b"\x11" + peak if peak != _ZERO8 else b"",
-        b"\x18\x01" if check.ok else b"", b"\x21" + excess if excess != _ZERO8 else b"",
-        b"\x29" + when if when != _ZERO8 else b"", b"\x30\x01" if check.unbounded else b""))
+        b"\x18\x01" if ok else b"", b"\x21" + excess if excess != _ZERO8 else b"",
+        b"\x29" + when if when != _ZERO8 else b"", b"\x30\x01" if unbounded else b""))
 
 
 def joint_check_bytes(name: str, check) -> bytes:
     """A ``JointCheck``: the joint's name and its velocity, acceleration and jerk checks
     (each present, also when all its fields are zero). ``check``: a
     :class:`solvers.checks.JointCheck`."""
-    return b"".join((_text(b"\x0a", name),
-                     field(b"\x12", _limit_check(check.velocity)),
-                     field(b"\x1a", _limit_check(check.acceleration)),
-                     field(b"\x22", _limit_check(check.jerk))))
+    v, a, j = (_limit_check(check.velocity), _limit_check(check.acceleration),
+               _limit_check(check.jerk))
+    # a LimitCheck is at most 40 bytes: its length is one byte
+    return b"".join((_name_field(name), b"\x12", _ONE_BYTE[len(v)], v, b"\x1a",
+                     _ONE_BYTE[len(a)], a, b"\x22", _ONE_BYTE[len(j)], j))
 
 
-def _text(tag: bytes, value: str) -> bytes:
+@functools.lru_cache(maxsize=4096)
+def _name_field(name: str) -> bytes:
+    """The joint_name field of a JointCheck (the same names recur in every result)."""
+    return string_field(b"\x0a", name)
+
+
+def string_field(tag: bytes, value: str) -> bytes:
+    """A string field (UTF-8), omitted when empty."""
     return field(tag, value.encode()) if value else b""
+
+
+def number_field(tag: bytes, value: int) -> bytes:
+    """A varint field (an enum, a bool, a non-negative int), omitted when zero."""
+    return tag + varint(value) if value else b""
+
+
+@functools.lru_cache(maxsize=1024)
+def _named(name: str, unit: str) -> bytes:
+    """A Diagnostic's name and unit fields (the same few names recur in every Plan)."""
+    return string_field(b"\x0a", name) + string_field(b"\x12", unit)
 
 
 def diagnostic_bytes(name: str, unit: str, values: np.ndarray | None, text: str) -> bytes:
     """A ``Diagnostic``: name, unit, the values (float64, packed; a matrix row-major with
     its ``shape``, ndim >= 2) and text, each omitted when empty. ``values`` None: none."""
-    out = [_text(b"\x0a", name), _text(b"\x12", unit)]
-    if values is not None and values.size:
-        out.append(field(b"\x1a", np.ascontiguousarray(values, dtype="<f8").tobytes()))
-    if values is not None and values.ndim >= 2:
-        out.append(field(b"\x22", b"".join(varint(int(d)) for d in values.shape)))
-    out.append(_text(b"\x2a", text))
-    return b"".join(out)
+    out = _named(name, unit)
+    if values is not None:
+        if values.size:
+            out += field(b"\x1a", np.ascontiguousarray(values, dtype="<f8").tobytes())
+        if values.ndim >= 2:
+            out += field(b"\x22", b"".join(varint(int(d)) for d in values.shape))
+    return out + string_field(b"\x2a", text) if text else out
 
 
 def varint(n: int) -> bytes:

@@ -96,11 +96,18 @@ def test_plan_response_bytes_equal_the_protobuf_library():
     from service.config import ServerConfig
     from solvers.plan import plan
     from solvers.problem import Deadline
+    from solvers.result import CartesianDeviation, MethodResult
 
     req = request_6dof(n=9, seed=4)
     inp = validate.validate_plan(req, ServerConfig())
     problem, shared = convert.build_problem(inp, Deadline.none())
     results = plan(problem, convert.select_methods(inp, problem), inp.options)
+    # a Cartesian figure on one result (a zero and a negative zero among them) and a failed
+    # method whose message is not ASCII
+    results[0].cartesian_deviation = CartesianDeviation(1e-3, 0.0, True, 7, 0.5, 2e-3, -0.0,
+                                                        0.25)
+    results.append(MethodResult("linear", "FAILED", "NUMERICAL_ERROR", "ü: pas de solution",
+                                solve_time=1.5e-3))
     raw = convert.encode_plan_response(inp.joint_names, [
         convert.encode_result_bytes(r, inp.joint_names, sample_period=0.004) for r in results],
         "rid", shared)
@@ -113,6 +120,16 @@ def test_plan_response_bytes_equal_the_protobuf_library():
         one.solve_time.FromNanoseconds(round(r.solve_time * 1e9))
         if r.trajectory is None:
             continue
+        dev = r.cartesian_deviation
+        if dev is not None:
+            one.cartesian_deviation.CopyFrom(pb.CartesianDeviation(
+                max_position_error=dev.max_position_error,
+                max_orientation_error=dev.max_orientation_error,
+                within_tolerance=dev.within_tolerance, knot_count=dev.knot_count,
+                path_parameter_of_max=dev.path_parameter_of_max,
+                max_timing_position_error=dev.timing_position_error,
+                max_timing_orientation_error=dev.timing_orientation_error,
+                max_speed_deviation=dev.speed_deviation))
         one.trajectory.CopyFrom(library_trajectory(r.trajectory))
         one.duration.FromNanoseconds(round(r.trajectory.duration * 1e9))
         one.limits_ok, one.passes_through_waypoints = r.limits_ok, r.passes_through_waypoints
