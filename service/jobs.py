@@ -2,10 +2,13 @@
 
 Each job takes a :class:`solvers.problem.Deadline` built from the time the call has left,
 the server configuration (the pool's shared argument, sent to a worker once) and the
-request's wire bytes (the front end has validated the request already; validating again here
-is cheap and keeps the worker's input plain bytes), and gives back plain data: wire bytes
-of the answer and the per-method figures the front end counts in its metrics. Nothing here
-knows about processes or gRPC contexts.
+request, and gives back plain data: wire bytes of the answer and the per-method figures the
+front end counts in its metrics. Nothing here knows about processes or gRPC contexts.
+
+The front end has validated the request already. A Plan without a robot model comes as its
+validated :class:`service.validate.PlanInput` (plain data); one with a robot model comes as
+its wire bytes and is validated again here, since a robot model does not travel between
+processes (it holds the kinematics library's objects).
 """
 
 from __future__ import annotations
@@ -32,15 +35,22 @@ def _solve(inp: validate.PlanInput, deadline: Deadline, methods=None):
     return results, shared, stats
 
 
-def plan(deadline: Deadline, config: ServerConfig, request: bytes,
+def plan_payload(inp: validate.PlanInput, request: pb.PlanRequest) -> validate.PlanInput | bytes:
+    """What the front end hands to :func:`plan` for a validated request: the PlanInput when
+    it holds no robot model, else the request's wire bytes."""
+    return inp if inp.robot is None else request.SerializeToString()
+
+
+def plan(deadline: Deadline, config: ServerConfig, request: validate.PlanInput | bytes,
          request_id: str) -> tuple[bytes, list[MethodStat]]:
-    """A Plan: the PlanResponse wire bytes (RESOURCE_EXHAUSTED over the response cap)."""
-    req = pb.PlanRequest.FromString(request)
-    inp = validate.validate_plan(req, config)
+    """A Plan (``request`` from :func:`plan_payload`): the PlanResponse wire bytes
+    (RESOURCE_EXHAUSTED over the response cap)."""
+    inp = (validate.validate_plan(pb.PlanRequest.FromString(request), config)
+           if isinstance(request, bytes) else request)
     results, shared, stats = _solve(inp, deadline)
     response = convert.encode_plan_response(inp.joint_names, [
         convert.encode_result_bytes(r, inp.joint_names,
-                                    include_trajectory=not req.omit_trajectories,
+                                    include_trajectory=not inp.omit_trajectories,
                                     sample_period=inp.sample_period) for r in results],
         request_id, shared)
     deadline.check()

@@ -42,6 +42,7 @@ from service import (
     convert,
     errors,
     given,
+    jobs,
     logs,
     metrics,
     reflection,
@@ -163,8 +164,8 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
         inp = validate.validate_plan(request, self.config)  # bad input: no slot, no worker
         call.fields["waypoints"] = len(inp.positions) if inp.positions is not None else 0
         with self.admission.slot():
-            body, stats = self._solve("plan", (request.SerializeToString(), call.request_id),
-                                      context, call)
+            body, stats = self._solve("plan", (jobs.plan_payload(inp, request),
+                                               call.request_id), context, call)
         self._count_methods(stats)
         call.fields["methods"] = [s[0] for s in stats]
         call.fields["response_bytes"] = len(body)

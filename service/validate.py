@@ -84,6 +84,7 @@ class PlanInput:
     options : method name -> option name -> value
     cartesian : CartesianRequest or None
     sample_period : s, for the reported sample count
+    omit_trajectories : answer without the trajectories
     """
 
     joint_names: tuple[str, ...]
@@ -99,6 +100,7 @@ class PlanInput:
     options: dict[str, dict[str, float]] = field(default_factory=dict)
     cartesian: CartesianRequest | None = None
     sample_period: float = DEFAULT_SAMPLE_PERIOD_S
+    omit_trajectories: bool = False
 
 
 class _Collector:
@@ -642,7 +644,7 @@ def validate_plan(req: pb.PlanRequest, config: ServerConfig, prefix: str = "") -
         joint_names=tuple(names), limits=limits, positions=positions, times=times,
         velocities=velocities, pass_through_given=pass_through, motion=motion, robot=robot,
         tool_frame=tool_frame, methods=methods, options=options, cartesian=cartesian,
-        sample_period=sample_period)
+        sample_period=sample_period, omit_trajectories=req.omit_trajectories)
 
 
 @dataclass
