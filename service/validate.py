@@ -355,7 +355,9 @@ def _joint_motion(bad: _Collector, wp: pb.JointWaypoints, robot, config: ServerC
     positions, velocities, any_velocity = _joint_points(bad, wp.points, dof, path)
     times = _times(bad, wp.points, f"{path}.points")
     # non-finite values are INVALID_NUMBER already: reported once
-    huge = np.argwhere(np.isfinite(positions) & (np.abs(positions) > config.max_abs_position))
+    magnitude = np.abs(positions)
+    huge = [] if magnitude.max() <= config.max_abs_position else np.argwhere(
+        np.isfinite(positions) & (magnitude > config.max_abs_position))
     for i, k in huge[:5]:
         bad.add(errors.POSITION_OUT_OF_RANGE, f"{path}.points[{i}].positions[{k}]",
                 f"|{_fmt(positions[i, k])}| is over the cap of {_fmt(config.max_abs_position)} "
@@ -532,59 +534,61 @@ def _cartesian_motion(bad: _Collector, wp: pb.CartesianWaypoints, robot, tool_fr
 
 
 # --------------------------------------------------------------------------- limits
+_LIMIT_FIELDS = ("max_velocity", "max_acceleration", "max_jerk")
+
+
 def _limits(bad: _Collector, req: pb.PlanRequest, names: list[str], robot,
             prefix: str) -> Limits:
     dof = len(names)
     index = {n: k for k, n in enumerate(names)}
-    values = np.full((3, dof), np.nan)
+    values = [[math.nan] * dof for _ in _LIMIT_FIELDS]  # velocity, acceleration, jerk rows
     listed_at: dict[str, int] = {}
     if robot is not None:
         model = {j.name: j for j in robot.joints}
         for k, name in enumerate(names):
             j = model.get(name)
             if j is not None:
-                for row, attr in enumerate(("max_velocity", "max_acceleration", "max_jerk")):
+                for row, attr in enumerate(_LIMIT_FIELDS):
                     v = float(getattr(j, attr))
                     if math.isfinite(v) and v > 0:
-                        values[row, k] = v
+                        values[row][k] = v
     for i, lim in enumerate(req.limits):
-        path = f"{prefix}limits[{i}]"
         k = index.get(lim.joint_name)
         if k is None:
-            bad.add(errors.UNKNOWN_JOINT, f"{path}.joint_name",
+            bad.add(errors.UNKNOWN_JOINT, f"{prefix}limits[{i}].joint_name",
                     f"no joint {_q(lim.joint_name)} in this request "
                     f"(joints: {errors.clip(', '.join(names), 200)})")
             continue
         if lim.joint_name in listed_at:
-            bad.add(errors.DUPLICATE_JOINT, f"{path}.joint_name",
+            bad.add(errors.DUPLICATE_JOINT, f"{prefix}limits[{i}].joint_name",
                     f"limits for joint {_q(lim.joint_name)} given twice (also at "
                     f"limits[{listed_at[lim.joint_name]}])")
             continue
         listed_at[lim.joint_name] = i
-        for row, attr in enumerate(("max_velocity", "max_acceleration", "max_jerk")):
+        for row, attr in enumerate(_LIMIT_FIELDS):
             if not lim.HasField(attr):
                 continue
             v = getattr(lim, attr)
             if not math.isfinite(v):
-                bad.add(errors.INVALID_NUMBER, f"{path}.{attr}",
+                bad.add(errors.INVALID_NUMBER, f"{prefix}limits[{i}].{attr}",
                         f"must be finite, got {_fmt(v)}")
             elif v <= 0:
-                bad.add(errors.INVALID_LIMIT, f"{path}.{attr}",
+                bad.add(errors.INVALID_LIMIT, f"{prefix}limits[{i}].{attr}",
                         f"must be positive, got {_fmt(v)}")
             else:
-                values[row, k] = v
+                values[row][k] = v
     if not bad:
         for k, name in enumerate(names):
             for row, attr in ((0, "max_velocity"), (1, "max_acceleration")):
-                if math.isnan(values[row, k]):
+                if math.isnan(values[row][k]):
                     i = listed_at.get(name)
                     path = f"{prefix}limits" if i is None else f"{prefix}limits[{i}].{attr}"
                     where = ("no robot model gives it" if robot is None
                              else f"robot {_q(getattr(robot, 'name', ''))} has none")
                     bad.add(errors.MISSING_LIMIT, path,
                             f"joint {_q(name)} needs {attr}: none given and {where}")
-    values[2][np.isnan(values[2])] = np.inf
-    return Limits(values[0].copy(), values[1].copy(), values[2].copy())
+    jerk = [math.inf if math.isnan(v) else v for v in values[2]]  # jerk: unlimited if none
+    return Limits(np.array(values[0]), np.array(values[1]), np.array(jerk))
 
 
 # --------------------------------------------------------------------------- entry points

@@ -32,6 +32,7 @@ import signal
 import threading
 import time
 import traceback
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -224,6 +225,13 @@ class Budget:
     is_active: Callable[[], bool] = lambda: True
 
 
+#: the pools of this process, read by the busy and queued gauges when they are scraped
+#: (nothing is counted on a call's path)
+_POOLS: weakref.WeakSet = weakref.WeakSet()
+metrics.WORKERS_BUSY.set_function(lambda: sum(len(p._busy) for p in list(_POOLS)))
+metrics.WORKERS_QUEUED.set_function(lambda: sum(p._waiting for p in list(_POOLS)))
+
+
 class WorkerPool:
     """``size`` solver worker processes; :meth:`run` runs one job in an idle one.
 
@@ -255,12 +263,9 @@ class WorkerPool:
             raise RuntimeError(f"{len(failed)} of {size} solver workers failed to start "
                                f"(exit codes {codes})")
         self._idle = started
-        self._refresh_gauges()
+        _POOLS.add(self)
 
     # ---------------------------------------------------------------- bookkeeping
-    def _refresh_gauges(self) -> None:
-        metrics.WORKERS_BUSY.set(len(self._busy))
-        metrics.WORKERS_QUEUED.set(self._waiting)
 
     @property
     def pids(self) -> list[int]:
@@ -306,7 +311,6 @@ class WorkerPool:
     def _acquire(self, budget: Budget) -> _Worker:
         with self._cond:
             self._waiting += 1
-            self._refresh_gauges()
             try:
                 while not self._idle:
                     if self._closed:
@@ -321,7 +325,6 @@ class WorkerPool:
                 return worker
             finally:
                 self._waiting -= 1
-                self._refresh_gauges()
 
     def _release(self, worker: _Worker) -> None:
         with self._cond:
@@ -331,12 +334,10 @@ class WorkerPool:
             else:
                 self._idle.append(worker)
                 self._cond.notify()
-            self._refresh_gauges()
 
     def _drop(self, worker: _Worker, why: str) -> None:
         with self._cond:
             self._busy.discard(worker)
-            self._refresh_gauges()
         self._replace(worker, why)
 
     # ---------------------------------------------------------------- the call

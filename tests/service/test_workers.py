@@ -105,7 +105,7 @@ def test_health_listing_and_bad_input_answer_at_once_with_twice_the_cap_in_fligh
     in_flight = metrics.IN_FLIGHT.labels("Plan")._value.get()
     admitted = [stub.Plan.future(request, timeout=300) for _ in range(2)]
     assert wait_until(lambda: metrics.IN_FLIGHT.labels("Plan")._value.get() >= in_flight + 2)
-    assert wait_until(lambda: metrics.WORKERS_QUEUED._value.get() == 1)  # one runs, one waits
+    assert wait_until(lambda: counter("isochron_workers_queued") == 1)  # one runs, one waits
     # twice the cap: the two over it are refused at once, with a retry hint
     for _ in range(2):
         with pytest.raises(grpc.RpcError) as info:
