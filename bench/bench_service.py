@@ -33,6 +33,7 @@ import argparse
 import json
 import os
 import platform
+import random
 import signal
 import statistics
 import subprocess
@@ -185,13 +186,18 @@ def bench_latency(calls: int, base: Path) -> dict:
             plan(problem)
             for stub in stubs.values():
                 stub.Plan(request, timeout=120)
-        for _ in range(calls):  # interleaved, so all see the same load
-            wall, used = _cpu_call(lambda: plan(problem))
-            samples["direct"].append(wall)
-            cpu["direct"].append(used)
-            for k, stub in stubs.items():
-                wall, used = _cpu_call(lambda stub=stub: stub.Plan(request, timeout=120),
-                                       servers[k])
+        calls_of = {"direct": (lambda: plan(problem), None),
+                    **{k: (lambda stub=stub: stub.Plan(request, timeout=120), servers[k])
+                       for k, stub in stubs.items()}}
+        order = list(calls_of)
+        shuffle = random.Random(0).shuffle
+        for _ in range(calls):
+            # interleaved, so all see the same load, in a fresh order each round: what ran
+            # just before a call (a solve in this process, or the other server's) leaves the
+            # caches of the two cores in a state that no variant may always inherit
+            shuffle(order)
+            for k in order:
+                wall, used = _cpu_call(*calls_of[k])
                 samples[k].append(wall)
                 cpu[k].append(used)
     finally:

@@ -198,6 +198,8 @@ def varint(n: int) -> bytes:
     """The protobuf varint of a non-negative int."""
     if n < 128:
         return _ONE_BYTE[n]
+    if n < 16384:  # most lengths of a Plan's fields
+        return bytes((n & 0x7F | 0x80, n >> 7))
     out = bytearray()
     while True:
         low = n & 0x7F

@@ -207,3 +207,13 @@ def test_joint_check_bytes_equal_the_protobuf_library():
                 msg.peak, msg.ok, msg.worst_excess = lc.peak, lc.ok, lc.worst_excess
                 msg.time_of_peak, msg.unbounded = lc.time_of_peak, lc.unbounded
             assert joint_check_bytes(name, check) == expected.SerializeToString()
+
+
+@pytest.mark.parametrize("n", [0, 1, 127, 128, 300, 16383, 16384, 2**21 - 1, 2**21, 2**32 - 1])
+def test_varint_equals_the_protobuf_library(n):
+    """Every varint length up to five bytes, at and across each boundary: the protobuf
+    library's packed uint32 field of the one value is its tag, length and varint."""
+    from service.wire import varint
+
+    raw = pb.Diagnostic(shape=[n]).SerializeToString()
+    assert raw == b"\x22" + bytes((len(varint(n)),)) + varint(n)
