@@ -138,8 +138,8 @@ def _limit_check(check) -> bytes:
     if not math.isfinite(limit):
         limit = 0.0
     excess, ok, unbounded = check.worst_excess, check.ok, check.unbounded
-    if ok and limit and peak and when and not unbounded and not math.copysign(1.0, excess) < 0 \
-            and not excess:
+    if ok and limit and peak and when and not unbounded and excess == 0.0 \
+            and math.copysign(1.0, excess) > 0:  # no excess (+0.0: not written)
         return _WITHIN(0x09, limit, 0x11, peak, 0x18, 1, 0x29, when)
     raw = _FOUR_DOUBLES(limit, peak, excess, when)
     lim, peak, excess, when = raw[:8], raw[8:16], raw[16:24], raw[24:]

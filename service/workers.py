@@ -266,7 +266,6 @@ class WorkerPool:
         _POOLS.add(self)
 
     # ---------------------------------------------------------------- bookkeeping
-
     @property
     def pids(self) -> list[int]:
         with self._cond:
