@@ -17,8 +17,8 @@ own generated stubs; all runs alternate in one session so they see the same mach
 2. Throughput (Plans/s) with 4 concurrent callers calling back to back for 4 s a run, 3
    rounds, medians: baseline (1 process), this tree with a worker per core, and with one
    worker (what the pool's parallelism earns); with the CPU time per call of the load and
-   of the server. The figures
-   that retired ``--processes`` are kept under ``throughput_with_processes_flag``.
+   of the server. The figures of the retired ``--processes`` flag are in the results of
+   commit e61a1fa, under ``throughput_with_processes_flag``.
 3. Health under load: ``--max-concurrent-rpcs 4`` and twice that (8) slow Plans kept in
    flight; health Check latency (p50, p99, max) and failures; the codes the load got and,
    for this tree, whether the metrics counted every call.
