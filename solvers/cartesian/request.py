@@ -1,7 +1,8 @@
 """The Cartesian request as solvers see it: :class:`CartesianRequest` of :class:`CartesianPoint`.
 
-Plain data, built by ``service/validate.py``; :func:`solvers.cartesian.reference.prepare` turns
-it into the joint-space Problem and the requested motion every method is measured against.
+Plain data, built by ``service/validate/cartesian.py``;
+:func:`solvers.cartesian.reference.prepare` turns it into the joint-space Problem and the
+requested motion every method is measured against.
 """
 
 from __future__ import annotations
