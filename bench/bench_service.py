@@ -14,11 +14,12 @@ own generated stubs; all runs alternate in one session so they see the same mach
    other load on a shared machine does not inflate (the solver workers run at nice 10).
    Run it with ``OPENBLAS_NUM_THREADS=1``, the servers' workers' setting, so that the
    in-process Plan runs numpy as they do (recorded under ``machine``).
-2. Throughput (Plans/s) with 4 concurrent callers calling back to back for 4 s a run, 3
-   rounds, medians: baseline (1 process), this tree with a worker per core, and with one
-   worker (what the pool's parallelism earns); with the CPU time per call of the load and
-   of the server. The figures of the retired ``--processes`` flag are in the results of
-   commit e61a1fa, under ``throughput_with_processes_flag``.
+2. Throughput (Plans/s) with 4 concurrent callers calling back to back for 4 s a run, 5
+   rounds (with 3, the ratio of two variants moved by 0.4 between runs here), medians:
+   baseline (1 process), this tree with a worker per core, and with one worker (what the
+   pool's parallelism earns); with the CPU time per call of the load and of the server.
+   The figures of the retired ``--processes`` flag are in the results of commit e61a1fa,
+   under ``throughput_with_processes_flag``.
 3. Health under load: ``--max-concurrent-rpcs 4`` and twice that (8) slow Plans kept in
    flight; health Check latency (p50, p99, max) and failures; the codes the load got and,
    for this tree, whether the metrics counted every call.
@@ -448,7 +449,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--load-s", type=float, default=4.0, help="s per throughput run")
     parser.add_argument("--concurrency", type=int, default=4)
     parser.add_argument("--baseline", default=BASELINE)
-    parser.add_argument("--rounds", type=int, default=3, help="throughput rounds")
+    parser.add_argument("--rounds", type=int, default=5, help="throughput rounds")
     parser.add_argument("--only", nargs="*", help="sections to (re-)run, e.g. health_under_load")
     parser.add_argument("--quick", action="store_true", help="fewer calls, for a smoke run")
     parser.add_argument("--out", type=Path, default=RESULTS)
