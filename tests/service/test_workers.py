@@ -106,6 +106,7 @@ def test_health_listing_and_bad_input_answer_at_once_with_twice_the_cap_in_fligh
     admitted = [stub.Plan.future(request, timeout=300) for _ in range(2)]
     assert wait_until(lambda: metrics.IN_FLIGHT.labels("Plan")._value.get() >= in_flight + 2)
     assert wait_until(lambda: counter("isochron_workers_queued") == 1)  # one runs, one waits
+    assert counter("isochron_workers_busy") == 1  # the pool's one worker
     # twice the cap: the two over it are refused at once, with a retry hint
     for _ in range(2):
         with pytest.raises(grpc.RpcError) as info:
@@ -126,6 +127,9 @@ def test_health_listing_and_bad_input_answer_at_once_with_twice_the_cap_in_fligh
     assert all(f.exception() is None for f in admitted)  # both admitted calls complete
     assert counter("isochron_rpc_total", rpc="Plan",
                    code="RESOURCE_EXHAUSTED") == refused_before + 2
+    # the gauges are read from the pool when scraped: nothing busy, nothing queued now
+    assert wait_until(lambda: counter("isochron_workers_busy") == 0)
+    assert counter("isochron_workers_queued") == 0
 
 
 def test_a_held_sample_stream_takes_a_slot_but_no_worker(local_server):
