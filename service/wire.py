@@ -156,13 +156,15 @@ def joint_check_bytes(name: str, check) -> bytes:
     v, a, j = (_limit_check(check.velocity), _limit_check(check.acceleration),
                _limit_check(check.jerk))
     # a LimitCheck is at most 40 bytes: its length is one byte
-    return b"".join((_name_field(name), b"\x12", _ONE_BYTE[len(v)], v, b"\x1a",
+    named = _name_field(name) if len(name) <= 64 else string_field(b"\x0a", name)
+    return b"".join((named, b"\x12", _ONE_BYTE[len(v)], v, b"\x1a",
                      _ONE_BYTE[len(a)], a, b"\x22", _ONE_BYTE[len(j)], j))
 
 
-@functools.lru_cache(maxsize=4096)
+@functools.lru_cache(maxsize=1024)
 def _name_field(name: str) -> bytes:
-    """The joint_name field of a JointCheck (the same names recur in every result)."""
+    """The joint_name field of a JointCheck: the same names recur in every result (only
+    short names are kept, so a request's names cannot fill memory)."""
     return string_field(b"\x0a", name)
 
 

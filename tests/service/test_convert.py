@@ -197,7 +197,7 @@ def test_joint_check_bytes_equal_the_protobuf_library():
     empty = SimpleNamespace(limit=0.0, peak=0.0, ok=False, worst_excess=0.0, time_of_peak=0.0,
                             unbounded=False)
     checks.append(SimpleNamespace(velocity=empty, acceleration=empty, jerk=empty))
-    for name in ("j1", "", "épaule"):
+    for name in ("j1", "", "épaule", "j" * 200):  # a long name: a two-byte length
         for check in checks:
             expected = pb.JointCheck(joint_name=name)
             for msg, lc in ((expected.velocity, check.velocity),
