@@ -45,32 +45,24 @@ WORKER_RESTARTS = Counter("isochron_worker_restarts", "Solver workers replaced, 
 
 #: the labelled children already looked up (``labels()`` takes a lock and builds its key
 #: on every call; a Plan counts a dozen of them)
-_CHILDREN: dict[tuple, tuple] = {}
+_CHILDREN: dict[tuple, object] = {}
 
 
-def _children(kind: str, *labels: str) -> tuple:
-    key = (kind, *labels)
+def _child(metric, *labels: str):
+    """``metric.labels(*labels)``, looked up once."""
+    key = (metric, labels)
     found = _CHILDREN.get(key)
-    if found is None:
-        if kind == "rpc":
-            found = (RPCS.labels(*labels), RPC_LATENCY.labels(*labels))
-        elif kind == "in_flight":
-            found = (IN_FLIGHT.labels(*labels),)
-        else:
-            found = (METHOD_RESULTS.labels(*labels), METHOD_SECONDS.labels(labels[0]))
-        found = _CHILDREN.setdefault(key, found)
-    return found
+    return found if found is not None else _CHILDREN.setdefault(key, metric.labels(*labels))
 
 
 def in_flight(rpc: str):
     """The ``isochron_rpc_in_flight`` gauge of ``rpc``."""
-    return _children("in_flight", rpc)[0]
+    return _child(IN_FLIGHT, rpc)
 
 
 def observe_rpc(rpc: str, code: str, seconds: float) -> None:
-    count, latency = _children("rpc", rpc, code)
-    count.inc()
-    latency.observe(seconds)
+    _child(RPCS, rpc, code).inc()
+    _child(RPC_LATENCY, rpc, code).observe(seconds)
 
 
 @contextmanager
@@ -86,9 +78,8 @@ def counted(rpc: str, context) -> Iterator[None]:
 
 
 def observe_method(method: str, status: str, reason: str, seconds: float) -> None:
-    count, solve = _children("method", method, status, reason or "")
-    count.inc()
-    solve.observe(seconds)
+    _child(METHOD_RESULTS, method, status, reason or "").inc()
+    _child(METHOD_SECONDS, method).observe(seconds)
 
 
 def start(port: int, host: str = "[::]"):

@@ -114,8 +114,7 @@ def _harmonic_pieces(coeffs: np.ndarray, harm: np.ndarray, clen: bytes) -> bytes
 
 def field(tag: bytes, body: bytes) -> bytes:
     """A length-delimited field: its tag byte(s), the body's length, the body."""
-    n = len(body)
-    return tag + (_ONE_BYTE[n] if n < 128 else varint(n)) + body
+    return tag + varint(len(body)) + body
 
 
 def duration_bytes(nanoseconds: int) -> bytes:
@@ -193,7 +192,7 @@ def diagnostic_bytes(name: str, unit: str, values: np.ndarray | None, text: str)
             out += field(b"\x1a", np.ascontiguousarray(values, dtype="<f8").tobytes())
         if values.ndim >= 2:
             out += field(b"\x22", b"".join(varint(int(d)) for d in values.shape))
-    return out + string_field(b"\x2a", text) if text else out
+    return out + string_field(b"\x2a", text)
 
 
 def varint(n: int) -> bytes:
