@@ -8,7 +8,9 @@ Results go to
 own generated stubs; all runs alternate in one session so they see the same machine load.
 
 1. Plan latency, 6 joints, 8 waypoints, every method, one caller: median and p99 of this
-   tree, of the baseline, and of :func:`solvers.plan.plan` called in this process; beside
+   tree (a Plan's methods spread over the idle workers), of this tree with
+   ``--plan-workers 1`` (each Plan in one worker: the serving overhead alone), of the
+   baseline, and of :func:`solvers.plan.plan` called in this process; beside
    the wall times, the CPU time of each call (this process's, plus for a served call every
    thread of the server and its workers, from ``/proc/<pid>/task/*/schedstat``), which the
    other load on a shared machine does not inflate (the solver workers run at nice 10).
@@ -178,8 +180,9 @@ def _cpu_call(fn, server: Server | None = None) -> tuple[float, float]:
 def bench_latency(calls: int, base: Path) -> dict:
     request = request_6dof()
     problem, _ = build_problem(validate_plan(request, ServerConfig()), Deadline.none())
-    servers = {"this": Server(), "baseline": Server(root=base)}
-    samples: dict[str, list[float]] = {"this": [], "baseline": [], "direct": []}
+    servers = {"this": Server(), "one_worker_a_plan": Server("--plan-workers", "1"),
+               "baseline": Server(root=base)}
+    samples: dict[str, list[float]] = {k: [] for k in (*servers, "direct")}
     cpu: dict[str, list[float]] = {k: [] for k in samples}
     try:
         stubs = {k: pb_grpc.TrajectoryServiceStub(s.channel()) for k, s in servers.items()}
@@ -218,8 +221,14 @@ def bench_latency(calls: int, base: Path) -> dict:
             / out["direct"]["cpu_median_s"],
             "cpu_ratio_baseline_over_direct": out["baseline"]["cpu_median_s"]
             / out["direct"]["cpu_median_s"],
+            "median_ratio_one_worker_a_plan_over_direct":
+                out["one_worker_a_plan"]["median_s"] / out["direct"]["median_s"],
+            "cpu_ratio_one_worker_a_plan_over_direct":
+                out["one_worker_a_plan"]["cpu_median_s"] / out["direct"]["cpu_median_s"],
             "note": "direct = solvers.plan.plan in this process (its CPU time); this / "
-                    "baseline = a Plan through gRPC (client CPU + every server thread's)"}
+                    "baseline = a Plan through gRPC (client CPU + every server thread's); "
+                    "this spreads a Plan's methods over the idle workers, "
+                    "one_worker_a_plan is this tree with --plan-workers 1"}
 
 
 # --------------------------------------------------------------------------- 2. throughput

@@ -23,6 +23,9 @@ class ServerConfig:
     port : gRPC port; 0 picks a free one (printed on stdout at start)
     workers : solver worker processes behind the front end (0 = one per core available:
         the process's CPU affinity, capped by a cgroup v2 CPU quota)
+    plan_workers : most solver workers one joint-space Plan's methods run on side by side,
+        when that many are idle and no other call waits for one (0 = every worker; 1 = one
+        worker a Plan)
     max_concurrent_rpcs : solver calls (Plan, Sample) in flight per process, running in a
         worker or queued for one; more are answered RESOURCE_EXHAUSTED (reason OVERLOADED,
         with a retry hint). Health, reflection, ListRobots, ListMethods and bad input never
@@ -55,6 +58,7 @@ class ServerConfig:
     host: str = "[::]"
     port: int = 50051
     workers: int = 0
+    plan_workers: int = 0
     max_concurrent_rpcs: int = 32
     max_request_s: float = 60.0
     worker_memory_mb: int = 2048
@@ -121,6 +125,8 @@ _HELP = {
     "host": "bind address",
     "port": "gRPC port (0: pick a free one)",
     "workers": "solver worker processes (0: one per core)",
+    "plan_workers": "most idle workers one joint-space Plan's methods are spread over (0: "
+                    "every worker; 1: one a Plan)",
     "max_concurrent_rpcs": "solver calls in flight (running or queued) per process before "
                            "RESOURCE_EXHAUSTED (0: no cap)",
     "max_request_s": "cap on one solver call's time in s, whatever the client's deadline",
@@ -177,6 +183,8 @@ def from_args(argv: Sequence[str] | None = None,
     config = replace(env_config, **vars(ns))
     if config.workers < 0:
         parser.error("--workers must be at least 0")
+    if config.plan_workers < 0:
+        parser.error("--plan-workers must be at least 0")
     if bool(config.tls_cert) != bool(config.tls_key):
         parser.error("--tls-cert and --tls-key go together")
     if config.tls_client_ca and not config.tls:

@@ -7,7 +7,8 @@
   polynomial coefficients lowest order first, harmonic term; its bytes from
   :mod:`service.wire`), its duration, the dense limit checks, continuity, pass-through,
   Cartesian deviation, the method's diagnostics (matrices row-major with their shape) and the
-  solve time; :func:`encode_plan_response` a PlanResponse from those bytes.
+  solve time; :func:`encode_plan_response` a PlanResponse from those bytes and
+  :func:`encode_plan_diagnostics`.
 - :func:`encode_robot`, :func:`encode_method`: ListRobots / ListMethods entries.
 
 No checks happen here beyond what validation already did; nothing is clipped or rounded
@@ -248,14 +249,19 @@ def _sample_count(traj: Trajectory, period: float) -> int:
 
 
 def encode_plan_response(joint_names, results: list[bytes], request_id: str,
-                         diagnostics) -> bytes:
-    """Wire bytes of a PlanResponse from its MethodResults' wire bytes (the bytes the
-    protobuf library writes for the same message, fields in order)."""
+                         diagnostics: bytes) -> bytes:
+    """Wire bytes of a PlanResponse from its MethodResults' wire bytes and its diagnostics
+    fields (:func:`encode_plan_diagnostics`): the bytes the protobuf library writes for the
+    same message, fields in order."""
     head = pb.PlanResponse(joint_names=list(joint_names)).SerializeToString()
     body = b"".join(b"\x12" + varint(len(r)) + r for r in results)  # PlanResponse.results
-    tail = pb.PlanResponse(request_id=request_id).SerializeToString() + b"".join(
-        field(b"\x22", encode_diagnostic_bytes(d)) for d in diagnostics)  # diagnostics
-    return head + body + tail
+    return head + body + pb.PlanResponse(request_id=request_id).SerializeToString() \
+        + diagnostics
+
+
+def encode_plan_diagnostics(diagnostics) -> bytes:
+    """The ``diagnostics`` fields of a PlanResponse (the request's shared diagnostics)."""
+    return b"".join(field(b"\x22", encode_diagnostic_bytes(d)) for d in diagnostics)
 
 
 # --------------------------------------------------------------------------- listings

@@ -2,8 +2,10 @@
 
 Each job takes a :class:`solvers.problem.Deadline` built from the time the call has left,
 the server configuration (the pool's shared argument, sent to a worker once) and the
-request, and gives back plain data: wire bytes of the answer and the per-method figures the
-front end counts in its metrics. Nothing here knows about processes or gRPC contexts.
+request, and gives back plain data: wire bytes of the answer (or of its parts) and the
+per-method figures the front end counts in its metrics. Nothing here knows about gRPC
+contexts; the workers of a spread Plan take its methods one by one from a counter they
+share (:func:`service.worker_loop.claim`).
 
 The front end has validated the request already. A Plan without a robot model comes as its
 validated :class:`service.validate.PlanInput` (plain data); one with a robot model comes as
@@ -19,6 +21,7 @@ from isochron.v1 import isochron_pb2 as pb
 from service import convert, errors, validate
 from service.config import ServerConfig
 from service.errors import ServiceError
+from service.worker_loop import claim
 from solvers import plan as solver_plan
 from solvers.problem import Deadline
 
@@ -31,8 +34,22 @@ def _solve(inp: validate.PlanInput, deadline: Deadline, methods=None):
     names = methods if methods is not None else convert.select_methods(inp, problem)
     results = [convert.representable(r)
                for r in solver_plan.plan(problem, names, inp.options)]
-    stats = [(r.method, r.status, r.reason or "", r.solve_time) for r in results]
-    return results, shared, stats
+    return results, shared, [_stat(r) for r in results]
+
+
+def _stat(r) -> MethodStat:
+    return r.method, r.status, r.reason or "", r.solve_time
+
+
+def _claimed(inp: validate.PlanInput, deadline: Deadline, slot: int, names: list[str]):
+    """The methods of ``names`` this worker takes, one at a time, from the spread call's
+    counter ``slot`` until none is left: [(index in names, result)], shared diagnostics."""
+    problem, shared = convert.build_problem(inp, deadline)
+    out = []
+    while (i := claim(slot)) < len(names):
+        (result,) = solver_plan.plan(problem, [names[i]], inp.options)
+        out.append((i, convert.representable(result)))
+    return out, shared
 
 
 def plan_payload(inp: validate.PlanInput, request: pb.PlanRequest) -> validate.PlanInput | bytes:
@@ -42,27 +59,26 @@ def plan_payload(inp: validate.PlanInput, request: pb.PlanRequest) -> validate.P
 
 
 def plan(deadline: Deadline, config: ServerConfig, request: validate.PlanInput | bytes,
-         request_id: str) -> tuple[bytes, list[MethodStat]]:
-    """A Plan (``request`` from :func:`plan_payload`): the PlanResponse wire bytes
-    (RESOURCE_EXHAUSTED over the response cap)."""
+         share: tuple[int, list[str]] | None = None) -> tuple[list, bytes]:
+    """The methods of a Plan (``request`` from :func:`plan_payload`), solved and encoded:
+    ``([(index, MethodResult wire bytes, figures)], the PlanResponse's diagnostics
+    fields)``. ``share`` None: every method of the request's selection, indexed in its
+    order; ``(slot, names)``: this worker's share of a spread call, the methods of
+    ``names`` it claims (:func:`service.worker_loop.claim`), indexed in ``names``. The
+    front end puts the PlanResponse together (:class:`service.plans.Spread`)."""
     inp = (validate.validate_plan(pb.PlanRequest.FromString(request), config)
            if isinstance(request, bytes) else request)
-    results, shared, stats = _solve(inp, deadline)
-    response = convert.encode_plan_response(inp.joint_names, [
-        convert.encode_result_bytes(r, inp.joint_names,
-                                    include_trajectory=not inp.omit_trajectories,
-                                    sample_period=inp.sample_period) for r in results],
-        request_id, shared)
+    if share is None:
+        results, shared, _ = _solve(inp, deadline)
+        indexed = list(enumerate(results))
+    else:
+        indexed, shared = _claimed(inp, deadline, *share)
+    encoded = [(i, convert.encode_result_bytes(r, inp.joint_names,
+                                               include_trajectory=not inp.omit_trajectories,
+                                               sample_period=inp.sample_period), _stat(r))
+               for i, r in indexed]
     deadline.check()
-    size = len(response)
-    if size > config.max_response_bytes:
-        raise ServiceError(
-            grpc.StatusCode.RESOURCE_EXHAUSTED, errors.RESPONSE_TOO_LARGE,
-            f"the response would be {size} bytes, over the cap of "
-            f"{config.max_response_bytes}: set omit_trajectories, ask for fewer "
-            "methods or waypoints, or stream one method with Sample",
-            metadata={"response_bytes": str(size)})
-    return response, stats
+    return encoded, convert.encode_plan_diagnostics(shared)
 
 
 def sample_solve(deadline: Deadline, config: ServerConfig, request: bytes):

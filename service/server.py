@@ -2,7 +2,8 @@
 
 The service only translates and validates (:mod:`service.validate`, :mod:`service.convert`);
 planning is :func:`solvers.plan.plan`, run in a pool of solver worker processes
-(:mod:`service.workers`, the job itself in :mod:`service.jobs`). This process, the front
+(:mod:`service.workers`, the job itself in :mod:`service.jobs`; a joint-space Plan's
+methods side by side in the idle ones, :mod:`service.plans`). This process, the front
 end, answers health, reflection, ListRobots, ListMethods and bad input itself, within
 milliseconds however busy the solvers are; solver calls (Plan, Sample) pass admission
 control (:mod:`service.admission`) and then wait for a worker. Per-call plumbing (request
@@ -45,6 +46,7 @@ from service import (
     jobs,
     logs,
     metrics,
+    plans,
     reflection,
     robots,
     sampling,
@@ -118,16 +120,19 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
         self.pool = pool
         self.admission = Admission(config.max_concurrent_rpcs,
                                    pool.size if pool else 1)
+        self.costs = plans.MethodCosts()
 
-    def _solve(self, job: str, args: tuple, context, call: Call):
-        """Run ``service.jobs.<job>`` in a worker within the call's time budget."""
+    def _solve(self, jobs_for, most: int, context, call: Call) -> list:
+        """Run the jobs ``jobs_for(k, slot)`` gives (``service.jobs.<name>``, args) in ``k`` of at
+        most ``most`` workers (:meth:`service.workers.WorkerPool.run_spread`) within the
+        call's time budget; their results."""
         if self.pool is None:
             raise ServiceError(grpc.StatusCode.UNAVAILABLE, errors.SHUTTING_DOWN,
                                "no solver workers in this server")
         budget = _Budget(context, self.config.max_request_s)
         start = time.perf_counter()
         try:
-            out = self.pool.run(job, args, budget.pool_budget())
+            out = self.pool.run_spread(jobs_for, budget.pool_budget(), most)
         except (workers.Expired, workers.Cancelled) as err:
             raise budget.stopped() from err
         except workers.MemoryCapExceeded as err:
@@ -163,11 +168,14 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
     def Plan(self, request, context, call):  # noqa: N802 - gRPC method name
         inp = validate.validate_plan(request, self.config)  # bad input: no slot, no worker
         call.fields["waypoints"] = len(inp.positions) if inp.positions is not None else 0
+        spread = plans.Spread(inp, jobs.plan_payload(inp, request), self.costs)
+        most = plans.most_workers(inp, self.config, self.pool.size if self.pool else 1)
         with self.admission.slot():
-            body, stats = self._solve("plan", (jobs.plan_payload(inp, request),
-                                               call.request_id), context, call)
+            parts = self._solve(spread.jobs, most, context, call)
+        body, stats = spread.answer(parts, call.request_id, self.config.max_response_bytes)
         self._count_methods(stats)
         call.fields["methods"] = [s[0] for s in stats]
+        call.fields["workers"] = len(parts)
         call.fields["response_bytes"] = len(body)
         return body
 
@@ -180,8 +188,8 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
         s = validate.validate_sample(request, self.config)
         call.fields["method"] = s.method
         with self.admission.slot():
-            encoded, arrays, stats = self._solve(
-                "sample_solve", (request.SerializeToString(),), context, call)
+            job = ("sample_solve", (request.SerializeToString(),))
+            (encoded, arrays, stats), = self._solve(lambda _k, _slot: [job], 1, context, call)
             self._count_methods(stats)
             result = pb.MethodResult.FromString(encoded)
             yield from sampling.stream(Trajectory(*arrays), result, list(s.plan.joint_names),

@@ -1,7 +1,9 @@
 """A pool of solver worker processes behind the gRPC front end.
 
-The front end (gRPC threads) never solves: it validates, then hands the call's wire bytes to
-an idle worker process (:mod:`service.jobs` runs there) and waits for the answer. So health,
+The front end (gRPC threads) never solves: it validates, then hands the call's job to an
+idle worker process (:mod:`service.worker_loop`, running :mod:`service.jobs`) and waits for
+the answer; :meth:`WorkerPool.run_spread` runs one call's jobs side by side in several
+workers when they are idle and no other call waits. So health,
 reflection, ListRobots, ListMethods and bad input are answered by the front end within
 milliseconds however busy the solvers are, and one request cannot take the server with it:
 
@@ -11,10 +13,8 @@ milliseconds however busy the solvers are, and one request cannot take the serve
 - a worker still busy :data:`KILL_GRACE_S` after that time, or after a cancel, is killed
   (SIGKILL) and replaced; so is one whose resident memory passes the cap;
 - a worker that dies (a native crash) fails only its call, as :class:`WorkerCrashed`;
-- workers are started with ``spawn`` (no fork of a threaded gRPC process), run at a lower
-  scheduling priority than the front end (nice 10) with one BLAS thread each (unless the
-  environment sets one), ignore SIGINT and SIGTERM (the front end drains, then closes
-  them), and exit when the front end dies.
+- workers are started with ``spawn`` (no fork of a threaded gRPC process) with one BLAS
+  thread each (unless the environment sets one).
 
 :class:`WorkerPool` is thread safe; :meth:`WorkerPool.run` blocks the calling thread.
 """
@@ -26,17 +26,16 @@ import itertools
 import logging
 import multiprocessing as mp
 import os
-import pickle
 import select
-import signal
 import threading
 import time
-import traceback
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from service import metrics
+from service.worker_loop import send as _send
+from service.worker_loop import worker_main as _worker_main
 
 log = logging.getLogger("isochron.workers")
 
@@ -50,8 +49,6 @@ WORKER_THREADS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREAD
 KILL_GRACE_S = 0.25
 #: how often a waiting front-end thread looks at its worker (cancel, memory, time)
 POLL_S = 0.02
-#: scheduling priority of the workers below the front end (a busy machine still answers health)
-WORKER_NICE = 10
 #: the longest a worker may take to import the solvers and report ready
 START_TIMEOUT_S = 120.0
 _PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
@@ -99,68 +96,14 @@ class JobFailed(PoolError):
         self.kind, self.payload = kind, payload
 
 
-def _send(conn, message) -> None:
-    """``conn.send(message)`` with the plain pickler (Connection.send builds a
-    ForkingPickler and a buffer on every call; jobs and answers hold only plain data, and
-    ``conn.recv`` reads either)."""
-    conn.send_bytes(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
-
-
-# --------------------------------------------------------------------------- worker side
-def _watch_parent(parent: int) -> None:
-    while True:
-        if os.getppid() != parent:
-            os._exit(3)
-        time.sleep(0.25)
-
-
-def _worker_main(conn, cancel, parent: int,
-                 shared: tuple) -> None:  # pragma: no cover - in the child
-    """Loop of a worker process: receive a job, run it with ``shared`` (the arguments every
-    job gets, sent once at the start), send back the outcome."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    with contextlib.suppress(OSError):  # the front end (health, listing) wins the CPU
-        os.nice(WORKER_NICE)
-    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
-    from service import errors, jobs
-    from solvers.problem import Cancelled as SolverCancelled
-    from solvers.problem import Deadline
-
-    conn.send(("ready", os.getpid()))
-    while True:
-        try:
-            msg = conn.recv()
-        except (EOFError, OSError):
-            os._exit(0)
-        if msg is None:
-            os._exit(0)
-        job_id, name, args, remaining = msg
-        expires = None if remaining is None else time.monotonic() + remaining
-        deadline = Deadline(expires_at=expires,
-                            is_cancelled=lambda job_id=job_id: cancel.value == job_id)
-        try:
-            out = ("ok", getattr(jobs, name)(deadline, *shared, *args))
-        except errors.ServiceError as err:
-            out = ("error", errors.to_tuple(err))
-        except SolverCancelled:
-            out = ("cancelled", None)
-        except Exception as err:  # reported as INTERNAL by the front end, with the trace
-            out = ("internal", f"{type(err).__name__}: {err}\n{traceback.format_exc()}")
-        try:
-            _send(conn, out)
-        except (BrokenPipeError, OSError):
-            os._exit(0)
-
-
 # --------------------------------------------------------------------------- front end side
 class _Worker:
-    def __init__(self, index: int, shared: tuple) -> None:
+    def __init__(self, index: int, shared: tuple, claims) -> None:
         self.index = index
         self.conn, child = _CTX.Pipe(duplex=True)
         self.cancel = _CTX.RawValue("q", 0)
         self.proc = _CTX.Process(target=_worker_main,
-                                 args=(child, self.cancel, os.getpid(), shared),
+                                 args=(child, self.cancel, os.getpid(), shared, claims),
                                  name=f"isochron-worker-{index}", daemon=True)
         self.proc.start()
         child.close()
@@ -254,7 +197,10 @@ class WorkerPool:
         self._waiting = 0
         for name in WORKER_THREADS_ENV:  # inherited by the spawned workers
             os.environ.setdefault(name, "1")
-        started = [_Worker(i, shared) for i in range(size)]
+        # one counter per worker slot, shared with every worker (service.worker_loop.claim):
+        # the jobs of a spread call take their items from the counter of its first worker
+        self._claims = _CTX.Array("q", max(1, size))
+        started = [_Worker(i, shared, self._claims) for i in range(size)]
         failed = [w for w in started if not w.wait_ready(START_TIMEOUT_S)]
         if failed:
             for w in started:
@@ -291,7 +237,7 @@ class WorkerPool:
     def _start_one(self, index: int) -> None:
         delay = 0.5
         while True:
-            worker = _Worker(index, self._shared)
+            worker = _Worker(index, self._shared, self._claims)
             ok = worker.wait_ready(START_TIMEOUT_S)
             with self._cond:
                 if ok and not self._closed:
@@ -339,53 +285,129 @@ class WorkerPool:
             self._busy.discard(worker)
         self._replace(worker, why)
 
+    def _take_idle(self, most: int) -> list[_Worker]:
+        """Up to ``most`` idle workers more for a call that holds one already; none while
+        another call waits for a worker (spreading a call never delays a queued one)."""
+        with self._cond:
+            if most <= 0 or self._waiting or not self._idle:
+                return []
+            taken = self._idle[-most:]
+            del self._idle[-len(taken):]
+            self._busy.update(taken)
+            return taken
+
     # ---------------------------------------------------------------- the call
     def run(self, name: str, args: tuple, budget: Budget):
         """Run ``service.jobs.<name>(deadline, *shared, *args)`` in a worker; its result.
 
         Raises a :class:`PoolError` subclass for every way it can fail (see the module).
         """
-        worker = self._acquire(budget)
-        job_id = next(self._jobs)
-        remaining = None if budget.until is None else max(0.0, budget.until - time.monotonic())
+        return self.run_spread(lambda _workers, _slot: [(name, args)], budget, 1)[0]
+
+    def run_spread(self, jobs_for: Callable[[int, int], Sequence[tuple[str, tuple]]],
+                   budget: Budget, most: int) -> list:
+        """Run jobs side by side, each in a worker of its own; their results, in order.
+
+        One worker is waited for as by :meth:`run`; up to ``most - 1`` more are taken only if
+        they are idle now and no other call waits for one. ``jobs_for(k, slot)`` gives the
+        jobs ``(name, args)`` for the ``k`` workers taken (at most ``k``: the others go
+        back); ``slot`` names the shared counter, set to 0, from which they may take their
+        items (:func:`service.worker_loop.claim`). All jobs share ``budget``. The first
+        failure of any job raises its :class:`PoolError` once the others have stopped: they
+        are asked to (the cancel flag), and killed :data:`KILL_GRACE_S` later if they have
+        not.
+        """
+        held = [self._acquire(budget), *self._take_idle(most - 1)]
+        slot = held[0].index  # no other call holds this worker
+        with self._claims.get_lock():
+            self._claims[slot] = 0
         try:
-            _send(worker.conn, (job_id, name, args, remaining))
-        except (BrokenPipeError, OSError):
-            self._drop(worker, "crashed")
-            raise WorkerCrashed(worker.proc.exitcode) from None
-        kill_at = None if budget.until is None else budget.until + KILL_GRACE_S
-        cancelled = signalled = False
-        polls = 0
-        while True:
+            jobs = list(jobs_for(len(held), slot))[:len(held)]
+        except BaseException:
+            for worker in held:
+                self._release(worker)
+            raise
+        for worker in held[len(jobs):]:
+            self._release(worker)
+        del held[len(jobs):]
+        failure: PoolError | None = None
+        pending: dict[_Worker, int] = {}
+        remaining = None if budget.until is None else max(0.0, budget.until - time.monotonic())
+        for worker, (name, args) in zip(held, jobs, strict=True):
+            job_id = next(self._jobs)
             try:
-                if worker.readable(POLL_S):
-                    kind, payload = worker.conn.recv()
-                    break
-            except (EOFError, OSError):
-                worker.proc.join(1)
-                code = worker.proc.exitcode
+                _send(worker.conn, (job_id, name, args, remaining))
+            except (BrokenPipeError, OSError):
                 self._drop(worker, "crashed")
-                raise WorkerCrashed(code) from None
+                failure = failure or WorkerCrashed(worker.proc.exitcode)
+                continue
+            pending[worker] = job_id
+        return self._wait(pending, {w: i for i, w in enumerate(held)}, budget, failure)
+
+    def _wait(self, pending: dict[_Worker, int], index: dict[_Worker, int], budget: Budget,
+              failure: PoolError | None) -> list:
+        """Collect the answers of the ``pending`` jobs (worker: job id), watching the
+        client, the time, the workers' memory; their results by ``index``."""
+        results: list = [None] * len(index)
+        if len(pending) == 1:
+            poller = next(iter(pending))._poll
+        else:  # one poll over every worker of the call
+            poller = select.poll()
+            for worker in pending:
+                poller.register(worker.conn.fileno(), select.POLLIN | select.POLLPRI)
+        by_fd = {w.conn.fileno(): w for w in pending}
+        kill_at = None if budget.until is None else budget.until + KILL_GRACE_S
+        cancelled = stopping = False
+        polls = 0
+        while pending:
+            for fd, _event in poller.poll(POLL_S * 1e3):
+                worker = by_fd[fd]
+                if worker not in pending:
+                    continue
+                del pending[worker]
+                if len(index) > 1:
+                    poller.unregister(fd)
+                try:
+                    kind, payload = worker.conn.recv()
+                except (EOFError, OSError):
+                    worker.proc.join(1)
+                    code = worker.proc.exitcode
+                    self._drop(worker, "crashed")
+                    failure = failure or WorkerCrashed(code)
+                    continue
+                self._release(worker)
+                if kind == "ok":
+                    results[index[worker]] = payload
+                else:
+                    failure = failure or JobFailed(kind, payload)
+            if not pending:
+                break
             now = time.monotonic()
-            if not signalled and not budget.is_active():
-                # an expired deadline makes the call inactive too: that is no cancel
-                signalled = True
-                cancelled = budget.until is None or now < budget.until - 0.01
-                worker.cancel.value = job_id
+            if not stopping and (failure is not None or not budget.is_active()):
+                # a failed job stops the others; so does an inactive call (an expired
+                # deadline makes it inactive too: that is no cancel)
+                stopping = True
+                cancelled = failure is not None or budget.until is None \
+                    or now < budget.until - 0.01
+                for worker, job_id in pending.items():
+                    worker.cancel.value = job_id
                 kill_at = min(kill_at or now + KILL_GRACE_S, now + KILL_GRACE_S)
             if kill_at is not None and now >= kill_at:
-                self._drop(worker, "cancelled" if cancelled else "deadline")
-                raise (Cancelled if cancelled else Expired)("the solver worker was stopped")
+                for worker in pending:
+                    self._drop(worker, "cancelled" if cancelled else "deadline")
+                raise failure or (Cancelled if cancelled else Expired)(
+                    "the solver worker was stopped")
             polls += 1
             if self.memory_cap and polls % 5 == 0:
-                rss = worker.rss()
-                if rss > self.memory_cap:
-                    self._drop(worker, "memory")
-                    raise MemoryCapExceeded(rss, self.memory_cap)
-        self._release(worker)
-        if kind == "ok":
-            return payload
-        raise JobFailed(kind, payload)
+                for worker in list(pending):
+                    rss = worker.rss()
+                    if rss > self.memory_cap:
+                        del pending[worker]
+                        self._drop(worker, "memory")
+                        failure = failure or MemoryCapExceeded(rss, self.memory_cap)
+        if failure is not None:
+            raise failure
+        return results
 
     def close(self) -> None:
         """Stop every worker (idle ones now, busy ones as their call ends or is dropped)."""

@@ -31,9 +31,19 @@ from solvers.problem import Cancelled, Problem, SolverError
 from solvers.result import CartesianDeviation, MethodResult
 
 __all__ = ["CartesianDeviation", "MethodResult", "applicable", "method_steps", "plan",
-           "run_method"]
+           "preload", "run_method"]
 
 log = logging.getLogger(__name__)
+
+
+def preload() -> None:
+    """Load now what a first solve would load from disk: IPOPT's casadi plugin and the
+    libraries it needs (the TOPPRA certificate, the jerk-limited NLP). A server's solver
+    worker calls this before its first request, so that no request opens a file, whichever
+    worker it reaches."""
+    import casadi
+
+    casadi.load_nlpsol("ipopt")
 
 
 def applicable(method: Method, problem: Problem) -> str | None:

@@ -7,6 +7,9 @@
 - ``server_factory`` (function): ``server_factory(**config_changes) -> address`` starts a
   further server with its own configuration (e.g. ``workers=1, max_concurrent_rpcs=1``),
   stopped after the test.
+- ``local_server`` (function): ``local_server(**config_changes) -> (server, stub, channel)``,
+  the same with the server object itself (its worker pool, ``server.address``) and a
+  channel that takes answers up to 64 MiB.
 """
 
 from __future__ import annotations
@@ -58,3 +61,23 @@ def server_factory():
     yield make
     for server in servers:
         server.stop(0).wait()
+
+
+@pytest.fixture
+def local_server():
+    from isochron.v1 import isochron_pb2_grpc
+
+    made = []
+
+    def make(**changes):
+        server, address = _start(**changes)
+        server.address = address
+        channel = grpc.insecure_channel(
+            address, options=[("grpc.max_receive_message_length", 64 * 1024 * 1024)])
+        made.append((server, channel))
+        return server, isochron_pb2_grpc.TrajectoryServiceStub(channel), channel
+
+    yield make
+    for server, channel in made:
+        channel.close()
+        server.stop(0).wait(30)

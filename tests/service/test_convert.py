@@ -95,12 +95,13 @@ def test_plan_response_bytes_equal_the_protobuf_library():
     from service import convert, validate
     from service.config import ServerConfig
     from solvers.plan import plan
-    from solvers.problem import Deadline
+    from solvers.problem import Deadline, Diagnostic
     from solvers.result import CartesianDeviation, MethodResult
 
     req = request_6dof(n=9, seed=4)
     inp = validate.validate_plan(req, ServerConfig())
     problem, shared = convert.build_problem(inp, Deadline.none())
+    shared = [*shared, Diagnostic("held_joint", [0.25], "rad", "wrist_3")]  # a robot's
     results = plan(problem, convert.select_methods(inp, problem), inp.options)
     # a Cartesian figure on one result (a zero and a negative zero among them) and a failed
     # method whose message is not ASCII
@@ -110,7 +111,7 @@ def test_plan_response_bytes_equal_the_protobuf_library():
                                 solve_time=1.5e-3))
     raw = convert.encode_plan_response(inp.joint_names, [
         convert.encode_result_bytes(r, inp.joint_names, sample_period=0.004) for r in results],
-        "rid", shared)
+        "rid", convert.encode_plan_diagnostics(shared))
     expected = pb.PlanResponse(joint_names=inp.joint_names, request_id="rid")
     for r in results:
         one = expected.results.add(method=r.method, reason=r.reason or "",

@@ -38,8 +38,7 @@ from svc_helpers import (
 )
 
 from service import metrics
-from service.config import ServerConfig
-from service.server import create_server, graceful_stop
+from service.server import graceful_stop
 
 ROOT = Path(__file__).resolve().parents[2]
 def alive(pid: int) -> bool:
@@ -55,23 +54,6 @@ def alive(pid: int) -> bool:
 def slow(isochron_address):
     """A request every method of which together takes >= 1.5 s to plan here, and that time."""
     return slow_plan_request(isochron_address, 1.5)
-
-
-@pytest.fixture
-def local_server():
-    """``make(**config) -> (server, stub, channel)``: in-process servers, stopped after."""
-    made = []
-
-    def make(**changes):
-        server, port = create_server("127.0.0.1:0", ServerConfig().with_(**changes))
-        channel = grpc.insecure_channel(f"127.0.0.1:{port}", options=BIG)
-        made.append((server, channel))
-        return server, pb_grpc.TrajectoryServiceStub(channel), channel
-
-    yield make
-    for server, channel in made:
-        channel.close()
-        server.stop(0).wait(30)
 
 
 def rich(err: grpc.RpcError):
@@ -209,7 +191,7 @@ def test_a_worker_over_the_memory_cap_is_killed_and_the_call_told_why(local_serv
 
 def test_a_worker_crash_fails_only_its_call_with_a_retryable_code(local_server, slow):
     request, full = slow
-    server, stub, _ = local_server(workers=2)
+    server, stub, _ = local_server(workers=2, plan_workers=1)  # one worker a call
     restarts = counter("isochron_worker_restarts_total", reason="crashed")
     victim = stub.Plan.future(request, timeout=300)
     assert wait_until(lambda: len(server.pool.busy_pids()) == 1)
