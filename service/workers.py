@@ -107,7 +107,9 @@ class _Worker:
                                  name=f"isochron-worker-{index}", daemon=True)
         self.proc.start()
         child.close()
-        self._poll = select.poll()  # one for the worker's life (Connection.poll builds one)
+        # a poll for the worker's life (Connection.poll builds one a call): an answer, or a
+        # hang-up (the read then fails)
+        self._poll = select.poll()
         self._poll.register(self.conn.fileno(), select.POLLIN | select.POLLPRI)
         # opened once here, read with pread during calls: no file is opened on a request's
         # behalf
@@ -115,10 +117,6 @@ class _Worker:
             self._statm = os.open(f"/proc/{self.proc.pid}/statm", os.O_RDONLY)
         except OSError:
             self._statm = -1
-
-    def readable(self, timeout: float) -> bool:
-        """``conn.poll(timeout)``: an answer, or a hang-up (the read then fails), within it."""
-        return bool(self._poll.poll(timeout * 1e3))
 
     def wait_ready(self, timeout: float) -> bool:
         try:
@@ -349,8 +347,9 @@ class WorkerPool:
         """Collect the answers of the ``pending`` jobs (worker: job id), watching the
         client, the time, the workers' memory; their results by ``index``."""
         results: list = [None] * len(index)
-        if len(pending) == 1:
-            poller = next(iter(pending))._poll
+        own = len(pending) > 1  # a poll of the call's own, or the one worker's
+        if not own:
+            poller = next(iter(pending))._poll if pending else None
         else:  # one poll over every worker of the call
             poller = select.poll()
             for worker in pending:
@@ -365,7 +364,7 @@ class WorkerPool:
                 if worker not in pending:
                     continue
                 del pending[worker]
-                if len(index) > 1:
+                if own:
                     poller.unregister(fd)
                 try:
                     kind, payload = worker.conn.recv()
