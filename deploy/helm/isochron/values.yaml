@@ -24,6 +24,9 @@ server:
   # solver worker processes: one per core of the CPU request (the server's default, one per
   # core it can see, would count the node's cores, not the pod's)
   workers: 1
+  # most idle workers one joint-space Plan's methods are spread over (server default 0 =
+  # every worker; 1 = one a Plan); with one worker a pod, nothing to spread
+  planWorkers: ~
   # solver calls in flight (running or queued for a worker) before RESOURCE_EXHAUSTED
   # OVERLOADED with a retry hint (server default 32); health never counts
   maxConcurrentRpcs: 32
