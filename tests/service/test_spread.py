@@ -2,8 +2,8 @@
 
 Oracles: the same request answered by a server that keeps each Plan in one worker
 (``plan_workers=1``, whose bytes are tested against the protobuf library elsewhere), the
-best partition found by trying every one (Graham's bound for the longest-first rule), and
-the operating system's CPU time of each worker process.
+operating system (each worker process's CPU time, a worker killed with a signal), and
+wall-clock times compared with the time of the same Plan measured in the same test.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import time
 
 import grpc
 import pytest
-from svc_helpers import joint_request, random_walk, slow_plan_request, wait_until
+from svc_helpers import joint_request, random_walk, wait_until
 
 from service.config import from_args
 from service.plans import MethodCosts
@@ -87,7 +87,7 @@ def test_a_crash_in_one_share_fails_the_call_and_frees_the_other_worker(local_se
     server, stub, _ = local_server(workers=2)
     future = stub.Plan.future(request, timeout=300)
     assert wait_until(lambda: len(server.pool.busy_pids()) == 2, timeout=60)
-    victim, other = server.pool.busy_pids()
+    victim, _other = server.pool.busy_pids()
     os.kill(victim, signal.SIGSEGV)
     with pytest.raises(grpc.RpcError) as info:
         future.result()
@@ -100,15 +100,20 @@ def test_a_crash_in_one_share_fails_the_call_and_frees_the_other_worker(local_se
 
 def test_a_deadline_stops_every_worker_of_a_spread_plan(local_server):
     server, stub, _ = local_server(workers=2)
-    request, full = slow_plan_request(server.address, 2.0)  # spread over both workers, warm
+    request = joint_request(random_walk(4096, 12, seed=8))  # about 1.5 s here, spread
+    request.omit_trajectories = True
+    stub.Plan(request, timeout=300)  # warm: the method costs are known from here on
     start = time.perf_counter()
-    future = stub.Plan.future(request, timeout=0.2 * full)
-    assert wait_until(lambda: len(server.pool.busy_pids()) == 2, timeout=0.2 * full)
+    assert stub.Plan(request, timeout=300).results
+    full = time.perf_counter() - start
+    start = time.perf_counter()
+    future = stub.Plan.future(request, timeout=0.15 * full)
+    assert wait_until(lambda: len(server.pool.busy_pids()) == 2, timeout=0.15 * full)
     with pytest.raises(grpc.RpcError) as info:
         future.result()
     assert info.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
     # both stop at the deadline (or are killed a grace later), long before their shares
     # would have ended
     assert wait_until(lambda: not server.pool.busy_pids(), timeout=10)
-    assert time.perf_counter() - start < 0.2 * full + KILL_GRACE_S + 0.3 < full, full
+    assert time.perf_counter() - start < 0.15 * full + KILL_GRACE_S + 0.3 < full, full
     assert wait_until(lambda: len(server.pool.pids) == 2, timeout=120)
