@@ -41,14 +41,17 @@ def _stat(r) -> MethodStat:
     return r.method, r.status, r.reason or "", r.solve_time
 
 
-def _claimed(inp: validate.PlanInput, deadline: Deadline, slot: int, names: list[str]):
-    """The methods of ``names`` this worker takes, one at a time, from the spread call's
-    counter ``slot`` until none is left: [(index in names, result)], shared diagnostics."""
+def _claimed(inp: validate.PlanInput, deadline: Deadline, slot: int, names: list[str],
+             groups: list[list[int]]):
+    """The groups of ``names`` (lists of indices) this worker takes, one group at a time,
+    from the spread call's counter ``slot`` until none is left, each group's methods in
+    its order: [(index in names, result)], shared diagnostics."""
     problem, shared = convert.build_problem(inp, deadline)
     out = []
-    while (i := claim(slot)) < len(names):
-        (result,) = solver_plan.plan(problem, [names[i]], inp.options)
-        out.append((i, convert.representable(result)))
+    while (g := claim(slot)) < len(groups):
+        members = groups[g]
+        results = solver_plan.plan(problem, [names[i] for i in members], inp.options)
+        out += [(i, convert.representable(r)) for i, r in zip(members, results, strict=True)]
     return out, shared
 
 
@@ -59,11 +62,11 @@ def plan_payload(inp: validate.PlanInput, request: pb.PlanRequest) -> validate.P
 
 
 def plan(deadline: Deadline, config: ServerConfig, request: validate.PlanInput | bytes,
-         share: tuple[int, list[str]] | None = None) -> tuple[list, bytes]:
+         share: tuple[int, list[str], list[list[int]]] | None = None) -> tuple[list, bytes]:
     """The methods of a Plan (``request`` from :func:`plan_payload`), solved and encoded:
     ``([(index, MethodResult wire bytes, figures)], the PlanResponse's diagnostics
     fields)``. ``share`` None: every method of the request's selection, indexed in its
-    order; ``(slot, names)``: this worker's share of a spread call, the methods of
+    order; ``(slot, names, groups)``: this worker's share of a spread call, the groups of
     ``names`` it claims (:func:`service.worker_loop.claim`), indexed in ``names``. The
     front end puts the PlanResponse together (:class:`service.plans.Spread`)."""
     inp = (validate.validate_plan(pb.PlanRequest.FromString(request), config)

@@ -7,9 +7,11 @@ most ``--plan-workers`` of them). Each worker takes the next method not yet take
 counter they share (:func:`service.worker_loop.claim`), solves and encodes it
 (:func:`service.jobs.plan`), until none is left; the list is ordered by each method's
 recent solve time, the costliest first, so that the workers end close together (longest
-first onto whichever is free). The answer lists the results in the order of the request's
-selection, byte for byte what one worker would have answered but for what times the
-computation (solve times and timing diagnostics).
+first onto whichever is free). A method that builds on another's work (Ruckig on TOPPRA's
+timing, ``Method.builds_on``) is taken together with it, so that the work is done once.
+The answer lists the results in the order of the request's selection, byte for byte what
+one worker would have answered but for what times the computation (solve times and timing
+diagnostics).
 
 A Cartesian Plan stays in one worker: its methods' knot searches share their measures (one
 batch per refinement round), and every worker would prepare the Cartesian reference again.
@@ -24,6 +26,7 @@ from service.config import ServerConfig
 from service.errors import ServiceError
 from service.jobs import MethodStat
 from service.validate import PlanInput
+from solvers.methods import METHODS
 from solvers.problem import Deadline
 
 #: weight of the newest solve time in a method's running mean
@@ -42,12 +45,39 @@ class MethodCosts:
             mean = self._mean.get(method)
             self._mean[method] = seconds if mean is None else mean + _NEW * (seconds - mean)
 
-    def order(self, names: list[str]) -> list[int]:
-        """The indices of ``names``, the costliest method first (one not seen yet weighs
-        the mean of those seen)."""
-        known = [self._mean[n] for n in names if n in self._mean]
+    def order(self, groups: list[list[str]]) -> list[int]:
+        """The indices of ``groups`` (lists of method names), the costliest first (a
+        method not seen yet weighs the mean of those seen)."""
+        known = [self._mean[n] for g in groups for n in g if n in self._mean]
         default = sum(known) / len(known) if known else 1.0
-        return sorted(range(len(names)), key=lambda i: -self._mean.get(names[i], default))
+        cost = [sum(self._mean.get(n, default) for n in g) for g in groups]
+        return sorted(range(len(groups)), key=lambda i: -cost[i])
+
+
+def groups(names: list[str]) -> list[list[int]]:
+    """The indices of ``names`` in the groups a spread Plan runs each in one worker (in the
+    order of their first method in ``names``): a method with the one it builds on
+    (``Method.builds_on``, which runs first there, its memo then warm), every other method
+    alone."""
+    at = {name: i for i, name in enumerate(names)}
+
+    def base(i: int) -> int | None:
+        method = METHODS.get(names[i])
+        return None if method is None else at.get(method.builds_on)
+
+    def root_and_depth(i: int) -> tuple[int, int]:
+        depth, seen = 0, {i}
+        while (b := base(i)) is not None and b not in seen:
+            i, depth = b, depth + 1
+            seen.add(i)
+        return i, depth
+
+    out: dict[int, list[tuple[int, int]]] = {}
+    for i in range(len(names)):
+        root, depth = root_and_depth(i)
+        out.setdefault(root, []).append((depth, i))
+    ordered = sorted(out.values(), key=lambda members: min(i for _depth, i in members))
+    return [[i for _depth, i in sorted(members)] for members in ordered]
 
 
 def most_workers(inp: PlanInput, config: ServerConfig, pool_size: int) -> int:
@@ -62,28 +92,25 @@ class Spread:
 
     def __init__(self, inp: PlanInput, payload, costs: MethodCosts) -> None:
         self.inp, self.payload, self.costs = inp, payload, costs
-        self.position: list[int] | None = None  # of each claimed method in the selection
 
     def jobs(self, workers: int, slot: int) -> list[tuple[str, tuple]]:
         """``("plan", args)`` for each of ``workers`` workers: the whole Plan for one; for
-        more, the selection, costliest first, to claim from the shared counter ``slot``."""
+        more, the selection and its groups, the costliest first, to claim from the shared
+        counter ``slot``."""
         if workers <= 1:
             return [("plan", (self.payload, None))]
         problem, _ = convert.build_problem(self.inp, Deadline.none())
         names = convert.select_methods(self.inp, problem)
-        self.position = self.costs.order(names)
-        share = (slot, [names[i] for i in self.position])
-        return [("plan", (self.payload, share))] * min(workers, len(names))
+        parts = groups(names)
+        ordered = [parts[i] for i in self.costs.order([[names[i] for i in g] for g in parts])]
+        return [("plan", (self.payload, (slot, names, ordered)))] * min(workers, len(parts))
 
     def answer(self, parts: list, request_id: str,
                cap: int) -> tuple[bytes, list[MethodStat]]:
         """The PlanResponse wire bytes from the workers' parts (:func:`service.jobs.plan`),
         results in the selection's order, and every method's figures in that order;
         RESOURCE_EXHAUSTED (RESPONSE_TOO_LARGE) over ``cap`` bytes."""
-        done = [item for part in parts for item in part[0]]
-        if self.position is not None:
-            done = [(self.position[i], r, s) for i, r, s in done]
-            done.sort(key=lambda item: item[0])
+        done = sorted((item for part in parts for item in part[0]), key=lambda item: item[0])
         response = convert.encode_plan_response(
             self.inp.joint_names, [r for _i, r, _s in done], request_id,
             parts[0][1])  # every worker built the same problem: the same diagnostics

@@ -44,6 +44,9 @@ class Method:
     are re-placed from whole trials instead).
     ``on_request``: run only when the request names it (its solve costs far more than the
     others'); a Plan without a method list runs every other method that applies.
+    ``builds_on``: a method whose work this one takes from the process's memo when it ran
+    there first (Ruckig re-times the path TOPPRA timed, with TOPPRA's velocities): a Plan
+    spread over several processes runs the two in one, that method first.
     """
 
     name: str
@@ -57,6 +60,7 @@ class Method:
     reuses_knots_of: str | None = None
     local_support: int | None = 1
     on_request: bool = False
+    builds_on: str | None = None
 
     def option_defaults(self) -> dict[str, float]:
         return {o.name: o.default for o in self.options}

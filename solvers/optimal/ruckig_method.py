@@ -445,4 +445,5 @@ METHOD = Method(
                "duration (coordinated motion), 0 = ignore them (time-optimal)"),
     ),
     reuses_knots_of="toppra",  # through the knots, with TOPPRA's velocities
+    builds_on="toppra",  # its path, grid and timing (toppra_method.prepared, time_path)
 )

@@ -18,8 +18,9 @@ import pytest
 from svc_helpers import joint_request, random_walk, wait_until
 
 from service.config import from_args
-from service.plans import MethodCosts
+from service.plans import MethodCosts, groups
 from service.workers import KILL_GRACE_S
+from solvers.methods import METHODS
 
 #: diagnostics that time the computation itself (they differ from run to run)
 _TIMINGS = re.compile(r"(solve|chain)_time")
@@ -46,15 +47,25 @@ def _comparable(response):
 
 
 # --------------------------------------------------------------------------- the order
-def test_the_costliest_method_comes_first_and_unseen_ones_weigh_the_mean():
+def test_the_costliest_group_comes_first_and_unseen_methods_weigh_the_mean():
     costs = MethodCosts()
-    assert costs.order(["a", "b", "c"]) == [0, 1, 2]  # nothing seen: equal weights, in order
+    assert costs.order([["a"], ["b"], ["c"]]) == [0, 1, 2]  # nothing seen: equal, in order
     costs.observe([("a", "OK", "", 1.0), ("b", "OK", "", 3.0), ("c", "OK", "", 0.5)])
-    assert costs.order(["a", "b", "c"]) == [1, 0, 2]
+    assert costs.order([["a"], ["b"], ["c"]]) == [1, 0, 2]
+    assert costs.order([["a", "c"], ["b"]]) == [1, 0]  # a group weighs the sum
     # d weighs the mean of a, b, c (1.5): between b and a
-    assert costs.order(["a", "b", "c", "d"]) == [1, 3, 0, 2]
+    assert costs.order([["a"], ["b"], ["c"], ["d"]]) == [1, 3, 0, 2]
     costs.observe([("b", "OK", "", 0.0)] * 10)  # b's recent solves were fast
-    assert costs.order(["a", "b", "c"])[-1] == 1
+    assert costs.order([["a"], ["b"], ["c"]])[-1] == 1
+
+
+def test_ruckig_is_claimed_with_toppra_which_runs_first():
+    names = ["linear", "ruckig", "cubic_spline", "toppra"]
+    assert groups(names) == [[0], [3, 1], [2]]
+    assert groups(["ruckig", "linear"]) == [[0], [1]]  # nothing to build on: alone
+    every = list(METHODS)
+    together = [g for g in groups(every) if len(g) > 1]
+    assert together == [[every.index("toppra"), every.index("ruckig")]]
 
 
 def test_plan_workers_flag():
