@@ -16,6 +16,7 @@ own generated stubs; all runs alternate in one session so they see the same mach
    other load on a shared machine does not inflate (the solver workers run at nice 10).
    Run it with ``OPENBLAS_NUM_THREADS=1``, the servers' workers' setting, so that the
    in-process Plan runs numpy as they do (recorded under ``machine``).
+   ``plan_latency_512``: the same with 512 waypoints, 15 calls each.
 2. Throughput (Plans/s) with 4 concurrent callers calling back to back for 4 s a run, 5
    rounds (with 3, the ratio of two variants moved by 0.4 between runs here), medians:
    baseline (1 process), this tree with a worker per core, and with one worker (what the
@@ -177,8 +178,8 @@ def _cpu_call(fn, server: Server | None = None) -> tuple[float, float]:
     return wall, (cpu + served) * 1e-9
 
 
-def bench_latency(calls: int, base: Path) -> dict:
-    request = request_6dof()
+def bench_latency(calls: int, base: Path, waypoints: int = 8) -> dict:
+    request = request_6dof(waypoints)
     problem, _ = build_problem(validate_plan(request, ServerConfig()), Deadline.none())
     servers = {"this": Server(), "one_worker_a_plan": Server("--plan-workers", "1"),
                "baseline": Server(root=base)}
@@ -210,7 +211,8 @@ def bench_latency(calls: int, base: Path) -> dict:
     out = {k: {"median_s": statistics.median(v), "p99_s": percentile(v, 99),
                "cpu_median_s": statistics.median(cpu[k])}
            for k, v in samples.items()}
-    return {"request": "6 joints, 8 waypoints, every method (V=1, A=2, J=10)", "calls": calls,
+    return {"request": f"6 joints, {waypoints} waypoints, every method (V=1, A=2, J=10)",
+            "calls": calls,
             **out,
             "median_ratio_this_over_baseline": out["this"]["median_s"]
             / out["baseline"]["median_s"],
@@ -475,6 +477,7 @@ def main(argv: list[str] | None = None) -> dict:
     }
     sections = {
         "plan_latency": lambda: bench_latency(10 if quick else args.calls, base),
+        "plan_latency_512": lambda: bench_latency(3 if quick else 15, base, 512),
         "throughput": lambda: bench_throughput(base, 1.0 if quick else args.load_s,
                                                args.concurrency, 1 if quick else args.rounds),
         "health_under_load": lambda: bench_health_under_load(base, 20 if quick else 100),
