@@ -34,7 +34,7 @@ _NEW = 0.2
 
 
 class MethodCosts:
-    """The recent solve time of each method (exponentially weighted), what a share weighs.
+    """The recent solve time of each method (exponentially weighted), what a claim weighs.
     Shared by the front end's threads; a lost update only makes a share less balanced."""
 
     def __init__(self) -> None:
