@@ -44,11 +44,12 @@ def _stat(r) -> MethodStat:
 def _claimed(inp: validate.PlanInput, deadline: Deadline, slot: int, names: list[str],
              groups: list[list[int]]):
     """The groups of ``names`` (lists of indices) this worker takes, one group at a time,
-    from the spread call's counter ``slot`` until none is left, each group's methods in
-    its order: [(index in names, result)], shared diagnostics."""
+    from the spread call's claim slot until none is left (the items are the indices of
+    ``groups``), each group's methods in its order: [(index in names, result)], shared
+    diagnostics."""
     problem, shared = convert.build_problem(inp, deadline)
     out = []
-    while (g := claim(slot)) < len(groups):
+    while (g := claim(slot)) is not None:
         members = groups[g]
         results = solver_plan.plan(problem, [names[i] for i in members], inp.options)
         out += [(i, convert.representable(r)) for i, r in zip(members, results, strict=True)]

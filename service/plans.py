@@ -93,17 +93,20 @@ class Spread:
     def __init__(self, inp: PlanInput, payload, costs: MethodCosts) -> None:
         self.inp, self.payload, self.costs = inp, payload, costs
 
-    def jobs(self, workers: int, slot: int) -> list[tuple[str, tuple]]:
-        """``("plan", args)`` for each of ``workers`` workers: the whole Plan for one; for
-        more, the selection and its groups, the costliest first, to claim from the shared
-        counter ``slot``."""
-        if workers <= 1:
-            return [("plan", (self.payload, None))]
+    def jobs(self, workers: int, slot: int | None) -> tuple[list[tuple[str, tuple]], int]:
+        """``("plan", args)`` for each of ``workers`` workers and the items they share: the
+        whole Plan for one; for more, the selection and its groups, the costliest first,
+        to claim from the claim pipe ``slot`` (:meth:`service.workers.WorkerPool.run_spread`)."""
+        if workers <= 1 or slot is None:
+            return [("plan", (self.payload, None))], 0
         problem, _ = convert.build_problem(self.inp, Deadline.none())
         names = convert.select_methods(self.inp, problem)
         parts = groups(names)
+        if len(parts) > 255:  # a claim is one byte
+            return [("plan", (self.payload, None))], 0
         ordered = [parts[i] for i in self.costs.order([[names[i] for i in g] for g in parts])]
-        return [("plan", (self.payload, (slot, names, ordered)))] * min(workers, len(parts))
+        share = (slot, names, ordered)
+        return [("plan", (self.payload, share))] * min(workers, len(parts)), len(ordered)
 
     def answer(self, parts: list, request_id: str,
                cap: int) -> tuple[bytes, list[MethodStat]]:

@@ -123,9 +123,10 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
         self.costs = plans.MethodCosts()
 
     def _solve(self, jobs_for, most: int, context, call: Call) -> list:
-        """Run the jobs ``jobs_for(k, slot)`` gives (``service.jobs.<name>``, args) in ``k`` of at
-        most ``most`` workers (:meth:`service.workers.WorkerPool.run_spread`) within the
-        call's time budget; their results."""
+        """Run the jobs ``jobs_for(k, slot)`` gives (``service.jobs.<name>``, args, and the
+        items they share) in ``k`` of at most ``most`` workers
+        (:meth:`service.workers.WorkerPool.run_spread`) within the call's time budget; their
+        results."""
         if self.pool is None:
             raise ServiceError(grpc.StatusCode.UNAVAILABLE, errors.SHUTTING_DOWN,
                                "no solver workers in this server")
@@ -189,7 +190,8 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
         call.fields["method"] = s.method
         with self.admission.slot():
             job = ("sample_solve", (request.SerializeToString(),))
-            (encoded, arrays, stats), = self._solve(lambda _k, _slot: [job], 1, context, call)
+            (encoded, arrays, stats), = self._solve(lambda _k, _slot: ([job], 0), 1, context,
+                                                     call)
             self._count_methods(stats)
             result = pb.MethodResult.FromString(encoded)
             yield from sampling.stream(Trajectory(*arrays), result, list(s.plan.joint_names),

@@ -18,8 +18,8 @@ import traceback
 
 #: scheduling priority of the workers below the front end (a busy machine still answers health)
 WORKER_NICE = 10
-#: the counters the pool shares with its workers (one per worker slot), set at the start
-_CLAIMS = None
+#: the read ends of the pool's claim pipes (one per claim slot), set at the start
+_CLAIMS: list = []
 
 
 def send(conn, message) -> None:
@@ -29,14 +29,16 @@ def send(conn, message) -> None:
     conn.send_bytes(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
 
 
-def claim(slot: int) -> int:
-    """The next index a worker of a spread call takes from the call's list: counter
-    ``slot`` of the counters the pool shares with its workers, counted up under their lock
-    (the pool sets it to 0 before the call's jobs go out)."""
-    with _CLAIMS.get_lock():
-        taken = _CLAIMS[slot]
-        _CLAIMS[slot] = taken + 1
-    return taken
+def claim(slot: int) -> int | None:
+    """The next item a worker of a spread call takes: one byte read from the call's claim
+    pipe ``slot``, which the pool filled with the item numbers before the call's jobs went
+    out; None when none is left. A pipe's read is atomic between processes, and there is
+    no lock a worker killed mid-claim could leave held."""
+    try:
+        got = os.read(_CLAIMS[slot].fileno(), 1)
+    except BlockingIOError:
+        return None
+    return got[0] if got else None
 
 
 def _watch_parent(parent: int) -> None:
@@ -51,10 +53,11 @@ def worker_main(conn, cancel, parent: int, shared: tuple,
     """Loop of a worker process: receive a job, run it with ``shared`` (the arguments every
     job gets, sent once at the start), send back the outcome: ``("ok", value)``,
     ``("error", ServiceError as a tuple)``, ``("cancelled", None)`` (it stopped at a
-    Deadline poll) or ``("internal", trace)``. ``claims``: the pool's shared counters
-    (:func:`claim`)."""
-    global _CLAIMS
-    _CLAIMS = claims
+    Deadline poll) or ``("internal", trace)``. ``claims``: the read ends of the pool's
+    claim pipes (:func:`claim`)."""
+    _CLAIMS[:] = claims
+    for reader in claims:
+        os.set_blocking(reader.fileno(), False)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     with contextlib.suppress(OSError):  # the front end (health, listing) wins the CPU

@@ -21,10 +21,12 @@ milliseconds however busy the solvers are, and one request cannot take the serve
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import itertools
 import logging
 import multiprocessing as mp
+import multiprocessing.util  # noqa: F401 - its exit handler registered before ours (below)
 import os
 import select
 import threading
@@ -173,6 +175,16 @@ metrics.WORKERS_BUSY.set_function(lambda: sum(len(p._busy) for p in list(_POOLS)
 metrics.WORKERS_QUEUED.set_function(lambda: sum(p._waiting for p in list(_POOLS)))
 
 
+@atexit.register
+def _kill_pools_at_exit() -> None:
+    """Workers ignore SIGTERM (the front end drains them first), and multiprocessing's own
+    exit handler terminates, then joins, every child: registered after it, this runs
+    first, so that a process that exits without stopping its server does not wait for
+    its workers forever."""
+    for pool in list(_POOLS):
+        pool.kill_all()
+
+
 class WorkerPool:
     """``size`` solver worker processes; :meth:`run` runs one job in an idle one.
 
@@ -195,10 +207,15 @@ class WorkerPool:
         self._waiting = 0
         for name in WORKER_THREADS_ENV:  # inherited by the spawned workers
             os.environ.setdefault(name, "1")
-        # one counter per worker slot, shared with every worker (service.worker_loop.claim):
-        # the jobs of a spread call take their items from the counter of its first worker
-        self._claims = _CTX.Array("q", max(1, size))
-        started = [_Worker(i, shared, self._claims) for i in range(size)]
+        # the claim pipes (service.worker_loop.claim), their read ends shared with every
+        # worker: a spread call fills one with its item numbers and its workers read them a
+        # byte each. A slot serves one call at a time, from its dispatch until every worker
+        # of the call has answered or been killed, so no late reader takes another's items.
+        self._claim_pipes = [_CTX.Pipe(duplex=False) for _ in range(2 * max(1, size))]
+        for reader, _writer in self._claim_pipes:
+            os.set_blocking(reader.fileno(), False)
+        self._free_slots = list(range(len(self._claim_pipes)))
+        started = [_Worker(i, shared, self._readers()) for i in range(size)]
         failed = [w for w in started if not w.wait_ready(START_TIMEOUT_S)]
         if failed:
             for w in started:
@@ -235,7 +252,7 @@ class WorkerPool:
     def _start_one(self, index: int) -> None:
         delay = 0.5
         while True:
-            worker = _Worker(index, self._shared, self._claims)
+            worker = _Worker(index, self._shared, self._readers())
             ok = worker.wait_ready(START_TIMEOUT_S)
             with self._cond:
                 if ok and not self._closed:
@@ -283,6 +300,32 @@ class WorkerPool:
             self._busy.discard(worker)
         self._replace(worker, why)
 
+    def _readers(self) -> list:
+        return [reader for reader, _writer in self._claim_pipes]
+
+    def _take_slot(self) -> int | None:
+        with self._cond:
+            return self._free_slots.pop() if self._free_slots else None
+
+    def _drain(self, slot: int) -> None:
+        reader = self._claim_pipes[slot][0]
+        with contextlib.suppress(OSError):  # empty (BlockingIOError), or closed at the end
+            while os.read(reader.fileno(), 4096):
+                pass
+
+    def _fill(self, slot: int, items: int) -> None:
+        """Claim pipe ``slot`` holds the item numbers 0 .. items - 1, nothing else."""
+        self._drain(slot)
+        try:
+            os.write(self._claim_pipes[slot][1].fileno(), bytes(range(items)))
+        except OSError as err:  # the pipes closed: the pool was shut down meanwhile
+            raise Closed("the server is shutting down") from err
+
+    def _free_slot(self, slot: int) -> None:
+        self._drain(slot)  # what a failed call's workers left
+        with self._cond:
+            self._free_slots.append(slot)
+
     def _take_idle(self, most: int) -> list[_Worker]:
         """Up to ``most`` idle workers more for a call that holds one already; none while
         another call waits for a worker (spreading a call never delays a queued one)."""
@@ -300,30 +343,38 @@ class WorkerPool:
 
         Raises a :class:`PoolError` subclass for every way it can fail (see the module).
         """
-        return self.run_spread(lambda _workers, _slot: [(name, args)], budget, 1)[0]
+        return self.run_spread(lambda _workers, _slot: ([(name, args)], 0), budget, 1)[0]
 
-    def run_spread(self, jobs_for: Callable[[int, int], Sequence[tuple[str, tuple]]],
+    def run_spread(self, jobs_for: Callable[[int, int | None],
+                                            tuple[Sequence[tuple[str, tuple]], int]],
                    budget: Budget, most: int) -> list:
         """Run jobs side by side, each in a worker of its own; their results, in order.
 
         One worker is waited for as by :meth:`run`; up to ``most - 1`` more are taken only if
         they are idle now and no other call waits for one. ``jobs_for(k, slot)`` gives the
         jobs ``(name, args)`` for the ``k`` workers taken (at most ``k``: the others go
-        back); ``slot`` names the shared counter, set to 0, from which they may take their
-        items (:func:`service.worker_loop.claim`). All jobs share ``budget``. The first
-        failure of any job raises its :class:`PoolError` once the others have stopped: they
-        are asked to (the cancel flag), and killed :data:`KILL_GRACE_S` later if they have
-        not.
+        back) and how many items (at most 255) they share: ``slot``, None for one worker, is
+        the claim pipe from which the jobs take the item numbers
+        (:func:`service.worker_loop.claim`). All jobs share ``budget``. The first failure of
+        any job raises its :class:`PoolError` once the others have stopped: they are asked
+        to (the cancel flag), and killed :data:`KILL_GRACE_S` later if they have not.
         """
         held = [self._acquire(budget), *self._take_idle(most - 1)]
-        slot = held[0].index  # no other call holds this worker
-        with self._claims.get_lock():
-            self._claims[slot] = 0
+        slot = self._take_slot() if len(held) > 1 else None
+        if slot is None:  # one worker, or every slot still held by calls that are stopping
+            for worker in held[1:]:
+                self._release(worker)
+            del held[1:]
         try:
-            jobs = list(jobs_for(len(held), slot))[:len(held)]
+            jobs, items = jobs_for(len(held), slot)
+            jobs = list(jobs)[:len(held)]
+            if items:
+                self._fill(slot, items)
         except BaseException:
             for worker in held:
                 self._release(worker)
+            if slot is not None:
+                self._free_slot(slot)
             raise
         for worker in held[len(jobs):]:
             self._release(worker)
@@ -340,7 +391,11 @@ class WorkerPool:
                 failure = failure or WorkerCrashed(worker.proc.exitcode)
                 continue
             pending[worker] = job_id
-        return self._wait(pending, {w: i for i, w in enumerate(held)}, budget, failure)
+        try:
+            return self._wait(pending, {w: i for i, w in enumerate(held)}, budget, failure)
+        finally:
+            if slot is not None:
+                self._free_slot(slot)
 
     def _wait(self, pending: dict[_Worker, int], index: dict[_Worker, int], budget: Budget,
               failure: PoolError | None) -> list:
@@ -425,3 +480,6 @@ class WorkerPool:
             self._cond.notify_all()
         for w in workers:
             w.kill()
+        for reader, writer in self._claim_pipes:  # no call runs any more
+            reader.close()
+            writer.close()

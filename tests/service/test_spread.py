@@ -95,7 +95,9 @@ def test_a_spread_plan_answers_what_one_worker_answers_and_uses_both(local_serve
 
 def test_a_crash_in_one_share_fails_the_call_and_frees_the_other_worker(local_server):
     request = joint_request(random_walk(1024, 6, seed=7))
+    small = joint_request(random_walk(8, 6))
     server, stub, _ = local_server(workers=2)
+    expected = _comparable(stub.Plan(small, timeout=120))
     future = stub.Plan.future(request, timeout=300)
     assert wait_until(lambda: len(server.pool.busy_pids()) == 2, timeout=60)
     victim, _other = server.pool.busy_pids()
@@ -106,7 +108,10 @@ def test_a_crash_in_one_share_fails_the_call_and_frees_the_other_worker(local_se
     assert not server.pool.busy_pids()  # the other share was stopped, nothing left busy
     assert wait_until(lambda: len(server.pool.pids) == 2 and victim not in server.pool.pids,
                       timeout=120)
-    assert stub.Plan(joint_request(random_walk(8, 6)), timeout=120).results
+    # what the failed call left in its claim pipe is not taken by the next ones: each of
+    # them answers every method, spread again
+    for _ in range(4):
+        assert _comparable(stub.Plan(small, timeout=120)) == expected
 
 
 def test_a_deadline_stops_every_worker_of_a_spread_plan(local_server):

@@ -259,6 +259,33 @@ def test_a_worker_that_cannot_start_makes_the_server_exit_non_zero():
     assert "failed to start" in done.stderr or "started" in done.stderr
 
 
+_EMBEDDED = """
+import sys
+import grpc
+from isochron.v1 import isochron_pb2 as pb, isochron_pb2_grpc as pbg
+from service.config import ServerConfig
+from service.server import create_server
+
+if __name__ == "__main__":  # the workers are spawned and import the main module again
+    server, port = create_server("127.0.0.1:0", ServerConfig(workers=2, metrics_port=0))
+    stub = pbg.TrajectoryServiceStub(grpc.insecure_channel(f"127.0.0.1:{port}"))
+    stub.ListMethods(pb.ListMethodsRequest(), timeout=30)
+    print("served", flush=True)
+    sys.exit(0)  # never stopped: the interpreter's exit must still end
+"""
+
+
+def test_a_process_that_embeds_a_server_can_exit_without_stopping_it():
+    """The workers ignore SIGTERM (the front end drains them), so the exit handler of
+    multiprocessing, which terminates and then joins its children, must not be left to
+    wait for them."""
+    start = time.monotonic()
+    done = subprocess.run([sys.executable, "-c", _EMBEDDED], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0 and "served" in done.stdout, done.stderr[-2000:]
+    assert time.monotonic() - start < 60
+
+
 def test_health_watch_streams_end_when_the_server_stops(local_server):
     server, _stub, channel = local_server(workers=1)
     watch = health_pb2_grpc.HealthStub(channel).Watch(health_pb2.HealthCheckRequest(),
