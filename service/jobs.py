@@ -4,7 +4,7 @@ Each job takes a :class:`solvers.problem.Deadline` built from the time the call 
 the server configuration (the pool's shared argument, sent to a worker once) and the
 request, and gives back plain data: wire bytes of the answer (or of its parts) and the
 per-method figures the front end counts in its metrics. Nothing here knows about gRPC
-contexts; the workers of a spread Plan take its methods one by one from a counter they
+contexts; the workers of a spread Plan take its methods one by one from a claim pipe they
 share (:func:`service.worker_loop.claim`).
 
 The front end has validated the request already. A Plan without a robot model comes as its

@@ -4,7 +4,7 @@ PlanResponse put together from what the workers answer.
 A joint-space Plan of several methods runs them side by side when more than one worker is
 idle and no other call waits for one (:meth:`service.workers.WorkerPool.run_spread`, at
 most ``--plan-workers`` of them). Each worker takes the next method not yet taken from a
-counter they share (:func:`service.worker_loop.claim`), solves and encodes it
+claim pipe they share (:func:`service.worker_loop.claim`), solves and encodes it
 (:func:`service.jobs.plan`), until none is left; the list is ordered by each method's
 recent solve time, the costliest first, so that the workers end close together (longest
 first onto whichever is free). A method that builds on another's work (Ruckig on TOPPRA's
