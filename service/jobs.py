@@ -5,7 +5,7 @@ the server configuration (the pool's shared argument, sent to a worker once) and
 request, and gives back plain data: wire bytes of the answer (or of its parts) and the
 per-method figures the front end counts in its metrics. Nothing here knows about gRPC
 contexts; the workers of a spread Plan take its methods one by one from a claim pipe they
-share (:func:`service.worker_loop.claim`).
+share (:func:`service.claims.claim`).
 
 The front end has validated the request already. A Plan without a robot model comes as its
 validated :class:`service.validate.PlanInput` (plain data); one with a robot model comes as
@@ -19,9 +19,9 @@ import grpc
 from isochron.v1 import isochron_pb2 as pb
 
 from service import convert, errors, validate
+from service.claims import claim
 from service.config import ServerConfig
 from service.errors import ServiceError
-from service.worker_loop import claim
 from solvers import plan as solver_plan
 from solvers.problem import Deadline
 
@@ -68,7 +68,7 @@ def plan(deadline: Deadline, config: ServerConfig, request: validate.PlanInput |
     ``([(index, MethodResult wire bytes, figures)], the PlanResponse's diagnostics
     fields)``. ``share`` None: every method of the request's selection, indexed in its
     order; ``(slot, names, groups)``: this worker's share of a spread call, the groups of
-    ``names`` it claims (:func:`service.worker_loop.claim`), indexed in ``names``. The
+    ``names`` it claims (:func:`service.claims.claim`), indexed in ``names``. The
     front end puts the PlanResponse together (:class:`service.plans.Spread`)."""
     inp = (validate.validate_plan(pb.PlanRequest.FromString(request), config)
            if isinstance(request, bytes) else request)

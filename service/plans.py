@@ -4,7 +4,7 @@ PlanResponse put together from what the workers answer.
 A joint-space Plan of several methods runs them side by side when more than one worker is
 idle and no other call waits for one (:meth:`service.workers.WorkerPool.run_spread`, at
 most ``--plan-workers`` of them). Each worker takes the next method not yet taken from a
-claim pipe they share (:func:`service.worker_loop.claim`), solves and encodes it
+claim pipe they share (:func:`service.claims.claim`), solves and encodes it
 (:func:`service.jobs.plan`), until none is left; the list is ordered by each method's
 recent solve time, the costliest first, so that the workers end close together (longest
 first onto whichever is free). A method that builds on another's work (Ruckig on TOPPRA's
@@ -22,6 +22,7 @@ from __future__ import annotations
 import grpc
 
 from service import convert, errors
+from service.claims import MAX_ITEMS
 from service.config import ServerConfig
 from service.errors import ServiceError
 from service.jobs import MethodStat
@@ -102,7 +103,7 @@ class Spread:
         problem, _ = convert.build_problem(self.inp, Deadline.none())
         names = convert.select_methods(self.inp, problem)
         parts = groups(names)
-        if len(parts) > 255:  # a claim is one byte
+        if len(parts) > MAX_ITEMS:  # a claim is one byte
             return [("plan", (self.payload, None))], 0
         ordered = [parts[i] for i in self.costs.order([[names[i] for i in g] for g in parts])]
         share = (slot, names, ordered)

@@ -18,8 +18,6 @@ import traceback
 
 #: scheduling priority of the workers below the front end (a busy machine still answers health)
 WORKER_NICE = 10
-#: the read ends of the pool's claim pipes (one per claim slot), set at the start
-_CLAIMS: list = []
 
 
 def send(conn, message) -> None:
@@ -27,18 +25,6 @@ def send(conn, message) -> None:
     ForkingPickler and a buffer on every call; jobs and answers hold only plain data, and
     ``conn.recv`` reads either)."""
     conn.send_bytes(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
-
-
-def claim(slot: int) -> int | None:
-    """The next item a worker of a spread call takes: one byte read from the call's claim
-    pipe ``slot``, which the pool filled with the item numbers before the call's jobs went
-    out; None when none is left. A pipe's read is atomic between processes, and there is
-    no lock a worker killed mid-claim could leave held."""
-    try:
-        got = os.read(_CLAIMS[slot].fileno(), 1)
-    except BlockingIOError:
-        return None
-    return got[0] if got else None
 
 
 def _watch_parent(parent: int) -> None:
@@ -54,10 +40,10 @@ def worker_main(conn, cancel, parent: int, shared: tuple,
     job gets, sent once at the start), send back the outcome: ``("ok", value)``,
     ``("error", ServiceError as a tuple)``, ``("cancelled", None)`` (it stopped at a
     Deadline poll) or ``("internal", trace)``. ``claims``: the read ends of the pool's
-    claim pipes (:func:`claim`)."""
-    _CLAIMS[:] = claims
-    for reader in claims:
-        os.set_blocking(reader.fileno(), False)
+    claim pipes (:mod:`service.claims`)."""
+    from service import claims as claim_pipes
+
+    claim_pipes.attach(claims)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     with contextlib.suppress(OSError):  # the front end (health, listing) wins the CPU

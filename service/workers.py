@@ -36,6 +36,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from service import metrics
+from service.claims import ClaimPipes
 from service.worker_loop import send as _send
 from service.worker_loop import worker_main as _worker_main
 
@@ -207,15 +208,10 @@ class WorkerPool:
         self._waiting = 0
         for name in WORKER_THREADS_ENV:  # inherited by the spawned workers
             os.environ.setdefault(name, "1")
-        # the claim pipes (service.worker_loop.claim), their read ends shared with every
-        # worker: a spread call fills one with its item numbers and its workers read them a
-        # byte each. A slot serves one call at a time, from its dispatch until every worker
-        # of the call has answered or been killed, so no late reader takes another's items.
-        self._claim_pipes = [_CTX.Pipe(duplex=False) for _ in range(2 * max(1, size))]
-        for reader, _writer in self._claim_pipes:
-            os.set_blocking(reader.fileno(), False)
-        self._free_slots = list(range(len(self._claim_pipes)))
-        started = [_Worker(i, shared, self._readers()) for i in range(size)]
+        # a spread call's items go through a claim pipe of its own (service.claims); twice
+        # as many as workers, since a call holds its slot until its killed workers are gone
+        self._claims = ClaimPipes(_CTX, 2 * max(1, size))
+        started = [_Worker(i, shared, self._claims.readers) for i in range(size)]
         failed = [w for w in started if not w.wait_ready(START_TIMEOUT_S)]
         if failed:
             for w in started:
@@ -252,7 +248,7 @@ class WorkerPool:
     def _start_one(self, index: int) -> None:
         delay = 0.5
         while True:
-            worker = _Worker(index, self._shared, self._readers())
+            worker = _Worker(index, self._shared, self._claims.readers)
             ok = worker.wait_ready(START_TIMEOUT_S)
             with self._cond:
                 if ok and not self._closed:
@@ -300,32 +296,6 @@ class WorkerPool:
             self._busy.discard(worker)
         self._replace(worker, why)
 
-    def _readers(self) -> list:
-        return [reader for reader, _writer in self._claim_pipes]
-
-    def _take_slot(self) -> int | None:
-        with self._cond:
-            return self._free_slots.pop() if self._free_slots else None
-
-    def _drain(self, slot: int) -> None:
-        reader = self._claim_pipes[slot][0]
-        with contextlib.suppress(OSError):  # empty (BlockingIOError), or closed at the end
-            while os.read(reader.fileno(), 4096):
-                pass
-
-    def _fill(self, slot: int, items: int) -> None:
-        """Claim pipe ``slot`` holds the item numbers 0 .. items - 1, nothing else."""
-        self._drain(slot)
-        try:
-            os.write(self._claim_pipes[slot][1].fileno(), bytes(range(items)))
-        except OSError as err:  # the pipes closed: the pool was shut down meanwhile
-            raise Closed("the server is shutting down") from err
-
-    def _free_slot(self, slot: int) -> None:
-        self._drain(slot)  # what a failed call's workers left
-        with self._cond:
-            self._free_slots.append(slot)
-
     def _take_idle(self, most: int) -> list[_Worker]:
         """Up to ``most`` idle workers more for a call that holds one already; none while
         another call waits for a worker (spreading a call never delays a queued one)."""
@@ -355,12 +325,12 @@ class WorkerPool:
         jobs ``(name, args)`` for the ``k`` workers taken (at most ``k``: the others go
         back) and how many items (at most 255) they share: ``slot``, None for one worker, is
         the claim pipe from which the jobs take the item numbers
-        (:func:`service.worker_loop.claim`). All jobs share ``budget``. The first failure of
+        (:func:`service.claims.claim`). All jobs share ``budget``. The first failure of
         any job raises its :class:`PoolError` once the others have stopped: they are asked
         to (the cancel flag), and killed :data:`KILL_GRACE_S` later if they have not.
         """
         held = [self._acquire(budget), *self._take_idle(most - 1)]
-        slot = self._take_slot() if len(held) > 1 else None
+        slot = self._claims.take() if len(held) > 1 else None
         if slot is None:  # one worker, or every slot still held by calls that are stopping
             for worker in held[1:]:
                 self._release(worker)
@@ -369,12 +339,15 @@ class WorkerPool:
             jobs, items = jobs_for(len(held), slot)
             jobs = list(jobs)[:len(held)]
             if items:
-                self._fill(slot, items)
+                try:
+                    self._claims.fill(slot, items)
+                except OSError as err:  # the pipes closed: the pool was shut down meanwhile
+                    raise Closed("the server is shutting down") from err
         except BaseException:
             for worker in held:
                 self._release(worker)
             if slot is not None:
-                self._free_slot(slot)
+                self._claims.free(slot)
             raise
         for worker in held[len(jobs):]:
             self._release(worker)
@@ -395,7 +368,7 @@ class WorkerPool:
             return self._wait(pending, {w: i for i, w in enumerate(held)}, budget, failure)
         finally:
             if slot is not None:
-                self._free_slot(slot)
+                self._claims.free(slot)
 
     def _wait(self, pending: dict[_Worker, int], index: dict[_Worker, int], budget: Budget,
               failure: PoolError | None) -> list:
@@ -480,6 +453,4 @@ class WorkerPool:
             self._cond.notify_all()
         for w in workers:
             w.kill()
-        for reader, writer in self._claim_pipes:  # no call runs any more
-            reader.close()
-            writer.close()
+        self._claims.close()  # no call runs any more
