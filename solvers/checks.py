@@ -8,12 +8,16 @@
   against the requested start / end velocity;
 - whether the trajectory passes through the waypoints at the times it claims.
 
-:class:`Measured` computes the peaks of one trajectory once for all of these.
+:class:`Measured` computes the peaks and piece end values of one trajectory once for all of
+these; :func:`check_many` checks the trajectories of a Plan's methods together, every
+boundary of every one in one pass (:func:`check_limits` and :func:`continuity` are the same
+check of one trajectory).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from math import factorial
 
@@ -76,18 +80,13 @@ def dense_times(traj: Trajectory, samples: int = DENSE_SAMPLES) -> np.ndarray:
 
 
 class Measured:
-    """The exact joint peaks, the values at every piece's two ends and the boundary jumps of
-    one trajectory, each computed once and shared by :func:`check_limits` and
-    :func:`continuity`."""
+    """The exact joint peaks and the values at every piece's two ends of one trajectory,
+    each computed once and shared by the checks (see :func:`check_many`)."""
 
     def __init__(self, traj: Trajectory) -> None:
         self.traj = traj
         self._peaks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._ends: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._jumps: dict[int, np.ndarray] = {}
-        self._position_scale: np.ndarray | None = None
-        self._end_states: dict[tuple, list] = {}
-        self._jump_tols: dict[int, np.ndarray] = {}
 
     def peaks(self, derivative: int) -> tuple[np.ndarray, np.ndarray]:
         if derivative not in self._peaks:
@@ -115,32 +114,15 @@ class Measured:
         return self._ends[derivative]
 
     def jumps(self, derivative: int) -> np.ndarray:
-        if derivative not in self._jumps:
-            self._jumps[derivative] = _jumps_of(self.traj, *self.ends(derivative))
-        return self._jumps[derivative]
-
-    def jump_tol(self, derivative: int) -> np.ndarray:
-        """:func:`_jump_tol`, once per derivative."""
-        if derivative not in self._jump_tols:
-            self._jump_tols[derivative] = _jump_tol(self, derivative)
-        return self._jump_tols[derivative]
-
-    def scale(self, derivative: int) -> np.ndarray:
-        """Per joint, the size of a derivative: its exact peak (positions: the largest
-        value at a piece end, enough for a tolerance)."""
-        if derivative == 0:
-            if self._position_scale is None:
-                self._position_scale = np.abs(np.concatenate(self.ends(0))).max(axis=0)
-            return self._position_scale
-        return self.peaks(derivative)[0]
-
-    def end_states(self, start_velocity, end_velocity) -> list:
-        """:func:`_end_states` of the trajectory, from the piece end values."""
-        key = tuple(None if v is None else np.asarray(v, dtype=float).tobytes()
-                    for v in (start_velocity, end_velocity))
-        if key not in self._end_states:
-            self._end_states[key] = _end_states(self.traj, start_velocity, end_velocity, self)
-        return self._end_states[key]
+        """:func:`jumps` of the trajectory."""
+        starts, ends = self.ends(derivative)
+        out = np.zeros((max(self.traj.pieces - 1, 0), self.traj.dof))
+        if self.traj.pieces < 2:
+            return out
+        h = self.traj.breaks[1:] - self.traj.breaks[:-1]
+        real = (h[:-1] > 0) & (h[1:] > 0)
+        out[real] = np.abs(starts[1:] - ends[:-1])[real]
+        return out
 
 
 def jumps(traj: Trajectory, derivative: int) -> np.ndarray:
@@ -183,40 +165,139 @@ def _piece_end_values(poly: np.ndarray, h: np.ndarray, derivatives) -> list[np.n
     return list(out)
 
 
-def _jumps_of(traj: Trajectory, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """:func:`jumps` from the piece start and end values of the derivative."""
-    out = np.zeros((max(traj.pieces - 1, 0), traj.dof))
-    if traj.pieces < 2:
-        return out
-    h = traj.breaks[1:] - traj.breaks[:-1]
+def _fill_ends(measured: Sequence[Measured]) -> None:
+    """The position, velocity and acceleration at both ends of every piece, for the
+    trajectories without a harmonic term whose ends are not known yet and that are small
+    enough for the stacked pass: one :func:`_piece_end_values` pass over the pieces of all
+    those of the same order (the values each alone gives)."""
+    groups: dict[tuple[int, int], list[Measured]] = {}
+    for m in measured:
+        traj = m.traj
+        if traj.harmonic is None and not m._ends and traj.pieces * traj.dof <= _STACKED_ENDS_CELLS:
+            groups.setdefault(traj.poly.shape[1:], []).append(m)
+    for todo in groups.values():
+        if len(todo) < 2:
+            continue
+        poly = np.concatenate([m.traj.poly for m in todo])
+        h = np.concatenate([m.traj.breaks[1:] - m.traj.breaks[:-1] for m in todo])
+        cut = np.cumsum([m.traj.pieces for m in todo])[:-1]
+        ends = _piece_end_values(poly, h, (0, 1, 2))
+        for d in (0, 1, 2):
+            start = _poly_start(poly, d)
+            for m, s, e in zip(todo, np.split(start, cut), np.split(ends[d], cut), strict=True):
+                m._ends[d] = s, e
+
+
+@dataclass
+class Checked:
+    """The limit check and the continuity class of one trajectory (:func:`check_many`)."""
+
+    joint_checks: list[JointCheck]
+    continuity: str
+
+
+def check_many(trajs: Sequence[Trajectory], limits: Limits,
+               start_velocity: np.ndarray | None = None,
+               end_velocity: np.ndarray | None = None,
+               measured: Sequence[Measured | None] | None = None) -> list[Checked]:
+    """:func:`check_limits` and :func:`continuity` of several trajectories of the same
+    joints, every boundary of every trajectory in one pass. ``measured``: each one's
+    :class:`Measured` where known (None: made here).
+
+    Per trajectory: the jumps of position, velocity and acceleration at its interior piece
+    boundaries (zero-length pieces skipped), each called real above a tolerance relative to
+    the derivative's own exact scale (:func:`_jump_tols`); with ``start_velocity`` /
+    ``end_velocity`` given, the robot is in that state (zero acceleration) before the start
+    and after the end, so the two ends are boundaries too.
+    """
+    if not trajs:
+        return []
+    given = list(measured) if measured is not None else [None] * len(trajs)
+    ms = [m if isinstance(m, Measured) and m.traj is t else Measured(t)
+          for t, m in zip(trajs, given, strict=True)]
+    _fill_ends(ms)
+    count = len(trajs)
+    pieces = np.array([t.pieces for t in trajs])
+    off = np.concatenate([[0], np.cumsum(pieces)])
+    starts = np.stack([np.concatenate([m.ends(d)[0] for m in ms]) for d in (0, 1, 2)])
+    ends = np.stack([np.concatenate([m.ends(d)[1] for m in ms]) for d in (0, 1, 2)])
+    h = np.concatenate([t.breaks[1:] - t.breaks[:-1] for t in trajs])
+    # the jumps at the interior boundaries (N - 1 rows; the row between two trajectories
+    # is not a boundary): (3, N - 1, dof)
     real = (h[:-1] > 0) & (h[1:] > 0)
-    out[real] = np.abs(starts[1:] - ends[:-1])[real]
-    return out
-
-
-def _jump_tol(measured: Measured, derivative: int) -> np.ndarray:
-    """Tolerance for calling a jump real: relative to the derivative's own (exact) scale."""
-    return 1e-6 * np.maximum(measured.scale(derivative), 1.0) + 1e-9
-
-
-def _end_states(traj: Trajectory, start_velocity, end_velocity,
-                measured: Measured | None = None):
-    """(time, velocity, acceleration, velocity at rest) at each end with a rest state given:
-    the right limit at the start (the last piece starting there) and the left limit at the
-    end (the last piece)."""
+    real[off[1:-1] - 1] = False
+    jump = np.where(real[None, :, None], np.abs(starts[:, 1:] - ends[:, :-1]), 0.0)
+    owner = np.repeat(np.arange(count), pieces)[:-1]  # the trajectory of each boundary row
+    tol = _jump_tols(ms, starts[0], ends[0], off)  # (3, count, dof)
+    over = jump > tol[:, owner]  # (3, N - 1, dof)
+    # the two ends: the right limit at the start (the last piece starting there), the left
+    # limit at the end; only with a rest state given and a positive duration
+    first = off[:-1] + np.array([min(max(int(np.searchsorted(t.breaks, t.breaks[0],
+                                                                side="right")) - 1, 0),
+                                     t.pieces - 1) for t in trajs])
+    moving = np.array([t.duration > 0 for t in trajs])
+    sides = []  # (has the end state (count,), velocity excess, acceleration excess)
+    for rows, side, v_rest in ((first, 0, start_velocity), (off[1:] - 1, 1, end_velocity)):
+        if v_rest is None:
+            sides.append((np.zeros(count, bool), np.zeros((count, trajs[0].dof), bool),
+                          np.zeros((count, trajs[0].dof), bool)))
+            continue
+        values = starts if side == 0 else ends
+        dv = np.abs(values[1, rows] - np.asarray(v_rest, dtype=float))
+        sides.append((moving, moving[:, None] & (dv > tol[1]),
+                      moving[:, None] & (np.abs(values[2, rows]) > tol[2])))
+    (_, v_start, a_start), (_, v_end, a_end) = sides
+    # continuity: the first derivative that jumps anywhere (velocity: at the ends too)
+    bad = [np.bincount(owner[over[d].any(axis=1)], minlength=count) > 0 for d in (0, 1, 2)]
+    bad[1] = bad[1] | v_start.any(axis=1) | v_end.any(axis=1)
+    names = np.where(bad[0], "DISCONTINUOUS", np.where(
+        bad[1], "C0", np.where(bad[2], "C1", "C2"))).tolist()
+    # impulses: a velocity jump makes acceleration and jerk unbounded, an acceleration jump
+    # the jerk; reported at the first interior boundary with one, else the start, else the
+    # end
+    when = np.concatenate([b for t in trajs for b in (t.breaks[1:-1], t.breaks[:1])])
+    impulses = {2: (over[1], v_start, v_end),
+                3: (over[1] | over[2], v_start | a_start, v_end | a_end)}
+    caps = [np.asarray(c, dtype=float).tolist() for c in
+            (limits.max_velocity, limits.max_acceleration, limits.max_jerk)]
+    per_quantity = []  # per derivative: per trajectory, (peak, time, unbounded) rows
+    for d in (1, 2, 3):
+        peak = np.stack([m.peaks(d)[0] for m in ms])
+        at = np.stack([m.peaks(d)[1] for m in ms])
+        unbounded = np.zeros(peak.shape, bool)
+        if d in impulses:
+            inner, at_start, at_end = impulses[d]
+            # per trajectory and joint, the first hit row: the interior rows, the start in
+            # the row between trajectories (never a boundary), the end after
+            hit = np.concatenate([inner, np.zeros((1, peak.shape[1]), bool)])
+            hit[off[1:] - 1] = at_start
+            index = np.where(hit, np.arange(len(hit))[:, None], len(hit))
+            earliest = np.minimum.reduceat(index, off[:-1], axis=0)
+            found = earliest < len(hit)
+            unbounded = found | at_end
+            end_time = np.array([t.breaks[-1] for t in trajs])[:, None]
+            at = np.where(found, when[np.minimum(earliest, len(hit) - 1)],
+                          np.where(at_end, end_time, at))
+        per_quantity.append((peak.tolist(), at.tolist(), unbounded.tolist()))
     out = []
-    if traj.duration <= 0:
-        return out
-    measured = measured or Measured(traj)
-    first = min(max(int(np.searchsorted(traj.breaks, traj.breaks[0], side="right")) - 1, 0),
-                traj.pieces - 1)
-    for when, side, v_rest in ((traj.breaks[0], 0, start_velocity),
-                               (traj.breaks[-1], 1, end_velocity)):
-        if v_rest is not None:
-            row = first if side == 0 else traj.pieces - 1
-            out.append((when, measured.ends(1)[side][row], measured.ends(2)[side][row],
-                        np.asarray(v_rest, dtype=float)))
+    for i in range(count):
+        joints = [JointCheck(*(LimitCheck(cap[j], peak[i][j], at[i][j], unb[i][j])
+                               for cap, (peak, at, unb) in zip(caps, per_quantity,
+                                                                strict=True)))
+                  for j in range(trajs[i].dof)]
+        out.append(Checked(joints, names[i]))
     return out
+
+
+def _jump_tols(ms: Sequence[Measured], start_pos: np.ndarray, end_pos: np.ndarray,
+               off: np.ndarray) -> np.ndarray:
+    """Per derivative (position, velocity, acceleration), trajectory and joint, the size of
+    a jump called real: relative to the derivative's own exact scale, its peak (positions:
+    the largest value at a piece end, enough for a tolerance). (3, trajectories, dof)."""
+    scale = np.stack([
+        np.maximum.reduceat(np.maximum(np.abs(start_pos), np.abs(end_pos)), off[:-1], axis=0),
+        np.stack([m.peaks(1)[0] for m in ms]), np.stack([m.peaks(2)[0] for m in ms])])
+    return 1e-6 * np.maximum(scale, 1.0) + 1e-9
 
 
 def continuity(traj: Trajectory, start_velocity: np.ndarray | None = None,
@@ -229,16 +310,12 @@ def continuity(traj: Trajectory, start_velocity: np.ndarray | None = None,
     state before the start and after the end) is C0 too. End accelerations are not part of
     the request, so they do not count here (the jerk check reports them).
     """
-    measured = measured or Measured(traj)
-    for d, name in ((0, "DISCONTINUOUS"), (1, "C0"), (2, "C1")):
-        if traj.pieces > 1 and np.any(measured.jumps(d) > measured.jump_tol(d)):
-            return name
-        if d == 1:
-            tol = measured.jump_tol(1)
-            for _, v, _, v_rest in measured.end_states(start_velocity, end_velocity):
-                if np.any(np.abs(v - v_rest) > tol):
-                    return name
-    return "C2"
+    return check_many([traj], _UNLIMITED(traj.dof), start_velocity, end_velocity,
+                      [measured])[0].continuity
+
+
+def _UNLIMITED(dof: int) -> Limits:  # noqa: N802 - a constant per joint count
+    return Limits(np.full(dof, np.inf), np.full(dof, np.inf), np.full(dof, np.inf))
 
 
 def check_limits(traj: Trajectory, limits: Limits, start_velocity: np.ndarray | None = None,
@@ -248,35 +325,12 @@ def check_limits(traj: Trajectory, limits: Limits, start_velocity: np.ndarray | 
 
     A jump of velocity (acceleration) at a boundary makes acceleration and jerk (jerk)
     unbounded there: reported with ``unbounded=True`` and the time of the first such
-    boundary. With ``start_velocity`` / ``end_velocity`` given, the robot is taken to be in
-    that state (zero acceleration) before the start and after the end, so a trajectory that
-    starts or ends with another velocity or a non-zero acceleration is caught too.
+    interior boundary, else of the start, else of the end. With ``start_velocity`` /
+    ``end_velocity`` given, the robot is taken to be in that state (zero acceleration)
+    before the start and after the end, so a trajectory that starts or ends with another
+    velocity or a non-zero acceleration is caught too.
     """
-    measured = measured or Measured(traj)
-    times = [traj.breaks[1:-1]]
-    jump_v = [measured.jumps(1)]
-    jump_a = [measured.jumps(2)]
-    for when, v, a, v_rest in measured.end_states(start_velocity, end_velocity):
-        jump_v.append(np.abs(v - v_rest)[None, :])
-        jump_a.append(np.abs(a)[None, :])
-        times.append(np.array([when], dtype=float))
-    jv = np.concatenate(jump_v) > measured.jump_tol(1)
-    ja = np.concatenate(jump_a) > measured.jump_tol(2)
-    impulses = {2: jv, 3: jv | ja}
-    caps = (limits.max_velocity, limits.max_acceleration, limits.max_jerk)
-    at_boundary = np.concatenate(times)
-    per_quantity = []  # per derivative: (limit, peak, time, unbounded) of every joint
-    for d, cap in enumerate(caps, start=1):
-        peak, at = measured.peaks(d)
-        unbounded = np.zeros(traj.dof, dtype=bool)
-        hits = impulses.get(d)
-        if hits is not None and hits.shape[0]:
-            unbounded = hits.any(axis=0)
-            at = np.where(unbounded, at_boundary[np.argmax(hits, axis=0)], at)
-        per_quantity.append(list(zip(np.asarray(cap, dtype=float).tolist(), peak.tolist(),
-                                     at.tolist(), unbounded.tolist(), strict=True)))
-    return [JointCheck(*(LimitCheck(*q[joint]) for q in per_quantity))
-            for joint in range(traj.dof)]
+    return check_many([traj], limits, start_velocity, end_velocity, [measured])[0].joint_checks
 
 
 def passes_through(traj: Trajectory, times: np.ndarray, positions: np.ndarray,

@@ -26,7 +26,8 @@ _QUARTER_TURN = ((1, 0), (0, 1), (-1, 0), (0, -1))  # (cos, sin) of d pi / 2
 
 class _Powers:
     """What every derivative's cells of one trajectory share: the coefficients (k, M) with
-    one contiguous row per power, h (M,) and its powers h^i (k, M), built once."""
+    one contiguous row per power, h (M,) and its powers h^i (k, M), and the harmonic
+    term's amplitudes and frequency, built once."""
 
     def __init__(self, traj: Trajectory) -> None:
         n, k, dof = traj.poly.shape
@@ -38,6 +39,11 @@ class _Powers:
         self.h_pow[0] = 1.0
         for i in range(1, k):  # h^i by repeated products
             self.h_pow[i] = self.h_pow[i - 1] * self.h
+        self.harmonic = None  # (S, C, w) per cell, w >= 0 (the sign folded into S)
+        if traj.harmonic is not None:
+            hm = np.moveaxis(traj.harmonic, 2, 1).reshape(n * dof, 3)
+            s, w = hm[:, 0], hm[:, 2]
+            self.harmonic = np.where(w < 0.0, -s, s), hm[:, 1], np.abs(w)
 
 
 def _cells(traj: Trajectory, derivative: int, powers: _Powers | None = None
@@ -57,10 +63,7 @@ def _cells(traj: Trajectory, derivative: int, powers: _Powers | None = None
         f = powers.coeffs[derivative:] * _falling(k, derivative) * powers.h_pow[:k - derivative]
     if traj.harmonic is None:
         return f, h, None
-    hm = np.moveaxis(traj.harmonic, 2, 1).reshape(n * dof, 3)
-    s, co, w = hm[:, 0], hm[:, 1], hm[:, 2]
-    s = np.where(w < 0.0, -s, s)
-    w = np.abs(w)
+    s, co, w = powers.harmonic
     cq, sq = _QUARTER_TURN[derivative % 4]
     wd = w**derivative
     big_s, big_c = wd * (s * cq - co * sq), wd * (s * sq + co * cq)
@@ -262,7 +265,8 @@ def _cell_peaks(traj: Trajectory, derivatives: tuple[int, ...], per_joint: bool
     if flat_cells:
         k = max(g[2].shape[1] for g in flat_cells)
         peak, x = pure_harmonic_peaks(
-            np.concatenate([np.pad(g[2], ((0, 0), (0, k - g[2].shape[1]))) for g in flat_cells]),
+            np.concatenate([g[2] if g[2].shape[1] == k else np.concatenate(
+                [g[2], np.zeros((len(g[2]), k - g[2].shape[1]))], axis=1) for g in flat_cells]),
             np.concatenate([g[3] for g in flat_cells]))
         at = 0
         for i, which, _, _ in flat_cells:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -27,7 +27,7 @@ import numpy as np
 from solvers import checks
 from solvers.cartesian import knot_search, together
 from solvers.methods import METHODS, Method
-from solvers.problem import Cancelled, Problem, SolverError
+from solvers.problem import Cancelled, Problem, Solution, SolverError
 from solvers.result import CartesianDeviation, MethodResult
 
 __all__ = ["CartesianDeviation", "MethodResult", "applicable", "method_steps", "plan",
@@ -57,7 +57,8 @@ def applicable(method: Method, problem: Problem) -> str | None:
 
 def run_method(method: Method, problem: Problem) -> MethodResult:
     """Solve one method and check its output. Raises only :class:`Cancelled`."""
-    return together.measured_now(_checker(problem), method_steps(method, problem))
+    solved = together.measured_now(_checker(problem), method_steps(method, problem))
+    return _checked(problem, [solved])[0]
 
 
 def _checker(problem: Problem):
@@ -68,7 +69,8 @@ def _checker(problem: Problem):
 def method_steps(method: Method, problem: Problem):
     """:func:`run_method` as a generator: on a Cartesian request it yields every measure
     its knot search asks for (see :func:`solvers.cartesian.knot_search.solve_steps`), so
-    that :func:`plan` measures the methods' requests together; returns the MethodResult.
+    that :func:`plan` measures the methods' requests together; returns the MethodResult of
+    a method that failed or does not apply, else the solution to check (:func:`_checked`).
     The solve time counts the method's own work and its share of the measures."""
     problem.deadline.check()
     why = applicable(method, problem)
@@ -108,30 +110,46 @@ def method_steps(method: Method, problem: Problem):
             and (traj.harmonic is None or np.all(np.isfinite(traj.harmonic)))):
         return MethodResult(method.name, "FAILED", "NUMERICAL_ERROR",
                             "the method produced non-finite coefficients", solve_time=elapsed)
+    return _Solved(method.name, solution, elapsed, deviation)
+
+
+@dataclass
+class _Solved:
+    """A method's solution before its checks (:func:`_checked` checks a Plan's together)."""
+
+    method: str
+    solution: Solution
+    solve_time: float
+    deviation: CartesianDeviation | None
+
+
+def _checked(problem: Problem, outcomes: list) -> list[MethodResult]:
+    """The MethodResults of ``outcomes`` (a MethodResult, or a :class:`_Solved` to check):
+    the limit checks and continuity of every solved trajectory in one pass
+    (:func:`solvers.checks.check_many`)."""
+    solved = [o for o in outcomes if isinstance(o, _Solved)]
+    if not solved:
+        return outcomes
     problem.deadline.check()
-    measured = solution.measured  # exact peaks, computed once (the method's, if it did)
-    if not (isinstance(measured, checks.Measured) and measured.traj is traj):
-        measured = checks.Measured(traj)
-    result = MethodResult(
-        method.name,
-        "OK",
-        solution=solution,
-        joint_checks=checks.check_limits(traj, problem.limits, problem.start_velocity,
-                                          problem.end_velocity, measured),
-        continuity=checks.continuity(traj, problem.start_velocity, problem.end_velocity,
-                                     measured),
-        passes_through_waypoints=(
-            solution.waypoint_times is not None
-            and checks.passes_through(traj, solution.waypoint_times, _waypoints(problem))
-        ),
-        cartesian_deviation=deviation,
-        solve_time=elapsed,
-    )
-    return result
-
-
-def _waypoints(problem: Problem) -> np.ndarray:
-    return problem.positions
+    trajs = [s.solution.trajectory for s in solved]
+    found = iter(checks.check_many(trajs, problem.limits, problem.start_velocity,
+                                   problem.end_velocity,
+                                   [s.solution.measured for s in solved]))
+    out = []
+    for o in outcomes:
+        if not isinstance(o, _Solved):
+            out.append(o)
+            continue
+        checked, sol = next(found), o.solution
+        out.append(MethodResult(
+            o.method, "OK", solution=sol, joint_checks=checked.joint_checks,
+            continuity=checked.continuity,
+            passes_through_waypoints=(
+                sol.waypoint_times is not None
+                and checks.passes_through(sol.trajectory, sol.waypoint_times,
+                                          problem.positions)),
+            cartesian_deviation=o.deviation, solve_time=o.solve_time))
+    return out
 
 
 def plan(problem: Problem, methods: Sequence[str] = (),
@@ -146,4 +164,4 @@ def plan(problem: Problem, methods: Sequence[str] = (),
         merged = {**method.option_defaults(), **dict(options.get(name, {}))}
         steps.append(method_steps(method, replace(problem, options=merged)))
     # the knot searches of a Cartesian request run side by side, their measures made together
-    return together.run_together(_checker(problem), steps)
+    return _checked(problem, together.run_together(_checker(problem), steps))

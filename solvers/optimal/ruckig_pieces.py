@@ -11,11 +11,16 @@ state there and each segment's end against Ruckig's ``at_time``.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import ruckig
 
 from solvers.problem import Reason, SolverError
 from solvers.trajectory import Trajectory
+
+#: the brake phases' values when there are none (Ruckig's own are zeros then)
+_NO_BRAKE = (0.0, 0.0)
 
 #: pieces x joints up to which exact_chain evaluates the pieces' three states in one pass
 _STACKED_CELLS = 4096
@@ -30,8 +35,7 @@ def ruckig_segment(p0, v0, p1, v1, vmax, amax, jmax,
     ``a0``, ``a1``: start / target accelerations (default 0).
     """
     dof = len(p0)
-    otg = ruckig.Ruckig(dof)
-    inp = ruckig.InputParameter(dof)
+    otg, inp = _calculator(dof)
     inp.current_position = list(map(float, p0))
     inp.current_velocity = list(map(float, v0))
     inp.current_acceleration = [0.0] * dof if a0 is None else list(map(float, a0))
@@ -42,11 +46,26 @@ def ruckig_segment(p0, v0, p1, v1, vmax, amax, jmax,
     inp.max_acceleration = list(map(float, amax))
     inp.max_jerk = list(map(float, jmax))
     inp.synchronization = synchronization
-    if minimum_duration is not None and minimum_duration > 0.0:
-        inp.minimum_duration = float(minimum_duration)
+    inp.minimum_duration = (float(minimum_duration) if minimum_duration is not None
+                            and minimum_duration > 0.0 else None)
     out = ruckig.Trajectory(dof)
     result = otg.calculate(inp, out)
     return out, result
+
+
+_CALCULATORS = threading.local()
+
+
+def _calculator(dof: int) -> tuple[ruckig.Ruckig, ruckig.InputParameter]:
+    """This thread's Ruckig calculator and input for ``dof`` joints, made once: an offline
+    ``calculate`` reads nothing of an earlier call, and :func:`ruckig_segment` sets every
+    input field it uses on each call (the others keep their defaults)."""
+    made = getattr(_CALCULATORS, "by_dof", None)
+    if made is None:
+        made = _CALCULATORS.by_dof = {}
+    if dof not in made:
+        made[dof] = ruckig.Ruckig(dof), ruckig.InputParameter(dof)
+    return made[dof]
 
 
 def exact_trajectory(rtraj, dof: int) -> Trajectory:
@@ -70,16 +89,20 @@ def _profile_arrays(rtrajs, dof: int):
                 raise SolverError(Reason.NUMERICAL_ERROR, "unsupported Ruckig profile with a "
                                   "final acceleration phase")
             brake = prof.brake
-            dur += brake.t
+            if brake.duration > 0.0:
+                bt, bp, bv, ba, bj = brake.t, brake.p, brake.v, brake.a, brake.j
+            else:  # no brake phase: Ruckig's brake arrays are all zeros then
+                bt = bp = bv = ba = bj = _NO_BRAKE
+            dur += bt
             dur += prof.t
             dur.append(0.0)
-            for out, b, p, final in ((pos, brake.p, prof.p, prof.pf),
-                                     (vel, brake.v, prof.v, prof.vf),
-                                     (acc, brake.a, prof.a, prof.af)):
+            for out, b, p, final in ((pos, bp, prof.p, prof.pf),
+                                     (vel, bv, prof.v, prof.vf),
+                                     (acc, ba, prof.a, prof.af)):
                 out += b
                 out += p[:7]
                 out.append(final)
-            jerk += brake.j
+            jerk += bj
             jerk += prof.j
             jerk.append(0.0)
     s = len(rtrajs)
