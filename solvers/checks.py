@@ -23,7 +23,7 @@ from math import factorial
 
 import numpy as np
 
-from solvers.peaks import joint_peaks_of
+from solvers.peaks import joint_peaks_many, joint_peaks_of
 from solvers.problem import Limits
 from solvers.trajectory import Trajectory
 
@@ -188,6 +188,17 @@ def _fill_ends(measured: Sequence[Measured]) -> None:
                 m._ends[d] = s, e
 
 
+def _fill_peaks(measured: Sequence[Measured]) -> None:
+    """The exact joint peaks of velocity, acceleration and jerk of the trajectories whose
+    peaks are not known yet, found together (:func:`solvers.peaks.joint_peaks_many`)."""
+    todo = [m for m in measured if not m._peaks]
+    if len(todo) < 2:
+        return
+    for m, found in zip(todo, joint_peaks_many([m.traj for m in todo], (1, 2, 3)),
+                        strict=True):
+        m._peaks.update(zip((1, 2, 3), found, strict=True))
+
+
 @dataclass
 class Checked:
     """The limit check and the continuity class of one trajectory (:func:`check_many`)."""
@@ -216,6 +227,7 @@ def check_many(trajs: Sequence[Trajectory], limits: Limits,
     ms = [m if isinstance(m, Measured) and m.traj is t else Measured(t)
           for t, m in zip(trajs, given, strict=True)]
     _fill_ends(ms)
+    _fill_peaks(ms)
     count = len(trajs)
     pieces = np.array([t.pieces for t in trajs])
     off = np.concatenate([[0], np.cumsum(pieces)])

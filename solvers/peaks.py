@@ -224,57 +224,75 @@ def _cell_peaks(traj: Trajectory, derivatives: tuple[int, ...], per_joint: bool
                 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Peak |derivative| per cell (pieces, dof) and its time, for each of ``derivatives``.
     ``per_joint``: only the joint maxima need be exact (pieces that cannot reach them keep
-    their end values). One root search serves the polynomial cells of every derivative,
-    one closed form the harmonic cells with a constant polynomial part (the cycloid's)."""
-    n, dof = traj.pieces, traj.dof
-    powers = _Powers(traj)
-    cells = [_cells(traj, d, powers) for d in derivatives]
-    h = cells[0][1]
-    found: list = [None] * len(cells)  # (peak, x) per derivative, filled group by group
-    plain: list[tuple[int, np.ndarray | None, np.ndarray, np.ndarray | None]] = []
-    flat_cells: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
-    for i, (f, _, harm) in enumerate(cells):
-        has_h = None
-        if harm is not None:
-            has_h = (harm[:, 0] != 0) | (harm[:, 1] != 0)
-            if not has_h.any():
-                has_h = None
-        floor = _floor(f, harm, has_h, n, dof) if per_joint else None
-        if has_h is None:
-            plain.append((i, None, f, floor))
-            continue
-        found[i] = np.zeros(len(h)), np.zeros(len(h))
-        cols = np.flatnonzero(~has_h)
-        plain.append((i, cols, f[:, cols], None if floor is None else floor[cols]))
-        which = np.flatnonzero(has_h)
-        f_h, harm_h = np.ascontiguousarray(f[:, which].T), harm[which]
-        flat = pure(f_h)
-        rest = np.flatnonzero(~flat)
-        if len(rest):  # a bracketed search, on this derivative's cells alone
-            peak, x = found[i]
-            peak[which[rest]], x[which[rest]] = harmonic_peaks(f_h[rest], harm_h[rest])
-        if flat.any():
-            flat_cells.append((i, which[flat], f_h[flat], harm_h[flat]))
-    for (i, cols, _, _), got in zip(plain, _poly_peaks_many([g[2] for g in plain],
-                                                            [g[3] for g in plain]),
-                                    strict=True):
+    their end values). See :func:`_cell_peaks_many`."""
+    return _cell_peaks_many([traj], derivatives, per_joint)[0]
+
+
+def _cell_peaks_many(trajs: list[Trajectory], derivatives: tuple[int, ...], per_joint: bool
+                     ) -> list[list[tuple[np.ndarray, np.ndarray]]]:
+    """:func:`_cell_peaks` of several trajectories, found together: one root search serves
+    the polynomial cells of every derivative of every trajectory (each group's cells chosen
+    on its own, see :func:`_poly_peaks_many`), one closed form the harmonic cells with a
+    constant polynomial part (the cycloid's); the values each trajectory alone gives."""
+    plain: list[tuple[int, int, np.ndarray | None, np.ndarray, np.ndarray | None]] = []
+    flat_cells: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]] = []
+    found_all: list[list] = []  # per trajectory, (peak, x) per derivative
+    steps: list[np.ndarray] = []
+    for t, traj in enumerate(trajs):
+        n, dof = traj.pieces, traj.dof
+        powers = _Powers(traj)
+        cells = [_cells(traj, d, powers) for d in derivatives]
+        h = cells[0][1]
+        steps.append(h)
+        found: list = [None] * len(cells)  # filled group by group
+        found_all.append(found)
+        for i, (f, _, harm) in enumerate(cells):
+            has_h = None
+            if harm is not None:
+                has_h = (harm[:, 0] != 0) | (harm[:, 1] != 0)
+                if not has_h.any():
+                    has_h = None
+            floor = _floor(f, harm, has_h, n, dof) if per_joint else None
+            if has_h is None:
+                plain.append((t, i, None, f, floor))
+                continue
+            found[i] = np.zeros(len(h)), np.zeros(len(h))
+            cols = np.flatnonzero(~has_h)
+            plain.append((t, i, cols, f[:, cols], None if floor is None else floor[cols]))
+            which = np.flatnonzero(has_h)
+            f_h, harm_h = np.ascontiguousarray(f[:, which].T), harm[which]
+            flat = pure(f_h)
+            rest = np.flatnonzero(~flat)
+            if len(rest):  # a bracketed search, on this derivative's cells alone
+                peak, x = found[i]
+                peak[which[rest]], x[which[rest]] = harmonic_peaks(f_h[rest], harm_h[rest])
+            if flat.any():
+                flat_cells.append((t, i, which[flat], f_h[flat], harm_h[flat]))
+    for (t, i, cols, _, _), got in zip(plain, _poly_peaks_many([g[3] for g in plain],
+                                                               [g[4] for g in plain]),
+                                       strict=True):
         if cols is None:
-            found[i] = got
+            found_all[t][i] = got
         else:
-            found[i][0][cols], found[i][1][cols] = got
+            found_all[t][i][0][cols], found_all[t][i][1][cols] = got
     if flat_cells:
-        k = max(g[2].shape[1] for g in flat_cells)
+        k = max(g[3].shape[1] for g in flat_cells)
         peak, x = pure_harmonic_peaks(
-            np.concatenate([g[2] if g[2].shape[1] == k else np.concatenate(
-                [g[2], np.zeros((len(g[2]), k - g[2].shape[1]))], axis=1) for g in flat_cells]),
-            np.concatenate([g[3] for g in flat_cells]))
+            np.concatenate([g[3] if g[3].shape[1] == k else np.concatenate(
+                [g[3], np.zeros((len(g[3]), k - g[3].shape[1]))], axis=1) for g in flat_cells]),
+            np.concatenate([g[4] for g in flat_cells]))
         at = 0
-        for i, which, _, _ in flat_cells:
-            found[i][0][which], found[i][1][which] = peak[at:at + len(which)], \
-                x[at:at + len(which)]
+        for t, i, which, _, _ in flat_cells:
+            found_all[t][i][0][which] = peak[at:at + len(which)]
+            found_all[t][i][1][which] = x[at:at + len(which)]
             at += len(which)
-    starts = np.repeat(traj.breaks[:-1], dof)
-    return [(peak.reshape(n, dof), (starts + x * h).reshape(n, dof)) for peak, x in found]
+    out = []
+    for traj, found, h in zip(trajs, found_all, steps, strict=True):
+        n, dof = traj.pieces, traj.dof
+        starts = np.repeat(traj.breaks[:-1], dof)
+        out.append([(peak.reshape(n, dof), (starts + x * h).reshape(n, dof))
+                    for peak, x in found])
+    return out
 
 
 def piece_peaks(traj: Trajectory, derivative: int) -> tuple[np.ndarray, np.ndarray]:
@@ -298,9 +316,19 @@ def joint_peaks(traj: Trajectory, derivative: int) -> tuple[np.ndarray, np.ndarr
 def joint_peaks_of(traj: Trajectory, derivatives: tuple[int, ...]
                    ) -> list[tuple[np.ndarray, np.ndarray]]:
     """:func:`joint_peaks` of each of ``derivatives``, found together."""
-    j = np.arange(traj.dof)
+    return joint_peaks_many([traj], derivatives)[0]
+
+
+def joint_peaks_many(trajs: list[Trajectory], derivatives: tuple[int, ...]
+                     ) -> list[list[tuple[np.ndarray, np.ndarray]]]:
+    """:func:`joint_peaks_of` of several trajectories, found together (one root search)."""
     out = []
-    for vals, times in _cell_peaks(traj, tuple(derivatives), per_joint=True):
-        k = np.argmax(vals, axis=0)
-        out.append((vals[k, j], times[k, j]))
+    for traj, cells in zip(trajs, _cell_peaks_many(trajs, tuple(derivatives), per_joint=True),
+                           strict=True):
+        j = np.arange(traj.dof)
+        found = []
+        for vals, times in cells:
+            k = np.argmax(vals, axis=0)
+            found.append((vals[k, j], times[k, j]))
+        out.append(found)
     return out

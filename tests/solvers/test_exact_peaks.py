@@ -158,3 +158,32 @@ def test_real_roots_of_batched_quartics_match_numpy_roots():
     for row, f in zip(g, found, strict=True):
         want = np.sort(np.roots(row[::-1]).real)
         np.testing.assert_allclose(f, want, rtol=1e-8, atol=1e-10)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_peaks_of_several_trajectories_together_equal_the_ppoly_roots_oracle(seed):
+    """One search over trajectories of mixed orders, piece counts and a harmonic one (what a
+    Plan's checks hand over together) gives each its own oracle peaks per joint."""
+    rng = np.random.default_rng(seed)
+    dof = int(rng.integers(1, 4))
+    trajs = [_random_poly(rng, int(rng.integers(1, 12)), int(rng.integers(2, 8)), dof)
+             for _ in range(int(rng.integers(2, 6)))]
+    T, w = float(rng.uniform(0.5, 3.0)), float(rng.uniform(1.0, 9.0))
+    cycloid = Trajectory(np.array([0.0, T]), np.tile(rng.normal(size=(1, 2, 1)), (1, 1, dof)),
+                         np.tile(np.array([[[rng.normal()], [rng.normal()], [w]]]),
+                                 (1, 1, dof)))
+    at = int(rng.integers(0, len(trajs) + 1))
+    trajs.insert(at, cycloid)
+    together = peaks.joint_peaks_many(trajs, (1, 2, 3))
+    for k, (traj, found) in enumerate(zip(trajs, together, strict=True)):
+        for d, (jp, _) in zip((1, 2, 3), found, strict=True):
+            if k == at:  # the harmonic one: against a dense sample (one piece)
+                t = np.linspace(0.0, T, 20_001)
+                sampled, dt = np.abs(traj.evaluate(t, d)).max(axis=0), T / 20_000
+                slope = peaks.joint_peaks(traj, d + 1)[0]
+                assert np.all(jp >= sampled * (1 - 1e-12) - 1e-12)
+                assert np.all(jp <= sampled + slope * dt / 2 * (1 + 1e-9) + 1e-12)
+            else:
+                want = _ppoly_peaks(traj, d).max(axis=0)
+                np.testing.assert_allclose(jp, want, rtol=1e-12, atol=1e-12)
