@@ -100,6 +100,10 @@ def distinct_waypoints(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Consecutive waypoints closer than :data:`DUPLICATE_TOL` merged: the indices kept
     (m,), and for every waypoint (n,) the index of its kept twin among them."""
     q = np.asarray(positions, dtype=float)
+    if len(q) > 1:  # the usual case at once: every step clearly longer than the tolerance
+        step = np.sqrt(np.sum((q[1:] - q[:-1]) ** 2, axis=1))
+        if np.all(step > DUPLICATE_TOL * (1.0 + 1e-6)):
+            return np.arange(len(q)), np.arange(len(q))
     keep, index = [0], [0]
     for i in range(1, len(q)):
         if np.linalg.norm(q[i] - q[keep[-1]]) > DUPLICATE_TOL:
@@ -217,8 +221,7 @@ def make_grid(path: SplinePath, max_error: float = 1e-3, max_step: float = 0.1,
             zero_ends[zero_ends.index(True)] = False
         total -= per_end * sum(zero_ends)
     counts = _share(need, total)
-    pieces = [np.linspace(k[i], k[i + 1], counts[i] + 1)[:-1] for i in range(m)]
-    grid = np.concatenate(pieces + [k[-1:]])
+    grid = np.concatenate([_spaced(k, np.asarray(counts)), k[-1:]])
     if len(grid) - 1 >= 2 * END_INTERVALS:
         split = np.zeros(len(grid) - 1, dtype=bool)
         split[:END_INTERVALS] = zero_ends[0]
@@ -238,6 +241,19 @@ def grid_options(max_error: float, max_step: float) -> tuple[Option, ...]:
         Option("max_step", "rad", max_step, "largest grid step in s"),
         Option("min_grid_points", "", 100, "at least this many grid points"),
     )
+
+
+def _spaced(knots: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """``counts[i]`` equal steps from each knot towards the next, without the next: what
+    ``np.linspace(knots[i], knots[i + 1], counts[i] + 1)[:-1]`` gives, every interval at
+    once (its arithmetic: j * ((b - a) / count) + a)."""
+    step = (knots[1:] - knots[:-1]) / counts
+    if np.any(step == 0) or np.any(counts < 1):  # linspace's own special cases
+        return np.concatenate([np.linspace(knots[i], knots[i + 1], counts[i] + 1)[:-1]
+                               for i in range(len(counts))])
+    first = np.cumsum(counts) - counts
+    j = np.arange(int(counts.sum()), dtype=float) - np.repeat(first, counts)
+    return j * np.repeat(step, counts) + np.repeat(knots[:-1], counts)
 
 
 def _share(need: np.ndarray, total: int) -> np.ndarray:

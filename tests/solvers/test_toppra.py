@@ -9,6 +9,8 @@ import pytest
 import toppra
 import toppra.algorithm as ta
 import toppra.constraint as tc
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from solvers.methods import METHODS
 from solvers.plan import plan, run_method
@@ -355,3 +357,36 @@ def test_own_driver_gives_the_direct_toppra_call_bit_for_bit(seed, ends):
     else:
         np.testing.assert_array_equal(sd, np.maximum(sd_ref, 0.0))
     np.testing.assert_array_equal(k, k_ref)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_grid_spacing_is_numpy_linspace_on_every_knot_interval(seed):
+    """The grid's equal steps between knots, all intervals at once, are the very numbers
+    np.linspace gives interval by interval."""
+    from solvers.optimal.path import _spaced
+
+    rng = np.random.default_rng(seed)
+    knots = np.unique(np.sort(rng.uniform(-3.0, 40.0, int(rng.integers(2, 60)))
+                              * 10.0 ** rng.uniform(-6, 3)))
+    if len(knots) < 2:
+        return
+    counts = rng.integers(1, 40, len(knots) - 1)
+    want = np.concatenate([np.linspace(knots[i], knots[i + 1], counts[i] + 1)[:-1]
+                           for i in range(len(counts))])
+    assert _spaced(knots, counts).tobytes() == want.tobytes()
+
+
+def test_repeated_waypoints_are_merged_and_the_others_kept():
+    from solvers.optimal.path import DUPLICATE_TOL, distinct_waypoints
+
+    q = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.3 * DUPLICATE_TOL], [1.0, 0.0], [2.0, 1.0],
+                  [2.0 + 2.0 * DUPLICATE_TOL, 1.0],
+                  [2.0 + 2.0 * DUPLICATE_TOL, 1.0 + 0.5 * DUPLICATE_TOL]])
+    keep, index = distinct_waypoints(q)
+    np.testing.assert_array_equal(keep, [0, 1, 4, 5])
+    np.testing.assert_array_equal(index, [0, 1, 1, 1, 2, 3, 3])
+    moving = np.cumsum(np.full((9, 3), 0.1), axis=0)  # no step near the tolerance
+    keep, index = distinct_waypoints(moving)
+    np.testing.assert_array_equal(keep, np.arange(9))
+    np.testing.assert_array_equal(index, np.arange(9))
