@@ -48,12 +48,14 @@ def _claimed(inp: validate.PlanInput, deadline: Deadline, slot: int, names: list
     ``groups``), each group's methods in its order: [(index in names, result)], shared
     diagnostics."""
     problem, shared = convert.build_problem(inp, deadline)
-    out = []
+    indices, outcomes = [], []
     while (g := claim(slot)) is not None:
         members = groups[g]
-        results = solver_plan.plan(problem, [names[i] for i in members], inp.options)
-        out += [(i, convert.representable(r)) for i, r in zip(members, results, strict=True)]
-    return out, shared
+        indices += members
+        outcomes += solver_plan.solved(problem, [names[i] for i in members], inp.options)
+    # the checks of this worker's share together, in one pass
+    results = solver_plan.checked(problem, outcomes)
+    return [(i, convert.representable(r)) for i, r in zip(indices, results, strict=True)], shared
 
 
 def plan_payload(inp: validate.PlanInput, request: pb.PlanRequest) -> validate.PlanInput | bytes:

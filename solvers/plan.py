@@ -30,8 +30,8 @@ from solvers.methods import METHODS, Method
 from solvers.problem import Cancelled, Problem, Solution, SolverError
 from solvers.result import CartesianDeviation, MethodResult
 
-__all__ = ["CartesianDeviation", "MethodResult", "applicable", "method_steps", "plan",
-           "preload", "run_method"]
+__all__ = ["CartesianDeviation", "MethodResult", "Solved", "applicable", "checked",
+           "method_steps", "plan", "preload", "run_method", "solved"]
 
 log = logging.getLogger(__name__)
 
@@ -57,8 +57,8 @@ def applicable(method: Method, problem: Problem) -> str | None:
 
 def run_method(method: Method, problem: Problem) -> MethodResult:
     """Solve one method and check its output. Raises only :class:`Cancelled`."""
-    solved = together.measured_now(_checker(problem), method_steps(method, problem))
-    return _checked(problem, [solved])[0]
+    outcome = together.measured_now(_checker(problem), method_steps(method, problem))
+    return checked(problem, [outcome])[0]
 
 
 def _checker(problem: Problem):
@@ -70,7 +70,7 @@ def method_steps(method: Method, problem: Problem):
     """:func:`run_method` as a generator: on a Cartesian request it yields every measure
     its knot search asks for (see :func:`solvers.cartesian.knot_search.solve_steps`), so
     that :func:`plan` measures the methods' requests together; returns the MethodResult of
-    a method that failed or does not apply, else the solution to check (:func:`_checked`).
+    a method that failed or does not apply, else the solution to check (:func:`checked`).
     The solve time counts the method's own work and its share of the measures."""
     problem.deadline.check()
     why = applicable(method, problem)
@@ -110,12 +110,12 @@ def method_steps(method: Method, problem: Problem):
             and (traj.harmonic is None or np.all(np.isfinite(traj.harmonic)))):
         return MethodResult(method.name, "FAILED", "NUMERICAL_ERROR",
                             "the method produced non-finite coefficients", solve_time=elapsed)
-    return _Solved(method.name, solution, elapsed, deviation)
+    return Solved(method.name, solution, elapsed, deviation)
 
 
 @dataclass
-class _Solved:
-    """A method's solution before its checks (:func:`_checked` checks a Plan's together)."""
+class Solved:
+    """A method's solution before its checks (:func:`checked` checks a Plan's together)."""
 
     method: str
     solution: Solution
@@ -123,27 +123,27 @@ class _Solved:
     deviation: CartesianDeviation | None
 
 
-def _checked(problem: Problem, outcomes: list) -> list[MethodResult]:
-    """The MethodResults of ``outcomes`` (a MethodResult, or a :class:`_Solved` to check):
-    the limit checks and continuity of every solved trajectory in one pass
-    (:func:`solvers.checks.check_many`)."""
-    solved = [o for o in outcomes if isinstance(o, _Solved)]
-    if not solved:
+def checked(problem: Problem, outcomes: list) -> list[MethodResult]:
+    """The MethodResults of ``outcomes`` (from :func:`solved`: a MethodResult, or a
+    :class:`Solved` to check): the limit checks and continuity of every solved trajectory
+    in one pass (:func:`solvers.checks.check_many`)."""
+    todo = [o for o in outcomes if isinstance(o, Solved)]
+    if not todo:
         return outcomes
     problem.deadline.check()
-    trajs = [s.solution.trajectory for s in solved]
+    trajs = [s.solution.trajectory for s in todo]
     found = iter(checks.check_many(trajs, problem.limits, problem.start_velocity,
                                    problem.end_velocity,
-                                   [s.solution.measured for s in solved]))
+                                   [s.solution.measured for s in todo]))
     out = []
     for o in outcomes:
-        if not isinstance(o, _Solved):
+        if not isinstance(o, Solved):
             out.append(o)
             continue
-        checked, sol = next(found), o.solution
+        found_one, sol = next(found), o.solution
         out.append(MethodResult(
-            o.method, "OK", solution=sol, joint_checks=checked.joint_checks,
-            continuity=checked.continuity,
+            o.method, "OK", solution=sol, joint_checks=found_one.joint_checks,
+            continuity=found_one.continuity,
             passes_through_waypoints=(
                 sol.waypoint_times is not None
                 and checks.passes_through(sol.trajectory, sol.waypoint_times,
@@ -155,7 +155,15 @@ def _checked(problem: Problem, outcomes: list) -> list[MethodResult]:
 def plan(problem: Problem, methods: Sequence[str] = (),
          options: Mapping[str, Mapping[str, Any]] | None = None) -> list[MethodResult]:
     """Run ``methods`` (default: every registered one not run only on request) on
-    ``problem``, in registry order."""
+    ``problem``, in registry order: :func:`solved`, then :func:`checked`."""
+    return checked(problem, solved(problem, methods, options))
+
+
+def solved(problem: Problem, methods: Sequence[str] = (),
+           options: Mapping[str, Mapping[str, Any]] | None = None) -> list:
+    """The solutions of ``methods`` before their checks, in order: a :class:`Solved`, or
+    the MethodResult of a method that failed or does not apply. :func:`checked` makes
+    the results; a caller that solves several parts of one Plan checks them together."""
     names = list(methods) or [name for name, m in METHODS.items() if not m.on_request]
     options = options or {}
     steps = []
@@ -164,4 +172,4 @@ def plan(problem: Problem, methods: Sequence[str] = (),
         merged = {**method.option_defaults(), **dict(options.get(name, {}))}
         steps.append(method_steps(method, replace(problem, options=merged)))
     # the knot searches of a Cartesian request run side by side, their measures made together
-    return _checked(problem, together.run_together(_checker(problem), steps))
+    return together.run_together(_checker(problem), steps)
