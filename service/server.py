@@ -46,6 +46,7 @@ from service import (
     jobs,
     logs,
     metrics,
+    outcomes,
     plans,
     reflection,
     robots,
@@ -134,23 +135,23 @@ class TrajectoryService(pb_grpc.TrajectoryServiceServicer):
         start = time.perf_counter()
         try:
             out = self.pool.run_spread(jobs_for, budget.pool_budget(), most)
-        except (workers.Expired, workers.Cancelled) as err:
+        except (outcomes.Expired, outcomes.Cancelled) as err:
             raise budget.stopped() from err
-        except workers.MemoryCapExceeded as err:
+        except outcomes.MemoryCapExceeded as err:
             raise ServiceError(
                 grpc.StatusCode.RESOURCE_EXHAUSTED, errors.MEMORY_CAP_EXCEEDED,
                 f"the solve needed more memory than the server's cap of "
                 f"{self.config.worker_memory_mb} MiB per worker ({err}); ask for less",
                 metadata={"worker_memory_mb": str(self.config.worker_memory_mb)}) from err
-        except workers.WorkerCrashed as err:
+        except outcomes.WorkerCrashed as err:
             raise ServiceError(
                 grpc.StatusCode.UNAVAILABLE, errors.WORKER_CRASHED,
                 f"{err}; the call may be retried", retry_after=0.1) from err
-        except workers.Closed as err:
+        except outcomes.Closed as err:
             raise ServiceError(grpc.StatusCode.UNAVAILABLE, errors.SHUTTING_DOWN,
                                "the server is shutting down; retry on another replica") \
                 from err
-        except workers.JobFailed as err:
+        except outcomes.JobFailed as err:
             if err.kind == "error":
                 raise errors.from_tuple(err.payload) from None
             if err.kind == "cancelled":

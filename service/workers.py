@@ -12,7 +12,9 @@ milliseconds however busy the solvers are, and one request cannot take the serve
   shared cancel flag the front end sets when the client cancels; solvers poll it;
 - a worker still busy :data:`KILL_GRACE_S` after that time, or after a cancel, is killed
   (SIGKILL) and replaced; so is one whose resident memory passes the cap;
-- a worker that dies (a native crash) fails only its call, as :class:`WorkerCrashed`;
+- a worker that dies (a native crash) fails only its call, as
+  :class:`~service.outcomes.WorkerCrashed` (every way a call can fail is a class of
+  :mod:`service.outcomes`);
 - workers are started with ``spawn`` (no fork of a threaded gRPC process) with one BLAS
   thread each (unless the environment sets one).
 
@@ -37,6 +39,15 @@ from dataclasses import dataclass
 
 from service import metrics
 from service.claims import ClaimPipes
+from service.outcomes import (
+    Cancelled,
+    Closed,
+    Expired,
+    JobFailed,
+    MemoryCapExceeded,
+    PoolError,
+    WorkerCrashed,
+)
 from service.worker_loop import send as _send
 from service.worker_loop import worker_main as _worker_main
 
@@ -57,49 +68,6 @@ START_TIMEOUT_S = 120.0
 _PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
 
 
-# --------------------------------------------------------------------------- outcomes
-class PoolError(Exception):
-    """A call the pool could not complete; the subclass says why."""
-
-
-class Expired(PoolError):
-    """The call's time ran out (waiting for a worker, or in it: the worker was stopped)."""
-
-
-class Cancelled(PoolError):
-    """The client cancelled the call."""
-
-
-class MemoryCapExceeded(PoolError):
-    """The worker grew past the memory cap and was killed."""
-
-    def __init__(self, rss: int, cap: int) -> None:
-        super().__init__(f"{rss} bytes resident, over the cap of {cap}")
-        self.rss, self.cap = rss, cap
-
-
-class WorkerCrashed(PoolError):
-    """The worker process died during the call (e.g. a native crash)."""
-
-    def __init__(self, exitcode) -> None:
-        super().__init__(f"the solver worker died (exit code {exitcode})")
-        self.exitcode = exitcode
-
-
-class Closed(PoolError):
-    """The pool is shutting down."""
-
-
-class JobFailed(PoolError):
-    """The job raised in the worker: ``kind`` 'error' (a ServiceError as a tuple),
-    'cancelled' (it stopped at a Deadline poll) or 'internal' (any other exception)."""
-
-    def __init__(self, kind: str, payload) -> None:
-        super().__init__(kind)
-        self.kind, self.payload = kind, payload
-
-
-# --------------------------------------------------------------------------- front end side
 class _Worker:
     def __init__(self, index: int, shared: tuple, claims) -> None:
         self.index = index
