@@ -34,7 +34,7 @@ class _Powers:
         self.traj = traj
         b = traj.breaks
         self.h = np.repeat(b[1:] - b[:-1], dof)
-        self.coeffs = np.moveaxis(traj.poly, 1, 0).reshape(k, n * dof)
+        self.coeffs = traj.poly.transpose(1, 0, 2).reshape(k, n * dof)
         self.h_pow = np.empty((k, n * dof))
         self.h_pow[0] = 1.0
         for i in range(1, k):  # h^i by repeated products
@@ -217,7 +217,7 @@ def _floor(f: np.ndarray, harm: np.ndarray | None, has_h: np.ndarray | None, n: 
             np.abs(f[0] + harm[:, 1]),
             np.abs(f.sum(axis=0) + harm[:, 0] * np.sin(harm[:, 2])
                    + harm[:, 1] * np.cos(harm[:, 2]))), ends)
-    return np.broadcast_to(ends.reshape(n, dof).max(axis=0), (n, dof)).reshape(-1)
+    return (ends.reshape(n, dof).max(axis=0) + np.zeros((n, 1))).reshape(-1)  # (>= +0)
 
 
 def _cell_peaks(traj: Trajectory, derivatives: tuple[int, ...], per_joint: bool
@@ -252,7 +252,8 @@ def _cell_peaks_many(trajs: list[Trajectory], derivatives: tuple[int, ...], per_
                 has_h = (harm[:, 0] != 0) | (harm[:, 1] != 0)
                 if not has_h.any():
                     has_h = None
-            floor = _floor(f, harm, has_h, n, dof) if per_joint else None
+            # (a floor only where a search can follow: at most linear, the ends are the peak)
+            floor = _floor(f, harm, has_h, n, dof) if per_joint and len(f) >= 3 else None
             if has_h is None:
                 plain.append((t, i, None, f, floor))
                 continue
