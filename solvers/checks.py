@@ -351,5 +351,5 @@ def passes_through(traj: Trajectory, times: np.ndarray, positions: np.ndarray,
     if times is None or len(times) != len(positions):
         return False
     q = traj.evaluate(np.asarray(times, dtype=float))
-    scale = max(1.0, float(np.max(np.abs(positions))) if positions.size else 1.0)
-    return bool(np.all(np.abs(q - positions) <= atol * scale))
+    scale = max(1.0, float(np.abs(positions).max()) if positions.size else 1.0)
+    return bool((np.abs(q - positions) <= atol * scale).all())

@@ -119,7 +119,7 @@ def _roots(g: np.ndarray) -> np.ndarray:
     out = np.full((max(k - 1, 0), m), np.nan)
     if k < 2 or m == 0:
         return out
-    big = np.abs(g) > 1e-14 * np.max(np.abs(g), axis=0)
+    big = np.abs(g) > 1e-14 * np.abs(g).max(axis=0)
     deg = np.where(big.any(axis=0), k - 1 - np.argmax(big[::-1], axis=0), 0)
     one = deg == 1
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -166,7 +166,7 @@ def _poly_peaks_many(fs: list[np.ndarray], floors: list[np.ndarray | None]
         if floor is None:
             cols = None  # every cell
         else:
-            bound = np.max(np.abs(_bernstein(f.shape[0]) @ f), axis=0)
+            bound = np.abs(_bernstein(f.shape[0]) @ f).max(axis=0)
             cols = np.flatnonzero(bound > np.maximum(floor, peak))
             if len(cols) == 0:
                 continue

@@ -77,7 +77,7 @@ def _ratio(v_peak: np.ndarray, a_peak: np.ndarray, limits: Limits) -> np.ndarray
     with np.errstate(divide="ignore", invalid="ignore"):
         rv = np.where(v_peak > 0, v_peak / limits.max_velocity, 0.0)
         ra = np.where(a_peak > 0, np.sqrt(a_peak / limits.max_acceleration), 0.0)
-    return np.maximum(np.max(rv, axis=-1, initial=0.0), np.max(ra, axis=-1, initial=0.0))
+    return np.maximum(rv.max(axis=-1, initial=0.0), ra.max(axis=-1, initial=0.0))
 
 
 def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limits: Limits,
@@ -102,7 +102,7 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
 
     def measure(tr: Trajectory) -> tuple[float, np.ndarray]:  # limit_ratio, per piece
         per = _ratio(*piece_peaks(tr), limits)
-        return float(np.max(per, initial=0.0)), per
+        return float(per.max(initial=0.0)), per
 
     r, per_piece = measure(traj)
     if len(times) > 2:

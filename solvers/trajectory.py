@@ -53,7 +53,7 @@ class Trajectory:
             raise ValueError(f"breaks shape {breaks.shape} does not match {poly.shape[0]} pieces")
         if poly.shape[0] < 1:
             raise ValueError("a trajectory needs at least one piece")
-        if not np.all(breaks[1:] - breaks[:-1] >= 0.0):  # np.diff, without its overhead
+        if not (breaks[1:] - breaks[:-1] >= 0.0).all():  # np.diff, without its overhead
             raise ValueError("breaks must be non-decreasing")
         object.__setattr__(self, "breaks", breaks)
         object.__setattr__(self, "poly", poly)
@@ -370,7 +370,7 @@ def from_hermite(times: np.ndarray, positions: np.ndarray, velocities: np.ndarra
     dq = q[1:] - q[:-1]
     poly = np.empty((len(dq), 4, q.shape[1]))
     poly[:, 0], poly[:, 1] = q[:-1], v[:-1]
-    if np.all(h > 0):  # (the usual case: no zero-length segment to keep flat)
+    if (h > 0).all():  # (the usual case: no zero-length segment to keep flat)
         poly[:, 2] = (3.0 * dq / h - 2.0 * v[:-1] - v[1:]) / h
         poly[:, 3] = (-2.0 * dq / h + v[:-1] + v[1:]) / h**2
     else:
