@@ -1,4 +1,5 @@
-"""The Plan pipeline: Problem -> for each method: solve -> Trajectory -> checks -> MethodResult.
+"""The Plan pipeline: Problem -> each method's solve -> Trajectory; then the checks of every
+trajectory together (:func:`solvers.checks.check_many`) -> MethodResults.
 
 On a Cartesian request (``problem.cartesian``, the prepared
 :class:`~solvers.cartesian.reference.CartesianReference`) the method is run through
