@@ -248,17 +248,17 @@ def check_many(trajs: Sequence[Trajectory], limits: Limits,
                                                                 side="right")) - 1, 0),
                                      t.pieces - 1) for t in trajs])
     moving = np.array([t.duration > 0 for t in trajs])
-    sides = []  # (has the end state (count,), velocity excess, acceleration excess)
+    sides = []  # per end: the velocity and the acceleration excess, (count, dof) each
     for rows, side, v_rest in ((first, 0, start_velocity), (off[1:] - 1, 1, end_velocity)):
         if v_rest is None:
-            sides.append((np.zeros(count, bool), np.zeros((count, trajs[0].dof), bool),
-                          np.zeros((count, trajs[0].dof), bool)))
+            none = np.zeros((count, trajs[0].dof), bool)
+            sides.append((none, none))
             continue
         values = starts if side == 0 else ends
         dv = np.abs(values[1, rows] - np.asarray(v_rest, dtype=float))
-        sides.append((moving, moving[:, None] & (dv > tol[1]),
+        sides.append((moving[:, None] & (dv > tol[1]),
                       moving[:, None] & (np.abs(values[2, rows]) > tol[2])))
-    (_, v_start, a_start), (_, v_end, a_end) = sides
+    (v_start, a_start), (v_end, a_end) = sides
     # continuity: the first derivative that jumps anywhere (velocity: at the ends too)
     bad = [np.bincount(owner[over[d].any(axis=1)], minlength=count) > 0 for d in (0, 1, 2)]
     bad[1] = bad[1] | v_start.any(axis=1) | v_end.any(axis=1)
