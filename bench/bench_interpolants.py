@@ -4,8 +4,9 @@ Measures, in one run, 6 joints, seeded random waypoints:
 
 - per method, the time of ``METHOD.solve`` for 8, 64 and 512 waypoints (derived times,
   coordinated; ``cubic_given_velocities`` fed the heuristic velocities) and its ratio to
-  ``linear``; plus the central checks of ``solvers.plan.run_method`` (dense limit check,
-  continuity, passes-through) for the same problem, reported separately;
+  ``linear``; plus the central checks of the trajectory alone (``checks.check_limits``,
+  the exact limit check, and ``checks.continuity``; a Plan checks its methods together,
+  ``checks.check_many``) for the same problem, reported separately;
 - the motion types (axis by axis, simultaneous, coordinated) of ``trapezoid`` at 64 points;
 - Trajectory evaluation throughput (joint-samples/s) at 1 kHz over a 60 s trajectory, for a
   piecewise cubic (cubic_spline) and a harmonic one (sinusoidal): position only, and
