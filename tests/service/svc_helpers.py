@@ -147,20 +147,29 @@ def counter(name: str, **labels) -> float:
     return REGISTRY.get_sample_value(name, labels) or 0.0
 
 
+#: the most waypoints :func:`slow_plan_request` grows to
+SLOW_MAX_WAYPOINTS = 16384
+
+
 def slow_plan_request(address: str, seconds: float) -> tuple[pb.PlanRequest, float]:
     """A real all-methods 6-joint request whose plan takes at least ``seconds`` on the server
-    at ``address``, and that time: waypoints grow from 64 (at most 4096) until it does."""
+    at ``address``, and that time: waypoints grow from 64 (at most
+    :data:`SLOW_MAX_WAYPOINTS`) until it does. Jerk limited, so that Ruckig runs too; the
+    trajectories are left out of the answer (the time is the solve's, the answer stays a
+    few MB)."""
     channel = grpc.insecure_channel(address, options=BIG)
     stub = pb_grpc.TrajectoryServiceStub(channel)
     n = 64
     try:
         while True:
-            req = joint_request(random_walk(n, 6, seed=11))
+            req = joint_request(random_walk(n, 6, seed=11), jerk=10.0)
+            req.omit_trajectories = True
             start = time.perf_counter()
             stub.Plan(req, timeout=300)
             elapsed = time.perf_counter() - start
-            if elapsed >= seconds or n >= 4096:
+            if elapsed >= seconds or n >= SLOW_MAX_WAYPOINTS:
                 return req, elapsed
-            n = min(4096, int(n * max(2.0, min(8.0, (seconds + 0.2) / max(elapsed, 1e-3)))))
+            n = min(SLOW_MAX_WAYPOINTS,
+                    int(n * max(2.0, min(8.0, (seconds + 0.2) / max(elapsed, 1e-3)))))
     finally:
         channel.close()

@@ -116,12 +116,17 @@ def test_a_crash_in_one_share_fails_the_call_and_frees_the_other_worker(local_se
 
 def test_a_deadline_stops_every_worker_of_a_spread_plan(local_server):
     server, stub, _ = local_server(workers=2)
-    request = joint_request(random_walk(4096, 12, seed=8))  # about 1.5 s here, spread
-    request.omit_trajectories = True
-    stub.Plan(request, timeout=300)  # warm: the method costs are known from here on
-    start = time.perf_counter()
-    assert stub.Plan(request, timeout=300).results
-    full = time.perf_counter() - start
+    # long enough spread that the deadline and the kill grace are small beside it: 4096
+    # waypoints of 12 joints (0.7-1.5 s spread here), doubled while it takes under 1.5 s
+    n, full = 4096, 0.0
+    while full < 1.5 and n <= 16384:
+        request = joint_request(random_walk(n, 12, seed=8))
+        request.omit_trajectories = True
+        stub.Plan(request, timeout=300)  # warm: the method costs are known from here on
+        start = time.perf_counter()
+        assert stub.Plan(request, timeout=300).results
+        full = time.perf_counter() - start
+        n *= 2
     start = time.perf_counter()
     future = stub.Plan.future(request, timeout=0.15 * full)
     assert wait_until(lambda: len(server.pool.busy_pids()) == 2, timeout=0.15 * full)
