@@ -325,8 +325,11 @@ def test_a_call_whose_replica_is_killed_before_it_answered_is_retried_on_another
                             "backoffMultiplier": 2,
                             "retryableStatusCodes": ["UNAVAILABLE"]}}]})
         target = "ipv4:" + ",".join(f"127.0.0.1:{p}" for p in ports)
-        channel = grpc.insecure_channel(target, options=[*BIG, ("grpc.service_config", config),
-                                                         ("grpc.enable_retries", 1)])
+        # a call is retried only while its request fits the client's retry buffer (256 KiB
+        # by default): this request is larger, so the buffer is made room for
+        channel = grpc.insecure_channel(target, options=[
+            *BIG, ("grpc.service_config", config), ("grpc.enable_retries", 1),
+            ("grpc.per_rpc_retry_buffer_size", 16 << 20), ("grpc.retry_buffer_size", 64 << 20)])
         grpc.channel_ready_future(channel).result(timeout=30)
         stub = pb_grpc.TrajectoryServiceStub(channel)
         workers = [r["worker_pids"][0] for r in records]
