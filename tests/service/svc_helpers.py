@@ -147,8 +147,8 @@ def counter(name: str, **labels) -> float:
     return REGISTRY.get_sample_value(name, labels) or 0.0
 
 
-#: the most waypoints :func:`slow_plan_request` grows to
-SLOW_MAX_WAYPOINTS = 16384
+#: the most waypoints :func:`slow_plan_request` grows to (the server takes at most 10 000)
+SLOW_MAX_WAYPOINTS = 8192
 
 
 def slow_plan_request(address: str, seconds: float) -> tuple[pb.PlanRequest, float]:

@@ -117,9 +117,9 @@ def test_a_crash_in_one_share_fails_the_call_and_frees_the_other_worker(local_se
 def test_a_deadline_stops_every_worker_of_a_spread_plan(local_server):
     server, stub, _ = local_server(workers=2)
     # long enough spread that the deadline and the kill grace are small beside it: 4096
-    # waypoints of 12 joints (0.7-1.5 s spread here), doubled while it takes under 1.5 s
+    # waypoints of 12 joints (0.7-1.5 s spread here), doubled once while it takes under 1.5 s
     n, full = 4096, 0.0
-    while full < 1.5 and n <= 16384:
+    while full < 1.5 and n <= 8192:  # (the server takes at most 10 000 waypoints)
         request = joint_request(random_walk(n, 12, seed=8))
         request.omit_trajectories = True
         stub.Plan(request, timeout=300)  # warm: the method costs are known from here on
