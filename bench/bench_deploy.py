@@ -117,10 +117,10 @@ def free_ports(n: int) -> list[int]:
 class Replica:
     """One ``python -m service.server`` process on 127.0.0.1 with its own metrics port."""
 
-    def __init__(self, index: int, workdir: Path, *, grace: float, drain_delay: float,
-                 workers: int) -> None:
+    def __init__(self, index: int, workdir: Path, ports: tuple[int, int], *, grace: float,
+                 drain_delay: float, workers: int) -> None:
         self.index = index
-        self.port, self.metrics_port = free_ports(2)
+        self.port, self.metrics_port = ports
         self.address = f"127.0.0.1:{self.port}"
         self.log_path = workdir / f"replica{index}.log"
         self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in close()
@@ -139,8 +139,11 @@ class Replica:
             stub = health_pb2_grpc.HealthStub(channel)
             while True:
                 if self.proc.poll() is not None:
-                    raise RuntimeError(f"replica {self.index} exited with {self.proc.returncode}"
-                                       f": {self.log_path.read_text()[-2000:]}")
+                    log = self.log_path.read_text()
+                    taken = "Address already in use" in log or "could not bind" in log
+                    error = PortTaken if taken else RuntimeError
+                    raise error(f"replica {self.index} exited with {self.proc.returncode}"
+                                f": {log[-2000:]}")
                 try:
                     reply = stub.Check(health_pb2.HealthCheckRequest(), timeout=1.0)
                     if reply.status == health_pb2.HealthCheckResponse.SERVING:
@@ -194,10 +197,33 @@ class Replica:
         return code
 
 
-def start_replicas(workdir: Path, n: int, **kwargs) -> list[Replica]:
-    replicas = [Replica(i, workdir, **kwargs) for i in range(n)]
-    for r in replicas:
-        r.wait_serving(120.0)
+class PortTaken(RuntimeError):
+    """A replica exited because one of its ports was taken between choosing and binding."""
+
+
+def start_replicas(workdir: Path, n: int, attempts: int = 5, **kwargs) -> list[Replica]:
+    """``n`` serving replicas on distinct free ports. A port is only known free when it is
+    chosen: another process (or an outgoing connection's ephemeral port) can take it before
+    the replica binds it. A replica that exits for that reason is started again on new ports,
+    up to ``attempts`` times."""
+    ports = free_ports(2 * n)
+    replicas = [Replica(i, workdir, (ports[2 * i], ports[2 * i + 1]), **kwargs)
+                for i in range(n)]
+    try:
+        for i in range(n):
+            for attempt in range(attempts):
+                try:
+                    replicas[i].wait_serving(120.0)
+                    break
+                except PortTaken:
+                    replicas[i].close()
+                    if attempt == attempts - 1:
+                        raise
+                    replicas[i] = Replica(i, workdir, tuple(free_ports(2)), **kwargs)
+    except BaseException:
+        for r in replicas:
+            r.close()
+        raise
     return replicas
 
 

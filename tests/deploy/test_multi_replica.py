@@ -115,3 +115,39 @@ def test_calls_not_sent_are_timed_from_ghz_details():
     out = bench_deploy.refused_at_reload(details, reload_at)
     assert out["count"] == 1
     assert out["s_after_reload"] == [pytest.approx(0.5, abs=1e-4)]
+
+
+@pytest.mark.parametrize("taken", ["grpc", "metrics"])
+def test_a_replica_whose_port_was_taken_is_started_on_new_ports(tmp_path, monkeypatch, taken):
+    """A port chosen free can be taken before the replica binds it (the CI run that found this
+    lost its metrics port to another process). Here a listening socket holds the port the
+    first choice returns; the replica must still come up, on other ports, and the first one
+    must have exited because of that port."""
+    import socket
+
+    held = socket.socket()
+    held.bind(("127.0.0.1", 0))
+    held.listen()
+    port = held.getsockname()[1]
+    real = bench_deploy.free_ports
+    calls = []
+
+    def first_taken(n):
+        ports = real(n)
+        if not calls:
+            ports[0 if taken == "grpc" else 1] = port
+        calls.append(list(ports))
+        return ports
+
+    monkeypatch.setattr(bench_deploy, "free_ports", first_taken)
+    try:
+        (replica,) = bench_deploy.start_replicas(tmp_path, 1, grace=1.0, drain_delay=0.0,
+                                                 workers=1)
+    finally:
+        held.close()
+    try:
+        assert len(calls) == 2 and port not in calls[1]
+        assert (replica.port, replica.metrics_port) == tuple(calls[1])
+        assert replica.proc.poll() is None
+    finally:
+        replica.close()
