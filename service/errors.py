@@ -19,6 +19,8 @@ from google.protobuf import any_pb2, duration_pb2
 from google.rpc import code_pb2, error_details_pb2, status_pb2
 from grpc_status import rpc_status
 
+from solvers.errors import Reason
+
 #: ErrorInfo.domain of every error this service answers
 DOMAIN = "isochron.dev"
 
@@ -33,7 +35,7 @@ MIMIC_JOINT = "MIMIC_JOINT"  # a mimic joint named where only joints that can be
 NON_INCREASING_TIMES = "NON_INCREASING_TIMES"
 INVALID_TIME = "INVALID_TIME"  # first time not 0, negative, or some points without a time
 INVALID_LIMIT = "INVALID_LIMIT"  # zero / negative limit
-MISSING_LIMIT = "MISSING_LIMIT"  # a needed limit given nowhere
+MISSING_LIMIT = Reason.MISSING_LIMIT.value  # a needed limit given nowhere
 POSITION_OUT_OF_RANGE = "POSITION_OUT_OF_RANGE"
 UNKNOWN_ROBOT = "UNKNOWN_ROBOT"
 MISSING_ROBOT = "MISSING_ROBOT"
@@ -43,7 +45,7 @@ UNKNOWN_METHOD = "UNKNOWN_METHOD"
 DUPLICATE_METHOD = "DUPLICATE_METHOD"
 MISSING_METHOD = "MISSING_METHOD"
 UNKNOWN_OPTION = "UNKNOWN_OPTION"
-INVALID_OPTION = "INVALID_OPTION"
+INVALID_OPTION = Reason.INVALID_OPTION.value
 MISSING_MOTION = "MISSING_MOTION"
 NO_WAYPOINTS = "NO_WAYPOINTS"
 INVALID_QUATERNION = "INVALID_QUATERNION"

@@ -2,8 +2,10 @@
 
 Every failure reason a solver reports is one member of :class:`Reason`; its value is the
 fixed UPPER_SNAKE string the service sends as ``google.rpc.ErrorInfo.reason`` (and as a
-method result's reason), so the wire format is the enumeration's values. ``service/`` adds
-its own request-validation reasons (:mod:`service.errors`); ``MISSING_LIMIT`` is shared.
+method result's reason), so the wire format is the enumeration's values. Solvers name a
+reason by its member (``Reason.INFEASIBLE``), never by its string. ``service/`` adds its own
+request-validation reasons (:mod:`service.errors`), which take ``MISSING_LIMIT`` and
+``INVALID_OPTION`` from here.
 """
 
 from __future__ import annotations
@@ -30,11 +32,6 @@ class Reason(StrEnum):
     IK_BRANCH_LOST = "IK_BRANCH_LOST"
     SINGULAR_PATH = "SINGULAR_PATH"
     JOINT_LIMIT = "JOINT_LIMIT"
-
-    @classmethod
-    def _missing_(cls, value: object) -> Reason | None:
-        # the one spelling that disagreed with the service's (MISSING_LIMIT)
-        return cls.MISSING_LIMIT if value == "MISSING_LIMITS" else None
 
 
 class SolverError(Exception):

@@ -28,7 +28,7 @@ import numpy as np
 from solvers import checks
 from solvers.cartesian import knot_search, together
 from solvers.methods import METHODS, Method
-from solvers.problem import Cancelled, Problem, Solution, SolverError
+from solvers.problem import Cancelled, Problem, Reason, Solution, SolverError
 from solvers.result import CartesianDeviation, MethodResult
 
 __all__ = ["CartesianDeviation", "MethodResult", "Solved", "applicable", "checked",
@@ -76,7 +76,7 @@ def method_steps(method: Method, problem: Problem):
     problem.deadline.check()
     why = applicable(method, problem)
     if why is not None:
-        return MethodResult(method.name, "NOT_APPLICABLE", "NOT_APPLICABLE", why)
+        return MethodResult(method.name, "NOT_APPLICABLE", Reason.NOT_APPLICABLE, why)
     start = time.perf_counter()
     waited = 0.0  # while the other methods searched
     deviation = None
@@ -102,14 +102,14 @@ def method_steps(method: Method, problem: Problem):
                             solve_time=time.perf_counter() - start - waited)
     except Exception as err:  # a bug in one method must not fail the others
         log.exception("method %s raised", method.name)
-        return MethodResult(method.name, "FAILED", "INTERNAL_SOLVER_ERROR",
+        return MethodResult(method.name, "FAILED", Reason.INTERNAL_SOLVER_ERROR,
                             f"{type(err).__name__}: {err}",
                             solve_time=time.perf_counter() - start - waited)
     elapsed = time.perf_counter() - start - waited
     traj = solution.trajectory
     if not (np.all(np.isfinite(traj.poly)) and np.all(np.isfinite(traj.breaks))
             and (traj.harmonic is None or np.all(np.isfinite(traj.harmonic)))):
-        return MethodResult(method.name, "FAILED", "NUMERICAL_ERROR",
+        return MethodResult(method.name, "FAILED", Reason.NUMERICAL_ERROR,
                             "the method produced non-finite coefficients", solve_time=elapsed)
     return Solved(method.name, solution, elapsed, deviation)
 

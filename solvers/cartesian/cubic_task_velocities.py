@@ -16,14 +16,14 @@ import numpy as np
 
 from solvers.cartesian.jacobian import dls_inverse
 from solvers.method import Method, Option
-from solvers.problem import Diagnostic, Problem, Solution, SolverError
+from solvers.problem import Diagnostic, Problem, Reason, Solution, SolverError
 from solvers.trajectory import from_hermite
 
 
 def solve(problem: Problem) -> Solution:
     knots = problem.knots
     if knots is None or problem.robot is None:
-        raise SolverError("NOT_APPLICABLE", "cubic_task_velocities needs Cartesian waypoints "
+        raise SolverError(Reason.NOT_APPLICABLE, "cubic_task_velocities needs Cartesian waypoints "
                           "and a robot (task velocities mapped through the Jacobian)",
                           not_applicable=True)
     robot, frame = problem.robot, knots.reference.frame
@@ -40,7 +40,7 @@ def solve(problem: Problem) -> Solution:
         inv, smin[i], _ = dls_inverse(robot.task_jacobian(q[i], frame), sigma0, 0.05)
         if smin[i] < sigma0 and refuse:
             raise SolverError(
-                "SINGULAR_PATH", f"knot {i} (path parameter {knots.s[i]:.6g}) is near a "
+                Reason.SINGULAR_PATH, f"knot {i} (path parameter {knots.s[i]:.6g}) is near a "
                 f"singularity: smallest singular value {smin[i]:.3g} < {sigma0:g}, "
                 "J^-1 x_dot is unbounded there")
         v[i] = inv @ xd[i]

@@ -56,7 +56,7 @@ from solvers.cartesian.knot_trials import (
 from solvers.cartesian.reference import REPORT_SAMPLES, CartesianReference
 from solvers.method import Method
 from solvers.methods import METHODS
-from solvers.problem import Diagnostic, Problem, Solution, SolverError
+from solvers.problem import Diagnostic, Problem, Reason, Solution, SolverError
 from solvers.result import CartesianDeviation
 
 #: a follower scoring no less than this fraction below the followed method on its knots is no
@@ -81,7 +81,7 @@ def solve_steps(method: Method, problem: Problem):
     CartesianDeviation)."""
     ref: CartesianReference = problem.cartesian
     if not ref.planned:
-        raise SolverError("NOT_APPLICABLE", "orientation interpolation matrix_diagnostic "
+        raise SolverError(Reason.NOT_APPLICABLE, "orientation interpolation matrix_diagnostic "
                           "is a diagnostic only (its matrices are not rotations): no "
                           "motion is planned; see matrix_interpolation_orthonormality_error",
                           not_applicable=True)

@@ -20,7 +20,7 @@ import numpy as np
 from solvers.cartesian import deviation as dev
 from solvers.cartesian.reference import CartesianKnots, CartesianReference
 from solvers.method import Method
-from solvers.problem import Diagnostic, Problem, Solution, SolverError
+from solvers.problem import Diagnostic, Problem, Reason, Solution, SolverError
 from solvers.trajectory import Trajectory
 
 #: wall-clock budget of one method's knot search, s (the deadline is polled as well)
@@ -243,7 +243,7 @@ class KnotTrials:
         s = np.array(window)
         try:
             if self.refuses_velocities:
-                raise SolverError("NOT_APPLICABLE", "refused moving ends before")
+                raise SolverError(Reason.NOT_APPLICABLE, "refused moving ends before")
             # the window's end velocities shape [a, b] only where they are its ends (a
             # method whose intervals depend on their ends alone); a neighbour's velocity does
             # not reach it, and an end at a stop or at the path's ends is at rest anyway

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from solvers.problem import SolverError
+from solvers.problem import Reason, SolverError
 
 # ---------------------------------------------------------------------------- basics
 
@@ -32,7 +32,8 @@ def normalize_quaternion(q: np.ndarray, index: int | None = None) -> np.ndarray:
     n = float(np.linalg.norm(q))
     if not np.all(np.isfinite(q)) or n < 1e-9:
         where = "" if index is None else f" at point {index}"
-        raise SolverError("INVALID_PATH", f"orientation quaternion{where} is zero or not finite")
+        raise SolverError(Reason.INVALID_PATH,
+                          f"orientation quaternion{where} is zero or not finite")
     return q / n
 
 
@@ -273,7 +274,7 @@ class MatrixDiagnostic:
         return (1.0 - u) * self.r0[None] + u * self.r1[None]
 
     def angular_velocity(self, u: np.ndarray) -> np.ndarray:
-        raise SolverError("NOT_APPLICABLE", "element-wise matrix interpolation has no angular "
+        raise SolverError(Reason.NOT_APPLICABLE, "element-wise matrix interpolation has no angular "
                           "velocity: its matrices are not rotations", not_applicable=True)
 
     angular_acceleration = angular_velocity
@@ -297,6 +298,6 @@ def make(kind: str, q0: np.ndarray, q1: np.ndarray):
     try:
         cls = INTERPOLATORS[kind]
     except KeyError:
-        raise SolverError("INVALID_PATH", f"unknown orientation interpolation {kind!r}; "
+        raise SolverError(Reason.INVALID_PATH, f"unknown orientation interpolation {kind!r}; "
                           f"expected one of {sorted(INTERPOLATORS)}") from None
     return cls(q0, q1)

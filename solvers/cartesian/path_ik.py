@@ -17,7 +17,7 @@ from scipy.interpolate import CubicSpline
 
 from solvers.kinematics import dls
 from solvers.kinematics.ik import PathTrackingError, UnreachablePoseError, ik, ik_path
-from solvers.problem import SolverError
+from solvers.problem import Reason, SolverError
 
 #: converged when the task-space residual norm is below this (m / rad)
 RESIDUAL_TOL = 1e-10
@@ -74,10 +74,9 @@ def _check_points(robot, frame, positions, rotations, seed, point_of_sample):
         try:
             ik(robot, (positions[i], rotations[i]), seed=seed, frame=frame, index=k)
         except UnreachablePoseError as err:
-            out = SolverError("UNREACHABLE_POSE", f"point {k} is unreachable: "
-                              f"{err.distance:.6g} m from the workspace ({err.message})")
-            out.index = k
-            raise out from err
+            raise SolverError(Reason.UNREACHABLE_POSE, f"point {k} is unreachable: "
+                              f"{err.distance:.6g} m from the workspace ({err.message})",
+                              index=k) from err
 
 
 def _on_path(err: SolverError, point_of_sample, positions, what: str) -> SolverError:
@@ -88,10 +87,8 @@ def _on_path(err: SolverError, point_of_sample, positions, what: str) -> SolverE
     where = f" at {np.round(positions[i], 6).tolist()} m" if k is not None else ""
     lead = "the point" if i == 0 or k == 0 else "the segment to this point"
     head = f"point {k}: {lead} {what}{where}" if k is not None else f"the path {what}"
-    out = SolverError(err.reason, f"{head} (dense path sample {i}; IK on the samples: "
-                      f"{err.message})", not_applicable=err.not_applicable)
-    out.index = k
-    return out
+    return SolverError(err.reason, f"{head} (dense path sample {i}; IK on the samples: "
+                       f"{err.message})", not_applicable=err.not_applicable, index=k)
 
 
 class _SeedSpline:
@@ -187,11 +184,9 @@ class KnotSolver:
                 if res > UNREACHABLE_TOL:
                     k = int(np.clip(np.searchsorted(self.path.boundaries, sm[j]), 0,
                                     len(self.path.boundaries) - 1))
-                    err = SolverError("UNREACHABLE_POSE", f"point {k}: IK on the segment to "
-                                      f"this point did not converge at path parameter "
-                                      f"{sm[j]:.6g} (residual {res:.3g} m|rad)")
-                    err.index = k
-                    raise err
+                    raise SolverError(Reason.UNREACHABLE_POSE, f"point {k}: IK on the segment "
+                                      f"to this point did not converge at path parameter "
+                                      f"{sm[j]:.6g} (residual {res:.3g} m|rad)", index=k)
                 self.max_residual = max(self.max_residual, res)
                 self._cache[float(sm[j])] = q
                 out[i] = q

@@ -20,7 +20,7 @@ import numpy as np
 
 from solvers.cartesian import orientation as ori
 from solvers.cartesian.rows import row_dot
-from solvers.problem import SolverError
+from solvers.problem import Reason, SolverError
 
 
 class PathTable:
@@ -53,7 +53,7 @@ class PathTable:
             self.r0 = np.array([r.r0 for r in rotations])
             self.r1 = np.array([r.r1 for r in rotations])
         else:  # pragma: no cover - Path only builds the three kinds of orientation.make
-            raise SolverError("INVALID_PATH", f"unknown orientation interpolation {kind!r}")
+            raise SolverError(Reason.INVALID_PATH, f"unknown orientation interpolation {kind!r}")
 
     # ------------------------------------------------------------------ position
     def position(self, k: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -146,7 +146,7 @@ class PathTable:
             out = d[:, 1:2] * y_axis + d[:, 2:3] * z_axis
             out[:, 2] += d[:, 0]
             return out
-        raise SolverError("NOT_APPLICABLE", "element-wise matrix interpolation has no angular "
+        raise SolverError(Reason.NOT_APPLICABLE, "element-wise matrix interpolation has no angular "
                           "velocity: its matrices are not rotations", not_applicable=True)
 
     def angular_acceleration(self, k: np.ndarray, u: np.ndarray,

@@ -26,7 +26,7 @@ import numpy as np
 
 from solvers.cartesian import orientation as ori
 from solvers.cartesian.path_table import PathTable
-from solvers.problem import SolverError
+from solvers.problem import Reason, SolverError
 
 #: m of path extent counted per rad of rotation, for segments that mostly re-orient the tool
 ROTATION_LENGTH = 0.1
@@ -81,12 +81,13 @@ class ArcSegment:
         """The arc from p0 through ``via`` to p1 (index: the point the segment leads to)."""
         p0, via, p1 = (np.asarray(p, dtype=float) for p in (p0, via, p1))
         if not np.all(np.isfinite(via)):
-            raise SolverError("INVALID_PATH", f"point {index}: arc_via is missing or not finite",
+            raise SolverError(Reason.INVALID_PATH,
+                              f"point {index}: arc_via is missing or not finite",
                               index=index)
         for name, a, b in (("start and via", p0, via), ("via and end", via, p1),
                            ("start and end", p0, p1)):
             if np.linalg.norm(a - b) <= POINT_TOL:
-                raise SolverError("INVALID_PATH",
+                raise SolverError(Reason.INVALID_PATH,
                                   f"point {index}: arc {name} points coincide ({a.tolist()})",
                                   index=index)
         a, b = p0 - via, p1 - via
@@ -94,7 +95,7 @@ class ArcSegment:
         n2 = float(axb @ axb)
         scale = float(np.linalg.norm(a) * np.linalg.norm(b))
         if n2 <= (1e-9 * scale) ** 2:
-            raise SolverError("SINGULAR_PATH", f"point {index}: the three arc points "
+            raise SolverError(Reason.SINGULAR_PATH, f"point {index}: the three arc points "
                               f"{p0.tolist()}, {via.tolist()}, {p1.tolist()} are collinear: "
                               "no circle passes through them", index=index)
         center = via + np.cross(float(a @ a) * b - float(b @ b) * a, axb) / (2.0 * n2)
@@ -113,18 +114,20 @@ class ArcSegment:
         """The short arc from p0 to p1 about ``center`` (both ends must be at the same radius)."""
         p0, center, p1 = (np.asarray(p, dtype=float) for p in (p0, center, p1))
         if not np.all(np.isfinite(center)):
-            raise SolverError("INVALID_PATH",
+            raise SolverError(Reason.INVALID_PATH,
                               f"point {index}: arc_center is missing or not finite", index=index)
         r0, r1 = float(np.linalg.norm(p0 - center)), float(np.linalg.norm(p1 - center))
         if min(r0, r1) <= POINT_TOL:
-            raise SolverError("INVALID_PATH", f"point {index}: arc centre coincides with an end",
+            raise SolverError(Reason.INVALID_PATH,
+                              f"point {index}: arc centre coincides with an end",
                               index=index)
         if abs(r0 - r1) > RADIUS_RTOL * max(r0, r1) + POINT_TOL:
-            raise SolverError("INVALID_PATH", f"point {index}: arc centre {center.tolist()} is "
+            raise SolverError(Reason.INVALID_PATH,
+                              f"point {index}: arc centre {center.tolist()} is "
                               f"not equidistant from the ends (radii {r0:.9g} m and {r1:.9g} m)",
                               index=index)
         if np.linalg.norm(p1 - p0) <= POINT_TOL:
-            raise SolverError("INVALID_PATH", f"point {index}: arc about a centre with "
+            raise SolverError(Reason.INVALID_PATH, f"point {index}: arc about a centre with "
                               "coincident ends (a full circle is ambiguous: use arc_via)",
                               index=index)
         e1 = (p0 - center) / r0
@@ -133,7 +136,7 @@ class ArcSegment:
         s = float(np.linalg.norm(cross))
         c = float(e1 @ d)
         if s <= 1e-9 and c < 0:
-            raise SolverError("SINGULAR_PATH", f"point {index}: the ends are diametrically "
+            raise SolverError(Reason.SINGULAR_PATH, f"point {index}: the ends are diametrically "
                               "opposite about the centre: the arc's plane is undefined "
                               "(use arc_via)", index=index)
         normal = cross / s
@@ -178,13 +181,14 @@ class Path:
 
     def __init__(self, points: Sequence[Waypoint], orientation: str = "slerp") -> None:
         if len(points) < 2:
-            raise SolverError("INVALID_PATH", "a Cartesian path needs at least two points")
+            raise SolverError(Reason.INVALID_PATH, "a Cartesian path needs at least two points")
         self.orientation = orientation
         self.points = list(points)
         qs = [ori.normalize_quaternion(p.quaternion, i) for i, p in enumerate(points)]
         for i, p in enumerate(points):
             if np.shape(p.position) != (3,) or not np.all(np.isfinite(p.position)):
-                raise SolverError("INVALID_PATH", f"point {i}: position is not 3 finite numbers",
+                raise SolverError(Reason.INVALID_PATH,
+                                  f"point {i}: position is not 3 finite numbers",
                                   index=i)
         self.segments, self.rotations = [], []
         extents = []
@@ -201,12 +205,13 @@ class Path:
                 c = points[i].arc_center
                 seg = ArcSegment.about(p0, np.full(3, np.nan) if c is None else c, p1, i)
             else:
-                raise SolverError("INVALID_PATH", f"point {i}: unknown segment shape {shape!r}",
+                raise SolverError(Reason.INVALID_PATH,
+                                  f"point {i}: unknown segment shape {shape!r}",
                                   index=i)
             rot = ori.make(orientation, qs[i - 1], qs[i])
             extent = max(seg.length, ROTATION_LENGTH * rot.total_angle())
             if extent <= POINT_TOL:
-                raise SolverError("INVALID_PATH", f"point {i} repeats point {i - 1} (same "
+                raise SolverError(Reason.INVALID_PATH, f"point {i} repeats point {i - 1} (same "
                                   "position and orientation): a zero-length segment", index=i)
             self.segments.append(seg)
             self.rotations.append(rot)

@@ -35,7 +35,7 @@ from solvers.cartesian.checker import Checker, PoseErrors
 from solvers.cartesian.path_ik import KnotSolver, solve_path
 from solvers.cartesian.paths import Path, Waypoint
 from solvers.cartesian.request import CartesianRequest
-from solvers.problem import Deadline, Diagnostic, Limits, MotionType, Problem, SolverError
+from solvers.problem import Deadline, Diagnostic, Limits, MotionType, Problem, Reason, SolverError
 
 #: IK sample of the path: one per this many m of extent, 32..400 per segment
 GRID_SPACING = 0.005
@@ -74,7 +74,7 @@ class CartesianReference:
         self.tol_p = float(request.position_tolerance)
         self.tol_o = float(request.orientation_tolerance)
         if not (self.tol_p > 0 and self.tol_o > 0):
-            raise SolverError("INVALID_PATH", "Cartesian tolerances must be positive")
+            raise SolverError(Reason.INVALID_PATH, "Cartesian tolerances must be positive")
         waypoints = [Waypoint(np.asarray(p.position, float), np.asarray(p.quaternion, float),
                               p.shape or "line", p.arc_via, p.arc_center)
                      for p in request.points]
@@ -122,7 +122,7 @@ class CartesianReference:
         if any(t is not None for t in given):
             if any(t is None for t in given):
                 missing = next(i for i, t in enumerate(given) if t is None)
-                raise SolverError("INVALID_PATH", f"point {missing}: give a time on every "
+                raise SolverError(Reason.INVALID_PATH, f"point {missing}: give a time on every "
                                   "Cartesian point or on none")
             self.timelaw = tl.from_point_times(np.array(given, float), self.path.boundaries,
                                                stops)
@@ -235,13 +235,12 @@ def prepare(robot, request: CartesianRequest, limits: Limits, motion: MotionType
     planned at all, with the waypoint index and distance in the message.
     """
     if robot is None:
-        raise SolverError("NOT_APPLICABLE", "Cartesian motion needs a robot model")
+        raise SolverError(Reason.NOT_APPLICABLE, "Cartesian motion needs a robot model")
     if motion != MotionType.COORDINATED:
-        err = SolverError("INVALID_MOTION_TYPE", "Cartesian waypoints are a continuous path "
+        raise SolverError(Reason.INVALID_MOTION_TYPE, "Cartesian waypoints are a continuous path "
                           "(lecture §2): every joint moves together along it, so the motion "
-                          f"type must be coordinated (or unspecified), not {motion.value}")
-        err.field = "motion_type"
-        raise err
+                          f"type must be coordinated (or unspecified), not {motion.value}",
+                          field="motion_type")
     ref = CartesianReference(robot, request, limits, motion, deadline)
     problem = Problem(joint_names=tuple(robot.joint_names), positions=ref.point_q,
                       limits=limits, times=ref.point_t, velocities=None, motion=motion,

@@ -21,13 +21,13 @@ import numpy as np
 
 from solvers.cartesian.jacobian import dls_inverse
 from solvers.method import Method, Option
-from solvers.problem import Diagnostic, Problem, Solution, SolverError
+from solvers.problem import Diagnostic, Problem, Reason, Solution, SolverError
 from solvers.trajectory import from_hermite
 
 
 def _reference(problem: Problem):
     if problem.knots is None or problem.robot is None:
-        raise SolverError("NOT_APPLICABLE", "resolved_rate tracks a Cartesian path: it needs "
+        raise SolverError(Reason.NOT_APPLICABLE, "resolved_rate tracks a Cartesian path: it needs "
                           "Cartesian waypoints and a robot", not_applicable=True)
     return problem.knots.reference
 
@@ -64,7 +64,7 @@ def solve(problem: Problem) -> Solution:
     if steps == 0:  # auto, outside the Cartesian context: a fixed fine step
         steps = 400
     if steps < 1 or steps > 100_000:
-        raise SolverError("INVALID_OPTION", f"steps must be in 1..100000 (0 = auto), got "
+        raise SolverError(Reason.INVALID_OPTION, f"steps must be in 1..100000 (0 = auto), got "
                           f"{steps}")
     gain = problem.option("feedback_gain", 0.0)
     sigma0 = problem.option("singular_threshold", 0.02)
@@ -105,7 +105,7 @@ def solve(problem: Problem) -> Solution:
         k4 = rate(k + 1, q + h * k3)[0]
         q = q + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         if not np.all(np.isfinite(q)):
-            raise SolverError("NUMERICAL_ERROR", f"integration diverged at t = {t[k]:.4g} s")
+            raise SolverError(Reason.NUMERICAL_ERROR, f"integration diverged at t = {t[k]:.4g} s")
     traj = from_hermite(t, qs, qds)
     p, rot = robot.fk_many(qs, frame)
     pos_err, ori_err = ref.errors(p, rot, p_at[:full], r_at[:full])

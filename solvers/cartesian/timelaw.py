@@ -24,7 +24,7 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator, PPoly
 
 from solvers.interpolants.trapezoid import trapezoid_time
-from solvers.problem import SolverError
+from solvers.problem import Reason, SolverError
 
 
 class TimeLaw:
@@ -138,10 +138,10 @@ def from_point_times(times: np.ndarray, boundaries: np.ndarray, stops: np.ndarra
     """
     times = np.asarray(times, dtype=float)
     if times.shape != boundaries.shape:
-        raise SolverError("INVALID_PATH", "give a time on every Cartesian point or on none")
+        raise SolverError(Reason.INVALID_PATH, "give a time on every Cartesian point or on none")
     if abs(times[0]) > 1e-12 or np.any(np.diff(times) <= 0.0):
         bad = int(np.argmax(np.diff(times) <= 0.0)) + 1 if abs(times[0]) <= 1e-12 else 0
-        raise SolverError("INVALID_PATH", f"point {bad}: point times must start at 0 and "
+        raise SolverError(Reason.INVALID_PATH, f"point {bad}: point times must start at 0 and "
                           "increase strictly")
     slopes = PchipInterpolator(times, boundaries).derivative()(times)
     slopes[0] = slopes[-1] = 0.0
@@ -182,7 +182,7 @@ def from_limits(s_grid: np.ndarray, q_grid: np.ndarray, runs: list[tuple[float, 
             v_s, a_s = 1.0, 1.0
         else:
             if not (np.all(np.isfinite(vmax[moving])) and np.all(np.isfinite(amax[moving]))):
-                raise SolverError("MISSING_LIMITS", "the Cartesian path has no point times "
+                raise SolverError(Reason.MISSING_LIMIT, "the Cartesian path has no point times "
                                   "and some moving joints have no finite velocity or "
                                   "acceleration limit: give times or limits")
             v_s = float(np.min(vmax[moving] / g[moving]))
@@ -193,7 +193,7 @@ def from_limits(s_grid: np.ndarray, q_grid: np.ndarray, runs: list[tuple[float, 
         dist = b - a
         duration = float(trapezoid_time(np.array([dist]), np.array([v_s]), np.array([a_s]))[0])
         if not np.isfinite(duration) or duration <= 0.0:
-            raise SolverError("SINGULAR_PATH", "cannot time the path from the joint limits "
+            raise SolverError(Reason.SINGULAR_PATH, "cannot time the path from the joint limits "
                               f"(path parameters {a:.4g}..{b:.4g})")
         # pieces: accelerate, cruise, decelerate (cruise may vanish: triangular)
         if a_s * dist >= v_s * v_s:

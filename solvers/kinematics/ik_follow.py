@@ -38,7 +38,7 @@ from solvers.kinematics.ik_pose import (
     ik_branches,
     interpolate_pose,
 )
-from solvers.problem import SolverError
+from solvers.problem import Reason, SolverError
 
 MIN_SUBSTEP = 2.0**-12  # smallest fraction of a sample step tried when following a branch
 FOLLOW_STRIDE = 8  # the fast follow tracks every FOLLOW_STRIDE-th sample one by one
@@ -50,9 +50,8 @@ class PathTrackingError(SolverError):
     """No IK branch can be followed along a whole path (``SINGULAR_PATH``, ``JOINT_LIMIT``,
     ``IK_BRANCH_LOST``); ``index`` is the pose where the first branch tried was lost."""
 
-    def __init__(self, reason: str, index: int, message: str) -> None:
-        super().__init__(reason, message)
-        self.index = index
+    def __init__(self, reason: Reason, index: int, message: str) -> None:
+        super().__init__(reason, message, index=index)
 
 
 @dataclass(frozen=True)
@@ -137,7 +136,8 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
             if strict_seed_branch and branch is None:
                 if not local.converged:
                     raise SolverError(
-                        "IK_BRANCH_NOT_FOUND", "the seed does not converge to an IK solution of "
+                        Reason.IK_BRANCH_NOT_FOUND,
+                        "the seed does not converge to an IK solution of "
                         f"waypoint 0 (residual {local.position_error:.3g} m, "
                         f"{local.orientation_error:.3g} rad)")
                 return
@@ -150,7 +150,7 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
         if branch is not None:
             chosen = [b for b in branches if b.label == branch]
             if not chosen and not tried:
-                raise SolverError("IK_BRANCH_NOT_FOUND",
+                raise SolverError(Reason.IK_BRANCH_NOT_FOUND,
                                   f"branch {branch!r} has no IK solution at waypoint 0; found: "
                                   f"{', '.join(b.label for b in branches) or 'none'}")
             branches = chosen
@@ -173,7 +173,7 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
             qs, substeps = fast if fast is not None else _follow(robot, solver, targets, cand.q,
                                                                  max_joint_step, deadline)
         except _TrackFailure as fail:
-            if fail.reason == "UNREACHABLE":
+            if fail.reason == Reason.UNREACHABLE_POSE:
                 best = best_attempt(robot, targets[fail.index], frame, fail.q, deadline=deadline)
                 if not best.converged:
                     raise _unreachable(robot, fail.index, best, targets[fail.index], frame,
@@ -204,7 +204,7 @@ def ik_path(robot, poses, seed=None, branch: str | None = None, frame: str | Non
         return IkPathResult(qs, label, pos, float(pos.max()), rot, float(rot.max()), substeps,
                             attempts, seed_branch[0])
     if first_error is None:  # pragma: no cover - candidates() raises before this
-        raise SolverError("IK_BRANCH_NOT_FOUND", "no start configuration for waypoint 0")
+        raise SolverError(Reason.IK_BRANCH_NOT_FOUND, "no start configuration for waypoint 0")
     tried = "; ".join(f"{lab or '(unlabelled)'}: {msg}" for lab, msg in attempts)
     raise PathTrackingError(first_error.reason, first_error.index, "no IK branch can be "
                             f"followed along the whole path. Tried {tried}")
@@ -220,13 +220,13 @@ def _classify_lost_branch(robot, frame, fail, where: str, label: str) -> _TrackF
     base = (f"{where} is reachable, but not continuously from waypoint {fail.index - 1} on "
             f"branch {label or '(unlabelled)'!r}")
     if at_limit:
-        return _TrackFailure("JOINT_LIMIT", fail.index, q,
+        return _TrackFailure(Reason.JOINT_LIMIT, fail.index, q,
                              f"{base}: joint(s) {', '.join(at_limit)} at their limit")
     if sigma < SINGULAR_SIGMA:
-        return _TrackFailure("SINGULAR_PATH", fail.index, q,
+        return _TrackFailure(Reason.SINGULAR_PATH, fail.index, q,
                              f"{base}: the branch runs into a singularity (smallest singular "
                              f"value {sigma:.2e})")
-    return _TrackFailure("IK_BRANCH_LOST", fail.index, q, f"{base} (local solve failed)")
+    return _TrackFailure(Reason.IK_BRANCH_LOST, fail.index, q, f"{base} (local solve failed)")
 
 
 def _path_label(robot, qs: np.ndarray) -> str:
@@ -246,7 +246,7 @@ def _path_label(robot, qs: np.ndarray) -> str:
 
 
 class _TrackFailure(Exception):
-    def __init__(self, reason: str, index: int, q, message: str, fraction: float = 1.0,
+    def __init__(self, reason: Reason, index: int, q, message: str, fraction: float = 1.0,
                  target=None) -> None:
         super().__init__(message)
         self.reason, self.index, self.q, self.message = reason, index, q, message
@@ -333,15 +333,15 @@ def _follow(robot, solver: DlsSolver, targets, q0, max_joint_step, deadline):
             if deadline is not None:
                 deadline.check()
             if not sol.converged:
-                raise _TrackFailure("UNREACHABLE", i, q, f"waypoint {i} not reached",
+                raise _TrackFailure(Reason.UNREACHABLE_POSE, i, q, f"waypoint {i} not reached",
                                     fraction=s_next, target=target)
             if not ok_branch:
                 raise _TrackFailure(
-                    "SINGULAR_PATH", i, q,
+                    Reason.SINGULAR_PATH, i, q,
                     f"between waypoints {i - 1} and {i} the path crosses a singularity: the "
                     f"branch would change to {robot.branch_label(sol.q)!r}")
             raise _TrackFailure(
-                "SINGULAR_PATH", i, q,
+                Reason.SINGULAR_PATH, i, q,
                 f"between waypoints {i - 1} and {i} the joints would jump by {step:.3g} "
                 f"over {MIN_SUBSTEP:.2g} of the step (near a singularity: unbounded joint "
                 "speed)")

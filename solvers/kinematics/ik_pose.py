@@ -32,7 +32,7 @@ import pinocchio as pin
 from scipy.stats import qmc
 
 from solvers.kinematics.dls import ORIENTATION_TOL, POSITION_TOL, DlsSolver, IkSolution
-from solvers.problem import SolverError
+from solvers.problem import Reason, SolverError
 
 
 class UnreachablePoseError(SolverError):
@@ -40,8 +40,7 @@ class UnreachablePoseError(SolverError):
 
     def __init__(self, index: int, distance: float, orientation_distance: float,
                  message: str) -> None:
-        super().__init__("UNREACHABLE_POSE", message)
-        self.index = index
+        super().__init__(Reason.UNREACHABLE_POSE, message, index=index)
         self.distance = distance  # m
         self.orientation_distance = orientation_distance  # rad
 
