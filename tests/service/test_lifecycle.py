@@ -272,6 +272,10 @@ def free_port(count: int = 1) -> int:
     raise RuntimeError("no free ports")
 
 
+class PortTaken(RuntimeError):
+    """The server exited because a port chosen free was taken before it bound it."""
+
+
 class ServerProcess:
     """``python -m service.server`` as a real subprocess; reads the port it prints."""
 
@@ -285,6 +289,10 @@ class ServerProcess:
         self._err = threading.Thread(target=self._drain, daemon=True)
         self._err.start()
         line = self.proc.stdout.readline()
+        if "listening on port" not in line and self.proc.wait(30) is not None:
+            self._err.join(10)
+            if "Address already in use" in self.stderr():
+                raise PortTaken(self.stderr())
         assert "listening on port" in line, (line, self.stderr())
         self.port = int(line.split("port")[1].split()[0])
         self.address = f"127.0.0.1:{self.port}"
@@ -309,6 +317,19 @@ class ServerProcess:
             self.proc.wait(10)
 
 
+def with_metrics_port(*args: str) -> tuple[ServerProcess, int]:
+    """A ServerProcess with its metrics on a free port, and that port. A port is only known
+    free when it is chosen: if another process takes it first, a new one is chosen."""
+    for attempt in range(5):
+        mport = free_port()
+        try:
+            return ServerProcess("--metrics-port", str(mport), *args), mport
+        except PortTaken:
+            if attempt == 4:
+                raise
+    raise AssertionError("unreachable")
+
+
 def scrape(port: int) -> str:
     import urllib.request
 
@@ -328,9 +349,7 @@ def metric_value(text: str, name: str, **labels) -> float:
 
 def test_sigterm_drains_an_in_flight_plan_and_refuses_new_calls(slow_request):
     request, full = slow_request
-    mport = free_port()
-    server = ServerProcess("--metrics-port", str(mport), "--workers", "4", "--grace", "60",
-                           "--drain-delay", "0.5")
+    server, mport = with_metrics_port("--workers", "4", "--grace", "60", "--drain-delay", "0.5")
     try:
         channel, stub = stub_for(server.address)
         # a stream the test holds open keeps the server draining (not exited) for as long as
