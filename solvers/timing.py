@@ -80,6 +80,26 @@ def _ratio(v_peak: np.ndarray, a_peak: np.ndarray, limits: Limits) -> np.ndarray
     return np.maximum(rv.max(axis=-1, initial=0.0), ra.max(axis=-1, initial=0.0))
 
 
+def _segment_of_pieces(breaks: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """The segment of ``times`` each piece of a trajectory with these ``breaks`` is
+    attributed to, to be lengthened when the piece exceeds a limit: the segment holding it,
+    or, for a piece across a knot (a blend centred on a via point), the shortest of the
+    segments it overlaps. That one limits the piece (a blend's width is capped by the room
+    on its segments, and the shorter segment's slope is the steeper), so lengthening the
+    other would slow the motion without helping. An overlap below 1e-9 of the piece's
+    length (rounding of the breaks) does not count."""
+    h = np.diff(times)
+    b0, b1 = breaks[:-1], breaks[1:]
+    pad = 1e-9 * (b1 - b0)
+    last_seg = len(times) - 2
+    first = np.clip(np.searchsorted(times, b0 + pad, side="right") - 1, 0, last_seg)
+    last = np.clip(np.searchsorted(times, b1 - pad, side="left") - 1, 0, last_seg)
+    seg = first.copy()
+    for i in np.flatnonzero(last > first):  # the pieces across a knot (few)
+        seg[i] = first[i] + int(np.argmin(h[first[i]:last[i] + 1]))
+    return seg
+
+
 def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limits: Limits,
               deadline: Deadline | None = None, iterations: int = 40
               ) -> tuple[Trajectory, np.ndarray, float]:
@@ -87,7 +107,8 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
 
     First segment by segment: every segment whose pieces exceed a limit is lengthened by
     its worst ratio (peak |v|/V or sqrt(peak |a|/A)), repeated while that helps (exact in one
-    step for an isolated segment; neighbours interact through the pass-through velocities).
+    step for an isolated segment; neighbours interact through the pass-through velocities;
+    a piece across a knot counts for the shorter segment, :func:`_segment_of_pieces`).
     Then one uniform stretch by the smallest factor that brings the whole within the limits
     (exact when the trajectory scales with time, iterated otherwise). Segments within the
     limits keep their derived length as far as the neighbours allow, so one demanding
@@ -111,8 +132,7 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
                 deadline.check()
             if r <= 1.0 + 1e-9:
                 break
-            mids = 0.5 * (traj.breaks[:-1] + traj.breaks[1:]) + times[0]
-            seg = np.clip(np.searchsorted(times, mids, side="right") - 1, 0, len(times) - 2)
+            seg = _segment_of_pieces(traj.breaks + times[0], times)
             r_seg = np.zeros(len(times) - 1)
             np.maximum.at(r_seg, seg, per_piece)
             grow = np.where(r_seg > 1.0 + 1e-9, r_seg, 1.0)

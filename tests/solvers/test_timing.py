@@ -64,3 +64,40 @@ def test_fitted_times_meet_the_limits_tightly_on_a_dense_recheck():
     # tight: some joint is at a limit (velocity, or acceleration)
     assert max(np.max(v / lim.max_velocity), np.max(a / lim.max_acceleration)) > 0.999
     assert ratio <= 1.0 + 1e-9 and np.all(np.diff(used) > np.diff(times))
+
+
+def test_a_piece_across_a_knot_counts_for_the_shorter_segment():
+    times = np.array([0.0, 1.0, 1.5, 4.0])
+    # inside segment 0; across knot 1 (segments 0 and 1: 1 s and 0.5 s); inside segment 2,
+    # its start an ulp below knot 2; across knot 2 (segments 1 and 2: 0.5 s and 2.5 s)
+    breaks = np.array([0.0, 0.8, 1.2, np.nextafter(1.5, 0.0), 3.0, 4.0])
+    seg = timing._segment_of_pieces(breaks, times)
+    np.testing.assert_array_equal(seg, [0, 1, 1, 2, 2])
+    across = np.array([0.0, 0.2, 1.6, 4.0])  # piece 1 spans segment 1 whole: the shortest
+    np.testing.assert_array_equal(timing._segment_of_pieces(across, times), [0, 1, 2])
+
+
+def test_a_near_duplicate_first_waypoint_does_not_slow_the_blend_by_orders():
+    """Hypothesis found this one: waypoints 0, 1.6e-18 and 1 rad, starting at 0.5 rad/s
+    (V = A = 1). The via blend just after the start exceeded the acceleration limit, was
+    counted for the long second segment, and every round stretched that one: the fitted
+    blend lasted 1e7 s, and its end blend grew too short against that duration to be kept
+    (the end velocity was 1e-7 rad/s, not 0)."""
+    from solvers.plan import plan
+    from solvers.problem import Problem
+
+    lim = Limits(np.array([1.0]), np.array([1.0]), np.array([np.inf]))
+    p = Problem(("j0",), np.array([[0.0], [1.60093214e-18], [1.0]]), lim,
+                velocities=np.array([[0.5], [0.0], [0.0]]), pass_through_given=True)
+    [res] = plan(p, ["parabolic_blend"])
+    assert res.limits_ok
+    tr = res.trajectory
+    assert tr.one_sided(tr.breaks[0], 1, "right")[0] == pytest.approx(0.5, abs=1e-12)
+    assert tr.one_sided(tr.breaks[-1], 1, "left")[0] == pytest.approx(0.0, abs=1e-9)
+    t = np.linspace(0.0, tr.duration, 200_001)
+    assert np.max(np.abs(tr.evaluate(t, 1))) <= 1.0 + 1e-9
+    assert np.max(np.abs(tr.evaluate(t, 2))) <= 1.0 + 1e-9
+    # the 1 rad segment keeps its eq.-13 time (1/V + V/A = 2 s); only the first is lengthened
+    seg = next(d for d in res.diagnostics if d.name == "segment_times").values
+    assert seg[1] == pytest.approx(trapezoid.trapezoid_time(1.0, 1.0, 1.0), rel=1e-6)
+    assert seg[1] == pytest.approx(2.0, rel=1e-6)
