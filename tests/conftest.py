@@ -10,12 +10,23 @@
 - ``local_server`` (function): ``local_server(**config_changes) -> (server, stub, channel)``,
   the same with the server object itself (its worker pool, ``server.address``) and a
   channel that takes answers up to 64 MiB.
+
+Property tests (hypothesis) draw the same examples on every run by default (profile
+``repeatable``), so that a run on a clean clone passes or fails on the code alone. The
+profile ``explore`` draws new ones each run, to look for new counterexamples:
+``make test PYTEST_ARGS=--hypothesis-profile=explore`` (a failure prints the example and
+``@reproduce_failure`` line to replay it).
 """
 
 from __future__ import annotations
 
 import grpc
 import pytest
+from hypothesis import settings
+
+settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile("repeatable")
 
 
 def _start(**changes):
