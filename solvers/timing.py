@@ -86,9 +86,11 @@ def _segment_of_pieces(breaks: np.ndarray, times: np.ndarray) -> np.ndarray:
     or, for a piece across a knot (a blend centred on a via point), the shortest of the
     segments it overlaps. That one limits the piece (a blend's width is capped by the room
     on its segments, and the shorter segment's slope is the steeper), so lengthening the
-    other would slow the motion without helping. An overlap below 1e-9 of the piece's
-    length (rounding of the breaks) does not count."""
+    other would slow the motion without helping. A segment of zero length (a repeated
+    waypoint, which the methods drop) is never chosen: lengthening it gives nothing. An
+    overlap below 1e-9 of the piece's length (rounding of the breaks) does not count."""
     h = np.diff(times)
+    h = np.where(h > 0.0, h, np.inf)
     b0, b1 = breaks[:-1], breaks[1:]
     pad = 1e-9 * (b1 - b0)
     last_seg = len(times) - 2

@@ -75,6 +75,10 @@ def test_a_piece_across_a_knot_counts_for_the_shorter_segment():
     np.testing.assert_array_equal(seg, [0, 1, 1, 2, 2])
     across = np.array([0.0, 0.2, 1.6, 4.0])  # piece 1 spans segment 1 whole: the shortest
     np.testing.assert_array_equal(timing._segment_of_pieces(across, times), [0, 1, 2])
+    # a repeated waypoint (segment 1 of zero length) is never the one lengthened
+    twin = np.array([0.0, 1.0, 1.0, 1.2])
+    np.testing.assert_array_equal(
+        timing._segment_of_pieces(np.array([0.0, 0.9, 1.05, 1.2]), twin), [0, 2, 2])
 
 
 def test_a_near_duplicate_first_waypoint_does_not_slow_the_blend_by_orders():
@@ -101,3 +105,24 @@ def test_a_near_duplicate_first_waypoint_does_not_slow_the_blend_by_orders():
     seg = next(d for d in res.diagnostics if d.name == "segment_times").values
     assert seg[1] == pytest.approx(trapezoid.trapezoid_time(1.0, 1.0, 1.0), rel=1e-6)
     assert seg[1] == pytest.approx(2.0, rel=1e-6)
+
+
+def test_a_near_duplicate_last_waypoint_does_not_slow_the_blend_by_orders():
+    """Hypothesis found this one too: joint 0 moves 1 rad, then the waypoint repeats and the
+    last one moves joint 1 by 3e-23 rad. The blend at the repeated waypoint exceeded the
+    acceleration limit; counted for the zero-length segment between the twins, it made no
+    progress there, and the uniform stretch that followed made the move last 5e5 s."""
+    from solvers.plan import plan
+    from solvers.problem import Problem
+
+    lim = Limits(np.array([0.25, 1.0]), np.array([1.0, 1.0]), np.array([np.inf, np.inf]))
+    q = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 3.23279841e-23]])
+    p = Problem(("j0", "j1"), q, lim, velocities=np.zeros((4, 2)), pass_through_given=True)
+    [res] = plan(p, ["parabolic_blend"])
+    assert res.limits_ok
+    tr = res.trajectory
+    np.testing.assert_allclose(tr.one_sided(tr.breaks[-1], 1, "left"), [0.0, 0.0], atol=1e-9)
+    # joint 0's own eq.-13 time for its 1 rad: 1 / 0.25 + 0.25 / 1 = 4.25 s
+    solo = float(trapezoid.trapezoid_time(1.0, 0.25, 1.0))
+    assert solo == pytest.approx(4.25)
+    assert solo <= tr.duration <= 1.1 * solo
