@@ -15,6 +15,7 @@ methods; never applied silently).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -112,7 +113,8 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
     step for an isolated segment; neighbours interact through the pass-through velocities;
     a piece across a knot counts for the shorter segment, :func:`_segment_of_pieces`).
     Then one uniform stretch by the smallest factor that brings the whole within the limits
-    (exact when the trajectory scales with time, iterated otherwise). Segments within the
+    (exact when the trajectory scales with time, iterated otherwise; where a step barely
+    helps, :func:`_stretch_further` looks further). Segments within the
     limits keep their derived length as far as the neighbours allow, so one demanding
     segment (e.g. a large end velocity on a short last segment) does not slow every other.
     Stops when a step no longer helps (e.g. a given velocity above V: no stretch can fix
@@ -154,7 +156,50 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
         k_new = k * r * (1.0 + 1e-12)
         traj_new = build(times * k_new)
         r_new = limit_ratio(traj_new, limits)
-        if not (r_new - 1.0 < 0.9 * (r - 1.0) or r_new <= 1.0 + 1e-12):  # no progress
-            break
+        if not (r_new - 1.0 < 0.9 * (r - 1.0) or r_new <= 1.0 + 1e-12):  # little progress
+            further = _stretch_further(build, times, limits, k, r, deadline)
+            if further is None:
+                break
+            k_new, traj_new, r_new = further
         k, traj, r = k_new, traj_new, r_new
     return traj, times * k, r
+
+
+#: how far :func:`_stretch_further` looks: up to 2**FURTHER_DOUBLINGS times the last stretch
+FURTHER_DOUBLINGS = 10
+#: halvings of the bracket (in log scale) once a stretch within the limits is found
+FURTHER_BISECTIONS = 30
+
+
+def _stretch_further(build: Callable[[np.ndarray], Trajectory], times: np.ndarray,
+                     limits: Limits, k: float, r: float, deadline: Deadline | None
+                     ) -> tuple[float, Trajectory, float] | None:
+    """Where stretching by the ratio barely helps, because the trajectory does not scale
+    with time (given end velocities: a Hermite cubic's end acceleration first grows with
+    the duration, then falls), look further: the stretch ``k * r`` doubled until the ratio
+    falls by a tenth of its excess, or until within the limits, then the smallest stretch
+    within the limits found by bisection between the last one outside and that one. Returns
+    ``(stretch, trajectory, ratio)`` or None when no doubling helps (e.g. a given velocity
+    above its limit)."""
+    lo = k
+    for j in range(1, FURTHER_DOUBLINGS + 1):
+        if deadline is not None:
+            deadline.check()
+        k_try = k * r * 2.0**j
+        traj = build(times * k_try)
+        r_try = limit_ratio(traj, limits)
+        if r_try <= 1.0 + 1e-12:
+            hi, best = k_try, (k_try, traj, r_try)
+            for _ in range(FURTHER_BISECTIONS):
+                mid = math.sqrt(lo * hi)
+                traj = build(times * mid)
+                r_mid = limit_ratio(traj, limits)
+                if r_mid <= 1.0 + 1e-12:
+                    hi, best = mid, (mid, traj, r_mid)
+                else:
+                    lo = mid
+            return best
+        if r_try - 1.0 < 0.9 * (r - 1.0):
+            return k_try, traj, r_try
+        lo = k_try
+    return None

@@ -126,3 +126,24 @@ def test_a_near_duplicate_last_waypoint_does_not_slow_the_blend_by_orders():
     solo = float(trapezoid.trapezoid_time(1.0, 0.25, 1.0))
     assert solo == pytest.approx(4.25)
     assert solo <= tr.duration <= 1.1 * solo
+
+
+def test_a_hermite_cubic_with_a_given_end_velocity_is_stretched_to_its_shortest_time():
+    """A 2-waypoint cubic from rest to v1 over d: its end acceleration (4 v1 - 6 d / T) / T
+    first grows with T, then falls, so stretching by the ratio barely helped and the fit
+    gave up above the limit. The shortest T with |a| <= A is the larger root of
+    A T^2 - 4 v1 T + 6 d = 0 (the start acceleration (6 d / T - 2 v1) / T stays within A
+    there); the fit must find it."""
+    from solvers.plan import plan
+    from solvers.problem import Problem
+
+    d, v1, a, v = 0.875, 0.98, 0.7, 1.7
+    p = Problem(("j0",), np.array([[0.0], [d]]), Limits(np.array([v]), np.array([a]),
+                                                        np.array([np.inf])),
+                velocities=np.array([[0.0], [v1]]), pass_through_given=False)
+    shortest = (4 * v1 + np.sqrt(16 * v1**2 - 24 * d * a)) / (2 * a)
+    assert abs(6 * d / shortest - 2 * v1) / shortest <= a
+    for res in plan(p, ["cubic_spline", "cubic_heuristic"]):
+        assert res.limits_ok, res.method
+        assert res.trajectory.duration == pytest.approx(shortest, rel=1e-8), res.method
+        assert not [x for x in res.diagnostics if x.name == "time_fit_incomplete"]
