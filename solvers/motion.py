@@ -74,7 +74,7 @@ def plan_slots(solo: np.ndarray, motion: MotionType, given: np.ndarray | None) -
     if motion == MotionType.AXIS_BY_AXIS:
         total = solo.sum(axis=1)
         moves = total if given is None else given
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # not selected
             squeeze = np.where(total > moves, moves / np.where(total > 0, total, 1.0), 1.0)
         duration = solo * squeeze[:, None]
         start = np.cumsum(duration, axis=1) - duration
