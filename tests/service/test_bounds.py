@@ -155,6 +155,43 @@ def test_grpcurl_describes_every_symbol(isochron_address, symbol, kind):
     assert done.returncode == 0 and kind in done.stdout, done.stdout + done.stderr
 
 
+def _reflect(channel, version: str, requests) -> list[bytes]:
+    """The raw answers of ``grpc.reflection.<version>.ServerReflection`` to ``requests``."""
+    call = channel.stream_stream(f"/grpc.reflection.{version}.ServerReflection/"
+                                 "ServerReflectionInfo", request_serializer=lambda b: b,
+                                 response_deserializer=lambda b: b)
+    return list(call(iter([r.SerializeToString() for r in requests]), timeout=30))
+
+
+def test_reflection_answers_the_same_as_v1_and_v1alpha(isochron_channel):
+    """grpc/reflection/v1/reflection.proto declares the v1alpha messages field for field
+    (the same names, numbers and types), so one request's bytes are a request of either
+    version; the two services must answer them with the same bytes."""
+    from grpc_reflection.v1alpha import reflection_pb2 as r
+
+    requests = [r.ServerReflectionRequest(list_services=""),
+                r.ServerReflectionRequest(file_containing_symbol=f"{SERVICE}.Plan"),
+                r.ServerReflectionRequest(file_by_filename="isochron/v1/isochron.proto"),
+                r.ServerReflectionRequest(file_containing_symbol="no.such.Symbol")]
+    v1 = _reflect(isochron_channel, "v1", requests)
+    assert v1 == _reflect(isochron_channel, "v1alpha", requests)
+    answers = [r.ServerReflectionResponse.FromString(b) for b in v1]
+    assert SERVICE in {s.name for s in answers[0].list_services_response.service}
+    assert answers[1].file_descriptor_response.file_descriptor_proto
+    assert answers[3].error_response.error_code == grpc.StatusCode.NOT_FOUND.value[0]
+
+
+@pytest.mark.skipif(tool("grpcurl") is None, reason="grpcurl not installed")
+def test_grpcurl_finds_reflection_at_its_first_try(isochron_address):
+    """grpcurl asks for reflection v1 first and falls back to v1alpha on UNIMPLEMENTED;
+    the server's own count of calls to unknown methods must not move."""
+    before = counter("isochron_rpc_total", rpc="unknown", code="UNIMPLEMENTED")
+    done = subprocess.run([tool("grpcurl"), "-plaintext", isochron_address, "list"],
+                          capture_output=True, text=True, timeout=30)
+    assert done.returncode == 0 and SERVICE in done.stdout, done.stderr
+    assert counter("isochron_rpc_total", rpc="unknown", code="UNIMPLEMENTED") == before
+
+
 @pytest.mark.skipif(tool("ghz") is None, reason="ghz not installed")
 def test_ghz_loads_the_service_over_reflection_and_calls_it(isochron_address):
     body = json.dumps({"jointWaypoints": {"jointNames": ["a"], "points": [
