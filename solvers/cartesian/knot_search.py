@@ -30,7 +30,9 @@ knots and measured) are :mod:`solvers.cartesian.knot_trials`.
 Search limits: at most :data:`~solvers.cartesian.knot_trials.MAX_KNOTS` knots and
 :data:`~solvers.cartesian.knot_trials.MAX_SEARCH_SECONDS` per method (at most a quarter of the
 remaining deadline); past them, or when more knots stop lowering the error, the best knots
-found are returned with ``within_tolerance = False`` and a note.
+found are returned with ``within_tolerance = False`` and a note. A step search in which not
+even the shortest step meets the tolerance stops there and leaves the knots to the global
+searches.
 """
 
 from __future__ import annotations

@@ -139,6 +139,13 @@ class StepSearch(KnotTrials):
                 rest = b_seg - cur
                 good, bad, order, e_good = yield from self._longest_step(
                     prev, cur, h, rest, order, min_step, WINDOW_BAND)
+                if good <= min_step and not e_good < np.inf:
+                    # not even the shortest step meets the tolerance here: stepping on at it
+                    # would only run the method once per shortest step up to the knot cap;
+                    # the global searches that follow take over from the requested points
+                    self.stalled = (f"no step of the path from s = {cur:.6g} met the "
+                                    "tolerance, down to the shortest")
+                    return np.unique(np.concatenate([knots, self.point_s[self.point_s > cur]]))
                 if good < rest and rest - good < 0.05 * good:  # a sliver would be left
                     # before the point: reach the point in one step if that checks, else
                     # keep the sliver (a step no longer than the rest already failed: do

@@ -702,3 +702,30 @@ def test_toppra_retimes_the_cubic_splines_joint_curve_and_keeps_its_knots(case):
     tt = np.linspace(0.0, toppra.trajectory.duration, 2001)
     d = cKDTree(qs).query(toppra.trajectory.evaluate(tt))[0]
     assert np.max(d) <= spacing, (np.max(d), spacing)
+
+
+def test_a_method_no_step_of_which_meets_the_tolerance_is_not_stepped_to_the_knot_cap():
+    """Ruckig alone on a short fast UR5 line at 0.3 mm: not even the shortest step (1/2000
+    of the path) meets the tolerance on a local window. The step search used to accept that
+    step and go on at it, one run per step, up to the 2000-knot cap (2015 runs, 6-8 s here);
+    it now hands over to the global searches at once. The answer still says the tolerance
+    was not met, and its path deviation still bounds a dense check of raw Pinocchio FK."""
+    import re
+
+    robot = get_robot("ur5")
+    rng = np.random.default_rng(6)
+    p0, r0 = robot.fk(robot.home)
+    p1 = p0 + rng.uniform(-0.25, 0.25, 3)
+    r1 = Rotation.from_rotvec(rng.uniform(-0.6, 0.6, 3)).as_matrix() @ r0
+    points = [CartesianPoint(p0, _quat(r0)), CartesianPoint(p1, _quat(r1))]
+    _, _, results = _plan(robot, points, ["ruckig"], "adaptive", tol=3e-4, tol_o=3e-3)
+    res = results["ruckig"]
+    assert res.ok and not res.cartesian_deviation.within_tolerance
+    text = next(d.text for d in res.diagnostics if d.name == "cartesian_knots")
+    runs = int(re.search(r"(\d+) method runs in the search", text).group(1))
+    assert runs < 100, text
+    traj = res.trajectory
+    t = np.linspace(0.0, traj.duration, 20001)
+    p, _ = RawFk("ur5")(traj.evaluate(t))
+    worst = float(np.max(_line_distance(p, p0, p1)))
+    assert worst <= res.cartesian_deviation.max_position_error * (1 + 1e-6) + 1e-9
