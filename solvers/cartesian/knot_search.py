@@ -22,7 +22,9 @@ interpolants follow linear's joint path, TOPPRA re-times the spline, Ruckig pass
 knots) is first tried on that method's knots (those its search chose: the methods of a Plan
 search side by side, their measures made together, and a follower waits for them); where it
 misses, adaptive knots are re-placed from the measured interval scores by the error model
-(:meth:`CountSearch.equidistribute`) and bisected, uniform counts grow from that method's. A
+(:meth:`CountSearch.equidistribute`) and bisected, uniform counts grow from that method's;
+where that still misses, the method's own search runs too and the better of the two is
+kept (a path that leaves the other's between knots may need knots of its own). A
 method that re-times the knots or leaves them has no meaningful local window: its knots come
 from bisection and uniform counts, the fewer wins. The trials themselves (a method run on
 knots and measured) are :mod:`solvers.cartesian.knot_trials`.
@@ -205,6 +207,12 @@ class _KnotSearch(StepSearch, CountSearch):
                               and first.score >= (1.0 - SAME_PATH) * reuse[1])
         if chosen is None:
             chosen = yield from self._search(placement)
+        elif chosen.score > 1.0 and self._budget_left():
+            # the followed method's knots led nowhere within the tolerance: the method's own
+            # search may (its path leaves the other's between knots), the better one is kept
+            own = yield from self._search(placement)
+            if better(own, chosen):
+                chosen, label, searched_below = own, placement, False
         if (placement == "adaptive" and chosen.score <= 1.0 and len(chosen.s) > 2
                 and not searched_below and self._budget_left()
                 and not self.uniform_out_of_reach(chosen)):

@@ -704,6 +704,35 @@ def test_toppra_retimes_the_cubic_splines_joint_curve_and_keeps_its_knots(case):
     assert np.max(d) <= spacing, (np.max(d), spacing)
 
 
+def _short_fast_ur5_line():
+    """A UR5 line from home on which Ruckig cannot meet 0.3 mm (random seed 6 of a search
+    for such cases): (robot, points, line ends)."""
+    robot = get_robot("ur5")
+    rng = np.random.default_rng(6)
+    p0, r0 = robot.fk(robot.home)
+    p1 = p0 + rng.uniform(-0.25, 0.25, 3)
+    r1 = Rotation.from_rotvec(rng.uniform(-0.6, 0.6, 3)).as_matrix() @ r0
+    return robot, [CartesianPoint(p0, _quat(r0)), CartesianPoint(p1, _quat(r1))], (p0, p1)
+
+
+def test_a_follower_whose_followed_knots_miss_is_no_further_off_than_alone():
+    """Ruckig follows TOPPRA's knots (here the spline's, which TOPPRA takes). On this line
+    they led it 31 mm off the path, where its own search, alone in the Plan, stays within
+    3 mm: the answer must not depend on the other methods asked for, for the worse."""
+    robot, points, (p0, p1) = _short_fast_ur5_line()
+    _, _, alone = _plan(robot, points, ["ruckig"], "adaptive", tol=3e-4, tol_o=3e-3)
+    _, _, beside = _plan(robot, points, ["linear", "cubic_spline", "toppra", "ruckig"],
+                         "adaptive", tol=3e-4, tol_o=3e-3)
+    a, b = alone["ruckig"], beside["ruckig"]
+    assert a.ok and b.ok
+    assert (b.cartesian_deviation.max_position_error
+            <= a.cartesian_deviation.max_position_error * (1 + 1e-9))
+    traj = b.trajectory
+    p, _ = RawFk("ur5")(traj.evaluate(np.linspace(0.0, traj.duration, 20001)))
+    worst = float(np.max(_line_distance(p, p0, p1)))
+    assert worst <= b.cartesian_deviation.max_position_error * (1 + 1e-6) + 1e-9
+
+
 def test_a_method_no_step_of_which_meets_the_tolerance_is_not_stepped_to_the_knot_cap():
     """Ruckig alone on a short fast UR5 line at 0.3 mm: not even the shortest step (1/2000
     of the path) meets the tolerance on a local window. The step search used to accept that
@@ -712,12 +741,7 @@ def test_a_method_no_step_of_which_meets_the_tolerance_is_not_stepped_to_the_kno
     was not met, and its path deviation still bounds a dense check of raw Pinocchio FK."""
     import re
 
-    robot = get_robot("ur5")
-    rng = np.random.default_rng(6)
-    p0, r0 = robot.fk(robot.home)
-    p1 = p0 + rng.uniform(-0.25, 0.25, 3)
-    r1 = Rotation.from_rotvec(rng.uniform(-0.6, 0.6, 3)).as_matrix() @ r0
-    points = [CartesianPoint(p0, _quat(r0)), CartesianPoint(p1, _quat(r1))]
+    robot, points, (p0, p1) = _short_fast_ur5_line()
     _, _, results = _plan(robot, points, ["ruckig"], "adaptive", tol=3e-4, tol_o=3e-3)
     res = results["ruckig"]
     assert res.ok and not res.cartesian_deviation.within_tolerance
