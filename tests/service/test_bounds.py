@@ -127,15 +127,20 @@ def _listening_addresses(port: int) -> set[str]:
 def test_the_metrics_endpoint_binds_the_host_address():
     import socket
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        mport = s.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "service.server", "--host", "127.0.0.1",
-                             "--port", "0", "--metrics-port", str(mport), "--workers", "1"],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                            text=True)
+    for _attempt in range(5):  # a port chosen free can be taken before the server binds it
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            mport = s.getsockname()[1]
+        proc = subprocess.Popen([sys.executable, "-m", "service.server", "--host",
+                                 "127.0.0.1", "--port", "0", "--metrics-port", str(mport),
+                                 "--workers", "1"], cwd=ROOT, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        line = proc.stdout.readline()
+        if "listening" in line or "Address already in use" not in proc.stderr.read():
+            break
+        proc.wait(10)
     try:
-        assert "listening" in proc.stdout.readline()
+        assert "listening" in line
         assert _listening_addresses(mport) == {"0100007F"}  # 127.0.0.1 only
     finally:
         proc.kill()
