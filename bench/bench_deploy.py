@@ -114,6 +114,16 @@ def free_ports(n: int) -> list[int]:
 
 
 # --------------------------------------------------------------------------- replicas
+class PortTaken(RuntimeError):
+    """A server exited because one of its ports was taken between choosing and binding."""
+
+
+def port_taken(log: str) -> bool:
+    """``python -m service.server``'s log says it exited for a port it could not bind (the
+    metrics port: the OS error; the gRPC port: the server's own message)."""
+    return "Address already in use" in log or "could not bind" in log
+
+
 class Replica:
     """One ``python -m service.server`` process on 127.0.0.1 with its own metrics port."""
 
@@ -140,8 +150,7 @@ class Replica:
             while True:
                 if self.proc.poll() is not None:
                     log = self.log_path.read_text()
-                    taken = "Address already in use" in log or "could not bind" in log
-                    error = PortTaken if taken else RuntimeError
+                    error = PortTaken if port_taken(log) else RuntimeError
                     raise error(f"replica {self.index} exited with {self.proc.returncode}"
                                 f": {log[-2000:]}")
                 try:
@@ -195,10 +204,6 @@ class Replica:
         code = self.proc.wait(timeout=30)
         self._log.close()
         return code
-
-
-class PortTaken(RuntimeError):
-    """A replica exited because one of its ports was taken between choosing and binding."""
 
 
 def start_replicas(workdir: Path, n: int, attempts: int = 5, **kwargs) -> list[Replica]:

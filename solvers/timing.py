@@ -144,25 +144,34 @@ def fit_times(build: Callable[[np.ndarray], Trajectory], times: np.ndarray, limi
                                                                     * grow)])
             new_traj = build(new_times)
             r_new, per_new = measure(new_traj)
-            if not (r_new - 1.0 < 0.9 * (r - 1.0) or r_new <= 1.0 + 1e-9):
+            if not _helps(r_new, r, 1.0 + 1e-9):
                 break
             times, traj, r, per_piece = new_times, new_traj, r_new, per_new
     k = 1.0
     for _ in range(iterations):
         if deadline is not None:
             deadline.check()
-        if not np.isfinite(r) or r <= 1.0 + 1e-12:
+        if not np.isfinite(r) or r <= _WITHIN:
             break
-        k_new = k * r * (1.0 + 1e-12)
+        k_new = k * r * (1.0 + 1e-12)  # just past the ratio
         traj_new = build(times * k_new)
         r_new = limit_ratio(traj_new, limits)
-        if not (r_new - 1.0 < 0.9 * (r - 1.0) or r_new <= 1.0 + 1e-12):  # little progress
+        if not _helps(r_new, r, _WITHIN):
             further = _stretch_further(build, times, limits, k, r, deadline)
             if further is None:
                 break
             k_new, traj_new, r_new = further
         k, traj, r = k_new, traj_new, r_new
     return traj, times * k, r
+
+
+#: the uniform stretch is within the limits at a ratio up to this
+_WITHIN = 1.0 + 1e-12
+
+
+def _helps(r_new: float, r: float, within: float) -> bool:
+    """A step helped: it cut the excess over the limits by a tenth at least, or met them."""
+    return r_new - 1.0 < 0.9 * (r - 1.0) or r_new <= within
 
 
 #: how far :func:`_stretch_further` looks: up to 2**FURTHER_DOUBLINGS times the last stretch
@@ -188,18 +197,18 @@ def _stretch_further(build: Callable[[np.ndarray], Trajectory], times: np.ndarra
         k_try = k * r * 2.0**j
         traj = build(times * k_try)
         r_try = limit_ratio(traj, limits)
-        if r_try <= 1.0 + 1e-12:
+        if r_try <= _WITHIN:
             hi, best = k_try, (k_try, traj, r_try)
             for _ in range(FURTHER_BISECTIONS):
                 mid = math.sqrt(lo * hi)
                 traj = build(times * mid)
                 r_mid = limit_ratio(traj, limits)
-                if r_mid <= 1.0 + 1e-12:
+                if r_mid <= _WITHIN:
                     hi, best = mid, (mid, traj, r_mid)
                 else:
                     lo = mid
             return best
-        if r_try - 1.0 < 0.9 * (r - 1.0):
+        if _helps(r_try, r, _WITHIN):
             return k_try, traj, r_try
         lo = k_try
     return None

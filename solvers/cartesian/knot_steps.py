@@ -139,7 +139,7 @@ class StepSearch(KnotTrials):
                 rest = b_seg - cur
                 good, bad, order, e_good = yield from self._longest_step(
                     prev, cur, h, rest, order, min_step, WINDOW_BAND)
-                if good <= min_step and not e_good < np.inf:
+                if good <= min_step and e_good == np.inf:
                     # not even the shortest step meets the tolerance here: stepping on at it
                     # would only run the method once per shortest step up to the knot cap;
                     # the global searches that follow take over from the requested points

@@ -113,7 +113,7 @@ def pass_through_states(problem: Problem, points: np.ndarray, keep: np.ndarray,
     m = len(points)
     moving = problem.motion == MotionType.COORDINATED
     rule = int(problem.option("pass_through", 0))
-    acc_toppra = None
+    acc_toppra = spline = None  # spline: the C2 spline's (velocities, accelerations)
     base = np.zeros((m, problem.dof))
     rule_text = "stop at every waypoint"
     if moving and m > 2:
@@ -132,8 +132,9 @@ def pass_through_states(problem: Problem, points: np.ndarray, keep: np.ndarray,
                 base, rule_text = heuristic_velocities(problem, points), \
                     "heuristic velocities (TOPPRA failed)"
         elif rule == 0 and np.all(np.diff(t_given) > 0):
-            base = spline_states(points, t_given, problem.start_velocity,
-                                 problem.end_velocity)[0]
+            spline = spline_states(points, t_given, problem.start_velocity,
+                                   problem.end_velocity)
+            base = spline[0]
             rule_text = "velocities of the C2 spline through the waypoints at the requested times"
         elif rule in (0, 1):
             base = heuristic_velocities(problem, points, t_given)
@@ -151,9 +152,10 @@ def pass_through_states(problem: Problem, points: np.ndarray, keep: np.ndarray,
             acc_text = ("accelerations: TOPPRA's at each waypoint (mean of both sides), "
                         "made valid")
         elif t_given is not None and np.all(np.diff(t_given) > 0):
-            acc = spline_states(points, t_given, problem.start_velocity,
-                                problem.end_velocity)[1]
-            acc_base = valid_accelerations(acc, base, vmax, amax, jmax)
+            if spline is None:
+                spline = spline_states(points, t_given, problem.start_velocity,
+                                       problem.end_velocity)
+            acc_base = valid_accelerations(spline[1], base, vmax, amax, jmax)
             acc_text = ("accelerations of the C2 spline through the waypoints at the "
                         "requested times, made valid")
     return base, acc_base, rule_text, acc_text

@@ -22,6 +22,8 @@ from isochron.v1 import isochron_pb2_grpc as pb_grpc
 from isochron_client import IsochronClient, IsochronError
 from svc_helpers import call_error, counter, joint_request, random_walk, rich_error, wait_until
 
+from bench.bench_deploy import port_taken
+
 ROOT = Path(__file__).resolve().parents[2]
 SERVICE = "isochron.v1.TrajectoryService"
 #: the default hard limit of received metadata of C-core clients (Python, C++), bytes
@@ -136,7 +138,7 @@ def test_the_metrics_endpoint_binds_the_host_address():
                                  "--workers", "1"], cwd=ROOT, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
         line = proc.stdout.readline()
-        if "listening" in line or "Address already in use" not in proc.stderr.read():
+        if "listening" in line or not port_taken(proc.stderr.read()):
             break
         proc.wait(10)
     try:

@@ -47,6 +47,7 @@ from svc_helpers import (
     wait_until,
 )
 
+from bench.bench_deploy import PortTaken, port_taken
 from service import metrics
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -272,10 +273,6 @@ def free_port(count: int = 1) -> int:
     raise RuntimeError("no free ports")
 
 
-class PortTaken(RuntimeError):
-    """The server exited because a port chosen free was taken before it bound it."""
-
-
 class ServerProcess:
     """``python -m service.server`` as a real subprocess; reads the port it prints."""
 
@@ -291,7 +288,7 @@ class ServerProcess:
         line = self.proc.stdout.readline()
         if "listening on port" not in line and self.proc.wait(30) is not None:
             self._err.join(10)
-            if "Address already in use" in self.stderr():
+            if port_taken(self.stderr()):
                 raise PortTaken(self.stderr())
         assert "listening on port" in line, (line, self.stderr())
         self.port = int(line.split("port")[1].split()[0])
